@@ -1,0 +1,54 @@
+"""`lanechange` console command: one subcommand module per verb, each with add_parser(sub) and run(args)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Subcommand name -> module in this package.  Each module defines add_parser(subparsers) and run(args) -> int.
+SUBCOMMANDS = {
+    "simulate": "cli.simulate",
+    "episode": "cli.episode",
+    "sweep": "cli.sweep",
+    "jobs": "cli.jobs",
+    "report": "cli.report",
+    "serve": "cli.serve",
+    "record": "cli.record",
+    "bench": "cli.bench",
+}
+
+
+class CliError(Exception):
+    """A bad argument: printed as one line, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="lanechange", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for mod_name in SUBCOMMANDS.values():
+        try:
+            mod = importlib.import_module(mod_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == mod_name:
+                continue
+            raise
+        mod.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CliError as exc:
+        print(f"lanechange {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""The ego's ten actions, crash-free pruning and the heuristic policy (SPEC §5, §7)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from core.idm import max_safe_acc
+from core.lanes import at_centre, occupies
+from core.params import (
+    BRAKE,
+    N_ACTIONS,
+    P_BHARD,
+    P_BMAX,
+    P_DT,
+    P_LC_FOLLOW_ACC,
+    P_LCAR,
+    P_N_LANES,
+    P_TARGET_LANE,
+    PRES,
+    YD,
+    V,
+    X,
+    Y,
+)
+
+INF = math.inf
+
+
+@njit(cache=True)
+def ongoing_direction(s: np.ndarray) -> int:
+    """Lateral direction the ego is locked into: 0 at a lane centre, else the sign of its ydot."""
+    if at_centre(s[Y, 0]):
+        return 0
+    return 1 if s[YD, 0] > 0.0 else -1
+
+
+@njit(cache=True)
+def ego_safe_acc_in_lane(s: np.ndarray, lane: float, pv: np.ndarray) -> float:
+    """max_safe_acc of the ego against the nearest car ahead occupying `lane` (+inf when the lane ahead is free)."""
+    best = -1
+    xe = s[X, 0]
+    for j in range(1, s.shape[1]):
+        if s[PRES, j] < 0.5 or not occupies(s[Y, j], lane) or s[X, j] < xe:
+            continue
+        if best < 0 or s[X, j] < s[X, best]:
+            best = j
+    if best < 0:
+        return INF
+    return max_safe_acc(s[X, best] - xe - pv[P_LCAR], s[V, 0], s[V, best], pv[P_DT], pv[P_BMAX])
+
+
+@njit(cache=True)
+def ego_safe_acc_now(s: np.ndarray, pv: np.ndarray) -> float:
+    """max_safe_acc against the nearest car ahead in every lane the ego occupies now."""
+    y = s[Y, 0]
+    lo = math.floor(y + 1e-9)
+    hi = math.ceil(y - 1e-9)
+    ms = ego_safe_acc_in_lane(s, float(lo), pv)
+    if hi != lo:
+        ms = min(ms, ego_safe_acc_in_lane(s, float(hi), pv))
+    return ms
+
+
+@njit(cache=True)
+def lane_change_blocked(s: np.ndarray, entered: float, pv: np.ndarray) -> bool:
+    """A lane-change start is blocked by a car alongside or one behind that could not stop behind the braking ego."""
+    xe = s[X, 0]
+    ve = s[V, 0]
+    cur = s[Y, 0]
+    l_car = pv[P_LCAR]
+    for j in range(1, s.shape[1]):
+        if s[PRES, j] < 0.5 or s[X, j] >= xe + l_car:
+            continue
+        if not (occupies(s[Y, j], cur) or occupies(s[Y, j], entered)):
+            continue
+        gap = xe - s[X, j] - l_car
+        if gap <= 0.0:
+            return True
+        if max_safe_acc(gap, s[V, j], ve, pv[P_DT], pv[P_BMAX]) < pv[P_LC_FOLLOW_ACC]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> None:
+    """Fill the legal-action mask, each action's acceleration and its effective lateral direction (SPEC §5)."""
+    ongoing = ongoing_direction(s)
+    ms_now = ego_safe_acc_now(s, pv)
+    y = s[Y, 0]
+    for idx in range(N_ACTIONS - 1):
+        a = float(idx // 3 - 1)
+        d = idx % 3 - 1
+        acc[idx] = a
+        lat[idx] = d
+        mask[idx] = False
+        if ongoing != 0:
+            if d != ongoing:
+                continue
+            mask[idx] = a < ms_now
+            continue
+        if d == 0:
+            mask[idx] = a < ms_now
+            continue
+        entered = y + d
+        if entered < 1.0 or entered > pv[P_N_LANES]:
+            continue
+        ms = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
+        if a >= ms:
+            continue
+        mask[idx] = not lane_change_blocked(s, entered, pv)
+    acc[BRAKE] = min(ms_now, -pv[P_BHARD] / 2.0)
+    lat[BRAKE] = ongoing
+    mask[BRAKE] = True
+
+
+@njit(cache=True)
+def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
+    """Heuristic rollout policy (SPEC §7) given the legal-action mask."""
+    ongoing = ongoing_direction(s)
+    if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and ongoing >= 0 and mask[5]:
+        return 5
+    j = ongoing + 1
+    xe = s[X, 0]
+    y = s[Y, 0]
+    lo = float(math.floor(y + 1e-9))
+    hi = float(math.ceil(y - 1e-9))
+    d_ahead = INF
+    d_behind = INF
+    for k in range(1, s.shape[1]):
+        if s[PRES, k] < 0.5:
+            continue
+        yk = s[Y, k]
+        if not (occupies(yk, lo) or occupies(yk, hi)):
+            continue
+        dx = s[X, k] - xe
+        if dx >= 0.0:
+            d_ahead = min(d_ahead, dx)
+        else:
+            d_behind = min(d_behind, -dx)
+    if d_ahead == INF and d_behind == INF:
+        start = 1
+    elif d_ahead <= d_behind:
+        start = 0
+    else:
+        start = 2
+    for i in range(start, -1, -1):
+        if mask[3 * i + j]:
+            return 3 * i + j
+    return BRAKE
+
+
+@njit(cache=True)
+def heuristic_action(s: np.ndarray, pv: np.ndarray) -> int:
+    """Heuristic action index for state s."""
+    mask = np.empty(N_ACTIONS, dtype=np.bool_)
+    acc = np.empty(N_ACTIONS)
+    lat = np.empty(N_ACTIONS, dtype=np.int64)
+    legal_actions(s, pv, mask, acc, lat)
+    return heuristic_choice(s, pv, mask)

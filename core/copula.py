@@ -1,0 +1,84 @@
+"""Behaviour distributions Θ (SPEC §3): independent, fully correlated and Gaussian-copula parameter draws."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.special import ndtr
+
+from core import params as P
+from core.settings import ModelSettings
+
+
+@njit(cache=True)
+def phi(z: float) -> float:
+    """Standard normal CDF."""
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+@njit(cache=True)
+def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
+    """Map 9 standard normals (common w, then e_1..e_8) to a parameter vector.
+
+    z_k = sqrt(rho) w + sqrt(1-rho) e_k has covariance rho 11ᵀ + (1-rho) I, so u_k = Φ(z_k) is the Gaussian copula;
+    rho = 0 gives independent uniforms and rho = 1 one common aggressiveness (SPEC §3).
+    """
+    sr = pv[P.P_SQRT_RHO]
+    s1 = pv[P.P_SQRT_1MRHO]
+    for k in range(8):
+        u = phi(sr * z[0] + s1 * z[1 + k])
+        lo = pv[P.P_TH_LO + k]
+        out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
+
+
+@njit(cache=True)
+def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
+    """Parameters of aggressiveness u (u = 1 is the aggressive end of every parameter)."""
+    for k in range(8):
+        lo = pv[P.P_TH_LO + k]
+        out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
+
+
+@njit(cache=True)
+def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> None:
+    """One draw from Θ with the generator (9 standard normals)."""
+    z = np.empty(9)
+    for k in range(9):
+        z[k] = rng.standard_normal()
+    theta_from_normals(z, pv, out)
+
+
+def sample_u(settings: ModelSettings, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n draws of u in [0,1]^8 from the copula of SPEC §3 (vectorised, for filters and tests)."""
+    w = rng.standard_normal((n, 1))
+    e = rng.standard_normal((n, 8))
+    return ndtr(math.sqrt(settings.rho) * w + math.sqrt(1.0 - settings.rho) * e)
+
+
+def u_to_theta(u: np.ndarray, settings: ModelSettings) -> np.ndarray:
+    """Map u of shape (..., 8) to parameter vectors."""
+    lo, hi = settings.theta_bounds()
+    return lo + np.asarray(u, dtype=float) * (hi - lo)
+
+
+def aggressiveness_to_theta(u: np.ndarray, settings: ModelSettings) -> np.ndarray:
+    """Map scalar aggressiveness values, shape (...), to parameter vectors of shape (..., 8)."""
+    return u_to_theta(np.asarray(u, dtype=float)[..., None], settings)
+
+
+def theta_to_u(theta: np.ndarray, settings: ModelSettings) -> np.ndarray:
+    """Inverse of u_to_theta per parameter; the mean over the 8 entries is the car's aggressiveness."""
+    lo, hi = settings.theta_bounds()
+    return (np.asarray(theta) - lo) / (hi - lo)
+
+
+def aggressiveness(theta: np.ndarray, settings: ModelSettings) -> np.ndarray:
+    """Mean normalised parameter in [0, 1] (0 timid, 1 aggressive): the colour of a car in the views."""
+    return theta_to_u(theta, settings).mean(axis=-1)
+
+
+def sample_theta(settings: ModelSettings, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n parameter vectors from Θ, shape (n, 8)."""
+    return u_to_theta(sample_u(settings, n, rng), settings)

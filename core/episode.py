@@ -1,0 +1,152 @@
+"""Closed-loop episodes (SPEC §8): world step -> observation -> belief update -> plan -> act."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from core import params as P
+from core.model import LaneChangeModel, StepResult
+from core.planners import Decision, PlannerSettings, make_planner
+from core.rng import EpisodeStreams
+from core.settings import ModelSettings
+from core.state import State
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One episode: planner, λ, world ρ and expansion, planning ρ and expansion, seed and search budget."""
+
+    planner: str = "heuristic"
+    lam: float = 1.0
+    rho: float = 0.0
+    plan_rho: float | None = None  # None: plan with the world's ρ
+    expansion: float = 1.0
+    plan_expansion: float = 1.0
+    terminate_unsafe: bool = False
+    seed: int = 0
+    iterations: int = 1000
+    depth: int = 40
+    collect_tree: bool = False
+    collect_rollouts: bool = False
+
+    def world_settings(self) -> ModelSettings:
+        return ModelSettings(
+            lam=self.lam, rho=self.rho, expansion=self.expansion, terminate_unsafe=self.terminate_unsafe
+        )
+
+    def plan_settings(self) -> ModelSettings:
+        rho = self.rho if self.plan_rho is None else self.plan_rho
+        return ModelSettings(
+            lam=self.lam, rho=rho, expansion=self.plan_expansion, terminate_unsafe=self.terminate_unsafe
+        )
+
+    def planner_settings(self) -> PlannerSettings:
+        return PlannerSettings(
+            iterations=self.iterations,
+            depth=self.depth,
+            collect_tree=self.collect_tree,
+            collect_rollouts=self.collect_rollouts,
+        )
+
+
+@dataclass
+class StepRecord:
+    """What one closed-loop step did."""
+
+    step: int
+    action: int
+    reward: float
+    terminal: str
+    hard_brakes: int
+    unsafe: bool
+    plan_ms: float
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["action_name"] = P.ACTION_NAMES[self.action]
+        return d
+
+
+class Episode:
+    """A seeded closed loop that can be stepped by the service or run to the end."""
+
+    def __init__(self, config: EpisodeConfig) -> None:
+        self.config = config
+        self.world = LaneChangeModel(config.world_settings())
+        self.plan_model = LaneChangeModel(config.plan_settings())
+        self.streams = EpisodeStreams.from_seed(config.seed)
+        self.planner = make_planner(config.planner, self.plan_model, config.planner_settings())
+        self.state: State = self.world.initial_state(self.streams.scene)
+        self.belief = None
+        self.last_decision: Decision | None = None
+        self.terminal = ""
+        self.steps = 0
+        self.hard_brakes = 0
+        self.unsafe = False
+        self.min_speed = float(self.state.v[self.state.present].min())
+        self.plan_ms: list[float] = []
+        self.iterations: list[int] = []
+        self.history: list[StepRecord] = []
+
+    @property
+    def done(self) -> bool:
+        return bool(self.terminal)
+
+    def step(self) -> StepRecord:
+        """Plan on the observation and the belief, act in the world, update the belief."""
+        if self.done:
+            raise RuntimeError("episode is over")
+        obs = self.state.observation()
+        decision = self.planner.plan(obs, self.belief, self.streams.planner)
+        self.last_decision = decision
+        res: StepResult = self.world.step(self.state, decision.action, self.streams.world)
+        self.state = res.state
+        self.steps += 1
+        self.hard_brakes += res.hard_brakes
+        self.unsafe = self.unsafe or res.unsafe
+        self.min_speed = min(self.min_speed, res.min_speed)
+        self.plan_ms.append(decision.plan_ms)
+        self.iterations.append(decision.iterations)
+        self.terminal = res.terminal
+        rec = StepRecord(
+            self.steps, decision.action, res.reward, res.terminal, res.hard_brakes, res.unsafe, decision.plan_ms
+        )
+        self.history.append(rec)
+        return rec
+
+    def run(self) -> dict[str, Any]:
+        while not self.done:
+            self.step()
+        return self.record()
+
+    def record(self) -> dict[str, Any]:
+        """The SPEC §8 per-episode record."""
+        c = self.config
+        pm = np.array(self.plan_ms) if self.plan_ms else np.zeros(1)
+        return {
+            "planner": c.planner,
+            "lam": c.lam,
+            "rho": c.rho,
+            "plan_rho": c.rho if c.plan_rho is None else c.plan_rho,
+            "expansion": c.expansion,
+            "plan_expansion": c.plan_expansion,
+            "seed": c.seed,
+            "terminal": self.terminal,
+            "success": self.terminal == "lane",
+            "steps": self.steps,
+            "distance": float(self.state.distance),
+            "hard_brakes": int(self.hard_brakes),
+            "unsafe": bool(self.unsafe),
+            "min_speed": float(self.min_speed),
+            "mean_plan_ms": float(pm.mean()),
+            "max_plan_ms": float(pm.max()),
+            "iterations": int(np.mean(self.iterations)) if self.iterations else 0,
+        }
+
+
+def run_episode(config: EpisodeConfig) -> dict[str, Any]:
+    """Run one closed-loop episode to its end and return its SPEC §8 record."""
+    return Episode(config).run()

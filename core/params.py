@@ -1,0 +1,82 @@
+"""Behaviour-parameter table of SPEC §2 and the state / settings-vector layouts shared by all kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Behaviour parameter indices (SPEC §2 table order).
+V0, T_GAP, S0, A_MAX, B_COMF, POLITE, B_SAFE, A_THR = range(8)
+N_THETA = 8
+THETA_NAMES = ("v0", "T", "s0", "a", "b", "p", "b_safe", "a_thr")
+
+TIMID = np.array([27.67, 2.0, 4.0, 0.8, 1.0, 1.0, 1.0, 0.2])
+NORMAL_MID = np.array([33.3, 1.5, 2.0, 1.4, 2.0, 0.5, 2.0, 0.1])
+AGGRESSIVE = np.array([38.93, 1.0, 0.0, 2.0, 3.0, 0.0, 3.0, 0.0])
+# The "normal" driver of SPEC §3: the middle column with v0 = 120 km/h.
+NORMAL = NORMAL_MID.copy()
+NORMAL[V0] = 120.0 / 3.6
+# Lower truncation bounds under domain expansion (SPEC §3).
+LOWER_BOUND = np.array([0.01, 0.0, 0.0, 0.01, 0.01, 0.0, 0.01, 0.0])
+
+# State layout: one float64 array of shape (NF, C); row k is one field over all C = N_max + 1 slots.
+# Slot 0 is the ego.  Rows TH0..TH0+7 hold the behaviour matrix (transposed).
+X, Y, V, YD, PRES, ID = range(6)
+TH0 = 6
+NF = TH0 + N_THETA
+# Meta vector: travelled distance, time, step count, next id to hand out.
+M_DIST, M_TIME, M_STEPS, M_NEXT_ID = range(4)
+N_META = 4
+
+# Settings vector P (float64) read by the kernels; built by ModelSettings.vector().
+(
+    P_DT,
+    P_NMAX,
+    P_BMAX,
+    P_LCAR,
+    P_YDOT_LC,
+    P_L,
+    P_MAX_STEPS,
+    P_BHARD,
+    P_VSLOW,
+    P_LAM,
+    P_TERM_UNSAFE,
+    P_SIGMA_VEL,
+    P_SQRT_RHO,
+    P_SQRT_1MRHO,
+    P_ENTRY,
+    P_LC_FOLLOW_ACC,
+    P_GAMMA,
+    P_SCENE_LEN,
+    P_EGO_X,
+    P_FREE_GAP,
+    P_TARGET_LANE,
+    P_N_LANES,
+    P_GAMMA_LANE,
+    P_GATE_X,
+) = range(24)
+P_TH_LO = 24  # 8 values: the timid end of each parameter's range
+P_TH_HI = 32  # 8 values: the aggressive end
+P_TH_NORMAL = 40  # 8 values: the normal driver
+N_P = 48
+
+# Ego actions (SPEC §5): index 3*i + j with acc in {-1, 0, 1}[i] and lateral in {-1, 0, +1}[j]; 9 is the brake.
+N_ACTIONS = 10
+BRAKE = 9
+ACTION_ACC = np.array([-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.nan])
+ACTION_LAT = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1, 0], dtype=np.int64)
+ACTION_NAMES = tuple(
+    [f"acc{int(a):+d}/{['right', 'keep', 'left'][j + 1]}" for a, j in zip(ACTION_ACC[:9], ACTION_LAT[:9])] + ["brake"]
+)
+
+# Terminal codes (SPEC §5).
+TERM_NONE, TERM_DISTANCE, TERM_LANE, TERM_STEPS, TERM_BRAKE, TERM_SPEED = range(6)
+TERMINAL_NAMES = ("", "distance", "lane", "steps", "brake", "speed")
+
+# Step info vector written by the step kernel.
+I_REWARD, I_TERM, I_NHARD, I_UNSAFE, I_SLOW, I_MINV, I_LANE_REACHED, I_EGO_LAT, I_ENTERED = range(9)
+N_INFO = 9
+
+
+def n_rand(capacity: int) -> int:
+    """Random numbers one step consumes: one noise uniform per slot, 9 copula normals and one speed normal."""
+    return capacity + 10

@@ -1,0 +1,8 @@
+"""Planner registry: every planner maps an observation and a belief to an action plus an inspectable record."""
+
+from __future__ import annotations
+
+from core.planners.base import Decision, Planner, PlannerSettings
+from core.planners.registry import PLANNER_DESCRIPTIONS, PLANNER_NAMES, make_planner
+
+__all__ = ["Decision", "Planner", "PlannerSettings", "PLANNER_DESCRIPTIONS", "PLANNER_NAMES", "make_planner"]

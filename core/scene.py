@@ -1,0 +1,38 @@
+"""Initial scene (SPEC §4): the ego alone, then a 200-step warm-up as a lane-keeping normal IDM car."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from core import params as P
+from core.settings import ModelSettings
+from core.state import State
+from core.step import draw_step_randoms, step_core
+
+
+@njit(cache=True)
+def warm_up(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, steps: int) -> None:
+    """Run `steps` world steps in place with the ego as an IDM car, then reset distance, time and step count."""
+    C = s.shape[1]
+    rnd = np.empty(C + 10)
+    s2 = np.empty_like(s)
+    meta2 = np.empty_like(meta)
+    info = np.empty(P.N_INFO)
+    work = np.empty((3, C))
+    th = np.empty(8)
+    for _ in range(steps):
+        draw_step_randoms(rng, rnd, C)
+        step_core(s, meta, 0.0, 0, True, rnd, pv, s2, meta2, info, work, th)
+        s[:, :] = s2
+        meta[:] = meta2
+    meta[P.M_DIST] = 0.0
+    meta[P.M_TIME] = 0.0
+    meta[P.M_STEPS] = 0.0
+
+
+def initial_state(settings: ModelSettings, rng: np.random.Generator) -> State:
+    """The initial scene, a function of the scene generator's seed only."""
+    st = State.empty(settings)
+    warm_up(st.data, st.meta, settings.vector(), rng, settings.warmup_steps)
+    return st
