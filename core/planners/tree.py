@@ -1,0 +1,66 @@
+"""Search trees as flat arrays with integer node ids (the mctx layout), cheap to serialise and only read by views.
+
+A tree record (``Decision.tree``) is a dict of numpy arrays, ``n`` nodes in all, node 0 the root:
+
+- ``kind``   int8  (n,)  0 = state node (MDP) or observation node (POMCPOW), 1 = action node
+- ``parent`` int32 (n,)  parent node id, -1 at the root
+- ``action`` int8  (n,)  action index (core.params.ACTION_NAMES) of an action node; at a state node, its parent's
+- ``visits`` int32 (n,)  visit count
+- ``value``  float64 (n,) mean value estimate (Q at action nodes, mean return at state nodes)
+- ``depth``  int16 (n,)  steps below the root (an action node has its parent state node's depth)
+- ``reward`` float64 (n,) reward of the transition into a state node (0 at the root and action nodes)
+- ``x``, ``y`` float64 (n, C): the cars' section positions at state nodes (NaN where absent and at action nodes)
+- ``ids``    int64 (n, C): car ids at state nodes (-1 where absent)
+- ``agg``    float64 (n, C): aggressiveness in [0, 1] of the behaviour sampled for each car at that node
+- ``dist``, ``time`` float64 (n,): ego distance travelled and time at state nodes
+
+Rollouts (only when collect_rollouts): ``rollout_node`` int32 (r,) the new leaf each rollout valued, and per rollout
+step ``rollout_x``, ``rollout_y`` (r, D, C), ``rollout_ids`` (r, D, C), ``rollout_dist``, ``rollout_time`` (r, D)
+with NaN / -1 padding after a rollout ends.  POMCPOW trees add ``particle_mean`` and ``particle_std`` (n, C): the
+mean and standard deviation of each car's aggressiveness over an observation node's weighted particles.
+
+Positions in the frame moving at the root ego speed v_e (Figure 1 of the paper):
+``x_frame = x + (dist - dist_root) - v_e * (time - time_root)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+KIND_STATE = 0
+KIND_ACTION = 1
+
+
+def tree_to_json(tree: dict[str, np.ndarray], max_nodes: int | None = None, max_depth: int | None = None) -> dict:
+    """JSON-ready copy of a tree record, cut to the first max_nodes nodes and max_depth levels (ids stay valid)."""
+    n = len(tree["kind"])
+    keep = np.ones(n, dtype=bool)
+    if max_depth is not None:
+        keep &= tree["depth"] <= max_depth
+    if max_nodes is not None:
+        keep &= np.arange(n) < max_nodes
+    out: dict[str, Any] = {"n_nodes": int(keep.sum()), "n_total": n}
+    ids = np.nonzero(keep)[0]
+    for key, arr in tree.items():
+        if key.startswith("rollout"):
+            continue
+        a = np.asarray(arr)[ids]
+        out[key] = _clean(a)
+    out["node_id"] = ids.tolist()
+    if "rollout_node" in tree:
+        sel = np.isin(tree["rollout_node"], ids)
+        for key, arr in tree.items():
+            if key.startswith("rollout"):
+                out[key] = _clean(np.asarray(arr)[sel])
+    return out
+
+
+def _clean(a: np.ndarray) -> list:
+    """Lists with NaN / inf replaced by None (valid JSON)."""
+    if a.dtype.kind == "f":
+        obj = a.astype(object)
+        obj[~np.isfinite(a)] = None
+        return obj.tolist()
+    return a.tolist()
