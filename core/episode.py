@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from core import params as P
+from core.filters import Belief, make_belief
 from core.model import LaneChangeModel, StepResult
 from core.planners import Decision, PlannerSettings, make_planner
 from core.rng import EpisodeStreams
@@ -80,7 +81,10 @@ class Episode:
         self.streams = EpisodeStreams.from_seed(config.seed)
         self.planner = make_planner(config.planner, self.plan_model, config.planner_settings())
         self.state: State = self.world.initial_state(self.streams.scene)
-        self.belief = None
+        self.belief: Belief | None = None
+        kind = getattr(self.planner, "belief_kind", None)
+        if kind is not None:
+            self.belief = make_belief(kind, self.plan_model.settings, self.state, self.streams.filter)
         self.last_decision: Decision | None = None
         self.terminal = ""
         self.steps = 0
@@ -99,11 +103,22 @@ class Episode:
         """Plan on the observation and the belief, act in the world, update the belief."""
         if self.done:
             raise RuntimeError("episode is over")
-        obs = self.state.observation()
-        decision = self.planner.plan(obs, self.belief, self.streams.planner)
+        prev = self.state
+        obs = prev.observation()
+        view = prev if getattr(self.planner, "needs_true_state", False) else obs
+        decision = self.planner.plan(view, self.belief, self.streams.planner)
         self.last_decision = decision
-        res: StepResult = self.world.step(self.state, decision.action, self.streams.world)
+        _, acc, lat = self.world.actions(prev)
+        res: StepResult = self.world.step(prev, decision.action, self.streams.world)
         self.state = res.state
+        if self.belief is not None and not res.terminal:
+            self.belief.update(
+                obs,
+                float(acc[decision.action]),
+                int(lat[decision.action]),
+                res.state.observation(),
+                self.streams.filter,
+            )
         self.steps += 1
         self.hard_brakes += res.hard_brakes
         self.unsafe = self.unsafe or res.unsafe

@@ -11,6 +11,12 @@ from core.planners.base import Decision, Planner, PlannerSettings
 from core.state import State
 
 PLANNER_DESCRIPTIONS = {
+    "omniscient": "Upper bound: MCTS-DPW on the true state with every driver's true parameters known.",
+    "assume-normal": "Overconfident baseline: MCTS-DPW with every driver assumed to be the normal driver.",
+    "naive-mdp": "Conservative baseline: MCTS-DPW on physical states, behaviours redrawn from the prior every step.",
+    "mean-state-mdp": "MCTS-DPW on the state built from each car's mean aggressiveness (aggressiveness filter).",
+    "qmdp": "MCTS-DPW where each iteration starts from a full state sampled from the particle-filter belief.",
+    "pomcpow": "POMCPOW: belief-space tree with observation widening and per-car weighted behaviour particles.",
     "heuristic": "No search: the heuristic rollout policy of SPEC §7.",
 }
 PLANNER_NAMES = tuple(PLANNER_DESCRIPTIONS)
@@ -21,6 +27,7 @@ class HeuristicPlanner:
 
     name = "heuristic"
     belief_kind = None
+    needs_true_state = False
 
     def __init__(self, model: LaneChangeModel, settings: PlannerSettings) -> None:
         self.model = model
@@ -35,4 +42,12 @@ def make_planner(name: str, model: LaneChangeModel, settings: PlannerSettings) -
     """Build the planner `name` for the planning model."""
     if name == "heuristic":
         return HeuristicPlanner(model, settings)
+    if name == "pomcpow":
+        from core.planners.pomcpow import POMCPOWPlanner
+
+        return POMCPOWPlanner(model, settings)
+    if name in PLANNER_DESCRIPTIONS:
+        from core.planners.mdp import DPWPlanner
+
+        return DPWPlanner(name, model, settings)
     raise ValueError(f"unknown planner {name!r}; choose from {', '.join(PLANNER_NAMES)}")

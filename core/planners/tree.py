@@ -64,3 +64,60 @@ def _clean(a: np.ndarray) -> list:
         obj[~np.isfinite(a)] = None
         return obj.tolist()
     return a.tolist()
+
+
+def assemble_tree(
+    ns: int,
+    na: int,
+    S: np.ndarray,
+    SM: np.ndarray,
+    s_N: np.ndarray,
+    s_V: np.ndarray,
+    s_reward: np.ndarray,
+    s_depth: np.ndarray,
+    s_parent: np.ndarray,
+    a_action: np.ndarray,
+    a_parent: np.ndarray,
+    a_N: np.ndarray,
+    a_Q: np.ndarray,
+    agg: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """Flat tree record from a search's node arrays: state nodes keep ids 0..ns-1, action node i becomes ns + i."""
+    from core import params as P
+
+    n = ns + na
+    C = S.shape[2]
+    kind = np.concatenate([np.full(ns, KIND_STATE, np.int8), np.full(na, KIND_ACTION, np.int8)])
+    sp = s_parent[:ns].astype(np.int64)
+    parent = np.concatenate([np.where(sp >= 0, sp + ns, -1), a_parent[:na]]).astype(np.int32)
+    act = np.concatenate([np.where(sp >= 0, a_action[np.maximum(sp, 0)], -1), a_action[:na]]).astype(np.int8)
+    visits = np.concatenate([s_N[:ns], a_N[:na]]).astype(np.int32)
+    value = np.concatenate([s_V[:ns] / np.maximum(s_N[:ns], 1), a_Q[:na]])
+    depth = np.concatenate([s_depth[:ns], s_depth[a_parent[:na]]]).astype(np.int16)
+    reward = np.concatenate([s_reward[:ns], np.zeros(na)])
+    pres = S[:ns, P.PRES] > 0.5
+    x = np.full((n, C), np.nan)
+    y = np.full((n, C), np.nan)
+    ids = np.full((n, C), -1, dtype=np.int64)
+    ag = np.full((n, C), np.nan)
+    x[:ns] = np.where(pres, S[:ns, P.X], np.nan)
+    y[:ns] = np.where(pres, S[:ns, P.Y], np.nan)
+    ids[:ns] = np.where(pres, S[:ns, P.ID], -1).astype(np.int64)
+    ag[:ns] = np.where(pres, agg, np.nan)
+    dist = np.concatenate([SM[:ns, P.M_DIST], np.full(na, np.nan)])
+    time = np.concatenate([SM[:ns, P.M_TIME], np.full(na, np.nan)])
+    return {
+        "kind": kind,
+        "parent": parent,
+        "action": act,
+        "visits": visits,
+        "value": value,
+        "depth": depth,
+        "reward": reward,
+        "x": x,
+        "y": y,
+        "ids": ids,
+        "agg": ag,
+        "dist": dist,
+        "time": time,
+    }

@@ -1,0 +1,171 @@
+"""Compiled pieces shared by MCTS-DPW and POMCPOW: UCB selection, expansion, theta draws and rollouts (SPEC §7)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from core import params as P
+from core.actions import heuristic_choice, legal_actions
+from core.copula import draw_theta
+from core.filters.kernels import sample_index
+from core.step import draw_step_randoms, step_core
+
+
+@njit(cache=True)
+def expand(
+    s: np.ndarray,
+    pv: np.ndarray,
+    node: int,
+    na: int,
+    s_astart: np.ndarray,
+    s_acount: np.ndarray,
+    a_action: np.ndarray,
+    a_acc: np.ndarray,
+    a_lat: np.ndarray,
+    a_parent: np.ndarray,
+) -> int:
+    """Create one action node per legal action of state s under `node` (no action widening); returns new count."""
+    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
+    acc = np.empty(P.N_ACTIONS)
+    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
+    legal_actions(s, pv, mask, acc, lat)
+    s_astart[node] = na
+    cnt = 0
+    for k in range(P.N_ACTIONS):
+        if mask[k]:
+            a_action[na] = k
+            a_acc[na] = acc[k]
+            a_lat[na] = lat[k]
+            a_parent[na] = node
+            na += 1
+            cnt += 1
+    s_acount[node] = cnt
+    return na
+
+
+@njit(cache=True)
+def ucb_select(
+    node: int, s_N: np.ndarray, s_astart: np.ndarray, s_acount: np.ndarray, a_N: np.ndarray, a_Q: np.ndarray, c: float
+) -> int:
+    """UCB1 over the node's action children; an unvisited action has UCB +inf (the first one is taken)."""
+    start = s_astart[node]
+    best = start
+    best_v = -math.inf
+    logn = math.log(max(s_N[node], 1))
+    for a in range(start, start + s_acount[node]):
+        if a_N[a] == 0:
+            return a
+        v = a_Q[a] + c * math.sqrt(logn / a_N[a])
+        if v > best_v:
+            best_v = v
+            best = a
+    return best
+
+
+@njit(cache=True)
+def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.ndarray) -> None:
+    """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model)."""
+    for c in range(1, s.shape[1]):
+        if s[P.PRES, c] > 0.5:
+            draw_theta(rng, pv, th)
+            for k in range(8):
+                s[P.TH0 + k, c] = th[k]
+
+
+@njit(cache=True)
+def draw_from_belief(
+    s: np.ndarray,
+    bel_theta: np.ndarray,
+    bel_cdf: np.ndarray,
+    tracked: np.ndarray,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    th: np.ndarray,
+) -> None:
+    """Give each car of s a behaviour drawn from its filter particles (the prior for untracked cars)."""
+    for c in range(1, s.shape[1]):
+        if s[P.PRES, c] < 0.5:
+            continue
+        if tracked[c]:
+            i = sample_index(bel_cdf[c], rng.random())
+            for k in range(8):
+                s[P.TH0 + k, c] = bel_theta[c, i, k]
+        else:
+            draw_theta(rng, pv, th)
+            for k in range(8):
+                s[P.TH0 + k, c] = th[k]
+
+
+@njit(cache=True)
+def rollout(
+    s: np.ndarray,
+    meta: np.ndarray,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    depth: int,
+    redraw: bool,
+    record: bool,
+    rx: np.ndarray,
+    ry: np.ndarray,
+    rid: np.ndarray,
+    rdist: np.ndarray,
+    rtime: np.ndarray,
+) -> float:
+    """Discounted heuristic-policy return for `depth` steps; optionally records positions (row 0 = the start)."""
+    C = s.shape[1]
+    a = s.copy()
+    b = np.empty_like(s)
+    ma = meta.copy()
+    mb = np.empty_like(meta)
+    rnd = np.empty(C + 10)
+    info = np.empty(P.N_INFO)
+    work = np.empty((3, C))
+    th = np.empty(8)
+    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
+    acc = np.empty(P.N_ACTIONS)
+    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
+    gamma = pv[P.P_GAMMA]
+    disc = 1.0
+    total = 0.0
+    if record:
+        record_row(a, ma, 0, rx, ry, rid, rdist, rtime)
+    for t in range(depth):
+        legal_actions(a, pv, mask, acc, lat)
+        k = heuristic_choice(a, pv, mask)
+        if redraw:
+            redraw_all(a, pv, rng, th)
+        draw_step_randoms(rng, rnd, C)
+        step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
+        total += disc * info[P.I_REWARD]
+        disc *= gamma
+        a, b = b, a
+        ma, mb = mb, ma
+        if record:
+            record_row(a, ma, t + 1, rx, ry, rid, rdist, rtime)
+        if info[P.I_TERM] != P.TERM_NONE:
+            break
+    return total
+
+
+@njit(cache=True)
+def record_row(
+    s: np.ndarray,
+    meta: np.ndarray,
+    t: int,
+    rx: np.ndarray,
+    ry: np.ndarray,
+    rid: np.ndarray,
+    rdist: np.ndarray,
+    rtime: np.ndarray,
+) -> None:
+    """Write the cars' positions of s into row t of the rollout record."""
+    for c in range(s.shape[1]):
+        if s[P.PRES, c] > 0.5:
+            rx[t, c] = s[P.X, c]
+            ry[t, c] = s[P.Y, c]
+            rid[t, c] = int(s[P.ID, c])
+    rdist[t] = meta[P.M_DIST]
+    rtime[t] = meta[P.M_TIME]

@@ -1,0 +1,199 @@
+"""MCTS with double progressive widening on states (SPEC §7), compiled; the tree lives in flat arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from core import params as P
+from core.planners.common import draw_from_belief, expand, redraw_all, rollout, ucb_select
+from core.step import draw_step_randoms, step_core
+
+MODE_MDP = 0  # plan on the given root state (omniscient, assume-normal, mean-state)
+MODE_NAIVE = 1  # every car's behaviour drawn afresh from Θ at every simulated step
+MODE_QMDP = 2  # each iteration draws the root behaviours from the belief; fully observable below the root
+
+
+@njit(cache=True)
+def dpw_search(
+    root: np.ndarray,
+    root_meta: np.ndarray,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    iterations: int,
+    depth: int,
+    c_ucb: float,
+    k_pw: float,
+    alpha: float,
+    mode: int,
+    bel_theta: np.ndarray,
+    bel_cdf: np.ndarray,
+    tracked: np.ndarray,
+    collect: bool,
+):
+    """Run MCTS-DPW from the root; returns the tree arrays (state nodes, action nodes, rollouts) and counts."""
+    NF, C = root.shape
+    ns_cap = iterations + 1
+    na_cap = P.N_ACTIONS * ns_cap
+    S = np.empty((ns_cap, NF, C))
+    SM = np.empty((ns_cap, P.N_META))
+    s_N = np.zeros(ns_cap, dtype=np.int64)
+    s_V = np.zeros(ns_cap)
+    s_reward = np.zeros(ns_cap)
+    s_term = np.zeros(ns_cap, dtype=np.bool_)
+    s_depth = np.zeros(ns_cap, dtype=np.int64)
+    s_parent = np.full(ns_cap, -1, dtype=np.int64)
+    s_next = np.full(ns_cap, -1, dtype=np.int64)
+    s_astart = np.zeros(ns_cap, dtype=np.int64)
+    s_acount = np.full(ns_cap, -1, dtype=np.int64)
+    a_action = np.zeros(na_cap, dtype=np.int64)
+    a_acc = np.zeros(na_cap)
+    a_lat = np.zeros(na_cap, dtype=np.int64)
+    a_parent = np.zeros(na_cap, dtype=np.int64)
+    a_N = np.zeros(na_cap, dtype=np.int64)
+    a_Q = np.zeros(na_cap)
+    a_nchild = np.zeros(na_cap, dtype=np.int64)
+    a_head = np.full(na_cap, -1, dtype=np.int64)
+    nr_cap = ns_cap if collect else 1
+    dr = depth + 1 if collect else 1
+    ro_node = np.full(nr_cap, -1, dtype=np.int64)
+    ro_x = np.full((nr_cap, dr, C), np.nan)
+    ro_y = np.full((nr_cap, dr, C), np.nan)
+    ro_id = np.full((nr_cap, dr, C), -1, dtype=np.int64)
+    ro_dist = np.full((nr_cap, dr), np.nan)
+    ro_time = np.full((nr_cap, dr), np.nan)
+
+    S[0] = root
+    SM[0] = root_meta
+    ns = 1
+    na = 0
+    nr = 0
+    gamma = pv[P.P_GAMMA]
+    cur = np.empty((NF, C))
+    curm = np.empty(P.N_META)
+    rnd = np.empty(C + 10)
+    info = np.empty(P.N_INFO)
+    work = np.empty((3, C))
+    th = np.empty(8)
+    path_a = np.empty(depth + 1, dtype=np.int64)
+    path_r = np.empty(depth + 1)
+    redraw = mode == MODE_NAIVE
+    for _ in range(iterations):
+        node = 0
+        cur[:, :] = S[0]
+        curm[:] = SM[0]
+        if mode == MODE_QMDP:
+            draw_from_belief(cur, bel_theta, bel_cdf, tracked, pv, rng, th)
+        d = 0
+        plen = 0
+        leaf = 0.0
+        while True:
+            if s_term[node] or d >= depth:
+                break
+            if s_acount[node] < 0:
+                na = expand(S[node], pv, node, na, s_astart, s_acount, a_action, a_acc, a_lat, a_parent)
+            a = ucb_select(node, s_N, s_astart, s_acount, a_N, a_Q, c_ucb)
+            path_a[plen] = a
+            if a_nchild[a] <= k_pw * a_N[a] ** alpha or ns >= ns_cap:
+                if ns >= ns_cap:
+                    break
+                if redraw:
+                    redraw_all(cur, pv, rng, th)
+                draw_step_randoms(rng, rnd, C)
+                j = ns
+                ns += 1
+                step_core(cur, curm, a_acc[a], a_lat[a], False, rnd, pv, S[j], SM[j], info, work, th)
+                r = info[P.I_REWARD]
+                term = info[P.I_TERM] != P.TERM_NONE
+                s_reward[j] = r
+                s_term[j] = term
+                s_depth[j] = d + 1
+                s_parent[j] = a
+                s_next[j] = a_head[a]
+                a_head[a] = j
+                a_nchild[a] += 1
+                v = 0.0
+                if not term and depth - d - 1 > 0:
+                    if collect:
+                        ro_node[nr] = j
+                        v = rollout(
+                            S[j],
+                            SM[j],
+                            pv,
+                            rng,
+                            depth - d - 1,
+                            redraw,
+                            True,
+                            ro_x[nr],
+                            ro_y[nr],
+                            ro_id[nr],
+                            ro_dist[nr],
+                            ro_time[nr],
+                        )
+                        nr += 1
+                    else:
+                        v = rollout(
+                            S[j],
+                            SM[j],
+                            pv,
+                            rng,
+                            depth - d - 1,
+                            redraw,
+                            False,
+                            ro_x[0],
+                            ro_y[0],
+                            ro_id[0],
+                            ro_dist[0],
+                            ro_time[0],
+                        )
+                s_N[j] += 1
+                s_V[j] += v
+                path_r[plen] = r
+                plen += 1
+                leaf = v
+                break
+            pick = rng.integers(0, a_nchild[a])
+            child = a_head[a]
+            for _k in range(pick):
+                child = s_next[child]
+            path_r[plen] = s_reward[child]
+            plen += 1
+            node = child
+            cur[:, :] = S[child]
+            curm[:] = SM[child]
+            d += 1
+        q = leaf
+        for i in range(plen - 1, -1, -1):
+            q = path_r[i] + gamma * q
+            a = path_a[i]
+            a_N[a] += 1
+            a_Q[a] += (q - a_Q[a]) / a_N[a]
+            sn = a_parent[a]
+            s_N[sn] += 1
+            s_V[sn] += q
+    return (
+        ns,
+        na,
+        nr,
+        S,
+        SM,
+        s_N,
+        s_V,
+        s_reward,
+        s_term,
+        s_depth,
+        s_parent,
+        s_astart,
+        s_acount,
+        a_action,
+        a_parent,
+        a_N,
+        a_Q,
+        a_nchild,
+        ro_node,
+        ro_x,
+        ro_y,
+        ro_id,
+        ro_dist,
+        ro_time,
+    )

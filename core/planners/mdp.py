@@ -1,0 +1,142 @@
+"""The five DPW-based planners of SPEC §7: omniscient, assume-normal, naive-mdp, mean-state-mdp and qmdp."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from core import params as P
+from core.copula import aggressiveness_to_theta, theta_to_u
+from core.filters.belief import AGGRESSIVENESS, JOINT, Belief
+from core.model import LaneChangeModel
+from core.planners.base import Decision, PlannerSettings
+from core.planners.dpw import MODE_MDP, MODE_NAIVE, MODE_QMDP, dpw_search
+from core.planners.tree import assemble_tree
+from core.state import State
+
+
+def belief_arrays(belief: Belief | None, capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(particles (C, M, 8), cumulative weights (C, M), tracked (C,)) for the compiled searches."""
+    if belief is None:
+        return np.zeros((capacity, 1, 8)), np.ones((capacity, 1)), np.zeros(capacity, dtype=np.bool_)
+    return belief.theta, belief.cdf(), belief.ids >= 0
+
+
+def root_decision(
+    root_n: np.ndarray, root_q: np.ndarray, root_actions: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """The root child with the highest mean value, plus the 10-action Q and visit vectors."""
+    q = np.full(P.N_ACTIONS, np.nan)
+    n = np.zeros(P.N_ACTIONS, dtype=np.int64)
+    q[root_actions] = root_q
+    n[root_actions] = root_n
+    visited = root_n > 0
+    if not visited.any():
+        return int(root_actions[0]), q, n
+    best = np.flatnonzero(visited)[np.argmax(root_q[visited])]
+    return int(root_actions[best]), q, n
+
+
+class DPWPlanner:
+    """MCTS-DPW on a fully observable planning state built from the observation and (maybe) the belief."""
+
+    needs_true_state = False
+
+    def __init__(self, name: str, model: LaneChangeModel, settings: PlannerSettings) -> None:
+        self.name = name
+        self.model = model
+        self.settings = settings
+        self.pv = model.pv.copy()
+        self.mode = {"naive-mdp": MODE_NAIVE, "qmdp": MODE_QMDP}.get(name, MODE_MDP)
+        self.needs_true_state = name == "omniscient"
+        if name == "assume-normal":
+            self.pv[P.P_TH_LO : P.P_TH_LO + 8] = P.NORMAL
+            self.pv[P.P_TH_HI : P.P_TH_HI + 8] = P.NORMAL
+        if name == "mean-state-mdp":
+            self.belief_kind: str | None = AGGRESSIVENESS
+        elif name == "qmdp":
+            self.belief_kind = AGGRESSIVENESS if model.settings.rho >= 1.0 else JOINT
+        else:
+            self.belief_kind = None
+
+    def root_state(self, obs: State, belief: Belief | None, rng: np.random.Generator) -> State:
+        """The planning root: true behaviours, normal drivers, belief means, or prior draws."""
+        root = obs.copy()
+        others = root.others()
+        if self.name == "assume-normal":
+            root.theta[others] = P.NORMAL
+        elif self.name == "mean-state-mdp" and belief is not None:
+            mu = belief.mean_u()
+            root.theta[others] = aggressiveness_to_theta(mu[others], self.model.settings)
+        elif self.name != "omniscient":
+            lo, hi = self.model.settings.theta_bounds()
+            root.theta[others] = lo + rng.random((len(others), 8)) * (hi - lo)
+        return root
+
+    def plan(self, obs: State, belief: Belief | None, rng: np.random.Generator) -> Decision:
+        t0 = time.perf_counter()
+        st = self.settings
+        root = self.root_state(obs, belief, rng)
+        bt, bc, tr = belief_arrays(belief if self.mode == MODE_QMDP else None, root.capacity)
+        out = dpw_search(
+            root.data,
+            root.meta,
+            self.pv,
+            rng,
+            st.iterations,
+            st.depth,
+            st.c,
+            st.k,
+            st.alpha,
+            self.mode,
+            bt,
+            bc,
+            tr,
+            st.collect_rollouts,
+        )
+        (
+            ns,
+            na,
+            nr,
+            S,
+            SM,
+            s_N,
+            s_V,
+            s_reward,
+            s_term,
+            s_depth,
+            s_parent,
+            s_astart,
+            s_acount,
+            a_action,
+            a_parent,
+            a_N,
+            a_Q,
+            a_nchild,
+            ro_node,
+            ro_x,
+            ro_y,
+            ro_id,
+            ro_dist,
+            ro_time,
+        ) = out
+        a0, cnt = s_astart[0], s_acount[0]
+        action, q, n = root_decision(a_N[a0 : a0 + cnt], a_Q[a0 : a0 + cnt], a_action[a0 : a0 + cnt])
+        plan_ms = (time.perf_counter() - t0) * 1e3
+        tree = None
+        if st.collect_tree:
+            agg = theta_to_u(np.transpose(S[:ns, P.TH0 :], (0, 2, 1)), self.model.settings).mean(axis=2)
+            tree = assemble_tree(
+                ns, na, S, SM, s_N, s_V, s_reward, s_depth, s_parent, a_action, a_parent, a_N, a_Q, agg
+            )
+            if st.collect_rollouts:
+                tree.update(
+                    rollout_node=ro_node[:nr].astype(np.int32),
+                    rollout_x=ro_x[:nr],
+                    rollout_y=ro_y[:nr],
+                    rollout_ids=ro_id[:nr],
+                    rollout_dist=ro_dist[:nr],
+                    rollout_time=ro_time[:nr],
+                )
+        return Decision(action=action, plan_ms=plan_ms, iterations=st.iterations, q=q, n=n, tree=tree)

@@ -1,0 +1,276 @@
+"""Compiled POMCPOW (SPEC §7): belief-space tree whose observation nodes hold per-car weighted behaviour particles."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from core import params as P
+from core.copula import draw_theta
+from core.filters.kernels import car_likelihood
+from core.planners.common import draw_from_belief, expand, rollout, ucb_select
+from core.step import draw_step_randoms, step_core
+
+
+@njit(cache=True)
+def draw_from_node(
+    o: int,
+    O: np.ndarray,
+    p_head: np.ndarray,
+    p_next: np.ndarray,
+    p_theta: np.ndarray,
+    p_w: np.ndarray,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    cur: np.ndarray,
+    th: np.ndarray,
+) -> None:
+    """State at observation node o: its physical state, each car's behaviour drawn from the node's particles."""
+    cur[:, :] = O[o]
+    for c in range(1, cur.shape[1]):
+        if cur[P.PRES, c] < 0.5:
+            continue
+        total = 0.0
+        p = p_head[o]
+        while p >= 0:
+            total += p_w[p, c]
+            p = p_next[p]
+        if total <= 0.0:
+            draw_theta(rng, pv, th)
+            for k in range(8):
+                cur[P.TH0 + k, c] = th[k]
+            continue
+        u = rng.random() * total
+        p = p_head[o]
+        last = p
+        while p >= 0:
+            if p_w[p, c] > 0.0:
+                last = p
+                u -= p_w[p, c]
+                if u <= 0.0:
+                    break
+            p = p_next[p]
+        for k in range(8):
+            cur[P.TH0 + k, c] = p_theta[last, k, c]
+
+
+@njit(cache=True)
+def pomcpow_search(
+    obs: np.ndarray,
+    obs_meta: np.ndarray,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    iterations: int,
+    depth: int,
+    c_ucb: float,
+    k_pw: float,
+    alpha: float,
+    bel_theta: np.ndarray,
+    bel_cdf: np.ndarray,
+    tracked: np.ndarray,
+    collect: bool,
+    particle_cap: int,
+):
+    """Run POMCPOW from the filter belief at the root; returns node, action, particle and rollout arrays."""
+    NF, C = obs.shape
+    no_cap = iterations + 1
+    na_cap = P.N_ACTIONS * no_cap
+    O = np.empty((no_cap, NF, C))
+    OM = np.empty((no_cap, P.N_META))
+    o_N = np.zeros(no_cap, dtype=np.int64)
+    o_V = np.zeros(no_cap)
+    o_reward = np.zeros(no_cap)
+    o_term = np.zeros(no_cap, dtype=np.bool_)
+    o_depth = np.zeros(no_cap, dtype=np.int64)
+    o_parent = np.full(no_cap, -1, dtype=np.int64)
+    o_next = np.full(no_cap, -1, dtype=np.int64)
+    o_astart = np.zeros(no_cap, dtype=np.int64)
+    o_acount = np.full(no_cap, -1, dtype=np.int64)
+    p_head = np.full(no_cap, -1, dtype=np.int64)
+    a_action = np.zeros(na_cap, dtype=np.int64)
+    a_acc = np.zeros(na_cap)
+    a_lat = np.zeros(na_cap, dtype=np.int64)
+    a_parent = np.zeros(na_cap, dtype=np.int64)
+    a_N = np.zeros(na_cap, dtype=np.int64)
+    a_Q = np.zeros(na_cap)
+    a_nchild = np.zeros(na_cap, dtype=np.int64)
+    a_head = np.full(na_cap, -1, dtype=np.int64)
+    p_theta = np.empty((particle_cap, 8, C))
+    p_w = np.zeros((particle_cap, C))
+    p_node = np.full(particle_cap, -1, dtype=np.int64)
+    p_next = np.full(particle_cap, -1, dtype=np.int64)
+    nr_cap = no_cap if collect else 1
+    dr = depth + 1 if collect else 1
+    ro_node = np.full(nr_cap, -1, dtype=np.int64)
+    ro_x = np.full((nr_cap, dr, C), np.nan)
+    ro_y = np.full((nr_cap, dr, C), np.nan)
+    ro_id = np.full((nr_cap, dr, C), -1, dtype=np.int64)
+    ro_dist = np.full((nr_cap, dr), np.nan)
+    ro_time = np.full((nr_cap, dr), np.nan)
+
+    O[0] = obs
+    OM[0] = obs_meta
+    no = 1
+    na = 0
+    npart = 0
+    nr = 0
+    gamma = pv[P.P_GAMMA]
+    cur = np.empty((NF, C))
+    curm = np.empty(P.N_META)
+    nxt = np.empty((NF, C))
+    nxtm = np.empty(P.N_META)
+    rnd = np.empty(C + 10)
+    info = np.empty(P.N_INFO)
+    work = np.empty((3, C))
+    th = np.empty(8)
+    path_a = np.empty(depth + 1, dtype=np.int64)
+    path_r = np.empty(depth + 1)
+    for _ in range(iterations):
+        node = 0
+        cur[:, :] = O[0]
+        curm[:] = OM[0]
+        draw_from_belief(cur, bel_theta, bel_cdf, tracked, pv, rng, th)
+        d = 0
+        plen = 0
+        leaf = 0.0
+        while True:
+            if o_term[node] or d >= depth:
+                break
+            if o_acount[node] < 0:
+                na = expand(O[node], pv, node, na, o_astart, o_acount, a_action, a_acc, a_lat, a_parent)
+            a = ucb_select(node, o_N, o_astart, o_acount, a_N, a_Q, c_ucb)
+            path_a[plen] = a
+            draw_step_randoms(rng, rnd, C)
+            step_core(cur, curm, a_acc[a], a_lat[a], False, rnd, pv, nxt, nxtm, info, work, th)
+            if a_nchild[a] <= k_pw * a_N[a] ** alpha:
+                if no >= no_cap:
+                    break
+                j = no
+                no += 1
+                O[j] = nxt
+                OM[j] = nxtm
+                r = info[P.I_REWARD]
+                term = info[P.I_TERM] != P.TERM_NONE
+                o_reward[j] = r
+                o_term[j] = term
+                o_depth[j] = d + 1
+                o_parent[j] = a
+                o_next[j] = a_head[a]
+                a_head[a] = j
+                a_nchild[a] += 1
+                if npart < particle_cap:
+                    p_theta[npart] = nxt[P.TH0 :]
+                    for c in range(C):
+                        p_w[npart, c] = 1.0 if nxt[P.PRES, c] > 0.5 else 0.0
+                    p_node[npart] = j
+                    p_next[npart] = p_head[j]
+                    p_head[j] = npart
+                    npart += 1
+                v = 0.0
+                if not term and depth - d - 1 > 0:
+                    if collect:
+                        ro_node[nr] = j
+                        v = rollout(
+                            nxt,
+                            nxtm,
+                            pv,
+                            rng,
+                            depth - d - 1,
+                            False,
+                            True,
+                            ro_x[nr],
+                            ro_y[nr],
+                            ro_id[nr],
+                            ro_dist[nr],
+                            ro_time[nr],
+                        )
+                        nr += 1
+                    else:
+                        v = rollout(
+                            nxt,
+                            nxtm,
+                            pv,
+                            rng,
+                            depth - d - 1,
+                            False,
+                            False,
+                            ro_x[0],
+                            ro_y[0],
+                            ro_id[0],
+                            ro_dist[0],
+                            ro_time[0],
+                        )
+                o_N[j] += 1
+                o_V[j] += v
+                path_r[plen] = r
+                plen += 1
+                leaf = v
+                break
+            pick = rng.integers(0, a_nchild[a])
+            child = a_head[a]
+            for _k in range(pick):
+                child = o_next[child]
+            if npart < particle_cap:
+                p_theta[npart] = nxt[P.TH0 :]
+                for c in range(C):
+                    w = 0.0
+                    if nxt[P.PRES, c] > 0.5 and O[child, P.PRES, c] > 0.5 and nxt[P.ID, c] == O[child, P.ID, c]:
+                        w = car_likelihood(
+                            nxt[P.X, c],
+                            nxt[P.Y, c],
+                            nxt[P.V, c],
+                            nxt[P.TH0 + P.A_MAX, c],
+                            O[child, P.X, c],
+                            O[child, P.Y, c],
+                            O[child, P.V, c],
+                            pv,
+                        )
+                    p_w[npart, c] = w
+                p_node[npart] = child
+                p_next[npart] = p_head[child]
+                p_head[child] = npart
+                npart += 1
+            path_r[plen] = o_reward[child]
+            plen += 1
+            node = child
+            draw_from_node(child, O, p_head, p_next, p_theta, p_w, pv, rng, cur, th)
+            curm[:] = OM[child]
+            d += 1
+        q = leaf
+        for i in range(plen - 1, -1, -1):
+            q = path_r[i] + gamma * q
+            a = path_a[i]
+            a_N[a] += 1
+            a_Q[a] += (q - a_Q[a]) / a_N[a]
+            sn = a_parent[a]
+            o_N[sn] += 1
+            o_V[sn] += q
+    return (
+        no,
+        na,
+        npart,
+        nr,
+        O,
+        OM,
+        o_N,
+        o_V,
+        o_reward,
+        o_term,
+        o_depth,
+        o_parent,
+        o_astart,
+        o_acount,
+        a_action,
+        a_parent,
+        a_N,
+        a_Q,
+        p_theta,
+        p_w,
+        p_node,
+        ro_node,
+        ro_x,
+        ro_y,
+        ro_id,
+        ro_dist,
+        ro_time,
+    )
