@@ -1,0 +1,63 @@
+"""`lanechange serve`: the HTTP service (FastAPI on uvicorn) with the job runner and the live views."""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import sys
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the `serve` subcommand."""
+    p = sub.add_parser(
+        "serve",
+        help="run the HTTP service",
+        description="Serve the API, the browser UI at / and the docs at /docs. Flags override LANECHANGE_* variables.",
+    )
+    p.add_argument("--host", default=None, help="bind address (default 127.0.0.1; LANECHANGE_HOST)")
+    p.add_argument("--port", type=int, default=None, help="API port (default 8000; LANECHANGE_PORT)")
+    p.add_argument("--db", default=None, help="SQLite job store (default data/lanechange.sqlite; LANECHANGE_DB)")
+    p.add_argument("--workers", type=int, default=None, help="job worker processes (default: CPU count)")
+    p.add_argument("--viser-port", type=int, default=None, help="viser live view port (default 8080; 0 disables)")
+    p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    p.set_defaults(func=run)
+
+
+def _is_loopback(host: str) -> bool:
+    """Whether `host` only accepts local connections."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the settings, then serve until interrupted (graceful shutdown re-queues unfinished work)."""
+    import uvicorn
+
+    from cli.main import CliError
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    try:
+        settings = ServerSettings.from_env(
+            host=args.host, port=args.port, db_path=args.db, workers=args.workers, viser_port=args.viser_port
+        )
+    except ValueError as exc:
+        raise CliError(f"bad LANECHANGE_* environment value: {exc}") from exc
+    if not 0 < settings.port < 65536:
+        raise CliError(f"--port must be in 1..65535, got {settings.port}")
+    if settings.workers is not None and settings.workers < 1:
+        raise CliError(f"--workers must be >= 1, got {settings.workers}")
+    if settings.viser_port is not None and not 0 <= settings.viser_port < 65536:
+        raise CliError(f"--viser-port must be in 0..65535, got {settings.viser_port}")
+    if not _is_loopback(settings.host) and not settings.api_key:
+        print(
+            f"warning: serving on {settings.host} without LANECHANGE_API_KEY: anyone who can reach it may mutate",
+            file=sys.stderr,
+        )
+    app = create_app(settings)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, timeout_graceful_shutdown=10)
+    return 0

@@ -1,0 +1,97 @@
+"""The FastAPI app: routers, limits, error handlers, CORS, the static UI and the lifespan (store, runner, views).
+
+Run with ``lanechange serve`` or ``uvicorn --factory server.app:create_app``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.concurrency import run_in_threadpool
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import HTMLResponse
+from fastapi.staticfiles import StaticFiles
+
+from server import errors, hooks, job_routes
+from server.episodes import router as episodes_router
+from server.meta import _version
+from server.meta import router as meta_router
+from server.registry import EpisodeRegistry
+from server.settings import ServerSettings
+
+log = logging.getLogger("lanechange.server")
+
+PLACEHOLDER_INDEX = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>
+<body><h1>lanechange</h1><p>The browser UI is not installed yet. See the <a href="/docs">API docs</a>.</p></body></html>
+"""
+
+
+def _placeholder() -> HTMLResponse:
+    """The page at / while static/index.html does not exist yet."""
+    return HTMLResponse(PLACEHOLDER_INDEX)
+
+
+def create_app(settings: ServerSettings | None = None) -> FastAPI:
+    """Build the app; the store, job runner and views start in its lifespan."""
+    settings = settings or ServerSettings.from_env()
+    views = hooks.load_views(settings.views_module) if settings.start_views else None
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.started_at = time.time()
+        # 1. The durable store, interrupted jobs re-queued, and the job runner (server.job_routes).
+        if settings.start_jobs:
+            await run_in_threadpool(job_routes.start_jobs, app, settings)
+        # 2. Live views hook: e.g. a viser server on settings.viser_port (see server.hooks).
+        stop_views = hooks.start_views(views, app, settings)
+        try:
+            yield
+        finally:
+            if stop_views is not None:
+                try:
+                    await run_in_threadpool(stop_views)
+                except Exception:
+                    log.exception("stopping the views failed")
+            # Graceful shutdown: the runner finishes or re-queues the work in flight.
+            await run_in_threadpool(job_routes.stop_jobs, app)
+
+    app = FastAPI(
+        title="lanechange",
+        version=_version(),
+        description="Freeway lane-change POMDP: interactive episodes, planners' search trees and beliefs, sweeps.",
+        lifespan=lifespan,
+        max_body_size=settings.max_request_bytes,
+        docs_url="/docs",
+        redoc_url=None,
+    )
+    app.state.settings = settings
+    app.state.started_at = time.time()
+    app.state.episodes = EpisodeRegistry(settings.max_live_episodes)
+    app.state.store = None
+    app.state.runner = None
+    errors.install(app)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
+            allow_headers=["Content-Type", "X-API-Key"],
+        )
+    app.include_router(meta_router)
+    app.include_router(episodes_router)
+    app.include_router(job_routes.router)
+    router = getattr(views, "router", None)
+    if router is not None:
+        app.include_router(router)
+    static = Path(settings.static_dir)
+    if not (static / "index.html").is_file():
+        app.add_api_route("/", _placeholder, methods=["GET"], include_in_schema=False)
+    if static.is_dir():
+        app.mount("/", StaticFiles(directory=static, html=True), name="static")
+    return app

@@ -1,0 +1,329 @@
+"""Interactive episodes: create, step, inspect the last decision's tree and the belief, stream auto-play, delete."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, Body, Depends, Query, Request, Response, WebSocket, WebSocketDisconnect
+from fastapi.concurrency import run_in_threadpool
+
+from core import params as P
+from core.episode import Episode, EpisodeConfig
+from server import convert
+from server.errors import ERROR_RESPONSES, ApiError, bad_field
+from server.registry import EpisodeRegistry, LiveEpisode
+from server.schemas import (
+    DEPTH_MAX,
+    BeliefOut,
+    DecisionOut,
+    EpisodeCreate,
+    EpisodeListOut,
+    EpisodeOut,
+    StepRequest,
+    StepsOut,
+)
+from server.security import API_KEY_HEADER, key_ok, require_api_key
+from server.settings import ServerSettings
+
+router = APIRouter(prefix="/api/episodes", tags=["episodes"], responses=ERROR_RESPONSES)
+MUTATING = [Depends(require_api_key)]
+
+
+def _settings(request: Request | WebSocket) -> ServerSettings:
+    return request.app.state.settings
+
+
+def _registry(request: Request | WebSocket) -> EpisodeRegistry:
+    return request.app.state.episodes
+
+
+def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
+    """EpisodeConfig from a request, checking the planner name and the service's caps (422 naming the field)."""
+    from core import planners as core_planners
+
+    names = tuple(core_planners.PLANNER_NAMES)
+    if body.planner not in names:
+        raise bad_field("planner", f"unknown planner {body.planner!r}; choose from {', '.join(names)}")
+    if body.settings.iterations > s.max_iterations:
+        raise bad_field("settings.iterations", f"at most {s.max_iterations} iterations per decision on this server")
+    if body.settings.depth > s.max_depth:
+        raise bad_field("settings.depth", f"at most depth {s.max_depth} on this server")
+    return EpisodeConfig(
+        planner=body.planner,
+        lam=body.lam,
+        rho=body.rho,
+        plan_rho=body.plan_rho,
+        expansion=body.expansion,
+        plan_expansion=body.plan_expansion,
+        terminate_unsafe=body.terminate_unsafe,
+        seed=body.seed,
+        iterations=body.settings.iterations,
+        depth=body.settings.depth,
+        collect_tree=body.settings.collect_tree,
+        collect_rollouts=body.settings.collect_rollouts,
+    )
+
+
+def episode_out(live: LiveEpisode, evicted: list[str] | None = None) -> dict[str, Any]:
+    """EpisodeOut of a live episode."""
+    ep = live.episode
+    return {
+        "id": live.id,
+        "config": convert.config_out(ep.config),
+        "state": convert.state_out(ep.state, ep.world.settings),
+        "steps": ep.steps,
+        "done": ep.done,
+        "terminal": ep.terminal,
+        "record": convert.record_out(ep),
+        "created_at": live.created_at,
+        "evicted": evicted or [],
+    }
+
+
+def _play(ep: Episode, n: int) -> list[dict[str, Any]]:
+    """Play up to n steps (worker thread), stopping at the end of the episode."""
+    out = []
+    for _ in range(n):
+        if ep.done:
+            break
+        out.append(convert.step_out(ep.step(), ep))
+    return out
+
+
+def _play_one(ep: Episode) -> dict[str, Any]:
+    """One stream message: the step and the decision that chose it (worker thread)."""
+    step = convert.step_out(ep.step(), ep)
+    return {"type": "step", "step": step, "decision": convert.decision_summary(ep)}
+
+
+@router.post("", status_code=201, response_model=EpisodeOut, dependencies=MUTATING)
+async def create_episode(body: EpisodeCreate, request: Request) -> dict:
+    """Start an episode (its initial scene is simulated off the event loop); evicts the LRU episode when full."""
+    config = build_config(body, _settings(request))
+    try:
+        episode = await run_in_threadpool(Episode, config)
+    except ValueError as exc:  # a planner or model setting the core rejects
+        raise bad_field("planner" if "planner" in str(exc) else "body", str(exc)) from exc
+    live, evicted = _registry(request).add(episode)
+    return episode_out(live, evicted)
+
+
+@router.get("", response_model=EpisodeListOut)
+async def list_episodes(request: Request) -> dict:
+    """The live episodes, least recently used first."""
+    reg = _registry(request)
+    return {
+        "episodes": [
+            {
+                "id": e.id,
+                "planner": e.episode.config.planner,
+                "seed": e.episode.config.seed,
+                "steps": e.episode.steps,
+                "done": e.episode.done,
+                "terminal": e.episode.terminal,
+                "last_used": e.last_used,
+            }
+            for e in reg.list()
+        ],
+        "max_live_episodes": reg.max_live,
+    }
+
+
+@router.get("/{episode_id}", response_model=EpisodeOut)
+async def get_episode(episode_id: str, request: Request) -> dict:
+    """An episode's configuration, state and record so far."""
+    live = _registry(request).get(episode_id)
+    async with live.lock:
+        return episode_out(live)
+
+
+@router.post("/{episode_id}/step", response_model=StepsOut, dependencies=MUTATING)
+async def step_episode(episode_id: str, request: Request, body: Annotated[StepRequest | None, Body()] = None) -> dict:
+    """Play `n` steps (planning in a worker thread, one request per episode at a time); 409 once it is over."""
+    n = 1 if body is None else body.n
+    limit = _settings(request).max_steps_per_request
+    if n > limit:
+        raise bad_field("n", f"at most {limit} steps per request on this server")
+    live = _registry(request).get(episode_id)
+    async with live.lock:
+        ep = live.episode
+        if ep.done:
+            raise ApiError(409, f"episode {episode_id!r} is over (terminal: {ep.terminal}); create a new one")
+        steps = await run_in_threadpool(_play, ep, n)
+        return {
+            "id": live.id,
+            "steps": steps,
+            "done": ep.done,
+            "terminal": ep.terminal,
+            "record": convert.record_out(ep),
+        }
+
+
+@router.get("/{episode_id}/decision", response_model=DecisionOut)
+async def get_decision(
+    episode_id: str,
+    request: Request,
+    max_nodes: int = Query(2000, ge=1, le=10_000_000, description="keep the first max_nodes nodes"),
+    max_depth: int | None = Query(None, ge=0, le=DEPTH_MAX, description="keep nodes at most this deep"),
+) -> dict:
+    """The last decision: root values and visits, and its search tree (nodes, edges, values, visits, rollouts)."""
+    cap = _settings(request).max_tree_nodes
+    if max_nodes > cap:
+        raise bad_field("max_nodes", f"at most {cap} nodes per request on this server")
+    live = _registry(request).get(episode_id)
+    async with live.lock:
+        ep = live.episode
+        summary = convert.decision_summary(ep)
+        tree = None
+        if ep.last_decision is not None:
+            tree = await run_in_threadpool(convert.tree_out, ep.last_decision.tree, max_nodes, max_depth)
+        return {
+            "id": live.id,
+            "steps": ep.steps,
+            "action_names": list(P.ACTION_NAMES),
+            "decision": summary,
+            "tree": tree,
+        }
+
+
+@router.get("/{episode_id}/belief", response_model=BeliefOut)
+async def get_belief(
+    episode_id: str,
+    request: Request,
+    bins: int = Query(20, ge=2, le=200, description="histogram bins over aggressiveness [0, 1]"),
+    particles: int = Query(0, ge=0, le=2000, description="particle aggressiveness values to sample per car"),
+) -> dict:
+    """Per-car belief histograms and means (when the planner filters) next to the true parameters."""
+    live = _registry(request).get(episode_id)
+    async with live.lock:
+        ep = live.episode
+        rng = np.random.default_rng(ep.steps)
+        out = await run_in_threadpool(convert.belief_out, ep, bins, particles, rng)
+    out["id"] = live.id
+    return out
+
+
+@router.delete("/{episode_id}", status_code=204, dependencies=MUTATING, response_class=Response)
+async def delete_episode(episode_id: str, request: Request) -> Response:
+    """Forget an episode."""
+    _registry(request).remove(episode_id)
+    return Response(status_code=204)
+
+
+# ---------------------------------------------------------------------------------------------------------- stream
+async def _close(ws: WebSocket, code: int, status: int, detail: str) -> None:
+    """Send an error message and close."""
+    with contextlib.suppress(Exception):
+        await ws.send_json({"type": "error", "status": status, "detail": detail})
+        await ws.close(code=code, reason=detail[:120])
+
+
+def _float_param(ws: WebSocket, name: str, default: float, lo: float, hi: float) -> float:
+    """A float query parameter within [lo, hi] (ValueError naming it otherwise)."""
+    raw = ws.query_params.get(name)
+    if raw is None:
+        return default
+    try:
+        v = float(raw)
+    except ValueError:
+        raise ValueError(f"{name}: not a number: {raw!r}") from None
+    if not lo <= v <= hi:
+        raise ValueError(f"{name}: must be in [{lo}, {hi}], got {raw}")
+    return v
+
+
+@router.websocket("/{episode_id}/stream")
+async def stream_episode(ws: WebSocket, episode_id: str) -> None:
+    """Auto-play: one {"type": "step"} message per step (state and decision summary), then {"type": "done"}.
+
+    Query: `interval` seconds between steps, `steps` maximum steps to play, `paused=1` to start paused, `api_key`
+    (or the X-API-Key header). Client messages: {"cmd": "pause" | "play" | "step" | "stop"} and
+    {"cmd": "interval", "value": seconds}. Close codes: 4401 auth, 4404 unknown episode, 4422 bad parameter.
+    """
+    await ws.accept()
+    s = _settings(ws)
+    if not key_ok(s.api_key, ws.headers.get(API_KEY_HEADER) or ws.query_params.get("api_key")):
+        await _close(ws, 4401, 401, f"missing or wrong {API_KEY_HEADER} (header or api_key query parameter)")
+        return
+    reg = _registry(ws)
+    try:
+        live = reg.get(episode_id)
+    except ApiError as exc:
+        await _close(ws, 4404, 404, exc.detail)
+        return
+    try:
+        interval = _float_param(ws, "interval", s.stream_interval, 0.0, 60.0)
+        max_steps = int(_float_param(ws, "steps", 1e9, 1, 1e9))
+    except ValueError as exc:
+        await _close(ws, 4422, 422, str(exc))
+        return
+    paused = ws.query_params.get("paused", "0").lower() in ("1", "true", "yes")
+    commands: asyncio.Queue[dict] = asyncio.Queue()
+
+    async def reader() -> None:
+        try:
+            while True:
+                msg = await ws.receive_json()
+                await commands.put(msg if isinstance(msg, dict) else {})
+        except (WebSocketDisconnect, RuntimeError, ValueError):
+            await commands.put({"cmd": "disconnect"})
+
+    reader_task = asyncio.create_task(reader())
+    played = 0
+    try:
+        async with live.lock:
+            hello = episode_out(live)
+        await ws.send_json({"type": "hello", "episode": hello})
+        while played < max_steps:
+            single = False
+            # Wait `interval` (or until a command while paused), applying commands as they come.
+            deadline = asyncio.get_running_loop().time() + interval
+            while True:
+                timeout = None if paused else max(0.0, deadline - asyncio.get_running_loop().time())
+                try:
+                    cmd = await asyncio.wait_for(commands.get(), timeout) if timeout != 0.0 else commands.get_nowait()
+                except (TimeoutError, asyncio.QueueEmpty):
+                    break
+                kind = cmd.get("cmd")
+                if kind in ("disconnect", "stop"):
+                    return
+                if kind == "pause":
+                    paused = True
+                elif kind == "play":
+                    paused = False
+                elif kind == "step":
+                    single = True
+                    break
+                elif kind == "interval":
+                    with contextlib.suppress(TypeError, ValueError):
+                        interval = min(max(float(cmd.get("value")), 0.0), 60.0)
+                else:
+                    await ws.send_json({"type": "error", "status": 422, "detail": f"cmd: unknown command {kind!r}"})
+            if paused and not single:
+                continue
+            try:
+                live = reg.get(episode_id)
+            except ApiError as exc:
+                await _close(ws, 4404, 404, exc.detail + " (deleted or evicted)")
+                return
+            async with live.lock:
+                if live.episode.done:
+                    break
+                msg = await run_in_threadpool(_play_one, live.episode)
+            played += 1
+            await ws.send_json(msg)
+            if live.episode.done:
+                break
+        async with live.lock:
+            record = convert.record_out(live.episode)
+        await ws.send_json({"type": "done", "done": live.episode.done, "played": played, "record": record})
+        await ws.close(code=1000)
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        reader_task.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await reader_task

@@ -1,0 +1,105 @@
+"""One error shape for every 4xx: a message naming the field, plus the per-field list (schemas.ErrorOut)."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError, WebSocketRequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from server.schemas import ErrorOut
+
+log = logging.getLogger("lanechange.server")
+
+# Shared `responses=` entries so the OpenAPI schema documents every error the routes can answer.
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    400: {"model": ErrorOut, "description": "Bad request"},
+    401: {"model": ErrorOut, "description": "Missing or wrong X-API-Key"},
+    404: {"model": ErrorOut, "description": "Unknown id"},
+    409: {"model": ErrorOut, "description": "Conflict with the resource's state"},
+    413: {"description": "Request body too large"},
+    422: {"model": ErrorOut, "description": "Invalid input; the message names the field"},
+}
+
+
+class ApiError(Exception):
+    """An error with a status code, a message and (for bad input) the field it concerns."""
+
+    def __init__(self, status: int, detail: str, field: str | None = None, type_: str = "value_error") -> None:
+        super().__init__(detail)
+        self.status = status
+        self.detail = detail
+        self.field = field
+        self.type = type_
+
+    def body(self) -> dict[str, Any]:
+        """The ErrorOut body."""
+        errors = [] if self.field is None else [{"field": self.field, "message": self.detail, "type": self.type}]
+        named = self.field is None or self.detail.startswith(self.field)
+        text = self.detail if named else f"{self.field}: {self.detail}"
+        return {"detail": text, "errors": errors}
+
+
+def bad_field(field: str, message: str) -> ApiError:
+    """A 422 for one field."""
+    return ApiError(422, message, field=field)
+
+
+def not_found(kind: str, id_: str) -> ApiError:
+    """A 404 for an unknown id."""
+    return ApiError(404, f"{kind} {id_!r} not found")
+
+
+def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
+    """Dotted field name from a pydantic location, without the body / query / path prefix."""
+    parts = list(loc)
+    if parts and parts[0] in ("body", "query", "path", "header", "cookie"):
+        parts = parts[1:]
+    return ".".join(str(p) for p in parts) or "body"
+
+
+def validation_body(errors: list[dict[str, Any]]) -> dict[str, Any]:
+    """ErrorOut body from pydantic / FastAPI validation errors."""
+    items = [
+        {"field": field_path(e.get("loc", ())), "message": str(e.get("msg", "invalid")), "type": str(e.get("type", ""))}
+        for e in errors
+    ]
+    if not items:
+        items = [{"field": "body", "message": "invalid input", "type": "value_error"}]
+    text = "; ".join(f"{i['field']}: {i['message']}" for i in items[:5])
+    return {"detail": text, "errors": items}
+
+
+def install(app: FastAPI) -> None:
+    """Register the handlers that turn every failure into an ErrorOut body."""
+
+    @app.exception_handler(ApiError)
+    async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
+        return JSONResponse(exc.body(), status_code=exc.status, headers=_auth_headers(exc.status))
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        return JSONResponse(validation_body(list(exc.errors())), status_code=422)
+
+    @app.exception_handler(WebSocketRequestValidationError)
+    async def _ws_validation(websocket: Any, exc: WebSocketRequestValidationError) -> None:
+        await websocket.close(code=1008, reason=validation_body(list(exc.errors()))["detail"][:120])
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        headers = dict(exc.headers or {}) | _auth_headers(exc.status_code)
+        return JSONResponse({"detail": detail, "errors": []}, status_code=exc.status_code, headers=headers)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return JSONResponse({"detail": f"internal error: {type(exc).__name__}", "errors": []}, status_code=500)
+
+
+def _auth_headers(status: int) -> dict[str, str]:
+    """WWW-Authenticate on 401 answers."""
+    return {"WWW-Authenticate": "ApiKey"} if status == 401 else {}

@@ -1,0 +1,364 @@
+"""Request and response bodies of the HTTP API (pydantic), kept apart from the core dataclasses they are built from."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+# Static schema bounds; the configurable (usually tighter) limits of ServerSettings are checked per request.
+SEED_MAX = 2**63 - 1
+ITERATIONS_MAX = 1_000_000
+DEPTH_MAX = 1000
+STEPS_MAX = 10_000
+
+
+class Strict(BaseModel):
+    """Request base: unknown fields and NaN / infinity are rejected with the field named."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Out(BaseModel):
+    """Response base."""
+
+    model_config = ConfigDict(allow_inf_nan=True)
+
+
+# ----------------------------------------------------------------------------------------------------------- errors
+class FieldErrorOut(Out):
+    """One invalid input: the field's dotted path, the message and pydantic's error type."""
+
+    field: str
+    message: str
+    type: str = "value_error"
+
+
+class ErrorOut(Out):
+    """Every 4xx body: a one-line message naming the field where there is one, and the per-field list."""
+
+    detail: str
+    errors: list[FieldErrorOut] = Field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------------------------------------- meta
+class HealthOut(Out):
+    """Liveness and a few counters."""
+
+    status: Literal["ok"] = "ok"
+    version: str
+    uptime_s: float
+    live_episodes: int
+    jobs_runner: bool = Field(description="whether the job runner is running in this process")
+    auth: bool = Field(description="whether mutating endpoints require X-API-Key")
+
+
+class PlannerOut(Out):
+    """One planner."""
+
+    name: str
+    description: str
+
+
+class PlannerLimitsOut(Out):
+    """The service's caps on the search budget."""
+
+    max_iterations: int
+    max_depth: int
+    max_steps_per_request: int
+    max_live_episodes: int
+    max_job_episodes: int
+    max_tree_nodes: int
+
+
+class PlannersOut(Out):
+    """Planner names, descriptions, default settings and the service's limits."""
+
+    planners: list[PlannerOut]
+    defaults: dict[str, float | int | bool | str | None]
+    limits: PlannerLimitsOut
+
+
+class ParameterOut(Out):
+    """One row of the SPEC §2 behaviour-parameter table."""
+
+    name: str
+    meaning: str
+    timid: float
+    normal: float
+    aggressive: float
+
+
+class ScenarioOut(Out):
+    """A behaviour distribution Θ of SPEC §3."""
+
+    id: int
+    name: str
+    rho: float
+    description: str
+
+
+class ScenariosOut(Out):
+    """The paper's three scenarios and the parameter table they share."""
+
+    scenarios: list[ScenarioOut]
+    parameters: list[ParameterOut]
+    lams: list[float]
+    expansions: list[float]
+
+
+# ----------------------------------------------------------------------------------------------------------- episodes
+class PlannerSettingsIn(Strict):
+    """Search budget of one episode's planner."""
+
+    iterations: int = Field(1000, ge=1, le=ITERATIONS_MAX, description="search iterations per decision")
+    depth: int = Field(40, ge=1, le=DEPTH_MAX, description="search depth (tree plus rollout)")
+    collect_tree: bool = Field(True, description="keep each decision's search tree for GET .../decision")
+    collect_rollouts: bool = Field(False, description="also keep the rollout trajectories")
+
+
+class EpisodeCreate(Strict):
+    """A new interactive episode."""
+
+    planner: str = Field("heuristic", min_length=1, max_length=64, description="one of GET /api/planners")
+    lam: float = Field(1.0, ge=0.0, le=1e6, description="λ, the penalty of an unsafe transition")
+    rho: float = Field(0.0, ge=0.0, le=1.0, description="ρ of the world's behaviour distribution")
+    plan_rho: float | None = Field(None, ge=0.0, le=1.0, description="ρ the planner assumes (default: rho)")
+    expansion: float = Field(1.0, gt=0.0, le=100.0, description="domain expansion factor f of the world")
+    plan_expansion: float = Field(1.0, gt=0.0, le=100.0, description="domain expansion factor f the planner assumes")
+    terminate_unsafe: bool = Field(False, description="end on a hard brake or a too-slow car (the λ = 0 studies)")
+    seed: int = Field(0, ge=0, le=SEED_MAX)
+    settings: PlannerSettingsIn = Field(default_factory=PlannerSettingsIn)
+
+
+class StepRequest(Strict):
+    """How many steps to play."""
+
+    n: int = Field(1, ge=1, le=STEPS_MAX, description="steps to play (stops early at the end of the episode)")
+
+
+class CarOut(Out):
+    """One car of the scene (x relative to the moving road section; the ego sits at x = 50)."""
+
+    slot: int
+    id: int
+    x: float
+    y: float
+    v: float
+    ydot: float
+    ego: bool
+    aggressiveness: float | None = Field(None, description="true aggressiveness in [0, 1] (0 timid, 1 aggressive)")
+
+
+class StateOut(Out):
+    """The world state."""
+
+    distance: float
+    time: float
+    steps: int
+    cars: list[CarOut]
+
+
+class EpisodeConfigOut(Out):
+    """The episode's configuration as it runs."""
+
+    planner: str
+    lam: float
+    rho: float
+    plan_rho: float | None
+    expansion: float
+    plan_expansion: float
+    terminate_unsafe: bool
+    seed: int
+    iterations: int
+    depth: int
+    collect_tree: bool
+    collect_rollouts: bool
+
+
+class EpisodeRecordOut(Out):
+    """The SPEC §8 per-episode record so far."""
+
+    model_config = ConfigDict(extra="allow")
+
+    planner: str
+    lam: float
+    rho: float
+    plan_rho: float
+    expansion: float
+    plan_expansion: float
+    seed: int
+    terminal: str
+    success: bool
+    steps: int
+    distance: float
+    hard_brakes: int
+    unsafe: bool
+    min_speed: float
+    mean_plan_ms: float
+    max_plan_ms: float
+    iterations: int
+
+
+class EpisodeOut(Out):
+    """A live episode."""
+
+    id: str
+    config: EpisodeConfigOut
+    state: StateOut
+    steps: int
+    done: bool
+    terminal: str = Field(description="'' while running, else distance / lane / steps / brake / speed")
+    record: EpisodeRecordOut
+    created_at: float
+    evicted: list[str] = Field(default_factory=list, description="ids evicted to make room (POST only)")
+
+
+class EpisodeSummaryOut(Out):
+    """A live episode in the list."""
+
+    id: str
+    planner: str
+    seed: int
+    steps: int
+    done: bool
+    terminal: str
+    last_used: float
+
+
+class EpisodeListOut(Out):
+    """The live episodes, most recently used last."""
+
+    episodes: list[EpisodeSummaryOut]
+    max_live_episodes: int
+
+
+class StepOut(Out):
+    """One played step: action, reward, flags and the resulting state."""
+
+    step: int
+    action: int
+    action_name: str
+    reward: float
+    terminal: str
+    hard_brakes: int
+    unsafe: bool
+    plan_ms: float
+    done: bool
+    state: StateOut
+
+
+class StepsOut(Out):
+    """The steps one request played."""
+
+    id: str
+    steps: list[StepOut]
+    done: bool
+    terminal: str
+    record: EpisodeRecordOut
+
+
+class DecisionSummaryOut(Out):
+    """The last decision without its tree (what the episode stream sends per step)."""
+
+    step: int = Field(description="the episode step this decision chose the action of")
+    action: int
+    action_name: str
+    plan_ms: float
+    iterations: int
+    q: list[float | None] = Field(description="root action values by action index (null: pruned)")
+    n: list[int] = Field(description="root action visit counts by action index")
+    n_nodes: int = Field(0, description="nodes in the recorded tree (0: none recorded)")
+
+
+class TreeOut(Out):
+    """A search tree as flat arrays (core.planners.tree): node i of every list is node node_id[i]."""
+
+    model_config = ConfigDict(extra="allow")
+
+    n_nodes: int
+    n_total: int
+    node_id: list[int]
+    kind: list[int] = Field(description="0 state / observation node, 1 action node")
+    parent: list[int]
+    action: list[int]
+    visits: list[int]
+    value: list[float | None]
+    depth: list[int]
+    edges: list[list[int]] = Field(default_factory=list, description="[parent, child] pairs of node ids")
+
+
+class DecisionOut(Out):
+    """The last decision of an episode with its search tree (null before the first step)."""
+
+    id: str
+    steps: int
+    action_names: list[str]
+    decision: DecisionSummaryOut | None
+    tree: TreeOut | None
+
+
+class HistogramOut(Out):
+    """Weighted histogram of a car's particle aggressiveness over [0, 1]."""
+
+    edges: list[float]
+    weights: list[float] = Field(description="fraction of the particle weight per bin (sums to 1)")
+
+
+class CarBeliefOut(Out):
+    """One other car: its true behaviour and, when there is a belief, the filter's view of it."""
+
+    slot: int
+    id: int
+    true_theta: dict[str, float]
+    true_aggressiveness: float
+    n_particles: int | None = None
+    mean_theta: dict[str, float] | None = None
+    mean_aggressiveness: float | None = None
+    std_aggressiveness: float | None = None
+    histogram: HistogramOut | None = None
+    particles: list[float] | None = Field(None, description="a sample of particle aggressiveness values")
+
+
+class BeliefOut(Out):
+    """Per-car beliefs (empty belief fields for planners without a filter) and the true parameters."""
+
+    id: str
+    steps: int
+    kind: str = Field(description="'none' when the planner keeps no belief, else the filter kind")
+    parameters: list[str]
+    cars: list[CarBeliefOut]
+
+
+# ----------------------------------------------------------------------------------------------------------- jobs
+class JobOut(Out):
+    """A job: its spec, status, progress and ETA."""
+
+    model_config = ConfigDict(extra="allow")
+
+    id: str
+    status: str = Field(description="queued / running / done / failed / cancelled")
+    spec: dict[str, Any]
+    total: int = Field(description="episodes in the job")
+    done: int = Field(description="episodes stored")
+    failed: int = Field(0, description="episodes that raised")
+    progress: float = Field(description="done / total in [0, 1]")
+    eta_s: float | None = Field(None, description="estimated seconds left (null: unknown)")
+    created_at: float | None = None
+    started_at: float | None = None
+    finished_at: float | None = None
+    error: str | None = None
+    resumed: bool = Field(False, description="POST only: an identical unfinished job was resumed")
+
+
+class JobListOut(Out):
+    """All jobs, newest first."""
+
+    jobs: list[JobOut]
+
+
+class RowsOut(Out):
+    """Table rows (cells or episodes) of a job."""
+
+    id: str
+    rows: list[dict[str, Any]]

@@ -1,0 +1,32 @@
+"""API-key check for mutating endpoints: active only when LANECHANGE_API_KEY (ServerSettings.api_key) is set."""
+
+from __future__ import annotations
+
+import hmac
+
+from fastapi import Request, Security
+from fastapi.security import APIKeyHeader
+
+from server.errors import ApiError
+
+API_KEY_HEADER = "X-API-Key"
+_header = APIKeyHeader(
+    name=API_KEY_HEADER,
+    auto_error=False,
+    description="Required on POST / DELETE endpoints when the server runs with LANECHANGE_API_KEY set.",
+)
+
+
+def key_ok(expected: str | None, given: str | None) -> bool:
+    """True when no key is configured or `given` equals it (constant-time comparison)."""
+    if not expected:
+        return True
+    if not given:
+        return False
+    return hmac.compare_digest(given.encode("utf-8", "surrogateescape"), expected.encode("utf-8", "surrogateescape"))
+
+
+async def require_api_key(request: Request, key: str | None = Security(_header)) -> None:
+    """Dependency of every mutating route: 401 on a missing or wrong X-API-Key when a key is configured."""
+    if not key_ok(request.app.state.settings.api_key, key):
+        raise ApiError(401, f"missing or wrong {API_KEY_HEADER} header")

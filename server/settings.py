@@ -1,0 +1,70 @@
+"""Service settings: one frozen object built from defaults, `LANECHANGE_*` environment variables and CLI flags."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DB = REPO_ROOT / "data" / "lanechange.sqlite"
+DEFAULT_STATIC = REPO_ROOT / "static"
+
+
+@dataclass(frozen=True)
+class ServerSettings:
+    """Everything the app reads at start-up; every limit of the service is a named field."""
+
+    host: str = "127.0.0.1"
+    port: int = 8000
+    db_path: str = str(DEFAULT_DB)
+    workers: int | None = None  # job worker processes; None: CPU count
+    viser_port: int | None = 8080  # None or 0: no viser view
+    api_key: str | None = None  # when set, mutating endpoints require X-API-Key
+    cors_origins: tuple[str, ...] = ()  # empty: no CORS headers at all
+    static_dir: str = str(DEFAULT_STATIC)
+    start_jobs: bool = True  # start the job runner in the lifespan
+    start_views: bool = True  # start the optional viser / recording views in the lifespan
+    views_module: str = "server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
+    # Limits.
+    max_live_episodes: int = 64  # least recently used episodes are evicted beyond this
+    max_iterations: int = 5000  # search iterations per decision
+    max_depth: int = 100  # search depth
+    max_steps_per_request: int = 100  # `n` of one step request
+    max_job_episodes: int = 200_000  # episodes in one job (cells × episodes per cell)
+    max_request_bytes: int = 64 * 1024
+    max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
+    stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
+    events_interval: float = 0.5  # seconds between job progress polls on the events stream
+
+    def with_(self, **changes: Any) -> ServerSettings:
+        """A copy with some fields replaced (None values are ignored)."""
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    @classmethod
+    def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> ServerSettings:
+        """Defaults, then `LANECHANGE_<FIELD>` variables (e.g. LANECHANGE_API_KEY, LANECHANGE_DB), then overrides."""
+        env = dict(os.environ if env is None else env)
+        values: dict[str, Any] = {}
+        aliases = {"db_path": "LANECHANGE_DB"}
+        for f in fields(cls):
+            name = aliases.get(f.name, f"LANECHANGE_{f.name.upper()}")
+            raw = env.get(name)
+            if raw is None or raw == "":
+                continue
+            values[f.name] = _parse(f.name, raw, f.default)
+        return cls(**values).with_(**overrides)
+
+
+def _parse(name: str, raw: str, default: Any) -> Any:
+    """Convert one environment string to the type of the field's default."""
+    if name == "cors_origins":
+        return tuple(o.strip() for o in raw.split(",") if o.strip())
+    if isinstance(default, bool):
+        return raw.strip().lower() in ("1", "true", "yes", "on")
+    if isinstance(default, int) or name in ("workers", "viser_port"):
+        return int(raw)
+    if isinstance(default, float):
+        return float(raw)
+    return raw
