@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core.idm import max_safe_acc
 from core.lanes import at_centre, occupies
@@ -29,7 +29,7 @@ from core.params import (
 INF = math.inf
 
 
-@njit(cache=True)
+@kernel
 def ongoing_direction(s: np.ndarray) -> int:
     """Lateral direction the ego is locked into: 0 at a lane centre, else the sign of its ydot."""
     if at_centre(s[Y, 0]):
@@ -37,7 +37,7 @@ def ongoing_direction(s: np.ndarray) -> int:
     return 1 if s[YD, 0] > 0.0 else -1
 
 
-@njit(cache=True)
+@kernel
 def ego_safe_acc_in_lane(s: np.ndarray, lane: float, pv: np.ndarray) -> float:
     """max_safe_acc of the ego against the nearest car ahead occupying `lane` (+inf when the lane ahead is free)."""
     best = -1
@@ -52,7 +52,7 @@ def ego_safe_acc_in_lane(s: np.ndarray, lane: float, pv: np.ndarray) -> float:
     return max_safe_acc(s[X, best] - xe - pv[P_LCAR], s[V, 0], s[V, best], pv[P_DT], pv[P_BMAX])
 
 
-@njit(cache=True)
+@kernel
 def ego_safe_acc_now(s: np.ndarray, pv: np.ndarray) -> float:
     """max_safe_acc against the nearest car ahead in every lane the ego occupies now."""
     y = s[Y, 0]
@@ -64,7 +64,7 @@ def ego_safe_acc_now(s: np.ndarray, pv: np.ndarray) -> float:
     return ms
 
 
-@njit(cache=True)
+@kernel
 def lane_change_blocked(s: np.ndarray, entered: float, pv: np.ndarray) -> bool:
     """A lane-change start is blocked by a car alongside or one behind that could not stop behind the braking ego."""
     xe = s[X, 0]
@@ -84,39 +84,39 @@ def lane_change_blocked(s: np.ndarray, entered: float, pv: np.ndarray) -> bool:
     return False
 
 
-@njit(cache=True)
+@kernel
 def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> None:
     """Fill the legal-action mask, each action's acceleration and its effective lateral direction (SPEC §5)."""
     ongoing = ongoing_direction(s)
     ms_now = ego_safe_acc_now(s, pv)
     y = s[Y, 0]
+    ms_side = np.empty(3)
+    ok_side = np.empty(3, dtype=np.bool_)
+    ms_side[1] = ms_now
+    ok_side[1] = True
+    for d in (-1, 1):
+        entered = y + d
+        if ongoing != 0 or entered < 1.0 or entered > pv[P_N_LANES]:
+            ok_side[d + 1] = False
+            ms_side[d + 1] = -INF
+            continue
+        ms_side[d + 1] = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
+        ok_side[d + 1] = not lane_change_blocked(s, entered, pv)
     for idx in range(N_ACTIONS - 1):
         a = float(idx // 3 - 1)
         d = idx % 3 - 1
         acc[idx] = a
         lat[idx] = d
-        mask[idx] = False
         if ongoing != 0:
-            if d != ongoing:
-                continue
-            mask[idx] = a < ms_now
-            continue
-        if d == 0:
-            mask[idx] = a < ms_now
-            continue
-        entered = y + d
-        if entered < 1.0 or entered > pv[P_N_LANES]:
-            continue
-        ms = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
-        if a >= ms:
-            continue
-        mask[idx] = not lane_change_blocked(s, entered, pv)
+            mask[idx] = d == ongoing and a < ms_now
+        else:
+            mask[idx] = ok_side[d + 1] and a < ms_side[d + 1]
     acc[BRAKE] = min(ms_now, -pv[P_BHARD] / 2.0)
     lat[BRAKE] = ongoing
     mask[BRAKE] = True
 
 
-@njit(cache=True)
+@kernel
 def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
     """Heuristic rollout policy (SPEC §7) given the legal-action mask."""
     ongoing = ongoing_direction(s)
@@ -152,7 +152,7 @@ def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
     return BRAKE
 
 
-@njit(cache=True)
+@kernel
 def heuristic_action(s: np.ndarray, pv: np.ndarray) -> int:
     """Heuristic action index for state s."""
     mask = np.empty(N_ACTIONS, dtype=np.bool_)

@@ -5,20 +5,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 from scipy.special import ndtr
 
 from core import params as P
 from core.settings import ModelSettings
 
 
-@njit(cache=True)
+@kernel
 def phi(z: float) -> float:
     """Standard normal CDF."""
     return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
 
 
-@njit(cache=True)
+@kernel
 def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
     """Map 9 standard normals (common w, then e_1..e_8) to a parameter vector.
 
@@ -33,7 +33,7 @@ def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
         out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
 
 
-@njit(cache=True)
+@kernel
 def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
     """Parameters of aggressiveness u (u = 1 is the aggressive end of every parameter)."""
     for k in range(8):
@@ -41,7 +41,7 @@ def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
         out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
 
 
-@njit(cache=True)
+@kernel
 def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> None:
     """One draw from Θ with the generator (9 standard normals)."""
     z = np.empty(9)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core.copula import theta_from_normals
 from core.idm import s_star
@@ -32,7 +32,7 @@ from core.params import (
 )
 
 
-@njit(cache=True)
+@kernel
 def lane_clearance(s: np.ndarray, lane: float, back: bool, v_new: float, th: np.ndarray, pv: np.ndarray) -> float:
     """Clearance for a new car entering `lane` at the back (x = 0) or front (x = scene length); +inf if empty."""
     best = -1
@@ -52,7 +52,7 @@ def lane_clearance(s: np.ndarray, lane: float, back: bool, v_new: float, th: np.
     return pv[P_SCENE_LEN] - (s[X, best] + l_car) - need
 
 
-@njit(cache=True)
+@kernel
 def try_entry(s: np.ndarray, meta: np.ndarray, z: np.ndarray, pv: np.ndarray, th: np.ndarray) -> int:
     """Generate one car from the 10 normals z (9 copula, 1 speed) and place it; returns its slot or -1."""
     count = 0

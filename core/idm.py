@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from core.jit import kernel
 
 INF = math.inf
 
 
-@njit(cache=True)
+@kernel
 def s_star(v: float, dv: float, s0: float, t_gap: float, a: float, b: float) -> float:
     """IDM desired gap s* = s0 + max(0, v T + v dv / (2 sqrt(a b)))."""
     return s0 + max(0.0, v * t_gap + v * dv / (2.0 * math.sqrt(a * b)))
 
 
-@njit(cache=True)
+@kernel
 def idm_acc(v: float, v_lead: float, gap: float, v0: float, t_gap: float, s0: float, a: float, b: float) -> float:
     """IDM acceleration with exponent 4; pass gap = free_gap and v_lead = v for no leader (SPEC §2)."""
     ss = s_star(v, v - v_lead, s0, t_gap, a, b)
@@ -24,7 +24,7 @@ def idm_acc(v: float, v_lead: float, gap: float, v0: float, t_gap: float, s0: fl
     return a * (1.0 - r * r * r * r - (ss / g) * (ss / g))
 
 
-@njit(cache=True)
+@kernel
 def max_safe_acc(gap: float, v: float, v_lead: float, dt: float, b_max: float) -> float:
     """Largest acceleration this step after which the follower can still stop behind a leader braking at b_max."""
     disc = 8.0 * gap * b_max + b_max * b_max * dt * dt - 4.0 * b_max * dt * v + 4.0 * v_lead * v_lead
@@ -33,7 +33,7 @@ def max_safe_acc(gap: float, v: float, v_lead: float, dt: float, b_max: float) -
     return -(b_max * dt + 2.0 * v - math.sqrt(disc)) / (2.0 * dt)
 
 
-@njit(cache=True)
+@kernel
 def triangular(mode: float, lo: float, hi: float, u: float) -> float:
     """Inverse CDF of the triangular distribution on [lo, hi] with the given mode."""
     width = hi - lo
@@ -43,7 +43,7 @@ def triangular(mode: float, lo: float, hi: float, u: float) -> float:
     return hi - math.sqrt((1.0 - u) * width * (hi - mode))
 
 
-@njit(cache=True)
+@kernel
 def noisy_acc(acc: float, safe: float, a: float, b_max: float, u: float) -> float:
     """Applied acceleration: triangular noise around acc that never causes a crash or exceeds b_max (SPEC §2)."""
     lo = acc + min(-1e-5, max(-a / 2.0, -b_max - acc))

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core.idm import max_safe_acc
-from core.lanes import follower_in_lane, follower_shared, idm_behind, leader_in_lane, leader_shared
+from core.lanes import centre_neighbours, idm_behind
 from core.params import (
     A_THR,
     B_SAFE,
@@ -27,17 +27,20 @@ from core.params import (
 NEG_INF = -math.inf
 
 
-@njit(cache=True)
-def side_incentive(s: np.ndarray, c: int, d: int, pv: np.ndarray, a_c: float, lead_c: int, old_f: int) -> float:
-    """MOBIL incentive of car c (at a lane centre) for moving to side d (+1 left, -1 right); -inf when unsafe."""
+@kernel
+def side_incentive(
+    s: np.ndarray, c: int, d: int, pv: np.ndarray, a_c: float, old_gain: float, nl: int, nf: int
+) -> float:
+    """MOBIL incentive of car c (at a lane centre) for moving to side d (+1 left, -1 right); -inf when unsafe.
+
+    nl / nf are the new leader and new follower in the target lane (-1 when missing); old_gain = a_o~ - a_o.
+    """
     lane = s[Y, c] + d
     if lane < 1.0 - 1e-9 or lane > pv[P_N_LANES] + 1e-9:
         return NEG_INF
     dt = pv[P_DT]
     l_car = pv[P_LCAR]
     free = pv[P_FREE_GAP]
-    nl = leader_in_lane(s, c, lane, -1)
-    nf = follower_in_lane(s, c, lane, -1)
     xc = s[X, c]
     vc = s[V, c]
     if nl >= 0:
@@ -57,32 +60,32 @@ def side_incentive(s: np.ndarray, c: int, d: int, pv: np.ndarray, a_c: float, le
         if a_n_new < -s[TH0 + B_SAFE, c]:
             return NEG_INF
     a_c_new = idm_behind(s, c, nl, l_car, free)
-    a_o = 0.0
-    a_o_new = 0.0
-    if old_f >= 0:
-        a_o = idm_behind(s, old_f, c, l_car, free)
-        a_o_new = idm_behind(s, old_f, lead_c, l_car, free)
-    return a_c_new - a_c + s[TH0 + POLITE, c] * (a_n_new - a_n + a_o_new - a_o)
+    return a_c_new - a_c + s[TH0 + POLITE, c] * (a_n_new - a_n + old_gain)
 
 
-@njit(cache=True)
+@kernel
 def mobil_direction(s: np.ndarray, c: int, pv: np.ndarray) -> int:
     """Lane-change decision of a human car at a lane centre: +1 left, -1 right, 0 keep (SPEC §2 MOBIL)."""
-    lead_c = leader_shared(s, c)
-    old_f = follower_shared(s, c)
-    y = s[Y, c]
-    if (
-        lead_c < 0
-        and old_f < 0
-        and leader_in_lane(s, c, y + 1.0, -1) < 0
-        and follower_in_lane(s, c, y + 1.0, -1) < 0
-        and leader_in_lane(s, c, y - 1.0, -1) < 0
-        and follower_in_lane(s, c, y - 1.0, -1) < 0
-    ):
+    nb = np.empty(6, dtype=np.int64)
+    centre_neighbours(s, c, nb)
+    return mobil_from_neighbours(s, c, pv, nb)
+
+
+@kernel
+def mobil_from_neighbours(s: np.ndarray, c: int, pv: np.ndarray, nb: np.ndarray) -> int:
+    """MOBIL decision given the neighbours found by core.lanes.centre_neighbours."""
+    lead_c = nb[0]
+    old_f = nb[1]
+    if nb[0] < 0 and nb[1] < 0 and nb[2] < 0 and nb[3] < 0 and nb[4] < 0 and nb[5] < 0:
         return 0
-    a_c = idm_behind(s, c, lead_c, pv[P_LCAR], pv[P_FREE_GAP])
-    left = side_incentive(s, c, 1, pv, a_c, lead_c, old_f)
-    right = side_incentive(s, c, -1, pv, a_c, lead_c, old_f)
+    l_car = pv[P_LCAR]
+    free = pv[P_FREE_GAP]
+    a_c = idm_behind(s, c, lead_c, l_car, free)
+    old_gain = 0.0
+    if old_f >= 0:
+        old_gain = idm_behind(s, old_f, lead_c, l_car, free) - idm_behind(s, old_f, c, l_car, free)
+    left = side_incentive(s, c, 1, pv, a_c, old_gain, nb[2], nb[3])
+    right = side_incentive(s, c, -1, pv, a_c, old_gain, nb[4], nb[5])
     thr = s[TH0 + A_THR, c]
     if left >= right:
         return 1 if left > thr else 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core import params as P
 from core.actions import heuristic_choice, legal_actions
@@ -21,7 +21,7 @@ R_TERM, R_STEPS, R_DIST, R_NHARD, R_UNSAFE, R_MINV, R_CRASH, R_REVERSAL, R_RETUR
 N_REC = 10
 
 
-@njit(cache=True)
+@kernel
 def keep_lane_choice(mask: np.ndarray, ongoing: int) -> int:
     """Keep the lane (or finish a started change) at acceleration 0, or the largest legal lower acceleration."""
     j = ongoing + 1
@@ -31,7 +31,7 @@ def keep_lane_choice(mask: np.ndarray, ongoing: int) -> int:
     return P.BRAKE
 
 
-@njit(cache=True)
+@kernel
 def choose(s: np.ndarray, pv: np.ndarray, policy: int, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> int:
     """Action index of a fixed ego policy; fills the legal mask and action accelerations."""
     legal_actions(s, pv, mask, acc, lat)
@@ -40,7 +40,7 @@ def choose(s: np.ndarray, pv: np.ndarray, policy: int, mask: np.ndarray, acc: np
     return heuristic_choice(s, pv, mask)
 
 
-@njit(cache=True)
+@kernel
 def rollout_value(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, depth: int) -> float:
     """Discounted return of the heuristic policy from (s, meta) for at most `depth` steps."""
     C = s.shape[1]
@@ -71,14 +71,14 @@ def rollout_value(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.rando
     return total
 
 
-@njit(cache=True)
+@kernel
 def heuristic_choice_fill(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> int:
     """Heuristic action with the legal mask and action values filled."""
     legal_actions(s, pv, mask, acc, lat)
     return heuristic_choice(s, pv, mask)
 
 
-@njit(cache=True)
+@kernel
 def count_overlaps(s: np.ndarray, l_car: float) -> int:
     """Independent geometric crash check: pairs of 4 m x 2 m boxes (lanes 4 m apart) that overlap."""
     n = 0
@@ -94,7 +94,7 @@ def count_overlaps(s: np.ndarray, l_car: float) -> int:
     return n
 
 
-@njit(cache=True)
+@kernel
 def count_reversals(s: np.ndarray, s2: np.ndarray) -> int:
     """Cars that were mid-change in s and moved laterally against their direction, or jumped a lane, in s2."""
     n = 0
@@ -109,7 +109,7 @@ def count_reversals(s: np.ndarray, s2: np.ndarray) -> int:
     return n
 
 
-@njit(cache=True)
+@kernel
 def run_policy_episode(
     s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, policy: int, rec: np.ndarray
 ) -> None:

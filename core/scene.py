@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core import params as P
 from core.settings import ModelSettings
@@ -11,7 +11,7 @@ from core.state import State
 from core.step import draw_step_randoms, step_core
 
 
-@njit(cache=True)
+@kernel
 def warm_up(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, steps: int) -> None:
     """Run `steps` world steps in place with the ego as an IDM car, then reset distance, time and step count."""
     C = s.shape[1]

@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core.entry import try_entry
 from core.idm import max_safe_acc, noisy_acc
-from core.lanes import at_centre, idm_behind, leader_shared
-from core.mobil import mobil_direction
+from core.lanes import at_centre, centre_neighbours, idm_behind, leader_shared
+from core.mobil import mobil_from_neighbours
 from core.params import (
     A_MAX,
     I_EGO_LAT,
@@ -59,24 +59,37 @@ from core.params import (
 W_ACC, W_DIR, W_ORDER = range(3)
 
 
-@njit(cache=True)
-def human_accelerations(s: np.ndarray, pv: np.ndarray, rnd: np.ndarray, acc: np.ndarray, first: int) -> None:
-    """Noisy capped IDM accelerations of every present car from slot `first` on (SPEC §2)."""
+@kernel
+def human_accelerations(
+    s: np.ndarray, pv: np.ndarray, rnd: np.ndarray, acc: np.ndarray, dirs: np.ndarray, first: int, mobil: bool
+) -> None:
+    """Noisy capped IDM accelerations (SPEC §2) of present cars from slot `first` on and, with `mobil`, the MOBIL
+    decisions of those at a lane centre, from one neighbour scan per car."""
     dt = pv[P_DT]
     b_max = pv[P_BMAX]
     l_car = pv[P_LCAR]
+    nb = np.empty(6, dtype=np.int64)
     for i in range(first, s.shape[1]):
         if s[PRES, i] < 0.5:
             continue
-        lead = leader_shared(s, i)
+        centre = at_centre(s[Y, i])
+        if centre:
+            centre_neighbours(s, i, nb)
+            lead = nb[0]
+        else:
+            lead = leader_shared(s, i)
         a_idm = idm_behind(s, i, lead, l_car, pv[P_FREE_GAP])
         safe = math.inf
         if lead >= 0:
             safe = max_safe_acc(s[X, lead] - s[X, i] - l_car, s[V, i], s[V, lead], dt, b_max)
         acc[i] = noisy_acc(min(a_idm, safe), safe, s[TH0 + A_MAX, i], b_max, rnd[i])
+        if not centre:
+            dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0
+        elif mobil and i > 0:
+            dirs[i] = float(mobil_from_neighbours(s, i, pv, nb))
 
 
-@njit(cache=True)
+@kernel
 def coordinate(s: np.ndarray, pv: np.ndarray, acc: np.ndarray, dirs: np.ndarray, order: np.ndarray) -> None:
     """Cancel the rear car of each consecutive front-to-back pair of lane-change starters in conflict (SPEC §2)."""
     n = 0
@@ -109,7 +122,7 @@ def coordinate(s: np.ndarray, pv: np.ndarray, acc: np.ndarray, dirs: np.ndarray,
             dirs[r] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def step_core(
     s: np.ndarray,
     meta: np.ndarray,
@@ -136,18 +149,13 @@ def step_core(
     for i in range(C):
         acc[i] = 0.0
         dirs[i] = 0.0
-    human_accelerations(s, pv, rnd, acc, 0 if ego_idm else 1)
+    human_accelerations(s, pv, rnd, acc, dirs, 0 if ego_idm else 1, True)
     if not ego_idm:
         acc[0] = max(ego_acc, -b_max)
-    for i in range(C):
-        if s[PRES, i] < 0.5:
-            continue
-        if not at_centre(s[Y, i]):
-            dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0
-        elif i == 0:
-            dirs[i] = 0.0 if ego_idm else float(ego_lat)
+        if at_centre(s[Y, 0]):
+            dirs[0] = float(ego_lat)
         else:
-            dirs[i] = float(mobil_direction(s, i, pv))
+            dirs[0] = 1.0 if s[YD, 0] > 0.0 else -1.0
     coordinate(s, pv, acc, dirs, work[W_ORDER])
     ydot_lc = pv[P_YDOT_LC]
     n_lanes = pv[P_N_LANES]
@@ -238,7 +246,7 @@ def step_core(
     info[I_ENTERED] = entered
 
 
-@njit(cache=True)
+@kernel
 def draw_step_randoms(rng: np.random.Generator, rnd: np.ndarray, capacity: int) -> None:
     """Fill one step's random numbers: `capacity` uniforms, then 10 standard normals (fixed count for CRN)."""
     for i in range(capacity):

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core import params as P
 from core.step import step_core
 
 
-@njit(cache=True)
+@kernel
 def car_likelihood(
     x_pred: float, y_pred: float, v_pred: float, a_p: float, x_obs: float, y_obs: float, v_obs: float, pv: np.ndarray
 ) -> float:
@@ -26,7 +26,7 @@ def car_likelihood(
     return w
 
 
-@njit(cache=True)
+@kernel
 def low_variance_indices(w: np.ndarray, m: int, u0: float, out: np.ndarray) -> None:
     """Systematic (low-variance) resampling of m indices from weights w (not necessarily normalised)."""
     total = 0.0
@@ -44,7 +44,7 @@ def low_variance_indices(w: np.ndarray, m: int, u0: float, out: np.ndarray) -> N
         u += step
 
 
-@njit(cache=True)
+@kernel
 def propagate_and_weigh(
     s: np.ndarray,
     meta: np.ndarray,
@@ -86,7 +86,7 @@ def propagate_and_weigh(
                 )
 
 
-@njit(cache=True)
+@kernel
 def sample_index(cdf: np.ndarray, u: float) -> int:
     """Index i with cdf[i-1] <= u * cdf[-1] < cdf[i] (binary search)."""
     target = u * cdf[cdf.shape[0] - 1]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core import params as P
 from core.actions import heuristic_choice, legal_actions
@@ -14,7 +14,7 @@ from core.filters.kernels import sample_index
 from core.step import draw_step_randoms, step_core
 
 
-@njit(cache=True)
+@kernel
 def expand(
     s: np.ndarray,
     pv: np.ndarray,
@@ -46,7 +46,7 @@ def expand(
     return na
 
 
-@njit(cache=True)
+@kernel
 def ucb_select(
     node: int, s_N: np.ndarray, s_astart: np.ndarray, s_acount: np.ndarray, a_N: np.ndarray, a_Q: np.ndarray, c: float
 ) -> int:
@@ -65,7 +65,7 @@ def ucb_select(
     return best
 
 
-@njit(cache=True)
+@kernel
 def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.ndarray) -> None:
     """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model)."""
     for c in range(1, s.shape[1]):
@@ -75,7 +75,7 @@ def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.n
                 s[P.TH0 + k, c] = th[k]
 
 
-@njit(cache=True)
+@kernel
 def draw_from_belief(
     s: np.ndarray,
     bel_theta: np.ndarray,
@@ -99,7 +99,7 @@ def draw_from_belief(
                 s[P.TH0 + k, c] = th[k]
 
 
-@njit(cache=True)
+@kernel
 def rollout(
     s: np.ndarray,
     meta: np.ndarray,
@@ -150,7 +150,7 @@ def rollout(
     return total
 
 
-@njit(cache=True)
+@kernel
 def record_row(
     s: np.ndarray,
     meta: np.ndarray,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core import params as P
 from core.planners.common import draw_from_belief, expand, redraw_all, rollout, ucb_select
@@ -14,7 +14,7 @@ MODE_NAIVE = 1  # every car's behaviour drawn afresh from Θ at every simulated 
 MODE_QMDP = 2  # each iteration draws the root behaviours from the belief; fully observable below the root
 
 
-@njit(cache=True)
+@kernel
 def dpw_search(
     root: np.ndarray,
     root_meta: np.ndarray,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from core.jit import kernel
 
 from core import params as P
 from core.copula import draw_theta
@@ -12,7 +12,7 @@ from core.planners.common import draw_from_belief, expand, rollout, ucb_select
 from core.step import draw_step_randoms, step_core
 
 
-@njit(cache=True)
+@kernel
 def draw_from_node(
     o: int,
     O: np.ndarray,
@@ -54,7 +54,7 @@ def draw_from_node(
             cur[P.TH0 + k, c] = p_theta[last, k, c]
 
 
-@njit(cache=True)
+@kernel
 def pomcpow_search(
     obs: np.ndarray,
     obs_meta: np.ndarray,

@@ -1,0 +1,108 @@
+"""Planner benchmark (issue 3): ms per decision of every planner at the SPEC budget, filter updates, POMCPOW at 10k."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+import numpy as np
+
+from core.episode import Episode, EpisodeConfig
+from core.filters import make_belief
+from core.filters.belief import AGGRESSIVENESS, JOINT
+from core.model import LaneChangeModel
+from core.planners import PlannerSettings, make_planner
+from core.rng import EpisodeStreams
+from core.settings import ModelSettings
+from core.state import State
+
+SEARCH_PLANNERS = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
+
+
+def busy_scene(model: LaneChangeModel, seed: int, min_cars: int = 10, max_steps: int = 400) -> State:
+    """An initial scene, stepped with the heuristic until it holds min_cars other cars (or max_steps pass)."""
+    streams = EpisodeStreams.from_seed(seed)
+    s = model.initial_state(streams.scene)
+    for _ in range(max_steps):
+        if len(s.others()) >= min_cars:
+            break
+        r = model.step(s, model.heuristic(s), streams.world)
+        s = r.state if not r.terminal else model.initial_state(streams.scene)
+    return s
+
+
+def decision_times(name: str, seeds: int, iterations: int, depth: int, rho: float) -> list[float]:
+    """Planning ms for the initial scene of each seed (beliefs from the prior, as at an episode's start)."""
+    ms = []
+    for seed in range(seeds):
+        ep = Episode(EpisodeConfig(planner=name, rho=rho, seed=seed, iterations=iterations, depth=depth))
+        view = ep.state if ep.planner.needs_true_state else ep.state.observation()
+        rng = np.random.default_rng(seed)
+        t0 = time.perf_counter()
+        ep.planner.plan(view, ep.belief, rng)
+        ms.append((time.perf_counter() - t0) * 1e3)
+    return ms
+
+
+def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
+    """Median ms of one belief update in a scene with 10 other cars."""
+    st = ModelSettings(rho=0.0 if kind == JOINT else 1.0)
+    model = LaneChangeModel(st)
+    s = busy_scene(model, 7)
+    rng = np.random.default_rng(0)
+    times = []
+    for _ in range(repeats):
+        b = make_belief(kind, st, s, rng)
+        a = model.heuristic(s)
+        _, acc, lat = model.actions(s)
+        r = model.step(s, a, rng)
+        t0 = time.perf_counter()
+        b.update(s.observation(), acc[a], lat[a], r.state.observation(), rng)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(times)), len(s.others())
+
+
+def run_bench(seeds: int = 20, iterations: int = 1000, depth: int = 40) -> dict[str, Any]:
+    """All measurements in one run, on one core."""
+    for name in SEARCH_PLANNERS:  # compile / load caches before timing
+        decision_times(name, 1, 20, 5, 0.0)
+    out: dict[str, Any] = {"planners": {}}
+    for name in SEARCH_PLANNERS:
+        ms = decision_times(name, seeds, iterations, depth, 0.0)
+        out["planners"][name] = {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90))}
+    out["filter_joint_ms"], n1 = filter_ms(JOINT, 5)
+    out["filter_aggressiveness_ms"], _ = filter_ms(AGGRESSIVENESS, 5)
+    out["filter_cars"] = n1
+    ms10k = decision_times("pomcpow", max(3, seeds // 4), 10 * iterations, depth, 0.0)
+    out["pomcpow_10k_median_ms"] = float(np.median(ms10k))
+    t0 = time.perf_counter()
+    rec = Episode(EpisodeConfig(planner="pomcpow", rho=0.0, seed=0, iterations=iterations, depth=depth)).run()
+    out["pomcpow_episode_s"] = time.perf_counter() - t0
+    out["pomcpow_episode_steps"] = rec["steps"]
+    out["iterations"] = iterations
+    out["depth"] = depth
+    out["seeds"] = seeds
+    return out
+
+
+def run(args: Any) -> int:
+    """Entry point of `lanechange bench plan`."""
+    res = run_bench(seeds=getattr(args, "seeds", 20) or 20)
+    if getattr(args, "json", False):
+        print(json.dumps(res))
+    else:
+        for name, v in res["planners"].items():
+            print(f"{name:>15}: median {v['median_ms']:.1f} ms, p90 {v['p90_ms']:.1f} ms")
+        for k in ("filter_joint_ms", "filter_aggressiveness_ms", "pomcpow_10k_median_ms", "pomcpow_episode_s"):
+            print(f"{k}: {res[k]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    import argparse
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--seeds", type=int, default=20)
+    raise SystemExit(run(p.parse_args()))
