@@ -12,7 +12,6 @@ from core.episode import Episode, EpisodeConfig
 from core.filters import make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
-from core.planners import PlannerSettings, make_planner
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State

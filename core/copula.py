@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 from scipy.special import ndtr
 
 from core import params as P
+from core.jit import kernel
 from core.settings import ModelSettings
 
 

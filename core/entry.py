@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 
 from core.copula import theta_from_normals
 from core.idm import s_star
+from core.jit import kernel
 from core.lanes import occupies
 from core.params import (
     A_MAX,

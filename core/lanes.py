@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 
 from core.idm import idm_acc
+from core.jit import kernel
 from core.params import A_MAX, B_COMF, PRES, S0, T_GAP, TH0, V0, V, X, Y
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 
 from core.idm import max_safe_acc
+from core.jit import kernel
 from core.lanes import centre_neighbours, idm_behind
 from core.params import (
     A_THR,

@@ -65,7 +65,8 @@ BRAKE = 9
 ACTION_ACC = np.array([-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.nan])
 ACTION_LAT = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1, 0], dtype=np.int64)
 ACTION_NAMES = tuple(
-    [f"acc{int(a):+d}/{['right', 'keep', 'left'][j + 1]}" for a, j in zip(ACTION_ACC[:9], ACTION_LAT[:9], strict=True)] + ["brake"]
+    [f"acc{int(a):+d}/{['right', 'keep', 'left'][j + 1]}" for a, j in zip(ACTION_ACC[:9], ACTION_LAT[:9], strict=True)]
+    + ["brake"]
 )
 
 # Terminal codes (SPEC §5).

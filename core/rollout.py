@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 
 from core import params as P
 from core.actions import heuristic_choice, legal_actions
+from core.jit import kernel
 from core.lanes import at_centre
 from core.step import draw_step_randoms, step_core
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 
 from core.entry import try_entry
 from core.idm import max_safe_acc, noisy_acc
+from core.jit import kernel
 from core.lanes import at_centre, centre_neighbours, idm_behind, leader_shared
 from core.mobil import mobil_from_neighbours
 from core.params import (

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from core.jit import kernel
 
 from core import params as P
+from core.jit import kernel
 from core.step import step_core
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from core.jit import kernel
 
 from core import params as P
 from core.actions import heuristic_choice, legal_actions
 from core.copula import draw_theta
 from core.filters.kernels import sample_index
+from core.jit import kernel
 from core.step import draw_step_randoms, step_core
 
 

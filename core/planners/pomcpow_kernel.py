@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from core.jit import kernel
 
 from core import params as P
 from core.copula import draw_theta
 from core.filters.kernels import car_likelihood
+from core.jit import kernel
 from core.planners.common import draw_from_belief, expand, rollout, ucb_select
 from core.step import draw_step_randoms, step_core
 
