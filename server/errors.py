@@ -64,7 +64,11 @@ def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
 def validation_body(errors: list[dict[str, Any]]) -> dict[str, Any]:
     """ErrorOut body from pydantic / FastAPI validation errors."""
     items = [
-        {"field": field_path(e.get("loc", ())), "message": str(e.get("msg", "invalid")), "type": str(e.get("type", ""))}
+        {
+            "field": "body" if e.get("type") == "json_invalid" else field_path(e.get("loc", ())),
+            "message": str(e.get("msg", "invalid")),
+            "type": str(e.get("type", "")),
+        }
         for e in errors
     ]
     if not items:
