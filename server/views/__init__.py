@@ -1,0 +1,156 @@
+"""Live views: the viser Figure-1 view, rerun recordings and the scene the browser canvas draws (server.hooks).
+
+This package is the app's views module (``ServerSettings.views_module``):
+
+- ``router``: ``GET /api/episodes/{id}/scene`` (the scene description the canvas draws),
+  ``GET /api/episodes/{id}/recording.rrd`` (a rerun recording of the episode so far), ``GET /api/views`` (where the
+  viser view and the rerun viewer are) and ``GET /rerun/…`` (rerun's web viewer, served from the installed wheel on
+  the same origin, so it opens ``/rerun/?url=<the .rrd URL>`` with no internet and no CORS);
+- ``start(app, settings)``: starts the viser view on ``settings.viser_port`` (bound to ``settings.host``) in the
+  lifespan, after checking the port is free; returns its stop callable.
+"""
+
+from __future__ import annotations
+
+import logging
+import mimetypes
+import threading
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, Query, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
+
+log = logging.getLogger("lanechange.views")
+
+router = APIRouter(tags=["views"])
+
+_RRD_CACHE: OrderedDict[tuple, bytes] = OrderedDict()
+_RRD_CACHE_MAX = 4
+_rrd_lock = threading.Lock()
+
+
+def start(app: Any, settings: Any):
+    """Lifespan hook: start the viser view when ``settings.viser_port`` is set; returns its stop callable."""
+    port = getattr(settings, "viser_port", None)
+    app.state.viser = None
+    if not port:
+        return None
+    from server.views.viser_view import ViserView
+
+    view = ViserView(getattr(settings, "host", "127.0.0.1"), int(port)).start()
+    app.state.viser = view
+    log.info("viser view at %s", view.url)
+    return view.stop
+
+
+def _registry(request: Request) -> Any:
+    return request.app.state.episodes
+
+
+@router.get("/api/views")
+async def views_info(request: Request) -> dict:
+    """Where the live views are: the viser URL (None when it is not running) and the rerun web viewer path."""
+    view = getattr(request.app.state, "viser", None)
+    viser_url = None
+    if view is not None:
+        host = request.url.hostname or "127.0.0.1"
+        bind = view.host
+        viser_url = f"http://{host if bind in ('0.0.0.0', '') else bind}:{view.port}/"
+    return {"viser_url": viser_url, "rerun_viewer": "/rerun/", "recording": "/api/episodes/{id}/recording.rrd"}
+
+
+@router.get("/api/episodes/{episode_id}/scene")
+async def episode_scene(
+    episode_id: str,
+    request: Request,
+    max_segments: int = Query(8000, ge=0, le=200_000, description="tree and rollout line segments at most"),
+    particles: int = Query(48, ge=0, le=2000, description="belief particles drawn per car"),
+) -> JSONResponse:
+    """The scene description of the episode now: cars, road, the last decision's tree in the ego-speed frame (with the
+    cars where it was planned, ``ghost_center``), value circles and belief particles, as plain arrays in metres."""
+    from server.views.scene import build_scene
+
+    live = _registry(request).get(episode_id)
+    async with live.lock:
+        ep = live.episode
+        scene = await run_in_threadpool(
+            build_scene,
+            ep.state,
+            ep.last_decision,
+            ep.belief,
+            ep.world.settings,
+            max_segments=max_segments,
+            particles_per_car=max(particles, 1),
+        )
+        out = scene.to_json()
+    out["id"] = live.id
+    return JSONResponse(out)
+
+
+@router.get(
+    "/api/episodes/{episode_id}/recording.rrd",
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {}}, "description": "a rerun .rrd recording"}},
+)
+async def episode_recording(episode_id: str, request: Request) -> Response:
+    """A rerun recording of the episode's steps so far (replayed from its seed with the tree and rollouts kept):
+    timelines `step` and `sim_time`, the scene, the search trees, belief particles, scalars and the action log."""
+    live = _registry(request).get(episode_id)
+    async with live.lock:
+        ep = live.episode
+        config, steps = ep.config, ep.steps
+        actions = [r.action for r in ep.history]
+    data = await run_in_threadpool(_recording_bytes, config, steps, actions)
+    name = f"episode-{live.id}-{config.planner}-seed{config.seed}-step{steps}.rrd"
+    return Response(
+        content=data,
+        media_type="application/octet-stream",
+        headers={"Content-Disposition": f'inline; filename="{name}"', "Cache-Control": "no-store"},
+    )
+
+
+def _recording_bytes(config: Any, steps: int, actions: list[int]) -> bytes:
+    """The replayed .rrd, from a small cache keyed by (config, steps) (worker thread; one replay at a time)."""
+    from server.views.recording import episode_rrd_bytes
+
+    key = (config, steps)
+    with _rrd_lock:
+        data = _RRD_CACHE.get(key)
+        if data is None:
+            data = episode_rrd_bytes(config, steps, actions)
+            _RRD_CACHE[key] = data
+            while len(_RRD_CACHE) > _RRD_CACHE_MAX:
+                _RRD_CACHE.popitem(last=False)
+        else:
+            _RRD_CACHE.move_to_end(key)
+        return data
+
+
+_WEB_TYPES = {".wasm": "application/wasm", ".js": "text/javascript", ".html": "text/html", ".ico": "image/x-icon"}
+
+
+@router.get("/rerun", include_in_schema=False)
+async def rerun_redirect(request: Request) -> RedirectResponse:
+    q = request.url.query
+    return RedirectResponse("/rerun/" + (f"?{q}" if q else ""))
+
+
+@router.get("/rerun/{name:path}", include_in_schema=False)
+async def rerun_web_viewer(name: str) -> Response:
+    """rerun's web viewer (index.html, re_viewer.js, re_viewer_bg.wasm…) from the installed wheel."""
+    from server.views.recording import WEB_VIEWER_FILES, web_viewer_dir
+
+    name = name or "index.html"
+    if name not in WEB_VIEWER_FILES:
+        return JSONResponse({"detail": f"no such web viewer file: {name!r}", "errors": []}, status_code=404)
+    try:
+        root: Path = await run_in_threadpool(web_viewer_dir)
+    except Exception as exc:  # no viewer assets in this rerun build, or the extraction failed
+        log.exception("rerun web viewer unavailable")
+        return JSONResponse({"detail": f"rerun web viewer unavailable: {exc}", "errors": []}, status_code=503)
+    suffix = Path(name).suffix
+    media = _WEB_TYPES.get(suffix) or mimetypes.guess_type(name)[0] or "application/octet-stream"
+    return FileResponse(root / name, media_type=media)

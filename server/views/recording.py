@@ -1,0 +1,386 @@
+"""rerun recordings of episodes, drawn from the same :class:`~server.views.scene.Scene` as the viser view.
+
+Layout of a recording (application id ``lanechange``):
+
+- timelines ``step`` (sequence: frame k is the state s_k the planner saw at step k, its decision and the belief it
+  planned with; the last frame is the final state) and ``sim_time`` (duration, seconds of simulated time);
+- ``scene/road`` (static edges), ``scene/road/dashes`` (lane lines sliding past as the ego drives),
+  ``scene/target_lane``, ``scene/cars`` (Boxes2D with labels), ``scene/tree`` (line strips in the ego-speed frame),
+  ``scene/values`` (ego action nodes, red to green), ``scene/particles`` and ``scene/particles/true`` (a strip along
+  each car: the belief's sampled aggressiveness over the car's length and the true value in white);
+- ``metrics/speed``, ``metrics/reward``, ``metrics/plan_ms``, ``metrics/unsafe``, ``metrics/hard_brakes`` (scalars);
+- ``log/actions`` (text log of the actions taken).
+
+The 2-D views use image coordinates (y down), so lateral positions are logged as ``-y``: lane 4 is on top.
+
+Sinks: a file (``FileSink``), an in-memory byte buffer, and optionally rerun's gRPC server (``GrpcServerSink``) so a
+viewer can watch an episode while it is stepped; a viewer that joins late receives the history.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import uuid
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core import params as P
+from server.views.scene import Scene, final_scene, step_with_scene
+
+log = logging.getLogger(__name__)
+
+APP_ID = "lanechange"
+ENTITY_PATHS = (
+    "scene/road",
+    "scene/road/dashes",
+    "scene/target_lane",
+    "scene/cars",
+    "scene/tree",
+    "scene/values",
+    "scene/particles",
+    "scene/particles/true",
+    "metrics/speed",
+    "metrics/reward",
+    "metrics/plan_ms",
+    "metrics/unsafe",
+    "metrics/hard_brakes",
+    "log/actions",
+)
+SCALARS = {
+    "speed": ("ego speed (m/s)", (40, 200, 80)),
+    "reward": ("reward", (240, 200, 40)),
+    "plan_ms": ("planning time (ms)", (120, 160, 255)),
+    "unsafe": ("unsafe (hard brake or too slow)", (235, 60, 60)),
+    "hard_brakes": ("hard brakes", (255, 140, 40)),
+}
+
+
+def _rr():
+    import rerun as rr
+
+    return rr
+
+
+def default_blueprint():
+    """Scene on top, scalars and the action log below."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Spatial2DView(
+                origin="/scene",
+                name="scene (ego-speed frame for the tree)",
+                background=[30, 32, 36],
+                visual_bounds=rrb.VisualBounds2D(x_range=[-10.0, 110.0], y_range=[-16.0, 5.0]),
+            ),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/metrics", name="metrics"),
+                rrb.TextLogView(origin="/log", name="actions"),
+                column_shares=[2, 1],
+            ),
+            row_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def _flip(p: np.ndarray) -> np.ndarray:
+    """Scene (x, y up) to rerun 2-D (x, y down)."""
+    q = np.array(p, dtype=np.float32, copy=True)
+    q[..., 1] *= -1.0
+    return q
+
+
+class EpisodeRecorder:
+    """Logs scenes to a rerun recording stream: to a file, to memory and/or to a live gRPC server."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike | None = None,
+        *,
+        memory: bool = False,
+        grpc_port: int | None = None,
+        grpc_host: str = "127.0.0.1",
+        recording_id: str | None = None,
+        name: str = "",
+    ) -> None:
+        rr = _rr()
+        self.rr = rr
+        self.recording_id = recording_id or str(uuid.uuid4())
+        self.rec = rr.RecordingStream(
+            APP_ID, recording_id=self.recording_id, make_default=False, make_thread_default=False
+        )
+        self.path = Path(path) if path is not None else None
+        self._stream = None
+        self._buf = bytearray()
+        self._lock = threading.Lock()
+        self.grpc_uri: str | None = None
+        bp = default_blueprint()
+        if memory and (self.path is not None or grpc_port is not None):
+            raise ValueError("the in-memory sink cannot be combined with other sinks; read the file instead")
+        if memory:
+            self._stream = self.rec.binary_stream()
+            self.rec.send_blueprint(bp, make_active=True, make_default=True)
+        else:
+            sinks = []
+            if self.path is not None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                sinks.append(rr.FileSink(str(self.path)))
+            if grpc_port is not None:
+                server = rr.GrpcServerSink(bind_ip=grpc_host, port=int(grpc_port))
+                self.grpc_uri = server.uri
+                sinks.append(server)
+            if not sinks:
+                raise ValueError("no sink: give a path, memory=True or a grpc_port")
+            self.rec.set_sinks(*sinks, default_blueprint=bp)
+        self.frames = 0
+        self._static_done = False
+        self.name = name
+
+    # ---- logging -------------------------------------------------------------------------------------------------
+    def _log_static(self, scene: Scene) -> None:
+        rr, rec = self.rr, self.rec
+        rec.log(
+            "scene/road",
+            rr.LineStrips2D(_flip(scene.road_edges), colors=[200, 200, 200], radii=0.15),
+            static=True,
+        )
+        x0, x1 = scene.road_x
+        y = scene.target_lane_y
+        rec.log(
+            "scene/target_lane",
+            rr.Boxes2D(
+                mins=[[x0, -(y + 2.0)]], sizes=[[x1 - x0, 4.0]], colors=[[60, 120, 60, 60]], labels=["target lane"]
+            ),
+            static=True,
+        )
+        for key, (label, color) in SCALARS.items():
+            rec.log(f"metrics/{key}", rr.SeriesLines(names=label, colors=[color]), static=True)
+        if self.name:
+            rec.log("log/actions", rr.TextLog(self.name, level="INFO"), static=False)
+        self._static_done = True
+
+    def log_scene(self, scene: Scene) -> None:
+        """Log one frame (the scene's step), with its cars, tree, values, particles, scalars and action text."""
+        rr, rec = self.rr, self.rec
+        with self._lock:
+            if not self._static_done:
+                self._log_static(scene)
+            rec.set_time("step", sequence=int(scene.step))
+            rec.set_time("sim_time", duration=float(scene.time))
+            rec.log("scene/road/dashes", rr.LineStrips2D(_flip(scene.lane_dashes), colors=[230, 230, 230], radii=0.1))
+            labels = [f"{lab} {v:.1f}" for lab, v in zip(scene.car_label, scene.car_speed, strict=True)]
+            rec.log(
+                "scene/cars",
+                rr.Boxes2D(
+                    centers=_flip(scene.car_center),
+                    sizes=scene.car_size.astype(np.float32),
+                    colors=scene.car_color,
+                    labels=labels,
+                    show_labels=True,
+                ),
+            )
+            rec.log("scene/tree", rr.LineStrips2D(_flip(scene.seg_points), colors=scene.seg_color, radii=0.05))
+            rec.log(
+                "scene/values",
+                rr.Points2D(
+                    _flip(scene.value_points),
+                    colors=scene.value_color,
+                    radii=0.35,
+                    labels=[
+                        f"{P.ACTION_NAMES[a]} Q={q:.2f} n={n}"
+                        for a, q, n in zip(scene.value_action, scene.value, scene.value_visits, strict=True)
+                    ],
+                    show_labels=False,
+                ),
+            )
+            rec.log("scene/particles", rr.Points2D(_flip(scene.part_points2), colors=scene.part_color, radii=0.12))
+            rec.log("scene/particles/true", rr.Points2D(_flip(scene.true_points2), colors=scene.true_color, radii=0.25))
+            rec.log("metrics/speed", rr.Scalars(scene.ego_speed))
+            if np.isfinite(scene.plan_ms):
+                rec.log("metrics/plan_ms", rr.Scalars(scene.plan_ms))
+            if scene.action >= 0:
+                rec.log("metrics/reward", rr.Scalars(scene.reward))
+                rec.log("metrics/unsafe", rr.Scalars(1.0 if scene.unsafe else 0.0))
+                rec.log("metrics/hard_brakes", rr.Scalars(float(scene.hard_brakes)))
+                text = (
+                    f"step {scene.step}: {scene.action_name} (plan {scene.plan_ms:.1f} ms, {scene.iterations} it, "
+                    f"{scene.n_nodes} nodes) reward {scene.reward:+.2f}"
+                    + (" UNSAFE" if scene.unsafe else "")
+                    + (f" -> {scene.terminal}" if scene.terminal else "")
+                )
+                rec.log("log/actions", rr.TextLog(text, level="WARN" if scene.unsafe else "INFO"))
+            else:
+                rec.log("log/actions", rr.TextLog(f"step {scene.step}: final state", level="INFO"))
+            self.frames += 1
+
+    def log_text(self, text: str, level: str = "INFO") -> None:
+        with self._lock:
+            self.rec.log("log/actions", self.rr.TextLog(text, level=level))
+
+    # ---- output --------------------------------------------------------------------------------------------------
+    def read_bytes(self) -> bytes:
+        """Everything logged so far (memory sink only): each call returns the whole recording."""
+        if self._stream is None:
+            raise RuntimeError("read_bytes needs memory=True")
+        with self._lock:
+            chunk = self._stream.read(flush=True)
+            if chunk:
+                self._buf.extend(chunk)
+            return bytes(self._buf)
+
+    def flush(self) -> None:
+        self.rec.flush()
+
+    def close(self) -> None:
+        """Flush and close every sink (the file is complete afterwards)."""
+        with self._lock:
+            try:
+                if self._stream is not None:
+                    chunk = self._stream.read(flush=True)
+                    if chunk:
+                        self._buf.extend(chunk)
+                else:
+                    self.rec.flush()
+            finally:
+                self.rec.disconnect()
+
+
+def record_episode(
+    episode: Any,
+    recorder: EpisodeRecorder,
+    *,
+    max_steps: int | None = None,
+    on_step: Any = None,
+) -> int:
+    """Step `episode` to its end (or max_steps), logging one frame per step and the final state; returns frames."""
+    n = 0
+    while not episode.done and (max_steps is None or n < max_steps):
+        rec, scene = step_with_scene(episode)
+        recorder.log_scene(scene)
+        n += 1
+        if on_step is not None:
+            on_step(rec, scene)
+    recorder.log_scene(final_scene(episode))
+    return recorder.frames
+
+
+def recording_config(config: Any) -> Any:
+    """The episode config with the tree and the rollouts collected (the views need them)."""
+    return replace(config, collect_tree=True, collect_rollouts=True)
+
+
+def episode_rrd_bytes(config: Any, steps: int, actions: list[int] | None = None) -> bytes:
+    """The .rrd of the first `steps` steps of an episode, replayed from its config (episodes are seeded).
+
+    `actions` (the actions the live episode took) are compared with the replay; a difference is noted in the log.
+    The replay collects the tree and rollouts, so the recording shows the search even if the live episode did not.
+    """
+    from core.episode import Episode
+
+    ep = Episode(recording_config(config))
+    recorder = EpisodeRecorder(memory=True, name=_describe(config))
+    taken: list[int] = []
+    record_episode(ep, recorder, max_steps=steps, on_step=lambda rec, scene: taken.append(rec.action))
+    if actions is not None and list(actions) != taken[: len(actions)]:
+        recorder.log_text("note: the replay's actions differ from the live episode's", level="WARN")
+    data = recorder.read_bytes()
+    recorder.close()
+    return data
+
+
+def _describe(config: Any) -> str:
+    return (
+        f"planner {config.planner}, λ={config.lam}, ρ={config.rho}, seed {config.seed}, {config.iterations} iterations"
+    )
+
+
+# ---- rerun's web viewer, served from the installed wheel -----------------------------------------------------------
+
+WEB_VIEWER_FILES = ("index.html", "re_viewer.js", "re_viewer_bg.wasm", "favicon.ico", "sw.js")
+_web_lock = threading.Lock()
+
+
+def web_viewer_dir(cache_root: str | os.PathLike | None = None) -> Path:
+    """A directory holding the web viewer's files of the installed rerun wheel (extracted once, then cached).
+
+    The wheel embeds the viewer in its extension module; `rr.serve_web_viewer` is the only way to get the files out,
+    so a short-lived child process serves them on a free loopback port and we copy them.
+    """
+    import rerun as rr
+
+    version = getattr(rr, "__version__", "unknown")
+    root = Path(cache_root or os.environ.get("LANECHANGE_CACHE", Path.home() / ".cache" / "lanechange"))
+    target = root / f"rerun-web-{version}"
+    with _web_lock:
+        if all((target / f).is_file() for f in WEB_VIEWER_FILES):
+            return target
+        tmp = Path(tempfile.mkdtemp(prefix="rerun-web-", dir=_mkdir(root)))
+        try:
+            subprocess.run(
+                [sys.executable, "-c", _EXTRACT_SCRIPT, str(tmp), ",".join(WEB_VIEWER_FILES)],
+                check=True,
+                timeout=120,
+                capture_output=True,
+            )
+            _patch_index(tmp / "index.html")
+            if target.exists():
+                shutil.rmtree(target)
+            tmp.rename(target)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+    return target
+
+
+def _mkdir(p: Path) -> Path:
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def _patch_index(index: Path) -> None:
+    """Drop the Google Fonts links (no internet; the viewer falls back to its own font)."""
+    html = index.read_text(encoding="utf-8")
+    out = []
+    skip = False
+    for line in html.splitlines(keepends=True):
+        if "fonts.googleapis.com" in line or "fonts.gstatic.com" in line:
+            if line.strip().startswith("<link") and not line.rstrip().endswith("/>"):
+                skip = True
+            continue
+        if skip:
+            if line.rstrip().endswith("/>"):
+                skip = False
+            continue
+        out.append(line)
+    index.write_text("".join(out), encoding="utf-8")
+
+
+_EXTRACT_SCRIPT = r"""
+import socket, sys, time, urllib.request
+from pathlib import Path
+import rerun as rr
+out, names = Path(sys.argv[1]), sys.argv[2].split(",")
+s = socket.socket(); s.bind(("127.0.0.1", 0)); port = s.getsockname()[1]; s.close()
+rr.serve_web_viewer(web_port=port, open_browser=False)
+deadline = time.time() + 30
+for name in names:
+    while True:
+        try:
+            data = urllib.request.urlopen(f"http://127.0.0.1:{port}/{name}", timeout=30).read()
+            break
+        except Exception:
+            if time.time() > deadline:
+                raise
+            time.sleep(0.1)
+    (out / name).write_bytes(data)
+"""

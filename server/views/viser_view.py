@@ -1,0 +1,476 @@
+"""A viser live view of one episode, like the paper's Figure 1, shared by every browser that opens it.
+
+The view draws a :class:`~server.views.scene.Scene`: the road with its four lanes and markings, the cars as boxes
+(green ego; the others blue timid to red aggressive by their true parameters), the current decision's search tree
+and rollouts as one line-segment node in the frame moving at the ego's speed (white: the ego; coloured: the others
+by the parameters sampled in the tree), value circles at the ego's action nodes (red to green), and a column of
+belief particles above each car (height and colour: sampled aggressiveness) with its true value as a white dot.
+
+Threads: GUI callbacks run on viser's thread pool and only put commands on a queue; one worker thread owns the
+episode, plans, builds scenes and updates the scene handles.  All connected clients share the scene and the GUI, so
+they watch the same episode.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import queue
+import socket
+import threading
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from core.episode import Episode, EpisodeConfig
+from core.settings import ModelSettings
+from server.views.scene import (
+    CAR_WIDTH,
+    LANE_WIDTH,
+    PARTICLE_BASE_Z,
+    PARTICLE_HEIGHT,
+    SEG_ROLLOUT_EGO,
+    SEG_ROLLOUT_OTHER,
+    Scene,
+    build_scene,
+    lane_to_m,
+    road_geometry,
+    step_with_scene,
+)
+
+log = logging.getLogger("lanechange.viser")
+
+CAR_HEIGHT = 1.5
+TREE_Z = 0.08
+VALUE_Z = 0.25
+LAYERS = ("cars", "labels", "tree", "rollouts", "values", "particles")
+
+
+class PortInUseError(RuntimeError):
+    """The requested viser port is taken (viser would silently move to the next one)."""
+
+
+def check_port_free(host: str, port: int) -> None:
+    """Raise PortInUseError when something listens on (host, port)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            if exc.errno in (errno.EADDRINUSE, errno.EACCES):
+                raise PortInUseError(
+                    f"viser port {port} on {host} is already in use; pick another with --viser-port "
+                    "(or 0 to run without the viser view)"
+                ) from exc
+            raise
+
+
+def _default_planner() -> str:
+    from core.planners import PLANNER_NAMES
+
+    return "pomcpow" if "pomcpow" in PLANNER_NAMES else PLANNER_NAMES[0]
+
+
+@dataclass
+class _Cmd:
+    kind: str  # new | step | play | pause | toggle_play | layers | sync | stop
+    arg: Any = None
+    done: threading.Event | None = None
+
+
+class ViserView:
+    """One viser server showing one episode; control it from the GUI or with :meth:`submit`."""
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        config: EpisodeConfig | None = None,
+        *,
+        max_segments: int = 20_000,
+        start_episode: bool = True,
+    ) -> None:
+        self.host = host
+        self.port = int(port)
+        self.config = config or EpisodeConfig(planner=_default_planner(), iterations=300)
+        self.config = replace(self.config, collect_tree=True, collect_rollouts=True)
+        self.max_segments = max_segments
+        self._start_episode = start_episode
+        self.server: Any = None
+        self.episode: Episode | None = None
+        self.scene: Scene | None = None
+        self.error: str = ""
+        self.frames = 0
+        self._queue: queue.Queue[_Cmd] = queue.Queue()
+        self._worker: threading.Thread | None = None
+        self._playing = False
+        self._interval = 0.5
+        self._layers = dict.fromkeys(LAYERS, True)
+        self._h: dict[str, Any] = {}
+        self._cars: list[Any] = []
+        self._labels: list[Any] = []
+
+    # ---- lifecycle -----------------------------------------------------------------------------------------------
+    def start(self) -> ViserView:
+        """Check the port, start the viser server and the worker (which creates the first episode)."""
+        import viser
+
+        check_port_free(self.host, self.port)
+        self.server = viser.ViserServer(host=self.host, port=self.port, label="lanechange", verbose=False)
+        if self.server.get_port() != self.port:  # lost a race for the port
+            got = self.server.get_port()
+            self.server.stop()
+            raise PortInUseError(f"viser port {self.port} on {self.host} is already in use (viser took {got})")
+        self._build_static()
+        self._build_gui()
+        self._worker = threading.Thread(target=self._run, name="viser-view-worker", daemon=True)
+        self._worker.start()
+        if self._start_episode:
+            self.submit("new", self.config)
+        return self
+
+    def stop(self) -> None:
+        """Stop the worker and the viser server (frees the port)."""
+        if self._worker is not None and self._worker.is_alive():
+            self._queue.put(_Cmd("stop"))
+            self._worker.join(timeout=10)
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
+        return f"http://{host}:{self.port}/"
+
+    def submit(self, kind: str, arg: Any = None, *, wait: bool = False, timeout: float = 120.0) -> None:
+        """Queue a command for the worker (new, step, play, pause, toggle_play, layers); `wait` blocks until done."""
+        done = threading.Event() if wait else None
+        self._queue.put(_Cmd(kind, arg, done))
+        if done is not None and not done.wait(timeout):
+            raise TimeoutError(f"viser view command {kind!r} did not finish in {timeout} s")
+
+    def wait_idle(self, timeout: float = 120.0) -> None:
+        """Block until every command queued so far has been processed."""
+        self.submit("sync", wait=True, timeout=timeout)
+
+    # ---- worker --------------------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        next_play = time.monotonic()
+        while True:
+            timeout = max(0.0, next_play - time.monotonic()) if self._playing else None
+            try:
+                cmd = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                cmd = None
+            if cmd is not None and cmd.kind == "stop":
+                if cmd.done is not None:
+                    cmd.done.set()
+                return
+            try:
+                if cmd is None:  # play tick
+                    next_play = time.monotonic() + self._interval
+                    self._step()
+                else:
+                    self._handle(cmd)
+                    if cmd.kind in ("play", "toggle_play"):
+                        next_play = time.monotonic()
+            except Exception as exc:  # keep the view alive; show the error in the panel
+                log.exception("viser view command failed")
+                self.error = f"{type(exc).__name__}: {exc}"
+                self._playing = False
+                self._update_status()
+            finally:
+                if cmd is not None and cmd.done is not None:
+                    cmd.done.set()
+
+    def _handle(self, cmd: _Cmd) -> None:
+        if cmd.kind == "new":
+            self._new_episode(cmd.arg or self._config_from_gui())
+        elif cmd.kind == "step":
+            self._step()
+        elif cmd.kind == "play":
+            self._playing = True
+        elif cmd.kind == "pause":
+            self._playing = False
+        elif cmd.kind == "toggle_play":
+            self._playing = not self._playing
+        elif cmd.kind == "speed":
+            self._interval = 1.0 / max(float(cmd.arg), 0.05)
+        elif cmd.kind == "layers":
+            if cmd.arg:
+                self._layers.update(cmd.arg)
+            self._apply_layers()
+        elif cmd.kind == "sync":
+            pass
+        else:
+            raise ValueError(f"unknown viser view command {cmd.kind!r}")
+        self._update_status()
+
+    def _new_episode(self, config: EpisodeConfig) -> None:
+        self.error = ""
+        self._playing = False
+        self.config = replace(config, collect_tree=True, collect_rollouts=True)
+        self.episode = Episode(self.config)
+        self.scene = build_scene(
+            self.episode.state, None, self.episode.belief, self.episode.world.settings, max_segments=self.max_segments
+        )
+        self._render(self.scene)
+
+    def _step(self) -> None:
+        ep = self.episode
+        if ep is None:
+            self._new_episode(self._config_from_gui())
+            ep = self.episode
+        if ep.done:
+            self._playing = False
+            return
+        _, scene = step_with_scene(ep, max_segments=self.max_segments)
+        # The scene of the step just taken: the state the planner saw, with its tree starting at the cars.
+        self.scene = scene
+        self._render(scene)
+        if ep.done:
+            self._playing = False
+
+    # ---- drawing -------------------------------------------------------------------------------------------------
+    def _build_static(self) -> None:
+        srv = self.server
+        srv.scene.set_up_direction("+z")
+        srv.scene.world_axes.visible = False
+        srv.initial_camera.position = (50.0, -38.0, 42.0)
+        srv.initial_camera.look_at = (50.0, 6.0, 0.0)
+        settings = ModelSettings()
+        (x0, x1), road_edges, dashes = road_geometry(settings, 0.0)
+        target_y = float(lane_to_m(settings.target_lane))
+        road_w = 4 * LANE_WIDTH
+        sc = srv.scene
+        self._h["road"] = sc.add_box(
+            "/road/surface",
+            color=(58, 60, 66),
+            dimensions=(x1 - x0, road_w, 0.05),
+            position=((x0 + x1) / 2, road_w / 2 - LANE_WIDTH / 2, -0.05),
+            cast_shadow=False,
+        )
+        self._h["target"] = sc.add_box(
+            "/road/target_lane",
+            color=(70, 130, 70),
+            dimensions=(x1 - x0, LANE_WIDTH, 0.02),
+            position=((x0 + x1) / 2, target_y, -0.01),
+            opacity=0.35,
+            cast_shadow=False,
+        )
+        edges = np.concatenate([road_edges, np.zeros((2, 2, 1))], axis=-1).astype(np.float32)
+        self._h["edges"] = sc.add_line_segments("/road/edges", edges, colors=(235, 235, 235), thickness=0.2)
+        self._h["dashes"] = sc.add_line_segments(
+            "/road/dashes", self._seg3(dashes, 0.01), colors=(235, 235, 235), thickness=0.15
+        )
+        # The tree and its rollouts as ONE line-segment node, values and particles as point clouds; all updated in
+        # place (assigning to the handles) rather than removed and re-added.
+        self._h["tree"] = sc.add_line_segments(
+            "/tree", self._seg3(np.zeros((1, 2, 2)), TREE_Z), colors=(255, 255, 255), thickness=0.05, visible=False
+        )
+        self._h["values"] = sc.add_point_cloud(
+            "/values",
+            np.zeros((1, 3), np.float32),
+            colors=(0, 0, 0),
+            point_size=0.7,
+            point_shape="circle",
+            precision="float32",
+            visible=False,
+        )
+        self._h["particles"] = sc.add_point_cloud(
+            "/particles",
+            np.zeros((1, 3), np.float32),
+            colors=(0, 0, 0),
+            point_size=0.3,
+            point_shape="circle",
+            precision="float32",
+            visible=False,
+        )
+        self._h["truth"] = sc.add_point_cloud(
+            "/particles/true",
+            np.zeros((1, 3), np.float32),
+            colors=(255, 255, 255),
+            point_size=0.6,
+            point_shape="diamond",
+            precision="float32",
+            visible=False,
+        )
+        self._h["poles"] = sc.add_line_segments(
+            "/particles/poles",
+            self._seg3(np.zeros((1, 2, 2)), 0.0),
+            colors=(120, 120, 120),
+            thickness=0.05,
+            visible=False,
+        )
+        cap = 11
+        for k in range(cap):
+            self._cars.append(
+                sc.add_box(
+                    f"/cars/{k}",
+                    color=(128, 128, 128),
+                    dimensions=(4.0, CAR_WIDTH, CAR_HEIGHT),
+                    position=(0.0, 0.0, CAR_HEIGHT / 2),
+                    visible=False,
+                )
+            )
+            self._labels.append(
+                sc.add_label(f"/cars/{k}/label", text="", position=(0.0, 0.0, CAR_HEIGHT + 0.6), visible=False)
+            )
+
+    @staticmethod
+    def _seg3(seg2: np.ndarray, z: float) -> np.ndarray:
+        seg2 = np.asarray(seg2, dtype=np.float32).reshape(-1, 2, 2)
+        if not len(seg2):
+            seg2 = np.zeros((1, 2, 2), np.float32)
+        return np.concatenate([seg2, np.full(seg2.shape[:2] + (1,), z, np.float32)], axis=-1)
+
+    def _render(self, scene: Scene) -> None:
+        srv = self.server
+        if srv is None:
+            return
+        L = self._layers
+        with srv.atomic():
+            h = self._h
+            h["dashes"].points = self._seg3(scene.lane_dashes, 0.01)
+            # Cars: a pool of boxes, one per state slot.
+            for k, box in enumerate(self._cars):
+                sel = np.nonzero(scene.car_slot == k)[0]
+                if len(sel):
+                    i = int(sel[0])
+                    x, y = scene.car_center[i]
+                    box.position = (float(x), float(y), CAR_HEIGHT / 2)
+                    box.color = tuple(int(c) for c in scene.car_color[i])
+                    box.dimensions = (float(scene.car_size[i, 0]), float(scene.car_size[i, 1]), CAR_HEIGHT)
+                    box.visible = L["cars"]
+                    lab = self._labels[k]
+                    agg = scene.car_agg[i]
+                    extra = "" if not np.isfinite(agg) else f" agg {agg:.2f}"
+                    lab.text = f"{scene.car_label[i]} {scene.car_speed[i]:.1f} m/s{extra}"
+                    lab.visible = L["cars"] and L["labels"]
+                else:
+                    box.visible = False
+                    self._labels[k].visible = False
+            # Tree and rollouts: one node.
+            sel = np.ones(len(scene.seg_kind), dtype=bool)
+            if not L["rollouts"]:
+                sel &= ~np.isin(scene.seg_kind, (SEG_ROLLOUT_EGO, SEG_ROLLOUT_OTHER))
+            pts = scene.seg_points[sel]
+            if len(pts):
+                h["tree"].points = self._seg3(pts, TREE_Z)
+                h["tree"].colors = np.repeat(scene.seg_color[sel][:, None, :], 2, axis=1)
+                h["tree"].visible = L["tree"]
+            else:
+                h["tree"].visible = False
+            self._set_cloud(
+                h["values"],
+                np.column_stack([scene.value_points, np.full(len(scene.value_points), VALUE_Z)]),
+                scene.value_color,
+                L["values"],
+            )
+            self._set_cloud(h["particles"], scene.part_points3, scene.part_color, L["particles"])
+            self._set_cloud(h["truth"], scene.true_points3, scene.true_color, L["particles"])
+            if len(scene.true_points3):
+                base = scene.true_points3[:, :2]
+                poles = np.stack(
+                    [
+                        np.column_stack([base, np.full(len(base), PARTICLE_BASE_Z)]),
+                        np.column_stack([base, np.full(len(base), PARTICLE_BASE_Z + PARTICLE_HEIGHT)]),
+                    ],
+                    axis=1,
+                ).astype(np.float32)
+                h["poles"].points = poles
+                h["poles"].visible = L["particles"]
+            else:
+                h["poles"].visible = False
+        self.frames += 1
+        self._update_status()
+
+    @staticmethod
+    def _set_cloud(handle: Any, pts: np.ndarray, colors: np.ndarray, visible: bool) -> None:
+        if len(pts):
+            handle.points = np.asarray(pts, dtype=np.float32)
+            handle.colors = np.asarray(colors, dtype=np.uint8)
+            handle.visible = visible
+        else:
+            handle.visible = False
+
+    def _apply_layers(self) -> None:
+        if self.scene is not None:
+            self._render(self.scene)
+
+    # ---- GUI -----------------------------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        from core.planners import PLANNER_NAMES
+
+        gui = self.server.gui
+        c = self.config
+        g: dict[str, Any] = {}
+        with gui.add_folder("Episode"):
+            g["planner"] = gui.add_dropdown("planner", tuple(PLANNER_NAMES), initial_value=c.planner)
+            g["lam"] = gui.add_number("λ", initial_value=float(c.lam), min=0.0, max=1e6, step=0.5)
+            g["rho"] = gui.add_slider("ρ", min=0.0, max=1.0, step=0.05, initial_value=float(c.rho))
+            g["seed"] = gui.add_number("seed", initial_value=int(c.seed), min=0, step=1)
+            g["iterations"] = gui.add_number("iterations", initial_value=int(c.iterations), min=1, max=5000, step=50)
+            g["new"] = gui.add_button("New episode")
+        with gui.add_folder("Playback"):
+            g["step"] = gui.add_button("Step")
+            g["play"] = gui.add_button("Play / pause")
+            g["speed"] = gui.add_slider("steps per second", min=0.2, max=10.0, step=0.2, initial_value=2.0)
+        with gui.add_folder("Layers"):
+            for name in LAYERS:
+                g[f"layer_{name}"] = gui.add_checkbox(name, initial_value=True)
+        g["status"] = gui.add_markdown("starting…")
+        self._gui = g
+        self._interval = 1.0 / 2.0
+
+        # Callbacks only queue commands (planning never runs on viser's threads).
+        g["new"].on_click(lambda _e: self.submit("new", None))
+        g["step"].on_click(lambda _e: self.submit("step"))
+        g["play"].on_click(lambda _e: self.submit("toggle_play"))
+        g["speed"].on_update(lambda _e: self.submit("speed", g["speed"].value))
+        for name in LAYERS:
+            handle = g[f"layer_{name}"]
+            handle.on_update(lambda _e, n=name, hd=handle: self.submit("layers", {n: bool(hd.value)}))
+
+    def _config_from_gui(self) -> EpisodeConfig:
+        g = self._gui
+        return replace(
+            self.config,
+            planner=str(g["planner"].value),
+            lam=float(g["lam"].value),
+            rho=float(g["rho"].value),
+            seed=int(g["seed"].value),
+            iterations=int(g["iterations"].value),
+        )
+
+    def _update_status(self) -> None:
+        g = getattr(self, "_gui", None)
+        if not g:
+            return
+        ep, sc = self.episode, self.scene
+        lines = []
+        if ep is not None:
+            c = ep.config
+            lines.append(f"**{c.planner}** λ={c.lam:g} ρ={c.rho:g} seed {c.seed}, {c.iterations} iterations")
+            lines.append(
+                f"step {ep.steps}, distance {ep.state.distance:.0f} m, ego lane {ep.state.y[0]:.2f}, "
+                f"{ep.state.v[0]:.1f} m/s" + (f", **done: {ep.terminal}**" if ep.done else "")
+            )
+        if sc is not None and sc.action >= 0:
+            lines.append(
+                f"step {sc.step}: `{sc.action_name}`, plan {sc.plan_ms:.0f} ms, {sc.n_nodes} nodes, "
+                f"{len(sc.seg_points)} segments" + (", **unsafe**" if sc.unsafe else "")
+            )
+        lines.append("playing" if self._playing else "paused")
+        if self.error:
+            lines.append(f"error: {self.error}")
+        g["status"].content = "  \n".join(lines)
+
+
+def start_viser_view(host: str, port: int, **kwargs: Any) -> ViserView:
+    """Start a view (raises PortInUseError when the port is taken)."""
+    return ViserView(host, port, **kwargs).start()
