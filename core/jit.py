@@ -1,8 +1,38 @@
-"""The one compilation setting of every simulation kernel: cached, numpy error model, IEEE-safe fast math."""
+"""The one compilation setting of every simulation kernel: cached, numpy error model, IEEE-safe fast math.
+
+Numba's on-disk cache only notices edits to a kernel's own file, not to the kernels it inlines from other files, so
+the cache lives in a folder keyed by a hash of all of core/'s sources: any edit starts a fresh cache.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
+import numba
 from numba import njit
+
+_CORE = Path(__file__).resolve().parent
+
+
+def _source_hash() -> str:
+    """Hash of every Python source under core/."""
+    h = hashlib.sha256()
+    for p in sorted(_CORE.rglob("*.py")):
+        h.update(p.relative_to(_CORE).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """Numba cache folder for the current sources (LANECHANGE_NUMBA_CACHE overrides the root)."""
+    root = os.environ.get("LANECHANGE_NUMBA_CACHE")
+    base = Path(root) if root else _CORE.parent / ".numba-cache"
+    return base / _source_hash()
+
+
+numba.config.CACHE_DIR = str(cache_dir())
 
 # No 'nnan'/'ninf': the kernels use +-inf for "no leader" and "unsafe side".
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}

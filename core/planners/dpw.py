@@ -6,8 +6,8 @@ import numpy as np
 
 from core import params as P
 from core.jit import kernel
-from core.planners.common import draw_from_belief, expand, redraw_all, rollout, ucb_select
-from core.step import draw_step_randoms, step_core
+from core.planners.common import draw_from_belief, ucb_select
+from core.planners.models import expand, m_redraw, m_rollout, m_transition
 
 MODE_MDP = 0  # plan on the given root state (omniscient, assume-normal, mean-state)
 MODE_NAIVE = 1  # every car's behaviour drawn afresh from Θ at every simulated step
@@ -16,6 +16,7 @@ MODE_QMDP = 2  # each iteration draws the root behaviours from the belief; fully
 
 @kernel
 def dpw_search(
+    model: int,
     root: np.ndarray,
     root_meta: np.ndarray,
     pv: np.ndarray,
@@ -31,7 +32,11 @@ def dpw_search(
     tracked: np.ndarray,
     collect: bool,
 ):
-    """Run MCTS-DPW from the root; returns the tree arrays (state nodes, action nodes, rollouts) and counts."""
+    """Run MCTS-DPW from the root; returns the tree arrays (state nodes, action nodes, rollouts) and counts.
+
+    At an action node a new child state is sampled while #children <= k N^alpha, otherwise an existing child is
+    picked uniformly at random; every legal action is expanded at once and new leaves are valued by a rollout.
+    """
     NF, C = root.shape
     ns_cap = iterations + 1
     na_cap = P.N_ACTIONS * ns_cap
@@ -72,7 +77,7 @@ def dpw_search(
     cur = np.empty((NF, C))
     curm = np.empty(P.N_META)
     rnd = np.empty(C + 10)
-    info = np.empty(P.N_INFO)
+    info = np.zeros(P.N_INFO)
     work = np.empty((3, C))
     th = np.empty(8)
     path_a = np.empty(depth + 1, dtype=np.int64)
@@ -87,22 +92,21 @@ def dpw_search(
         d = 0
         plen = 0
         leaf = 0.0
-        while True:
-            if s_term[node] or d >= depth:
-                break
+        while not s_term[node] and d < depth:
             if s_acount[node] < 0:
-                na = expand(S[node], pv, node, na, s_astart, s_acount, a_action, a_acc, a_lat, a_parent)
+                na = expand(model, S[node], pv, node, na, s_astart, s_acount, a_action, a_acc, a_lat, a_parent)
             a = ucb_select(node, s_N, s_astart, s_acount, a_N, a_Q, c_ucb)
             path_a[plen] = a
-            if a_nchild[a] <= k_pw * a_N[a] ** alpha or ns >= ns_cap:
+            if a_nchild[a] <= k_pw * a_N[a] ** alpha:
                 if ns >= ns_cap:
                     break
                 if redraw:
-                    redraw_all(cur, pv, rng, th)
-                draw_step_randoms(rng, rnd, C)
+                    m_redraw(model, cur, pv, rng, th)
                 j = ns
                 ns += 1
-                step_core(cur, curm, a_acc[a], a_lat[a], False, rnd, pv, S[j], SM[j], info, work, th)
+                m_transition(
+                    model, cur, curm, a_action[a], a_acc[a], a_lat[a], pv, rng, S[j], SM[j], info, work, th, rnd
+                )
                 r = info[P.I_REWARD]
                 term = info[P.I_TERM] != P.TERM_NONE
                 s_reward[j] = r
@@ -114,38 +118,25 @@ def dpw_search(
                 a_nchild[a] += 1
                 v = 0.0
                 if not term and depth - d - 1 > 0:
+                    k = nr if collect else 0
                     if collect:
                         ro_node[nr] = j
-                        v = rollout(
-                            S[j],
-                            SM[j],
-                            pv,
-                            rng,
-                            depth - d - 1,
-                            redraw,
-                            True,
-                            ro_x[nr],
-                            ro_y[nr],
-                            ro_id[nr],
-                            ro_dist[nr],
-                            ro_time[nr],
-                        )
                         nr += 1
-                    else:
-                        v = rollout(
-                            S[j],
-                            SM[j],
-                            pv,
-                            rng,
-                            depth - d - 1,
-                            redraw,
-                            False,
-                            ro_x[0],
-                            ro_y[0],
-                            ro_id[0],
-                            ro_dist[0],
-                            ro_time[0],
-                        )
+                    v = m_rollout(
+                        model,
+                        S[j],
+                        SM[j],
+                        pv,
+                        rng,
+                        depth - d - 1,
+                        redraw,
+                        collect,
+                        ro_x[k],
+                        ro_y[k],
+                        ro_id[k],
+                        ro_dist[k],
+                        ro_time[k],
+                    )
                 s_N[j] += 1
                 s_V[j] += v
                 path_r[plen] = r

@@ -12,6 +12,7 @@ from core.filters.belief import AGGRESSIVENESS, JOINT, Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.dpw import MODE_MDP, MODE_NAIVE, MODE_QMDP, dpw_search
+from core.planners.models import MODEL_LANECHANGE
 from core.planners.tree import assemble_tree
 from core.state import State
 
@@ -80,6 +81,7 @@ class DPWPlanner:
         root = self.root_state(obs, belief, rng)
         bt, bc, tr = belief_arrays(belief if self.mode == MODE_QMDP else None, root.capacity)
         out = dpw_search(
+            MODEL_LANECHANGE,
             root.data,
             root.meta,
             self.pv,

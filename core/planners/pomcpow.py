@@ -11,6 +11,7 @@ from core.filters.belief import AGGRESSIVENESS, JOINT, Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.mdp import belief_arrays, root_decision
+from core.planners.models import MODEL_LANECHANGE
 from core.planners.pomcpow_kernel import pomcpow_search
 from core.planners.tree import assemble_tree
 from core.state import State
@@ -33,6 +34,7 @@ class POMCPOWPlanner:
         st = self.settings
         bt, bc, tr = belief_arrays(belief, obs.capacity)
         out = pomcpow_search(
+            MODEL_LANECHANGE,
             obs.data,
             obs.meta,
             self.pv,

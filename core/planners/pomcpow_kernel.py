@@ -6,10 +6,9 @@ import numpy as np
 
 from core import params as P
 from core.copula import draw_theta
-from core.filters.kernels import car_likelihood
 from core.jit import kernel
-from core.planners.common import draw_from_belief, expand, rollout, ucb_select
-from core.step import draw_step_randoms, step_core
+from core.planners.common import draw_from_belief, ucb_select
+from core.planners.models import expand, m_rollout, m_transition, m_weight
 
 
 @kernel
@@ -56,6 +55,7 @@ def draw_from_node(
 
 @kernel
 def pomcpow_search(
+    model: int,
     obs: np.ndarray,
     obs_meta: np.ndarray,
     pv: np.ndarray,
@@ -71,7 +71,12 @@ def pomcpow_search(
     collect: bool,
     particle_cap: int,
 ):
-    """Run POMCPOW from the filter belief at the root; returns node, action, particle and rollout arrays."""
+    """Run POMCPOW from the filter belief at the root; returns node, action, particle and rollout arrays.
+
+    A new observation child is made while #children <= k N(ha)^alpha; otherwise a uniformly chosen child gets the
+    fresh simulation appended to its per-car particles with the observation weight, and the search goes on from a
+    state drawn from that child's particles with the child's stored reward.
+    """
     NF, C = obs.shape
     no_cap = iterations + 1
     na_cap = P.N_ACTIONS * no_cap
@@ -120,7 +125,7 @@ def pomcpow_search(
     nxt = np.empty((NF, C))
     nxtm = np.empty(P.N_META)
     rnd = np.empty(C + 10)
-    info = np.empty(P.N_INFO)
+    info = np.zeros(P.N_INFO)
     work = np.empty((3, C))
     th = np.empty(8)
     path_a = np.empty(depth + 1, dtype=np.int64)
@@ -133,15 +138,12 @@ def pomcpow_search(
         d = 0
         plen = 0
         leaf = 0.0
-        while True:
-            if o_term[node] or d >= depth:
-                break
+        while not o_term[node] and d < depth:
             if o_acount[node] < 0:
-                na = expand(O[node], pv, node, na, o_astart, o_acount, a_action, a_acc, a_lat, a_parent)
+                na = expand(model, O[node], pv, node, na, o_astart, o_acount, a_action, a_acc, a_lat, a_parent)
             a = ucb_select(node, o_N, o_astart, o_acount, a_N, a_Q, c_ucb)
             path_a[plen] = a
-            draw_step_randoms(rng, rnd, C)
-            step_core(cur, curm, a_acc[a], a_lat[a], False, rnd, pv, nxt, nxtm, info, work, th)
+            m_transition(model, cur, curm, a_action[a], a_acc[a], a_lat[a], pv, rng, nxt, nxtm, info, work, th, rnd)
             if a_nchild[a] <= k_pw * a_N[a] ** alpha:
                 if no >= no_cap:
                     break
@@ -168,38 +170,25 @@ def pomcpow_search(
                     npart += 1
                 v = 0.0
                 if not term and depth - d - 1 > 0:
+                    k = nr if collect else 0
                     if collect:
                         ro_node[nr] = j
-                        v = rollout(
-                            nxt,
-                            nxtm,
-                            pv,
-                            rng,
-                            depth - d - 1,
-                            False,
-                            True,
-                            ro_x[nr],
-                            ro_y[nr],
-                            ro_id[nr],
-                            ro_dist[nr],
-                            ro_time[nr],
-                        )
                         nr += 1
-                    else:
-                        v = rollout(
-                            nxt,
-                            nxtm,
-                            pv,
-                            rng,
-                            depth - d - 1,
-                            False,
-                            False,
-                            ro_x[0],
-                            ro_y[0],
-                            ro_id[0],
-                            ro_dist[0],
-                            ro_time[0],
-                        )
+                    v = m_rollout(
+                        model,
+                        nxt,
+                        nxtm,
+                        pv,
+                        rng,
+                        depth - d - 1,
+                        False,
+                        collect,
+                        ro_x[k],
+                        ro_y[k],
+                        ro_id[k],
+                        ro_dist[k],
+                        ro_time[k],
+                    )
                 o_N[j] += 1
                 o_V[j] += v
                 path_r[plen] = r
@@ -213,19 +202,7 @@ def pomcpow_search(
             if npart < particle_cap:
                 p_theta[npart] = nxt[P.TH0 :]
                 for c in range(C):
-                    w = 0.0
-                    if nxt[P.PRES, c] > 0.5 and O[child, P.PRES, c] > 0.5 and nxt[P.ID, c] == O[child, P.ID, c]:
-                        w = car_likelihood(
-                            nxt[P.X, c],
-                            nxt[P.Y, c],
-                            nxt[P.V, c],
-                            nxt[P.TH0 + P.A_MAX, c],
-                            O[child, P.X, c],
-                            O[child, P.Y, c],
-                            O[child, P.V, c],
-                            pv,
-                        )
-                    p_w[npart, c] = w
+                    p_w[npart, c] = m_weight(model, nxt, O[child], c, pv)
                 p_node[npart] = child
                 p_next[npart] = p_head[child]
                 p_head[child] = npart
