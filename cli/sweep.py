@@ -1,0 +1,191 @@
+"""`lanechange sweep`: run a study (or a custom grid) on the durable job queue, with a progress bar and ETA.
+
+Re-running an interrupted sweep with the same arguments resumes the same job and runs only the missing episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any
+
+from cli.main import CliError
+
+SPEC_FLAGS = ("study", "planners", "lams", "rhos", "plan_rhos", "expansions", "episodes", "seed", "iterations", "depth")
+
+
+def add_store_arg(p: argparse.ArgumentParser) -> None:
+    """--db PATH."""
+    p.add_argument("--db", default=None, help="job store (SQLite); default $LANECHANGE_DB or data/jobs.sqlite")
+
+
+def add_runner_args(p: argparse.ArgumentParser) -> None:
+    """--workers, --backend, --ray-address, --db, --json, --quiet."""
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local", help="executor (default local)")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    add_store_arg(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_parser(sub: Any) -> None:
+    """Register `sweep`."""
+    p = sub.add_parser("sweep", help="run a study or a custom grid of episodes (SPEC §8)", description=__doc__)
+    p.add_argument(
+        "--study",
+        default="custom",
+        choices=("pareto", "correlation", "correlation-robustness", "domain-robustness", "custom"),
+        help="preset grid; flags below override its fields",
+    )
+    p.add_argument("--planners", default=None, help="comma-separated planner names, or 'all' (the six paper ones)")
+    p.add_argument("--lams", default=None, help="comma-separated λ values")
+    p.add_argument("--rhos", default=None, help="comma-separated world ρ values")
+    p.add_argument("--plan-rhos", dest="plan_rhos", default=None, help="comma-separated planning ρ (default: = ρ)")
+    p.add_argument("--expansions", default=None, help="comma-separated world expansion factors f")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per cell (default 100)")
+    p.add_argument("--seed", type=int, default=None, help="base seed: episode k uses seed + k (default 0)")
+    p.add_argument("--iterations", type=int, default=None, help="search iterations per decision (default 1000)")
+    p.add_argument("--depth", type=int, default=None, help="search depth (default 40)")
+    add_runner_args(p)
+    p.set_defaults(func=run)
+
+
+def spec_from_args(args: argparse.Namespace) -> Any:
+    """Validate the spec flags; raise CliError naming the bad field."""
+    from pydantic import ValidationError
+
+    from jobs.spec import parse_spec, spec_error_message
+
+    data = {k: getattr(args, k, None) for k in SPEC_FLAGS}
+    try:
+        return parse_spec({k: v for k, v in data.items() if v is not None})
+    except ValidationError as exc:
+        raise CliError(spec_error_message(exc)) from None
+
+
+def open_store(args: argparse.Namespace) -> Any:
+    """The Store at --db."""
+    from jobs.store import Store, StoreError
+
+    try:
+        return Store(args.db)
+    except (StoreError, OSError) as exc:
+        raise CliError(f"cannot open store: {exc}") from None
+
+
+def make_runner(args: argparse.Namespace, store: Any) -> Any:
+    """A JobRunner for the executor flags."""
+    from jobs.executors import make_executor
+    from jobs.runner import JobRunner
+
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"--workers must be >= 1, got {args.workers}")
+    if args.backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise CliError("the ray backend needs ray: pip install 'lanechange[ray]'") from None
+    executor = make_executor(args.backend, workers=args.workers, ray_address=args.ray_address)
+    return JobRunner(store, executor)
+
+
+class ProgressBar:
+    """A tqdm bar (stderr) fed by JobProgress snapshots."""
+
+    def __init__(self, total: int, initial: int, desc: str, disable: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=total,
+            initial=initial,
+            desc=desc,
+            unit="ep",
+            disable=disable,
+            file=sys.stderr,
+            dynamic_ncols=True,
+            smoothing=0.05,
+        )
+        self.seen = initial
+
+    def update(self, done: int, failed: int = 0) -> None:
+        """Move to done + failed episodes."""
+        n = done + failed
+        if n > self.seen:
+            self.bar.update(n - self.seen)
+            self.seen = n
+        if failed:
+            self.bar.set_postfix(errors=failed, refresh=False)
+
+    def close(self) -> None:
+        """Finish the bar."""
+        self.bar.close()
+
+
+def run_to_end(args: argparse.Namespace, store: Any, runner: Any, job_id: int) -> dict[str, Any]:
+    """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar."""
+    from jobs.runner import TERMINAL, JobBusyError
+
+    job = store.get_job(job_id)
+    bar = ProgressBar(job["total"], job["episodes_done"] + job["episodes_failed"], f"job {job_id}", args.quiet)
+    try:
+        try:
+            job = runner.run_job(job_id, on_progress=lambda p: bar.update(p.done, p.failed))
+        except JobBusyError:
+            print(f"job {job_id} is running in another process; following it", file=sys.stderr)
+            while True:
+                job = store.get_job(job_id)
+                bar.update(job["episodes_done"], job["episodes_failed"])
+                if job["status"] in TERMINAL:
+                    break
+                time.sleep(0.5)
+            job["ran"] = 0
+    finally:
+        bar.close()
+        runner.close()
+    return job
+
+
+def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
+    """The --json object: job_id, status, episodes (rows stored), failed, ran, total and the cells' aggregates."""
+    from jobs.aggregate import aggregate_job, cell_summary
+
+    return {
+        "job_id": job["id"],
+        "status": job["status"],
+        "episodes": store.count_episodes(job["id"]),
+        "failed": job["episodes_failed"],
+        "ran": job.get("ran", 0),
+        "total": job["total"],
+        "error": job["error"],
+        "cells": [cell_summary(c) for c in aggregate_job(store, job["id"])],
+    }
+
+
+def print_result(args: argparse.Namespace, store: Any, job: dict[str, Any]) -> int:
+    """Print the job's outcome (JSON or a table); exit code 0 iff done."""
+    obj = result_object(store, job)
+    if args.json:
+        print(json.dumps(obj))
+    else:
+        from jobs.aggregate import aggregate_job
+        from jobs.report import summary_table
+
+        print(summary_table(aggregate_job(store, job["id"])))
+        tail = f", {obj['failed']} raised" if obj["failed"] else ""
+        print(f"job {job['id']}: {job['status']} ({obj['episodes']}/{obj['total']} episodes{tail})")
+        if job["error"]:
+            print(f"  {job['error']}")
+    return 0 if job["status"] == "done" else 1
+
+
+def run(args: argparse.Namespace) -> int:
+    """Submit (or resume) the sweep's job and run it to the end."""
+    spec = spec_from_args(args)
+    store = open_store(args)
+    runner = make_runner(args, store)
+    job_id = runner.submit(spec)
+    job = run_to_end(args, store, runner, job_id)
+    return print_result(args, store, job)

@@ -1,0 +1,244 @@
+"""Per-cell aggregates (SPEC §8) with standard errors and the 68 % Hoeffding radius; CSV and JSON export.
+
+For n episodes of a cell:
+
+- a fraction p = k / n (success, unsafe, safe-and-successful) has standard error ``sqrt(p (1 - p) / (n - 1))``
+  (the sample standard deviation, ddof = 1, over sqrt(n));
+- hard brakes per km is the ratio estimator R = Σ brakes / Σ km driven, with the delta-method standard error
+  ``sqrt(Σ (b_i - R d_i)² / (n (n - 1))) / mean(d)``;
+- the 68 % Hoeffding radius of a mean of [0, 1] variables is ``sqrt(ln(2 / 0.32) / (2 n))``.
+
+Standard errors are None below two episodes; everything is None for an empty cell.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from jobs.store import Store
+
+HOEFFDING_DELTA = 0.32  # 1 - 0.68
+
+
+def hoeffding_radius(n: int, delta: float = HOEFFDING_DELTA) -> float | None:
+    """sqrt(ln(2/δ) / (2n)): the (1 - δ) Hoeffding half-width for a mean of n [0, 1] variables."""
+    return math.sqrt(math.log(2.0 / delta) / (2.0 * n)) if n > 0 else None
+
+
+def fraction_se(k: float, n: int) -> float | None:
+    """Standard error of a fraction k/n: sqrt(p(1-p)/(n-1))."""
+    if n < 2:
+        return None
+    p = k / n
+    return math.sqrt(max(p * (1.0 - p), 0.0) / (n - 1))
+
+
+def ratio_se(n: int, sx: float, sy: float, sxx: float, syy: float, sxy: float) -> float | None:
+    """Delta-method standard error of R = Σx / Σy from the sums of x, y, x², y², xy."""
+    if n < 2 or sy <= 0:
+        return None
+    r = sx / sy
+    ss = max(sxx - 2.0 * r * sxy + r * r * syy, 0.0)
+    return math.sqrt(ss / (n * (n - 1))) / (sy / n)
+
+
+@dataclass
+class CellStats:
+    """Aggregates of one cell (planner, λ, ρ_sim, ρ_plan, f)."""
+
+    job_id: int | None
+    cell: int
+    planner: str
+    lam: float
+    rho_sim: float
+    rho_plan: float
+    expansion: float
+    terminate_unsafe: bool
+    n: int
+    errors: int
+    success_fraction: float | None
+    success_fraction_se: float | None
+    unsafe_fraction: float | None
+    unsafe_fraction_se: float | None
+    hard_brakes_per_km: float | None
+    hard_brakes_per_km_se: float | None
+    safe_success_fraction: float | None
+    safe_success_fraction_se: float | None
+    hoeffding_68: float | None
+    hard_brakes: int
+    km: float
+    mean_steps: float | None
+    mean_plan_ms: float | None
+    max_plan_ms: float | None
+    study: str = ""
+
+    def key(self) -> tuple[str, float, float, float, float]:
+        """(planner, λ, ρ_sim, ρ_plan, f)."""
+        return (self.planner, self.lam, self.rho_sim, self.rho_plan, self.expansion)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON-ready)."""
+        return asdict(self)
+
+
+CELL_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(CellStats))
+
+
+def stats_from_sums(s: dict[str, Any], job_id: int | None = None, study: str = "") -> CellStats:
+    """CellStats from the per-cell sums of Store.cell_sums() (n, success, unsafe, safe_success, hb, hb2, km, ...)."""
+    n = int(s["n"])
+
+    def frac(k: float) -> float | None:
+        return k / n if n else None
+
+    km = float(s["km"])
+    return CellStats(
+        job_id=job_id,
+        cell=int(s["cell"]),
+        planner=s["planner"],
+        lam=float(s["lam"]),
+        rho_sim=float(s["rho_sim"]),
+        rho_plan=float(s["rho_plan"]),
+        expansion=float(s["expansion"]),
+        terminate_unsafe=bool(s["terminate_unsafe"]),
+        n=n,
+        errors=int(s.get("errors", 0) or 0),
+        success_fraction=frac(s["success"]),
+        success_fraction_se=fraction_se(s["success"], n),
+        unsafe_fraction=frac(s["unsafe"]),
+        unsafe_fraction_se=fraction_se(s["unsafe"], n),
+        hard_brakes_per_km=(s["hb"] / km) if km > 0 else None,
+        hard_brakes_per_km_se=ratio_se(n, s["hb"], km, s["hb2"], s["km2"], s["hb_km"]),
+        safe_success_fraction=frac(s["safe_success"]),
+        safe_success_fraction_se=fraction_se(s["safe_success"], n),
+        hoeffding_68=hoeffding_radius(n),
+        hard_brakes=int(s["hb"]),
+        km=km,
+        mean_steps=(s["steps"] / n) if n else None,
+        mean_plan_ms=(s["plan_ms_total"] / s["steps"]) if s.get("steps") else None,
+        max_plan_ms=s.get("max_plan_ms"),
+        study=study,
+    )
+
+
+def _cell_of(rec: dict[str, Any]) -> tuple[str, float, float, float, float]:
+    return (rec["planner"], float(rec["lam"]), float(rec["rho"]), float(rec["plan_rho"]), float(rec["expansion"]))
+
+
+def aggregate_records(records: Iterable[dict[str, Any]], *, job_id: int | None = None) -> list[CellStats]:
+    """Aggregate SPEC §8 episode records (in memory) into one CellStats per (planner, λ, ρ, ρ_plan, f)."""
+    sums: dict[tuple[str, float, float, float, float], dict[str, Any]] = {}
+    for rec in records:
+        key = _cell_of(rec)
+        s = sums.get(key)
+        if s is None:
+            s = sums[key] = {
+                "cell": len(sums),
+                "planner": key[0],
+                "lam": key[1],
+                "rho_sim": key[2],
+                "rho_plan": key[3],
+                "expansion": key[4],
+                "terminate_unsafe": bool(rec.get("terminate_unsafe", key[1] == 0.0)),
+                "n": 0,
+                "success": 0,
+                "unsafe": 0,
+                "safe_success": 0,
+                "hb": 0,
+                "hb2": 0.0,
+                "km": 0.0,
+                "km2": 0.0,
+                "hb_km": 0.0,
+                "steps": 0,
+                "plan_ms_total": 0.0,
+                "max_plan_ms": None,
+                "errors": 0,
+            }
+        ok, bad = bool(rec["success"]), bool(rec["unsafe"])
+        hb, km = int(rec["hard_brakes"]), float(rec["distance"]) / 1000.0
+        s["n"] += 1
+        s["success"] += ok
+        s["unsafe"] += bad
+        s["safe_success"] += ok and not bad
+        s["hb"] += hb
+        s["hb2"] += hb * hb
+        s["km"] += km
+        s["km2"] += km * km
+        s["hb_km"] += hb * km
+        s["steps"] += int(rec["steps"])
+        s["plan_ms_total"] += float(rec["mean_plan_ms"]) * int(rec["steps"])
+        mx = float(rec["max_plan_ms"])
+        s["max_plan_ms"] = mx if s["max_plan_ms"] is None else max(s["max_plan_ms"], mx)
+    return [stats_from_sums(s, job_id) for s in sums.values()]
+
+
+def aggregate_job(store: Store, job_id: int) -> list[CellStats]:
+    """Aggregates of every cell of a stored job (one SQL pass), in cell order."""
+    job = store.get_job(job_id)
+    study = job["study"] if job else ""
+    return [stats_from_sums(s, job_id, study) for s in store.cell_sums(job_id)]
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def cells_to_json(cells: Sequence[CellStats]) -> str:
+    """JSON array of the cells' dicts (NaN/inf as null)."""
+    return json.dumps([{k: _clean(v) for k, v in c.to_dict().items()} for c in cells], indent=1)
+
+
+def cells_to_csv(cells: Sequence[CellStats]) -> str:
+    """CSV with a header row of CELL_COLUMNS; None as an empty field."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(CELL_COLUMNS), lineterminator="\n")
+    w.writeheader()
+    for c in cells:
+        w.writerow({k: ("" if v is None else v) for k, v in c.to_dict().items()})
+    return buf.getvalue()
+
+
+def write_cells(cells: Sequence[CellStats], out_dir: str | Path, stem: str = "cells") -> tuple[Path, Path]:
+    """Write `stem`.csv and `stem`.json into out_dir; returns both paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, json_path = out / f"{stem}.csv", out / f"{stem}.json"
+    csv_path.write_text(cells_to_csv(cells))
+    json_path.write_text(cells_to_json(cells))
+    return csv_path, json_path
+
+
+SUMMARY_KEYS = (
+    "planner",
+    "lam",
+    "rho_sim",
+    "rho_plan",
+    "expansion",
+    "n",
+    "success_fraction",
+    "success_fraction_se",
+    "unsafe_fraction",
+    "unsafe_fraction_se",
+    "hard_brakes_per_km",
+    "hard_brakes_per_km_se",
+    "safe_success_fraction",
+    "safe_success_fraction_se",
+)
+"""The keys of each cell in `lanechange sweep --json`."""
+
+
+def cell_summary(c: CellStats) -> dict[str, Any]:
+    """The SUMMARY_KEYS subset of a cell (plus errors and the Hoeffding radius)."""
+    d = {k: _clean(getattr(c, k)) for k in SUMMARY_KEYS}
+    d["hoeffding_68"] = c.hoeffding_68
+    d["errors"] = c.errors
+    return d

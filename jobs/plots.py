@@ -1,0 +1,366 @@
+"""Figures laid out like the paper's (matplotlib, Agg): Pareto fronts, the correlation curve, both robustness studies.
+
+Every planner curve is one errorbar line whose gid is ``curve-<planner>`` (robustness: ``curve-<planner>-plan<ρ>``);
+reference curves from the paper use ``reference-<planner>``, so tests and tools can count them in the figure or SVG.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from jobs.aggregate import CellStats  # noqa: E402
+
+# The paper's styles (its pgfplots marks and colours); anything else cycles through the tab10 palette.
+PLANNER_STYLES: dict[str, dict[str, Any]] = {
+    "qmdp": {"color": "tab:blue", "marker": "o", "linestyle": "-"},
+    "pomcpow": {"color": "saddlebrown", "marker": "o", "linestyle": "-"},
+    "mean-state-mdp": {"color": "black", "marker": "*", "linestyle": "-", "markersize": 9},
+    "assume-normal": {"color": "royalblue", "marker": "D", "linestyle": "-"},
+    "omniscient": {"color": "tab:red", "marker": "o", "linestyle": "--"},
+    "naive-mdp": {"color": "tab:red", "marker": "s", "linestyle": "-"},
+    "heuristic": {"color": "tab:gray", "marker": "^", "linestyle": ":"},
+}
+PLANNER_LABELS = {
+    "qmdp": "QMDP",
+    "pomcpow": "POMCPOW",
+    "mean-state-mdp": "Mean state MDP",
+    "assume-normal": "Assume normal",
+    "omniscient": "Omniscient",
+    "naive-mdp": "Naive MDP",
+    "heuristic": "Heuristic",
+}
+# Series names in the paper's reference file -> planner names.
+REFERENCE_NAMES = {label: name for name, label in PLANNER_LABELS.items()}
+SCENARIOS = {
+    0.0: "Scenario 1: Uncorrelated",
+    1.0: "Scenario 2: Fully Correlated",
+    0.75: "Scenario 3: Partially Correlated",
+}
+SAFE_SUCCESS = "Fraction safe and successful"
+
+
+def planner_label(name: str) -> str:
+    """The paper's name of a planner."""
+    return PLANNER_LABELS.get(name, name)
+
+
+def planner_style(name: str) -> dict[str, Any]:
+    """Colour, marker and line style of a planner's curve."""
+    if name in PLANNER_STYLES:
+        return dict(PLANNER_STYLES[name])
+    palette = plt.get_cmap("tab10").colors
+    return {"color": palette[sum(map(ord, name)) % len(palette)], "marker": "v", "linestyle": "-."}
+
+
+def scenario_title(rho: float) -> str:
+    """'Scenario 2: Fully Correlated (ρ = 1)' for the paper's scenarios, else 'ρ = r'."""
+    name = SCENARIOS.get(round(rho, 6))
+    return f"{name} (ρ = {rho:g})" if name else f"ρ = {rho:g}"
+
+
+def load_reference() -> dict[str, Any]:
+    """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners."""
+    text = resources.files("jobs").joinpath("data/paper_scenario2_brakes_per_km.json").read_text()
+    return json.loads(text)
+
+
+def _v(x: float | None) -> float:
+    return math.nan if x is None else float(x)
+
+
+def _curve(
+    ax: Any,
+    cells: Sequence[CellStats],
+    x: str,
+    y: str,
+    xerr: str | None,
+    yerr: str | None,
+    *,
+    gid: str,
+    label: str,
+    style: dict[str, Any],
+) -> Any:
+    xs = [_v(getattr(c, x)) for c in cells]
+    ys = [_v(getattr(c, y)) for c in cells]
+    xe = [_v(getattr(c, xerr)) for c in cells] if xerr else None
+    ye = [_v(getattr(c, yerr)) for c in cells] if yerr else None
+    cont = ax.errorbar(xs, ys, xerr=xe, yerr=ye, label=label, capsize=2, elinewidth=0.8, linewidth=1.4, **style)
+    cont.lines[0].set_gid(gid)
+    return cont
+
+
+def _finish(ax: Any, fig: Figure, *, ncol: int = 2) -> None:
+    ax.grid(True, which="both", alpha=0.3)
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=ncol, fontsize=8, frameon=False)
+    fig.tight_layout()
+
+
+def _by_planner(cells: Sequence[CellStats]) -> dict[str, list[CellStats]]:
+    out: dict[str, list[CellStats]] = {}
+    for c in cells:
+        out.setdefault(c.planner, []).append(c)
+    return out
+
+
+def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe", *, reference: bool = True) -> Figure:
+    """Success fraction against unsafe fraction (metric='unsafe') or hard brakes per km ('brakes') at scenario ρ:
+    one curve per planner through its λ values, standard-error bars on both axes.  On the ρ = 1 brakes plot the
+    paper's curves are overlaid, faint and dashed."""
+    xkey = {"unsafe": "unsafe_fraction", "brakes": "hard_brakes_per_km"}[metric]
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    for planner, pc in _by_planner([c for c in cells if c.rho_sim == rho]).items():
+        pc = sorted(pc, key=lambda c: c.lam)
+        _curve(
+            ax,
+            pc,
+            xkey,
+            "success_fraction",
+            f"{xkey}_se",
+            "success_fraction_se",
+            gid=f"curve-{planner}",
+            label=planner_label(planner),
+            style=planner_style(planner),
+        )
+    if metric == "brakes" and reference and rho == 1.0:
+        ref = load_reference()
+        for series, pts in ref["series"].items():
+            planner = REFERENCE_NAMES.get(series, series)
+            st = planner_style(planner)
+            (line,) = ax.plot(
+                [p[0] for p in pts],
+                [p[1] for p in pts],
+                linestyle="--",
+                linewidth=0.9,
+                alpha=0.35,
+                color=st["color"],
+                marker=st["marker"],
+                markersize=3,
+                label="_nolegend_",
+            )
+            line.set_gid(f"reference-{planner}")
+        n_ref = ref.get("episodes_per_point", 5000)
+        ax.plot([], [], linestyle="--", color="gray", alpha=0.5, label=f"paper, ρ = 1 ({n_ref} ep./point, faint)")
+    ax.set_xlabel({"unsafe": "Fraction of episodes with a safety violation", "brakes": "Hard brakes per km"}[metric])
+    ax.set_ylabel("Fraction successful")
+    ax.set_ylim(0.0, 1.02)
+    ax.set_xlim(left=0.0)
+    ax.set_title(scenario_title(rho), fontsize=10)
+    _finish(ax, fig)
+    return fig
+
+
+def correlation_figure(cells: Sequence[CellStats]) -> Figure:
+    """Safe-and-successful fraction against ρ, one curve per planner, 68 % Hoeffding error bars."""
+    fig, ax = plt.subplots(figsize=(5.2, 4.2))
+    for planner, pc in _by_planner(cells).items():
+        pc = sorted(pc, key=lambda c: c.rho_sim)
+        _curve(
+            ax,
+            pc,
+            "rho_sim",
+            "safe_success_fraction",
+            None,
+            "hoeffding_68",
+            gid=f"curve-{planner}",
+            label=planner_label(planner),
+            style=planner_style(planner),
+        )
+    ax.set_xlabel("Correlation (ρ)")
+    ax.set_ylabel(SAFE_SUCCESS)
+    _finish(ax, fig)
+    return fig
+
+
+def correlation_robustness_figure(cells: Sequence[CellStats], upper: Sequence[CellStats] = ()) -> Figure:
+    """Safe-and-successful fraction against ρ_sim for planners that plan with a fixed ρ_plan (one curve per
+    planner and ρ_plan), with `upper` (e.g. Omniscient at ρ_plan = ρ_sim) dashed; Hoeffding error bars."""
+    fig, ax = plt.subplots(figsize=(5.2, 4.2))
+    groups: dict[tuple[str, float], list[CellStats]] = {}
+    for c in cells:
+        groups.setdefault((c.planner, c.rho_plan), []).append(c)
+    plan_rhos = sorted({k[1] for k in groups})
+    cmap = plt.get_cmap("coolwarm")
+    for (planner, rp), pc in sorted(groups.items()):
+        pc = sorted(pc, key=lambda c: c.rho_sim)
+        t = 0.0 if len(plan_rhos) == 1 else plan_rhos.index(rp) / (len(plan_rhos) - 1)
+        st = planner_style(planner)
+        st.update(color=cmap(0.05 + 0.9 * t), linestyle="-", marker="s" if planner == "pomcpow" else st["marker"])
+        _curve(
+            ax,
+            pc,
+            "rho_sim",
+            "safe_success_fraction",
+            None,
+            "hoeffding_68",
+            gid=f"curve-{planner}-plan{rp:g}",
+            label=f"{planner_label(planner)} (ρ_plan = {rp:g})",
+            style=st,
+        )
+    for planner, pc in _by_planner(upper).items():
+        pc = sorted(pc, key=lambda c: c.rho_sim)
+        st = planner_style(planner)
+        st.update(color="black", linestyle="--", marker="D")
+        _curve(
+            ax,
+            pc,
+            "rho_sim",
+            "safe_success_fraction",
+            None,
+            "hoeffding_68",
+            gid=f"upper-{planner}",
+            label=planner_label(planner),
+            style=st,
+        )
+    ax.set_xlabel("True correlation (ρ_sim)")
+    ax.set_ylabel(SAFE_SUCCESS)
+    _finish(ax, fig)
+    return fig
+
+
+def domain_robustness_figure(cells: Sequence[CellStats]) -> Figure:
+    """Safe-and-successful fraction against the world's expansion factor f (planners use 1), one curve per
+    planner, Hoeffding error bars."""
+    fig, ax = plt.subplots(figsize=(5.2, 4.4))
+    for planner, pc in _by_planner(cells).items():
+        pc = sorted(pc, key=lambda c: c.expansion)
+        _curve(
+            ax,
+            pc,
+            "expansion",
+            "safe_success_fraction",
+            None,
+            "hoeffding_68",
+            gid=f"curve-{planner}",
+            label=planner_label(planner),
+            style=planner_style(planner),
+        )
+    ax.axvline(1.0, color="gray", linewidth=0.8, alpha=0.5)
+    ax.set_xlabel("Parameter domain expansion factor\n(true domain / domain used for planning)")
+    ax.set_ylabel(SAFE_SUCCESS)
+    _finish(ax, fig)
+    return fig
+
+
+@dataclass
+class FigureSpec:
+    """A figure the report writes: file stem, title for the summary, and the figure."""
+
+    stem: str
+    title: str
+    figure: Figure
+
+
+def _distinct(values: Sequence[float]) -> list[float]:
+    out: list[float] = []
+    for v in values:
+        if v not in out:
+            out.append(v)
+    return out
+
+
+def figures_for_job(cells: Sequence[CellStats], others: Sequence[CellStats] = (), prefix: str = "") -> list[FigureSpec]:
+    """The figures a job's grid supports (by its shape):
+
+    - ≥ 2 λ values: Pareto fronts (unsafe and brakes) for each ρ_sim, using cells with ρ_plan = ρ_sim and f = 1;
+    - one λ and ≥ 2 ρ_sim at ρ_plan = ρ_sim, f = 1: the correlation curve;
+    - a fixed ρ_plan against ≥ 2 ρ_sim: correlation robustness (with Omniscient from `others` as the upper bound);
+    - ≥ 2 expansion factors: domain robustness, per (λ, ρ_sim).
+    """
+    figs: list[FigureSpec] = []
+    lams = _distinct([c.lam for c in cells])
+    matched = [c for c in cells if c.rho_plan == c.rho_sim and c.expansion == 1.0]
+    if len(lams) >= 2:
+        for rho in _distinct([c.rho_sim for c in matched]):
+            for metric, what in (("unsafe", "success vs unsafe fraction"), ("brakes", "success vs hard brakes/km")):
+                figs.append(
+                    FigureSpec(
+                        f"{prefix}pareto_{metric}_rho{rho:g}",
+                        f"Pareto front, {what}, {scenario_title(rho)}",
+                        pareto_figure(matched, rho, metric),
+                    )
+                )
+    elif len(_distinct([c.rho_sim for c in matched])) >= 2 and not any(c.rho_plan != c.rho_sim for c in cells):
+        for lam in lams:
+            sel = [c for c in matched if c.lam == lam]
+            figs.append(
+                FigureSpec(
+                    f"{prefix}correlation_lam{lam:g}", f"Correlation study (λ = {lam:g})", correlation_figure(sel)
+                )
+            )
+    if any(c.rho_plan != c.rho_sim for c in cells):
+        sims: dict[tuple[str, float, float, float], set[float]] = {}
+        for c in cells:
+            sims.setdefault((c.planner, c.lam, c.rho_plan, c.expansion), set()).add(c.rho_sim)
+        fixed: dict[tuple[float, float], list[CellStats]] = {}
+        for c in cells:
+            if len(sims[(c.planner, c.lam, c.rho_plan, c.expansion)]) >= 2:
+                fixed.setdefault((c.lam, c.expansion), []).append(c)
+        for (lam, f), sel in fixed.items():
+            upper = [
+                c
+                for c in others
+                if c.planner == "omniscient" and c.lam == lam and c.expansion == f and c.rho_plan == c.rho_sim
+            ]
+            tag = f"lam{lam:g}" + ("" if f == 1.0 else f"_f{f:g}")
+            figs.append(
+                FigureSpec(
+                    f"{prefix}correlation_robustness_{tag}",
+                    f"Correlation robustness (λ = {lam:g})",
+                    correlation_robustness_figure(sel, _dedupe(upper)),
+                )
+            )
+    dom: dict[tuple[float, float, float], list[CellStats]] = {}
+    for c in cells:
+        dom.setdefault((c.lam, c.rho_sim, c.rho_plan), []).append(c)
+    for (lam, rho, rp), sel in dom.items():
+        if len(_distinct([c.expansion for c in sel])) >= 2:
+            tag = f"lam{lam:g}_rho{rho:g}" + ("" if rp == rho else f"_plan{rp:g}")
+            figs.append(
+                FigureSpec(
+                    f"{prefix}domain_robustness_{tag}",
+                    f"Domain robustness (λ = {lam:g}, ρ = {rho:g})",
+                    domain_robustness_figure(sel),
+                )
+            )
+    return figs
+
+
+def _dedupe(cells: Sequence[CellStats]) -> list[CellStats]:
+    best: dict[tuple[str, float, float, float, float], CellStats] = {}
+    for c in cells:
+        if c.key() not in best or c.n > best[c.key()].n:
+            best[c.key()] = c
+    return list(best.values())
+
+
+def save_figure(fig: Figure, out_dir: str | Path, stem: str) -> list[Path]:
+    """Write stem.svg and stem.png (150 dpi) and close the figure; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{stem}.svg", out / f"{stem}.png"]
+    fig.savefig(paths[0], bbox_inches="tight")
+    fig.savefig(paths[1], dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def curve_gids(fig: Figure) -> list[str]:
+    """The gids of the figure's planner curves (``curve-*``), in drawing order."""
+    return [
+        str(line.get_gid()) for ax in fig.axes for line in ax.get_lines() if str(line.get_gid()).startswith("curve-")
+    ]

@@ -1,0 +1,79 @@
+"""Reports: for one or more stored jobs, the plots (SVG + PNG), cells.csv / cells.json and a Markdown summary."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from jobs.aggregate import CellStats, aggregate_job, write_cells
+from jobs.plots import figures_for_job, planner_label, save_figure
+from jobs.store import Store
+
+
+def _pm(v: float | None, e: float | None, digits: int = 3) -> str:
+    if v is None:
+        return "–"
+    return f"{v:.{digits}f}" if e is None else f"{v:.{digits}f} ± {e:.{digits}f}"
+
+
+def summary_table(cells: Sequence[CellStats]) -> str:
+    """A Markdown table of cells: success, unsafe, hard brakes/km (± s.e.) and safe-and-successful (± Hoeffding)."""
+    lines = [
+        "| planner | λ | ρ_sim | ρ_plan | f | n | success | unsafe | hard brakes/km | safe & successful | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cells:
+        lines.append(
+            f"| {planner_label(c.planner)} | {c.lam:g} | {c.rho_sim:g} | {c.rho_plan:g} | {c.expansion:g} | {c.n} | "
+            f"{_pm(c.success_fraction, c.success_fraction_se)} | {_pm(c.unsafe_fraction, c.unsafe_fraction_se)} | "
+            f"{_pm(c.hard_brakes_per_km, c.hard_brakes_per_km_se)} | "
+            f"{_pm(c.safe_success_fraction, c.hoeffding_68)} | {c.errors} |"
+        )
+    return "\n".join(lines)
+
+
+def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> dict[str, Any]:
+    """Write plots, cells.csv, cells.json and summary.md for the jobs into out_dir; returns what was written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for job_id in job_ids:
+        job = store.get_job(job_id)
+        if job is None:
+            raise KeyError(f"no job {job_id}")
+        jobs.append(job)
+    per_job = {job["id"]: aggregate_job(store, job["id"]) for job in jobs}
+    all_cells = [c for cells in per_job.values() for c in cells]
+    csv_path, json_path = write_cells(all_cells, out)
+    multi = len(jobs) > 1
+    md = ["# Experiment report", ""]
+    figures: list[dict[str, Any]] = []
+    for job in jobs:
+        cells = per_job[job["id"]]
+        others = [c for c in all_cells if c.job_id != job["id"]] + cells
+        prefix = f"job{job['id']}_" if multi else ""
+        spec = job["spec"]
+        md += [
+            f"## Job {job['id']}: {job['study']}",
+            "",
+            f"Status **{job['status']}**, {job['episodes_done']} of {job['total']} episodes stored"
+            + (f", {job['episodes_failed']} raised" if job["episodes_failed"] else "")
+            + f"; {spec['episodes']} episodes per cell, seeds {spec['seed']}…{spec['seed'] + spec['episodes'] - 1}, "
+            f"{spec['iterations']} iterations, depth {spec['depth']}.",
+            "",
+            summary_table(cells),
+            "",
+        ]
+        for fs in figures_for_job(cells, others, prefix):
+            paths = save_figure(fs.figure, out, fs.stem)
+            figures.append({"job_id": job["id"], "stem": fs.stem, "title": fs.title, "paths": [str(p) for p in paths]})
+            md += [f"### {fs.title}", "", f"![{fs.title}]({fs.stem}.png)", ""]
+    md += [
+        "Success, unsafe and hard brakes per km are given ± one standard error; safe & successful ± the 68 % "
+        "Hoeffding radius sqrt(ln(2/0.32)/(2n)). Hard brakes per km = total hard brakes / total km driven.",
+        "",
+    ]
+    md_path = out / "summary.md"
+    md_path.write_text("\n".join(md))
+    return {"summary": str(md_path), "csv": str(csv_path), "json": str(json_path), "figures": figures}

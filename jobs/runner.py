@@ -1,0 +1,426 @@
+"""The job runner: turns a stored job into batches of missing episodes, runs them on an executor, stores results.
+
+Embedding (the HTTP service)::
+
+    store = Store("data/jobs.sqlite")
+    runner = JobRunner(store, LocalExecutor())   # or RayExecutor(address), or backend="ray"
+    runner.subscribe(lambda p: print(p.job_id, p.done, p.total))
+    runner.start()                               # background thread; re-queues interrupted jobs
+    job_id = runner.submit({"study": "pareto", "episodes": 100})
+    runner.cancel(job_id)
+    runner.stop()                                # a running job goes back to "queued" and resumes on next start
+
+Foreground (the CLI)::
+
+    runner.run_job(job_id, on_progress=callback)  # blocks until done/failed/cancelled
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from jobs.executors import Executor, make_executor
+from jobs.spec import Cell, JobSpec, known_planners, parse_spec
+from jobs.store import Store, new_owner
+from jobs.worker import EpisodeOutcome, EpisodeTask
+
+log = logging.getLogger(__name__)
+
+TERMINAL = ("done", "failed", "cancelled")
+
+
+class JobBusyError(RuntimeError):
+    """The job is running under another live runner."""
+
+
+@dataclass
+class JobProgress:
+    """A snapshot sent to progress listeners after every stored batch and on every status change."""
+
+    job_id: int
+    status: str
+    done: int  # episodes stored
+    failed: int  # episodes that raised (recorded with their traceback)
+    total: int
+    ran: int  # episodes finished by this run (stored or failed)
+    elapsed_s: float  # since this run started
+    rate: float  # episodes per second in this run
+    eta_s: float | None
+
+    @property
+    def fraction(self) -> float:
+        """(done + failed) / total."""
+        return (self.done + self.failed) / self.total if self.total else 1.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON-ready)."""
+        d = asdict(self)
+        d["fraction"] = self.fraction
+        return d
+
+
+ProgressCallback = Callable[[JobProgress], None]
+
+
+@dataclass
+class _Pending:
+    task: EpisodeTask
+    planner: str
+    attempts: int = 0
+
+
+class JobRunner:
+    """Runs stored jobs on an executor; embeddable (start/stop a background thread) or used in the foreground."""
+
+    def __init__(
+        self,
+        store: Store,
+        executor: Executor | None = None,
+        *,
+        backend: str = "local",
+        workers: int | None = None,
+        ray_address: str | None = None,
+        task_seconds: float = 1.0,
+        max_batch: int = 500,
+        inflight_per_worker: int = 2,
+        poll_s: float = 0.2,
+        heartbeat_s: float = 5.0,
+    ) -> None:
+        """`executor` defaults to make_executor(backend, workers=..., ray_address=...), created on first use.
+        Batches aim at `task_seconds` of work each (measured per planner), at most `max_batch` episodes."""
+        self.store = store
+        self._executor = executor
+        self._executor_args = {"backend": backend, "workers": workers, "ray_address": ray_address}
+        self.task_seconds = task_seconds
+        self.max_batch = max_batch
+        self.inflight_per_worker = inflight_per_worker
+        self.poll_s = poll_s
+        self.heartbeat_s = heartbeat_s
+        self.owner = new_owner()
+        self._listeners: list[ProgressCallback] = []
+        self._cancel_events: dict[int, threading.Event] = {}
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._run_lock = threading.Lock()
+        self._est: dict[str, float] = {}  # seconds per episode, per planner
+        self.current_job: int | None = None
+        self.store_seconds = 0.0  # time spent writing results (for the overhead bench)
+        self.episode_seconds = 0.0  # worker time spent in episodes
+
+    # -- executor ----------------------------------------------------------------------------------------------
+    @property
+    def executor(self) -> Executor:
+        """The executor (created on first use)."""
+        if self._executor is None:
+            self._executor = make_executor(**self._executor_args)  # type: ignore[arg-type]
+        return self._executor
+
+    # -- listeners ---------------------------------------------------------------------------------------------
+    def subscribe(self, callback: ProgressCallback) -> Callable[[], None]:
+        """Call `callback(JobProgress)` after every stored batch and status change; returns an unsubscribe."""
+        self._listeners.append(callback)
+        return lambda: self._listeners.remove(callback) if callback in self._listeners else None
+
+    def _emit(self, progress: JobProgress, extra: ProgressCallback | None) -> None:
+        for cb in [*self._listeners, *([extra] if extra else [])]:
+            try:
+                cb(progress)
+            except Exception:  # noqa: BLE001 - a listener never breaks a job
+                log.exception("progress listener failed")
+
+    # -- public API --------------------------------------------------------------------------------------------
+    def submit(self, spec: JobSpec | dict[str, Any], *, resume: bool = True) -> int:
+        """Validate and queue a job; an identical spec with an unfinished job resumes that job (same id)."""
+        if not isinstance(spec, JobSpec):
+            spec = parse_spec(spec)
+        if resume:
+            job = self.store.find_unfinished(spec.spec_hash())
+            if job is not None:
+                if job["status"] in ("cancelled", "failed"):
+                    self.store.requeue(job["id"])
+                elif job["status"] == "running":
+                    self.store.requeue_interrupted()
+                self._wake.set()
+                return int(job["id"])
+        job_id = self.store.create_job(spec)
+        self._wake.set()
+        return job_id
+
+    def cancel(self, job_id: int) -> bool:
+        """Cancel a queued or running job (in this or another process); the run stops within about poll_s."""
+        ok = self.store.request_cancel(job_id)
+        ev = self._cancel_events.get(job_id)
+        if ev is not None:
+            ev.set()
+        return ok
+
+    def resume(self, job_id: int, *, retry_failed: bool = False) -> bool:
+        """Re-queue an interrupted, cancelled or failed job (optionally re-running its failed episodes)."""
+        ok = self.store.requeue(job_id, retry_failed=retry_failed)
+        self._wake.set()
+        return ok
+
+    def progress(self, job_id: int) -> dict[str, Any] | None:
+        """The stored job (status, episodes_done, episodes_failed, total, progress, ...) or None."""
+        return self.store.get_job(job_id)
+
+    def wait(self, job_id: int, timeout: float | None = None, poll_s: float = 0.1) -> str | None:
+        """Block until the job is done/failed/cancelled (or timeout); returns its status."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            status = self.store.status(job_id)
+            if status is None or status in TERMINAL:
+                return status
+            if deadline is not None and time.monotonic() >= deadline:
+                return status
+            time.sleep(poll_s)
+
+    def start(self) -> None:
+        """Re-queue interrupted jobs and run queued jobs, oldest first, in a background thread."""
+        if self._thread is not None and self._thread.is_alive():
+            return
+        self._stop.clear()
+        self.store.requeue_interrupted()
+        self._thread = threading.Thread(target=self._loop, name="lanechange-job-runner", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 30.0) -> None:
+        """Stop the background thread; a running job is put back in the queue; the executor is closed."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+        self.close()
+
+    def close(self) -> None:
+        """Release the executor's workers."""
+        if self._executor is not None:
+            self._executor.close()
+
+    @property
+    def running(self) -> bool:
+        """Whether the background thread is alive."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # -- background loop ---------------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        last_requeue = time.monotonic()
+        while not self._stop.is_set():
+            if time.monotonic() - last_requeue > 10.0:
+                self.store.requeue_interrupted()
+                last_requeue = time.monotonic()
+            queued = self.store.list_jobs(status="queued")
+            if not queued:
+                self._wake.wait(1.0)
+                self._wake.clear()
+                continue
+            job_id = int(queued[-1]["id"])  # list_jobs is newest first
+            try:
+                self.run_job(job_id, stop_event=self._stop)
+            except JobBusyError:
+                time.sleep(self.poll_s)
+            except Exception:  # noqa: BLE001 - the loop survives a broken job
+                log.exception("job %s failed", job_id)
+
+    # -- running one job ---------------------------------------------------------------------------------------
+    def run_job(
+        self, job_id: int, *, on_progress: ProgressCallback | None = None, stop_event: threading.Event | None = None
+    ) -> dict[str, Any]:
+        """Run the job's missing episodes in this thread until done, failed, cancelled or stopped; returns the job.
+
+        Raises JobBusyError if another live runner owns it and KeyError if it does not exist."""
+        with self._run_lock:
+            return self._run_job(job_id, on_progress, stop_event)
+
+    def _run_job(
+        self, job_id: int, on_progress: ProgressCallback | None, stop_event: threading.Event | None
+    ) -> dict[str, Any]:
+        job = self.store.get_job(job_id)
+        if job is None:
+            raise KeyError(f"no job {job_id}")
+        if job["status"] == "done":
+            return job
+        if job["status"] in ("failed", "cancelled"):
+            self.store.requeue(job_id)
+        executor = self.executor
+        run = self.store.claim(job_id, self.owner, backend=executor.name)
+        if run is None:
+            raise JobBusyError(f"job {job_id} is running under {self.store.get_job(job_id)['owner']}")  # type: ignore[index]
+        self.current_job = job_id
+        cancel_ev = self._cancel_events.setdefault(job_id, threading.Event())
+        cancel_ev.clear()
+        t0 = time.monotonic()
+        ran = 0
+        try:
+            spec = self.store.job_spec(job_id)
+            names = known_planners()
+            unknown = [p for p in spec.planners if p not in names]
+            if unknown:
+                raise ValueError(f"unknown planner {unknown[0]!r}; this build has {', '.join(names)}")
+            executor.start()
+            ran = self._drive(job_id, run, spec, executor, t0, on_progress, cancel_ev, stop_event)
+            final = self.store.status(job_id)
+            if final == "running":
+                if stop_event is not None and stop_event.is_set():
+                    self.store.finish(job_id, self.owner, "queued")
+                else:
+                    job = self.store.get_job(job_id)
+                    assert job is not None
+                    all_failed = job["episodes_done"] == 0 and job["episodes_failed"] > 0
+                    status = "failed" if all_failed else "done"
+                    err = f"all {job['episodes_failed']} episodes raised" if all_failed else None
+                    if job["episodes_failed"] and not all_failed:
+                        err = f"{job['episodes_failed']} episode(s) raised; see errors"
+                    self.store.finish(job_id, self.owner, status, err)
+        except Exception as exc:
+            self.store.finish(job_id, self.owner, "failed", f"{type(exc).__name__}: {exc}")
+            log.exception("job %s failed", job_id)
+        except BaseException:  # KeyboardInterrupt, SystemExit: interrupted, not failed; resumable at once
+            self.store.finish(job_id, self.owner, "queued")
+            raise
+        finally:
+            self.current_job = None
+            self._cancel_events.pop(job_id, None)
+        job = self.store.get_job(job_id)
+        assert job is not None
+        self._emit(self._snapshot(job, ran, t0), on_progress)
+        job["ran"] = ran
+        return job
+
+    def _snapshot(self, job: dict[str, Any], ran: int, t0: float) -> JobProgress:
+        elapsed = time.monotonic() - t0
+        rate = ran / elapsed if elapsed > 0 else 0.0
+        remaining = job["total"] - job["episodes_done"] - job["episodes_failed"]
+        eta = remaining / rate if rate > 0 else None
+        return JobProgress(
+            job["id"],
+            job["status"],
+            job["episodes_done"],
+            job["episodes_failed"],
+            job["total"],
+            ran,
+            elapsed,
+            rate,
+            eta,
+        )
+
+    def _todo(self, job_id: int, spec: JobSpec) -> Iterator[_Pending]:
+        """Missing episodes, episode-major (episode k of every cell before k + 1) so partial results are even."""
+        cells: list[Cell] = spec.cells()
+        mask = self.store.finished_mask(job_id, len(cells), spec.episodes)
+        for k in range(spec.episodes):
+            for cell in cells:
+                if not mask[cell.index, k]:
+                    cfg = spec.episode_config(cell, k)
+                    yield _Pending(EpisodeTask(job_id, cell.index, k, asdict(cfg)), cell.planner)
+
+    def _next_batch(self, retry: deque[_Pending], todo: Iterator[_Pending]) -> list[_Pending]:
+        if retry:
+            return [retry.popleft()]
+        batch: list[_Pending] = []
+        budget = 0.0
+        for item in todo:
+            batch.append(item)
+            est = self._est.get(item.planner)
+            budget += self.task_seconds if est is None else est
+            if budget >= self.task_seconds or len(batch) >= self.max_batch:
+                break
+        return batch
+
+    def _drive(
+        self,
+        job_id: int,
+        run: int,
+        spec: JobSpec,
+        executor: Executor,
+        t0: float,
+        on_progress: ProgressCallback | None,
+        cancel_ev: threading.Event,
+        stop_event: threading.Event | None,
+    ) -> int:
+        todo = self._todo(job_id, spec)
+        retry: deque[_Pending] = deque()
+        inflight: dict[int, list[_Pending]] = {}
+        capacity = max(1, executor.workers * self.inflight_per_worker)
+        exhausted = False
+        ran = 0
+        last_beat = time.monotonic()
+        job = self.store.get_job(job_id)
+        assert job is not None
+        self._emit(self._snapshot(job, 0, t0), on_progress)
+        while True:
+            if cancel_ev.is_set() or (stop_event is not None and stop_event.is_set()):
+                break
+            while len(inflight) < capacity and (retry or not exhausted):
+                batch = self._next_batch(retry, todo)
+                if not batch:
+                    exhausted = True
+                    break
+                inflight[executor.submit([p.task for p in batch])] = batch
+            if not inflight:
+                break
+            finished = executor.wait(self.poll_s)
+            for handle, result in finished:
+                batch = inflight.pop(handle)
+                ran += self._handle(job_id, run, batch, result, retry)
+            now = time.monotonic()
+            if now - last_beat >= self.heartbeat_s or finished:
+                if now - last_beat >= self.heartbeat_s:
+                    status = self.store.heartbeat(job_id, self.owner)
+                    last_beat = now
+                else:
+                    status = self.store.status(job_id)
+                if status != "running":
+                    cancel_ev.set()
+                if finished:
+                    job = self.store.get_job(job_id)
+                    if job is not None:
+                        self._emit(self._snapshot(job, ran, t0), on_progress)
+            elif self.store.status(job_id) != "running":
+                cancel_ev.set()
+        if inflight:
+            executor.cancel(list(inflight))
+        return ran
+
+    def _handle(self, job_id: int, run: int, batch: list[_Pending], result: Any, retry: deque[_Pending]) -> int:
+        if isinstance(result, BaseException):
+            # The whole batch was lost (a worker crashed): retry its episodes one by one, then record them.
+            errors = []
+            for p in batch:
+                p.attempts += 1
+                if p.attempts <= 2:
+                    retry.append(p)
+                else:
+                    msg = f"{type(result).__name__}: {result}"
+                    errors.append((p.task.cell, p.task.episode, int(p.task.config["seed"]), msg, msg))
+            if errors:
+                self._write(job_id, run, [], errors)
+            return len(errors)
+        rows, errors = [], []
+        outcome: EpisodeOutcome
+        for outcome in result:
+            self.episode_seconds += outcome.elapsed_s
+            if outcome.record is not None:
+                rows.append((outcome.cell, outcome.episode, outcome.record, outcome.elapsed_s))
+                planner = outcome.record["planner"]
+                prev = self._est.get(planner)
+                self._est[planner] = outcome.elapsed_s if prev is None else 0.8 * prev + 0.2 * outcome.elapsed_s
+            else:
+                errors.append(
+                    (outcome.cell, outcome.episode, outcome.seed, outcome.error or "", outcome.traceback or "")
+                )
+        self._write(job_id, run, rows, errors)
+        return len(rows) + len(errors)
+
+    def _write(self, job_id: int, run: int, rows: list[Any], errors: list[Any]) -> None:
+        t = time.perf_counter()
+        self.store.write_results(job_id, rows, errors, run=run, owner=self.owner)
+        self.store_seconds += time.perf_counter() - t

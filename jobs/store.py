@@ -1,0 +1,570 @@
+"""Durable job store: one SQLite file (WAL), a small repository layer, schema versioned, created on first use.
+
+Tables: ``jobs`` (spec JSON and hash, status, progress counters, timestamps, error, owner and heartbeat),
+``cells`` (the grid of each job), ``episodes`` (one row per finished episode with every SPEC §8 field, primary key
+(job, cell, episode) so nothing is stored twice), ``errors`` (episodes that raised, with the traceback) and
+``schema_version``.  Every process and every thread gets its own connection; writes are short IMMEDIATE
+transactions, so several runner processes and readers can share one file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jobs.spec import JobSpec
+
+SCHEMA_VERSION = 1
+STATUSES = ("queued", "running", "done", "failed", "cancelled")
+UNFINISHED = ("queued", "running", "failed", "cancelled")
+STALE_HEARTBEAT_S = 120.0
+"""A running job whose owner has not written for this long is considered interrupted."""
+
+# The SPEC §8 per-episode record, in storage order, with SQLite types.
+EPISODE_FIELDS: tuple[tuple[str, str], ...] = (
+    ("planner", "TEXT NOT NULL"),
+    ("lam", "REAL NOT NULL"),
+    ("rho", "REAL NOT NULL"),
+    ("plan_rho", "REAL NOT NULL"),
+    ("expansion", "REAL NOT NULL"),
+    ("plan_expansion", "REAL NOT NULL"),
+    ("seed", "INTEGER NOT NULL"),
+    ("terminal", "TEXT NOT NULL"),
+    ("success", "INTEGER NOT NULL"),
+    ("steps", "INTEGER NOT NULL"),
+    ("distance", "REAL NOT NULL"),
+    ("hard_brakes", "INTEGER NOT NULL"),
+    ("unsafe", "INTEGER NOT NULL"),
+    ("min_speed", "REAL NOT NULL"),
+    ("mean_plan_ms", "REAL NOT NULL"),
+    ("max_plan_ms", "REAL NOT NULL"),
+    ("iterations", "INTEGER NOT NULL"),
+)
+RECORD_KEYS: tuple[str, ...] = tuple(name for name, _ in EPISODE_FIELDS)
+_BOOL_KEYS = ("success", "unsafe")
+
+_SCHEMA = f"""
+CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS jobs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    study TEXT NOT NULL,
+    spec TEXT NOT NULL,
+    spec_hash TEXT NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ({", ".join(repr(s) for s in STATUSES)})),
+    total INTEGER NOT NULL,
+    episodes_done INTEGER NOT NULL DEFAULT 0,
+    episodes_failed INTEGER NOT NULL DEFAULT 0,
+    runs INTEGER NOT NULL DEFAULT 0,
+    created_at REAL NOT NULL,
+    started_at REAL,
+    finished_at REAL,
+    updated_at REAL NOT NULL,
+    error TEXT,
+    owner TEXT,
+    heartbeat REAL,
+    backend TEXT
+);
+CREATE INDEX IF NOT EXISTS jobs_spec_hash ON jobs (spec_hash);
+CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status);
+CREATE TABLE IF NOT EXISTS cells (
+    job_id INTEGER NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    cell INTEGER NOT NULL,
+    planner TEXT NOT NULL,
+    lam REAL NOT NULL,
+    rho_sim REAL NOT NULL,
+    rho_plan REAL NOT NULL,
+    expansion REAL NOT NULL,
+    terminate_unsafe INTEGER NOT NULL,
+    PRIMARY KEY (job_id, cell)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS episodes (
+    job_id INTEGER NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    cell INTEGER NOT NULL,
+    episode INTEGER NOT NULL,
+    {", ".join(f"{name} {kind}" for name, kind in EPISODE_FIELDS)},
+    elapsed_s REAL,
+    run INTEGER,
+    created_at REAL NOT NULL,
+    PRIMARY KEY (job_id, cell, episode)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS errors (
+    job_id INTEGER NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    cell INTEGER NOT NULL,
+    episode INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    error TEXT NOT NULL,
+    traceback TEXT NOT NULL,
+    run INTEGER,
+    created_at REAL NOT NULL,
+    PRIMARY KEY (job_id, cell, episode)
+) WITHOUT ROWID;
+"""
+
+_JOB_COLUMNS = (
+    "id, study, spec, spec_hash, status, total, episodes_done, episodes_failed, runs, created_at, started_at, "
+    "finished_at, updated_at, error, owner, heartbeat, backend"
+)
+
+
+class StoreError(RuntimeError):
+    """The store file cannot be used (e.g. written by a newer schema)."""
+
+
+def default_db_path() -> Path:
+    """LANECHANGE_DB, else data/jobs.sqlite under the working directory."""
+    return Path(os.environ.get("LANECHANGE_DB", "data/jobs.sqlite"))
+
+
+def new_owner() -> str:
+    """An owner token for a runner: host, pid and a random suffix."""
+    return f"{socket.gethostname()}|{os.getpid()}|{uuid.uuid4().hex[:8]}"
+
+
+def owner_alive(owner: str | None) -> bool:
+    """Whether the runner that wrote `owner` may still be alive (always True for another host)."""
+    if not owner:
+        return False
+    try:
+        host, pid_s, _ = owner.split("|", 2)
+        pid = int(pid_s)
+    except ValueError:
+        return False
+    if host != socket.gethostname():
+        return True
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return _not_zombie(pid)
+
+
+def _not_zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def _job_row(row: sqlite3.Row) -> dict[str, Any]:
+    job = dict(row)
+    job["spec"] = json.loads(job["spec"])
+    done = job["episodes_done"] + job["episodes_failed"]
+    job["progress"] = done / job["total"] if job["total"] else 1.0
+    return job
+
+
+class Store:
+    """Repository over one SQLite file; safe to share between threads (one connection per thread)."""
+
+    def __init__(self, path: str | os.PathLike[str] | None = None, *, timeout_s: float = 60.0) -> None:
+        self.path = Path(path) if path is not None else default_db_path()
+        self.timeout_s = timeout_s
+        self._local = threading.local()
+        self._conns: list[sqlite3.Connection] = []
+        self._lock = threading.Lock()
+        if str(self.path) != ":memory:":
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._init_schema()
+
+    # -- connections -------------------------------------------------------------------------------------------
+    def _conn(self) -> sqlite3.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(self.path, timeout=self.timeout_s, isolation_level=None, check_same_thread=False)
+            conn.row_factory = sqlite3.Row
+            conn.execute(f"PRAGMA busy_timeout = {int(self.timeout_s * 1000)}")
+            conn.execute("PRAGMA journal_mode = WAL")
+            conn.execute("PRAGMA synchronous = NORMAL")
+            conn.execute("PRAGMA foreign_keys = ON")
+            self._local.conn = conn
+            with self._lock:
+                self._conns.append(conn)
+        return conn
+
+    def _write(self) -> _Tx:
+        return _Tx(self._conn())
+
+    def close(self) -> None:
+        """Close every connection this object opened."""
+        with self._lock:
+            for conn in self._conns:
+                try:
+                    conn.close()
+                except sqlite3.ProgrammingError:
+                    pass
+            self._conns.clear()
+        self._local = threading.local()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _init_schema(self) -> None:
+        with self._write() as conn:
+            # executescript() would commit on its own; run the statements one by one inside the transaction.
+            for stmt in _SCHEMA.split(";"):
+                if stmt.strip():
+                    conn.execute(stmt)
+            row = conn.execute("SELECT version FROM schema_version").fetchone()
+            if row is None:
+                conn.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION,))
+            elif row[0] > SCHEMA_VERSION:
+                raise StoreError(f"{self.path}: schema version {row[0]} is newer than this code's ({SCHEMA_VERSION})")
+
+    def schema_version(self) -> int:
+        """The schema version recorded in the file."""
+        return int(self._conn().execute("SELECT version FROM schema_version").fetchone()[0])
+
+    # -- jobs --------------------------------------------------------------------------------------------------
+    def create_job(self, spec: JobSpec, *, status: str = "queued") -> int:
+        """Insert a job and its cells; returns the new job id."""
+        now = time.time()
+        cells = spec.cells()
+        with self._write() as conn:
+            cur = conn.execute(
+                "INSERT INTO jobs (study, spec, spec_hash, status, total, created_at, updated_at) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (spec.study, spec.canonical_json(), spec.spec_hash(), status, spec.total_episodes, now, now),
+            )
+            job_id = int(cur.lastrowid)
+            conn.executemany(
+                "INSERT INTO cells (job_id, cell, planner, lam, rho_sim, rho_plan, expansion, terminate_unsafe) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                [
+                    (job_id, c.index, c.planner, c.lam, c.rho_sim, c.rho_plan, c.expansion, int(c.terminate_unsafe))
+                    for c in cells
+                ],
+            )
+        return job_id
+
+    def get_job(self, job_id: int) -> dict[str, Any] | None:
+        """One job as a dict (spec parsed, progress in [0, 1]), or None."""
+        row = self._conn().execute(f"SELECT {_JOB_COLUMNS} FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return _job_row(row) if row is not None else None
+
+    def job_spec(self, job_id: int) -> JobSpec:
+        """The stored spec of a job (validated without re-checking planner names)."""
+        row = self._conn().execute("SELECT spec FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        if row is None:
+            raise KeyError(job_id)
+        data = json.loads(row[0])
+        return JobSpec.model_validate(data, context={"known_planners": data["planners"], "max_episodes": 1 << 62})
+
+    def list_jobs(self, status: str | Sequence[str] | None = None, limit: int | None = None) -> list[dict[str, Any]]:
+        """Jobs, newest first, optionally filtered by status."""
+        sql = f"SELECT {_JOB_COLUMNS} FROM jobs"
+        params: list[Any] = []
+        if status is not None:
+            statuses = [status] if isinstance(status, str) else list(status)
+            sql += f" WHERE status IN ({', '.join('?' * len(statuses))})"
+            params += statuses
+        sql += " ORDER BY id DESC"
+        if limit is not None:
+            sql += " LIMIT ?"
+            params.append(int(limit))
+        return [_job_row(r) for r in self._conn().execute(sql, params)]
+
+    def find_unfinished(self, spec_hash: str) -> dict[str, Any] | None:
+        """The newest job with this spec hash that is not done, or None."""
+        row = (
+            self._conn()
+            .execute(
+                f"SELECT {_JOB_COLUMNS} FROM jobs WHERE spec_hash = ? AND status != 'done' ORDER BY id DESC LIMIT 1",
+                (spec_hash,),
+            )
+            .fetchone()
+        )
+        return _job_row(row) if row is not None else None
+
+    def set_status(
+        self, job_id: int, status: str, *, error: str | None = None, only_from: Sequence[str] | None = None
+    ) -> bool:
+        """Set a job's status (optionally only from given statuses); returns whether it changed."""
+        if status not in STATUSES:
+            raise ValueError(f"unknown status {status!r}")
+        now = time.time()
+        sql = "UPDATE jobs SET status = ?, updated_at = ?, error = ?"
+        params: list[Any] = [status, now, error]
+        if status in ("done", "failed", "cancelled"):
+            sql += ", finished_at = ?"
+            params.append(now)
+        if status != "running":
+            sql += ", owner = NULL"
+        sql += " WHERE id = ?"
+        params.append(job_id)
+        if only_from is not None:
+            sql += f" AND status IN ({', '.join('?' * len(only_from))})"
+            params += list(only_from)
+        with self._write() as conn:
+            return conn.execute(sql, params).rowcount > 0
+
+    def request_cancel(self, job_id: int) -> bool:
+        """Mark a queued or running job cancelled; its runner notices within a poll interval."""
+        return self.set_status(job_id, "cancelled", only_from=("queued", "running"))
+
+    def requeue(self, job_id: int, *, retry_failed: bool = False) -> bool:
+        """Put an unfinished job (not running under a live owner) back in the queue; optionally clear its errors."""
+        with self._write() as conn:
+            row = conn.execute("SELECT status, owner, heartbeat FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None or row["status"] == "done" and not retry_failed:
+                return False
+            if row["status"] == "running" and self._live(row["owner"], row["heartbeat"]):
+                return False
+            if retry_failed:
+                n = conn.execute("DELETE FROM errors WHERE job_id = ?", (job_id,)).rowcount
+                conn.execute("UPDATE jobs SET episodes_failed = episodes_failed - ? WHERE id = ?", (n, job_id))
+                if n == 0 and row["status"] == "done":
+                    return False
+            conn.execute(
+                "UPDATE jobs SET status = 'queued', owner = NULL, error = NULL, finished_at = NULL, updated_at = ? "
+                "WHERE id = ?",
+                (time.time(), job_id),
+            )
+        return True
+
+    @staticmethod
+    def _live(owner: str | None, heartbeat: float | None) -> bool:
+        if not owner_alive(owner):
+            return False
+        return heartbeat is not None and time.time() - heartbeat < STALE_HEARTBEAT_S
+
+    def is_live(self, job: dict[str, Any]) -> bool:
+        """Whether a job dict (from get_job) is running under a runner that is still alive."""
+        return job["status"] == "running" and self._live(job["owner"], job["heartbeat"])
+
+    def requeue_interrupted(self) -> list[int]:
+        """Re-queue running jobs whose runner died (dead pid on this host, or a stale heartbeat)."""
+        out = []
+        for job in self.list_jobs(status="running"):
+            if not self._live(job["owner"], job["heartbeat"]) and self.requeue(job["id"]):
+                out.append(job["id"])
+        return out
+
+    def claim(self, job_id: int, owner: str, *, backend: str | None = None) -> int | None:
+        """Atomically take a queued (or interrupted) job for `owner`; returns the run number, or None."""
+        now = time.time()
+        with self._write() as conn:
+            row = conn.execute("SELECT status, owner, heartbeat, runs FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if row is None:
+                return None
+            if row["status"] == "running":
+                if row["owner"] != owner and self._live(row["owner"], row["heartbeat"]):
+                    return None
+            elif row["status"] != "queued":
+                return None
+            run = int(row["runs"]) + 1
+            conn.execute(
+                "UPDATE jobs SET status = 'running', owner = ?, heartbeat = ?, runs = ?, backend = ?, error = NULL, "
+                "started_at = COALESCE(started_at, ?), finished_at = NULL, updated_at = ? WHERE id = ?",
+                (owner, now, run, backend, now, now, job_id),
+            )
+        return run
+
+    def heartbeat(self, job_id: int, owner: str) -> str | None:
+        """Refresh the owner's heartbeat; returns the job's current status (None if gone)."""
+        with self._write() as conn:
+            conn.execute("UPDATE jobs SET heartbeat = ? WHERE id = ? AND owner = ?", (time.time(), job_id, owner))
+            row = conn.execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return None if row is None else str(row[0])
+
+    def status(self, job_id: int) -> str | None:
+        """A job's status, or None."""
+        row = self._conn().execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return None if row is None else str(row[0])
+
+    def finish(self, job_id: int, owner: str, status: str, error: str | None = None) -> bool:
+        """End the owner's run: set done/failed/cancelled/queued unless someone else changed it meanwhile."""
+        now = time.time()
+        fin = now if status in ("done", "failed", "cancelled") else None
+        with self._write() as conn:
+            cur = conn.execute(
+                "UPDATE jobs SET status = ?, error = ?, owner = NULL, finished_at = ?, updated_at = ? "
+                "WHERE id = ? AND owner = ? AND status = 'running'",
+                (status, error, fin, now, job_id, owner),
+            )
+            return cur.rowcount > 0
+
+    def delete_job(self, job_id: int) -> bool:
+        """Delete a job with its cells, episodes and errors."""
+        with self._write() as conn:
+            for table in ("episodes", "errors", "cells"):
+                conn.execute(f"DELETE FROM {table} WHERE job_id = ?", (job_id,))
+            return conn.execute("DELETE FROM jobs WHERE id = ?", (job_id,)).rowcount > 0
+
+    # -- results -----------------------------------------------------------------------------------------------
+    def write_results(
+        self,
+        job_id: int,
+        rows: Sequence[tuple[int, int, dict[str, Any], float]],
+        errors: Sequence[tuple[int, int, int, str, str]] = (),
+        *,
+        run: int | None = None,
+        owner: str | None = None,
+    ) -> tuple[int, int]:
+        """Store finished episodes (cell, episode, record, elapsed_s) and errors (cell, episode, seed, error,
+        traceback) in one transaction; duplicates are ignored.  Returns (episodes inserted, errors inserted)."""
+        now = time.time()
+        names = ", ".join(RECORD_KEYS)
+        marks = ", ".join("?" * (len(RECORD_KEYS) + 6))
+        ep_params = [
+            (job_id, cell, ep, *(_value(rec, k) for k in RECORD_KEYS), elapsed, run, now)
+            for cell, ep, rec, elapsed in rows
+        ]
+        err_params = [(job_id, cell, ep, seed, msg, tb, run, now) for cell, ep, seed, msg, tb in errors]
+        with self._write() as conn:
+            before = conn.total_changes
+            if ep_params:
+                conn.executemany(
+                    f"INSERT OR IGNORE INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, created_at) "
+                    f"VALUES ({marks})",
+                    ep_params,
+                )
+            n_ep = conn.total_changes - before
+            before = conn.total_changes
+            if err_params:
+                # An episode that was stored cannot also be an error.
+                conn.executemany(
+                    "INSERT OR IGNORE INTO errors (job_id, cell, episode, seed, error, traceback, run, created_at) "
+                    "SELECT ?, ?, ?, ?, ?, ?, ?, ? WHERE NOT EXISTS "
+                    "(SELECT 1 FROM episodes WHERE job_id = ?1 AND cell = ?2 AND episode = ?3)",
+                    err_params,
+                )
+            n_err = conn.total_changes - before
+            sql = (
+                "UPDATE jobs SET episodes_done = episodes_done + ?, episodes_failed = episodes_failed + ?, "
+                "updated_at = ?"
+            )
+            params: list[Any] = [n_ep, n_err, now]
+            if owner is not None:
+                sql += ", heartbeat = CASE WHEN owner = ? THEN ? ELSE heartbeat END"
+                params += [owner, now]
+            conn.execute(sql + " WHERE id = ?", [*params, job_id])
+        return n_ep, n_err
+
+    def finished_mask(self, job_id: int, n_cells: int, episodes: int) -> np.ndarray:
+        """Boolean (n_cells, episodes): episodes already stored or recorded as errors."""
+        mask = np.zeros((n_cells, episodes), dtype=bool)
+        conn = self._conn()
+        for table in ("episodes", "errors"):
+            cur = conn.execute(f"SELECT cell, episode FROM {table} WHERE job_id = ?", (job_id,))
+            while chunk := cur.fetchmany(10_000):
+                idx = np.asarray(chunk, dtype=np.int64).reshape(-1, 2)
+                ok = (idx[:, 0] < n_cells) & (idx[:, 1] < episodes)
+                mask[idx[ok, 0], idx[ok, 1]] = True
+        return mask
+
+    def cells(self, job_id: int) -> list[dict[str, Any]]:
+        """The grid of a job: cell index, planner, lam, rho_sim, rho_plan, expansion, terminate_unsafe."""
+        rows = self._conn().execute(
+            "SELECT cell, planner, lam, rho_sim, rho_plan, expansion, terminate_unsafe FROM cells WHERE job_id = ? "
+            "ORDER BY cell",
+            (job_id,),
+        )
+        out = []
+        for r in rows:
+            d = dict(r)
+            d["terminate_unsafe"] = bool(d["terminate_unsafe"])
+            out.append(d)
+        return out
+
+    def episodes(self, job_id: int, cell: int | None = None) -> Iterator[dict[str, Any]]:
+        """Stored episode records (SPEC §8 fields plus job_id, cell, episode, elapsed_s, run), in key order."""
+        sql = f"SELECT job_id, cell, episode, {', '.join(RECORD_KEYS)}, elapsed_s, run FROM episodes WHERE job_id = ?"
+        params: list[Any] = [job_id]
+        if cell is not None:
+            sql += " AND cell = ?"
+            params.append(cell)
+        cur = self._conn().execute(sql + " ORDER BY cell, episode", params)
+        while chunk := cur.fetchmany(1000):
+            for r in chunk:
+                d = dict(r)
+                for k in _BOOL_KEYS:
+                    d[k] = bool(d[k])
+                yield d
+
+    def count_episodes(self, job_id: int) -> int:
+        """Number of stored episode rows of a job."""
+        return int(self._conn().execute("SELECT COUNT(*) FROM episodes WHERE job_id = ?", (job_id,)).fetchone()[0])
+
+    def errors(self, job_id: int, limit: int | None = None) -> list[dict[str, Any]]:
+        """Episodes that raised: cell, episode, seed, error, traceback."""
+        sql = "SELECT cell, episode, seed, error, traceback, run FROM errors WHERE job_id = ? ORDER BY cell, episode"
+        params: list[Any] = [job_id]
+        if limit is not None:
+            sql += " LIMIT ?"
+            params.append(limit)
+        return [dict(r) for r in self._conn().execute(sql, params)]
+
+    def cell_sums(self, job_id: int) -> list[dict[str, Any]]:
+        """Per-cell sums that the aggregates are computed from (one SQL pass; memory does not grow with rows)."""
+        rows = self._conn().execute(
+            """
+            SELECT c.cell, c.planner, c.lam, c.rho_sim, c.rho_plan, c.expansion, c.terminate_unsafe,
+                   COUNT(e.episode) AS n,
+                   COALESCE(SUM(e.success), 0) AS success,
+                   COALESCE(SUM(e.unsafe), 0) AS unsafe,
+                   COALESCE(SUM(e.success * (1 - e.unsafe)), 0) AS safe_success,
+                   COALESCE(SUM(e.hard_brakes), 0) AS hb,
+                   COALESCE(SUM(e.hard_brakes * e.hard_brakes), 0) AS hb2,
+                   COALESCE(SUM(e.distance / 1000.0), 0) AS km,
+                   COALESCE(SUM((e.distance / 1000.0) * (e.distance / 1000.0)), 0) AS km2,
+                   COALESCE(SUM(e.hard_brakes * e.distance / 1000.0), 0) AS hb_km,
+                   COALESCE(SUM(e.steps), 0) AS steps,
+                   COALESCE(SUM(e.mean_plan_ms * e.steps), 0) AS plan_ms_total,
+                   MAX(e.max_plan_ms) AS max_plan_ms,
+                   (SELECT COUNT(*) FROM errors x WHERE x.job_id = c.job_id AND x.cell = c.cell) AS errors
+            FROM cells c LEFT JOIN episodes e ON e.job_id = c.job_id AND e.cell = c.cell
+            WHERE c.job_id = ?
+            GROUP BY c.cell ORDER BY c.cell
+            """,
+            (job_id,),
+        )
+        out = []
+        for r in rows:
+            d = dict(r)
+            d["terminate_unsafe"] = bool(d["terminate_unsafe"])
+            out.append(d)
+        return out
+
+
+def _value(rec: dict[str, Any], key: str) -> Any:
+    v = rec[key]
+    if key in _BOOL_KEYS:
+        return int(bool(v))
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+class _Tx:
+    """BEGIN IMMEDIATE ... COMMIT (ROLLBACK on error) on an autocommit connection."""
+
+    def __init__(self, conn: sqlite3.Connection) -> None:
+        self.conn = conn
+
+    def __enter__(self) -> sqlite3.Connection:
+        self.conn.execute("BEGIN IMMEDIATE")
+        return self.conn
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        if exc_type is None:
+            self.conn.execute("COMMIT")
+        else:
+            self.conn.execute("ROLLBACK")
