@@ -22,21 +22,32 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     409: {"model": ErrorOut, "description": "Conflict with the resource's state"},
     413: {"description": "Request body too large"},
     422: {"model": ErrorOut, "description": "Invalid input; the message names the field"},
+    503: {"model": ErrorOut, "description": "The job store or runner is not running in this server"},
 }
 
 
 class ApiError(Exception):
     """An error with a status code, a message and (for bad input) the field it concerns."""
 
-    def __init__(self, status: int, detail: str, field: str | None = None, type_: str = "value_error") -> None:
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        field: str | None = None,
+        type_: str = "value_error",
+        items: list[dict[str, str]] | None = None,
+    ) -> None:
         super().__init__(detail)
         self.status = status
         self.detail = detail
         self.field = field
         self.type = type_
+        self.items = items
 
     def body(self) -> dict[str, Any]:
         """The ErrorOut body."""
+        if self.items is not None:
+            return {"detail": self.detail, "errors": self.items}
         errors = [] if self.field is None else [{"field": self.field, "message": self.detail, "type": self.type}]
         named = self.field is None or self.detail.startswith(self.field)
         text = self.detail if named else f"{self.field}: {self.detail}"

@@ -331,34 +331,88 @@ class BeliefOut(Out):
 
 
 # ----------------------------------------------------------------------------------------------------------- jobs
+class JobCreate(Strict):
+    """A sweep (jobs.spec.JobSpec): a study preset fills every grid field left out; `custom` is a free grid."""
+
+    study: Literal["pareto", "correlation", "correlation-robustness", "domain-robustness", "custom"] | None = Field(
+        None, description="study preset (default custom)"
+    )
+    planners: list[str] | str | None = Field(None, description="planner names, or 'all' for the six paper planners")
+    lams: list[float] | str | None = Field(None, description="λ values; 0 also ends episodes on brake / speed")
+    rhos: list[float] | str | None = Field(None, description="world correlations ρ_sim in [0, 1]")
+    plan_rhos: list[float] | str | None = Field(None, description="planning correlations ρ_plan (null: ρ_sim)")
+    expansions: list[float] | str | None = Field(None, description="world domain expansion factors f > 0")
+    episodes: int | None = Field(None, ge=1, le=10**9, description="episodes per cell")
+    seed: int | None = Field(None, ge=0, le=2**53, description="base seed: episode k of every cell uses seed + k")
+    iterations: int | None = Field(None, ge=1, le=ITERATIONS_MAX, description="search iterations per decision")
+    depth: int | None = Field(None, ge=1, le=DEPTH_MAX, description="search depth")
+
+
 class JobOut(Out):
     """A job: its spec, status, progress and ETA."""
 
     model_config = ConfigDict(extra="allow")
 
-    id: str
+    id: int
     status: str = Field(description="queued / running / done / failed / cancelled")
+    study: str
     spec: dict[str, Any]
+    cells: int = Field(description="cells in the grid")
     total: int = Field(description="episodes in the job")
     done: int = Field(description="episodes stored")
     failed: int = Field(0, description="episodes that raised")
     progress: float = Field(description="done / total in [0, 1]")
     eta_s: float | None = Field(None, description="estimated seconds left (null: unknown)")
+    rate: float | None = Field(None, description="episodes per second of the current run")
     created_at: float | None = None
     started_at: float | None = None
     finished_at: float | None = None
+    updated_at: float | None = None
     error: str | None = None
+    runs: int = Field(0, description="times a runner started this job")
     resumed: bool = Field(False, description="POST only: an identical unfinished job was resumed")
 
 
 class JobListOut(Out):
-    """All jobs, newest first."""
+    """Jobs, newest first."""
 
     jobs: list[JobOut]
 
 
-class RowsOut(Out):
-    """Table rows (cells or episodes) of a job."""
+class CellsOut(Out):
+    """Per-cell aggregates of a job (jobs.aggregate.CellStats)."""
 
-    id: str
+    id: int
+    cells: list[dict[str, Any]]
+
+
+class EpisodeRowsOut(Out):
+    """Stored episode rows of a job (SPEC §8 fields plus cell, episode, elapsed_s, run), in (cell, episode) order."""
+
+    id: int
+    total: int = Field(description="rows stored for the job (or the cell)")
+    offset: int
     rows: list[dict[str, Any]]
+
+
+class JobErrorsOut(Out):
+    """Episodes that raised, with their tracebacks."""
+
+    id: int
+    errors: list[dict[str, Any]]
+
+
+class PlotOut(Out):
+    """One plot of a job."""
+
+    name: str
+    title: str
+    svg: str
+    png: str
+
+
+class PlotListOut(Out):
+    """The plots a job's grid supports."""
+
+    id: int
+    plots: list[PlotOut]

@@ -20,6 +20,8 @@ class ServerSettings:
     port: int = 8000
     db_path: str = str(DEFAULT_DB)
     workers: int | None = None  # job worker processes; None: CPU count
+    job_backend: str = "local"  # jobs executor: local (process pool), ray, or inline (tests)
+    ray_address: str | None = None  # with job_backend = ray: an existing cluster (None: start a local one)
     viser_port: int | None = 8080  # None or 0: no viser view
     api_key: str | None = None  # when set, mutating endpoints require X-API-Key
     cors_origins: tuple[str, ...] = ()  # empty: no CORS headers at all
@@ -63,6 +65,8 @@ def _parse(name: str, raw: str, default: Any) -> Any:
         return tuple(o.strip() for o in raw.split(",") if o.strip())
     if isinstance(default, bool):
         return raw.strip().lower() in ("1", "true", "yes", "on")
+    if name in ("api_key", "ray_address"):
+        return raw
     if isinstance(default, int) or name in ("workers", "viser_port"):
         return int(raw)
     if isinstance(default, float):
