@@ -92,6 +92,7 @@ def dpw_search(
         d = 0
         plen = 0
         leaf = 0.0
+        created = False
         while not s_term[node] and d < depth:
             if s_acount[node] < 0:
                 na = expand(model, S[node], pv, node, na, s_astart, s_acount, a_action, a_acc, a_lat, a_parent)
@@ -142,6 +143,7 @@ def dpw_search(
                 path_r[plen] = r
                 plen += 1
                 leaf = v
+                created = True
                 break
             pick = rng.integers(0, a_nchild[a])
             child = a_head[a]
@@ -153,6 +155,8 @@ def dpw_search(
             cur[:, :] = S[child]
             curm[:] = SM[child]
             d += 1
+        if not created:
+            s_N[node] += 1
         q = leaf
         for i in range(plen - 1, -1, -1):
             q = path_r[i] + gamma * q

@@ -138,6 +138,7 @@ def pomcpow_search(
         d = 0
         plen = 0
         leaf = 0.0
+        created = False
         while not o_term[node] and d < depth:
             if o_acount[node] < 0:
                 na = expand(model, O[node], pv, node, na, o_astart, o_acount, a_action, a_acc, a_lat, a_parent)
@@ -194,6 +195,7 @@ def pomcpow_search(
                 path_r[plen] = r
                 plen += 1
                 leaf = v
+                created = True
                 break
             pick = rng.integers(0, a_nchild[a])
             child = a_head[a]
@@ -213,6 +215,8 @@ def pomcpow_search(
             draw_from_node(child, O, p_head, p_next, p_theta, p_w, pv, rng, cur, th)
             curm[:] = OM[child]
             d += 1
+        if not created:
+            o_N[node] += 1
         q = leaf
         for i in range(plen - 1, -1, -1):
             q = path_r[i] + gamma * q

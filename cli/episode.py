@@ -1,0 +1,80 @@
+"""`lanechange episode`: run one closed-loop episode of a planner and print its SPEC §8 record."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from cli.main import CliError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("episode", help="run one closed-loop planning episode")
+    p.add_argument("--planner", default="pomcpow", help="planner name (see GET /api/planners)")
+    p.add_argument("--lam", type=float, default=1.0, help="safety weight λ (>= 0)")
+    p.add_argument("--rho", type=float, default=0.0, help="world parameter correlation ρ in [0, 1]")
+    p.add_argument("--plan-rho", type=float, default=None, help="ρ the planner assumes (default: --rho)")
+    p.add_argument("--expansion", type=float, default=1.0, help="world domain expansion factor f > 0")
+    p.add_argument("--plan-expansion", type=float, default=1.0, help="planner's domain expansion factor")
+    p.add_argument("--terminate-unsafe", action="store_true", help="end on a hard brake or a too-slow car")
+    p.add_argument("--iterations", type=int, default=1000, help="search iterations per decision")
+    p.add_argument("--depth", type=int, default=40, help="search depth (tree plus rollout)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the record as one JSON object")
+    p.set_defaults(func=run)
+
+
+def validate(args: argparse.Namespace) -> None:
+    """One-line errors for bad values (exit code 2)."""
+    from core.planners import PLANNER_NAMES
+
+    if args.planner not in PLANNER_NAMES:
+        raise CliError(f"--planner: unknown planner {args.planner!r}; choose from {', '.join(PLANNER_NAMES)}")
+    for name in ("rho", "plan_rho"):
+        v = getattr(args, name)
+        if v is not None and not 0.0 <= v <= 1.0:
+            raise CliError(f"--{name.replace('_', '-')} must be in [0, 1], got {v}")
+    for name in ("expansion", "plan_expansion"):
+        if not getattr(args, name) > 0.0:
+            raise CliError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    if args.lam < 0:
+        raise CliError(f"--lam must be >= 0, got {args.lam}")
+    if args.iterations < 1:
+        raise CliError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.depth < 1:
+        raise CliError(f"--depth must be >= 1, got {args.depth}")
+
+
+def run(args: argparse.Namespace) -> int:
+    validate(args)
+    from core.episode import Episode, EpisodeConfig
+
+    cfg = EpisodeConfig(
+        planner=args.planner,
+        lam=args.lam,
+        rho=args.rho,
+        plan_rho=args.plan_rho,
+        expansion=args.expansion,
+        plan_expansion=args.plan_expansion,
+        terminate_unsafe=args.terminate_unsafe,
+        seed=args.seed,
+        iterations=args.iterations,
+        depth=args.depth,
+    )
+    ep = Episode(cfg)
+    if args.json:
+        rec = ep.run()
+        print(json.dumps(rec))
+        return 0
+    from tqdm import tqdm
+
+    with tqdm(total=ep.world.settings.max_steps, desc=f"{args.planner} seed {args.seed}", unit="step") as bar:
+        while not ep.done:
+            r = ep.step()
+            bar.update(1)
+            bar.set_postfix(action=r.to_dict()["action_name"], plan_ms=f"{r.plan_ms:.0f}")
+    rec = ep.record()
+    for k, v in rec.items():
+        print(f"{k:>15}: {v}", file=sys.stdout)
+    return 0

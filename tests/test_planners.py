@@ -1,0 +1,273 @@
+"""Planners and beliefs (SPEC §6–7): reference problems, widening, tree records, planner variants, episodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import params as P
+from core import toy
+from core.copula import aggressiveness
+from core.episode import Episode, EpisodeConfig
+from core.filters import make_belief
+from core.filters.belief import AGGRESSIVENESS, JOINT
+from core.model import LaneChangeModel
+from core.planners import PLANNER_NAMES, PlannerSettings, make_planner
+from core.planners.dpw import MODE_MDP, dpw_search
+from core.planners.mdp import root_decision
+from core.planners.models import MODEL_CHAIN, MODEL_TIGER
+from core.planners.pomcpow_kernel import pomcpow_search
+from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
+from core.rng import EpisodeStreams
+from core.settings import ModelSettings
+
+SEARCH = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
+SMALL = dict(iterations=60, depth=12)
+
+
+def no_belief(c: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.zeros((c, 1, 8)), np.ones((c, 1)), np.zeros(c, dtype=np.bool_)
+
+
+def root_of(out: tuple, astart: int, acount: int, action: int, n: int, q: int) -> tuple[int, np.ndarray, np.ndarray]:
+    a0, cnt = out[astart][0], out[acount][0]
+    return root_decision(out[n][a0 : a0 + cnt], out[q][a0 : a0 + cnt], out[action][a0 : a0 + cnt])
+
+
+def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
+    """Greedy reward says action 0 (0.5); lookahead through the stochastic branch says action 1 (0.722)."""
+    pv = ModelSettings().vector()
+    s, m = toy.chain_state()
+    for seed in range(3):
+        out = dpw_search(
+            MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, MODE_MDP, *no_belief(), False
+        )
+        action, q, _ = root_of(out, 11, 12, 13, 15, 16)
+        assert action == 1
+        assert q[0] == pytest.approx(0.5)
+        assert 0.5 < q[1] <= 0.95 * 1.0 + 1e-9, "UCB exploration below the root only biases Q(A, 1) down"
+
+
+@pytest.mark.parametrize("confident", [False, True])
+def test_pomcpow_tiger(confident: bool) -> None:
+    """Uniform belief: listen; tiger surely behind the left door: open the right one."""
+    pv = ModelSettings().vector()
+    s, m = toy.tiger_state()
+    theta = np.zeros((2, 2, 8))
+    theta[1, 1, 0] = 1.0  # particle 1: tiger right
+    w = np.array([[1.0, 1.0], [1.0, 0.0] if confident else [0.5, 0.5]])
+    tracked = np.array([False, True])
+    out = pomcpow_search(
+        MODEL_TIGER,
+        s,
+        m,
+        pv,
+        np.random.default_rng(1),
+        3000,
+        5,
+        10.0,
+        4.5,
+        0.1,
+        theta,
+        np.cumsum(w, axis=1),
+        tracked,
+        False,
+        30000,
+    )
+    action, _, _ = root_of(out, 12, 13, 14, 16, 17)
+    assert action == (2 if confident else 0)
+
+
+def busy_state(seed: int = 5, rho: float = 0.0):
+    model = LaneChangeModel(ModelSettings(rho=rho))
+    streams = EpisodeStreams.from_seed(seed)
+    return model, model.initial_state(streams.scene), streams
+
+
+def plan_tree(name: str, rho: float = 0.0, iterations: int = 300, seed: int = 5, rollouts: bool = False):
+    model, s, streams = busy_state(seed, rho)
+    planner = make_planner(name, model, PlannerSettings(iterations=iterations, depth=15, collect_rollouts=rollouts))
+    belief = None
+    if planner.belief_kind is not None:
+        belief = make_belief(planner.belief_kind, model.settings, s, streams.filter)
+    view = s if planner.needs_true_state else s.observation()
+    return planner.plan(view, belief, np.random.default_rng(seed)), s, belief, model
+
+
+@pytest.mark.parametrize("name", ["omniscient", "pomcpow"])
+def test_tree_record_consistent_and_widening_bounded(name: str) -> None:
+    d, s, _, model = plan_tree(name, rollouts=True)
+    t = d.tree
+    n = len(t["kind"])
+    parent = t["parent"].astype(int)
+    assert parent[0] == -1 and (parent[1:] >= 0).all() and (parent < n).all()
+    kids = parent[1:]
+    assert (t["kind"][kids] != t["kind"][1:]).all(), "state and action nodes alternate"
+    child_sum = np.zeros(n)
+    np.add.at(child_sum, parent[1:], t["visits"][1:])
+    is_a = t["kind"] == KIND_ACTION
+    assert np.array_equal(child_sum[is_a], t["visits"][is_a]), "an action's visits equal its children's"
+    assert child_sum[0] == t["visits"][0], "the root's visits equal its actions'"
+    is_s = t["kind"] == KIND_STATE
+    assert (child_sum[is_s] <= t["visits"][is_s]).all()
+    nchild = np.zeros(n)
+    np.add.at(nchild, parent[1:], 1)
+    st = PlannerSettings()
+    assert (nchild[is_a] <= st.k * t["visits"][is_a] ** st.alpha + 1).all()
+    assert d.n.sum() == t["visits"][0] == 300
+    mask, _, _ = model.actions(s)
+    assert mask[d.action]
+    assert set(np.flatnonzero(d.n > 0)) <= set(np.flatnonzero(mask)), "only legal actions are expanded"
+    j = tree_to_json(t, max_nodes=50)
+    assert j["n_nodes"] == 50 and len(j["parent"]) == 50
+    assert t["rollout_x"].shape[0] == len(t["rollout_node"]) > 0
+
+
+def test_unvisited_actions_tried_before_any_repeat() -> None:
+    model, s, _ = busy_state()
+    mask, _, _ = model.actions(s)
+    k = int(mask.sum())
+    d = make_planner("omniscient", model, PlannerSettings(iterations=k, depth=10)).plan(
+        s, None, np.random.default_rng(0)
+    )
+    assert (d.n[mask] == 1).all()
+
+
+def test_qmdp_draws_a_fresh_state_per_iteration_and_omniscient_uses_truth() -> None:
+    dq, s, _, model = plan_tree("qmdp")
+    do, _, _, _ = plan_tree("omniscient")
+    c = int(s.others()[0])
+    true_agg = aggressiveness(s.theta[c], model.settings)
+    for d, fresh in ((dq, True), (do, False)):
+        t = d.tree
+        first = (t["kind"] == KIND_STATE) & (t["depth"] == 1) & (t["ids"][:, c] == s.ids[c])
+        vals = t["agg"][first, c]
+        assert len(vals) > 5
+        if fresh:
+            assert np.std(vals) > 0.02
+        else:
+            assert np.allclose(vals, true_agg)
+
+
+def test_naive_mdp_redraws_behaviour_every_step() -> None:
+    d, s, _, _ = plan_tree("naive-mdp")
+    t = d.tree
+    c = int(s.others()[0])
+    deep = np.flatnonzero((t["kind"] == KIND_STATE) & (t["depth"] == 2) & (t["ids"][:, c] == s.ids[c]))
+    assert len(deep) > 0
+    grand = t["parent"][t["parent"][deep]]
+    assert (t["agg"][deep, c] != t["agg"][grand, c]).mean() > 0.9
+
+
+def test_assume_normal_and_mean_state_roots() -> None:
+    d, s, _, model = plan_tree("assume-normal")
+    t = d.tree
+    normal = aggressiveness(P.NORMAL, model.settings)
+    vals = t["agg"][t["kind"] == KIND_STATE][:, 1:]
+    assert np.allclose(vals[np.isfinite(vals)], normal)
+    d, s, belief, _ = plan_tree("mean-state-mdp")
+    assert belief.kind == AGGRESSIVENESS
+    mu = belief.mean_u()
+    for c in s.others():
+        assert d.tree["agg"][0, c] == pytest.approx(mu[c], abs=1e-9)
+
+
+def follow_filter(kind: str, rho: float, seed: int, steps: int = 20):
+    model = LaneChangeModel(ModelSettings(rho=rho))
+    streams = EpisodeStreams.from_seed(seed)
+    s = model.initial_state(streams.scene)
+    b = make_belief(kind, model.settings, s, streams.filter)
+    c = int(s.others()[0])
+    cid = s.ids[c]
+    for _ in range(steps):
+        a = model.heuristic(s)
+        _, acc, lat = model.actions(s)
+        r = model.step(s, a, streams.world)
+        b.update(s.observation(), acc[a], lat[a], r.state.observation(), streams.filter)
+        assert np.isfinite(b.weights).all()
+        s = r.state
+        if r.terminal or not s.present[c] or s.ids[c] != cid:
+            break
+    return b, s, c, model
+
+
+def test_aggressiveness_filter_concentrates_near_truth() -> None:
+    errs = []
+    for seed in range(4):
+        b, s, c, model = follow_filter(AGGRESSIVENESS, 1.0, seed)
+        if b.ids[c] != s.ids[c]:
+            continue
+        truth = aggressiveness(s.theta[c], model.settings)
+        sd = np.sqrt(b.weights[c] @ (b.u[c] - b.mean_u()[c]) ** 2)
+        assert sd < 0.2, "narrower than the uniform prior (0.29)"
+        errs.append(abs(b.mean_u()[c] - truth))
+    assert errs and np.mean(errs) < 0.12
+
+
+def test_joint_filter_v0_near_truth() -> None:
+    errs = []
+    for seed in range(4):
+        b, s, c, _ = follow_filter(JOINT, 0.0, seed)
+        if b.ids[c] != s.ids[c]:
+            continue
+        assert b.std_theta()[c, P.V0] < 2.5, "narrower than the prior's 3.25 m/s"
+        errs.append(abs(b.mean_theta()[c, P.V0] - s.theta[c, P.V0]))
+    assert errs and np.mean(errs) < 1.5
+
+
+def test_new_car_gets_prior_belief() -> None:
+    model, s, streams = busy_state(seed=2)
+    b = make_belief(JOINT, model.settings, s, streams.filter)
+    for _ in range(40):
+        a = model.heuristic(s)
+        _, acc, lat = model.actions(s)
+        r = model.step(s, a, streams.world)
+        b.update(s.observation(), acc[a], lat[a], r.state.observation(), streams.filter)
+        if r.entered_slot >= 0:
+            c = r.entered_slot
+            assert b.ids[c] == r.state.ids[c]
+            assert np.allclose(b.weights[c], 1.0 / b.m)
+            assert abs(b.mean_theta()[c, P.V0] - 33.3) < 0.5
+            return
+        s = r.state
+        if r.terminal:
+            break
+    pytest.skip("no car entered in this scene")
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
+@pytest.mark.parametrize("name", SEARCH)
+def test_every_planner_completes_episodes(name: str, rho: float) -> None:
+    cfg = EpisodeConfig(planner=name, rho=rho, seed=11, **SMALL)
+    ep = Episode(cfg)
+    rec = ep.run()
+    assert rec["terminal"] in ("lane", "distance", "steps")
+    assert rec["steps"] == len(ep.history) >= 1
+    assert rec["iterations"] == SMALL["iterations"]
+
+
+@pytest.mark.parametrize("name", ["pomcpow", "qmdp", "naive-mdp"])
+def test_same_seed_same_actions(name: str) -> None:
+    runs = []
+    for _ in range(2):
+        ep = Episode(EpisodeConfig(planner=name, rho=0.5, seed=4, **SMALL))
+        ep.run()
+        runs.append([h.action for h in ep.history])
+    assert runs[0] == runs[1]
+    other = Episode(EpisodeConfig(planner=name, rho=0.5, seed=5, **SMALL))
+    other.run()
+    assert other.state.distance != ep.state.distance
+
+
+def test_registry_and_belief_kinds() -> None:
+    assert set(SEARCH) | {"heuristic"} == set(PLANNER_NAMES)
+    m0 = LaneChangeModel(ModelSettings(rho=0.0))
+    m1 = LaneChangeModel(ModelSettings(rho=1.0))
+    st = PlannerSettings(iterations=10)
+    assert make_planner("qmdp", m0, st).belief_kind == JOINT
+    assert make_planner("pomcpow", m1, st).belief_kind == AGGRESSIVENESS
+    assert make_planner("mean-state-mdp", m0, st).belief_kind == AGGRESSIVENESS
+    with pytest.raises(ValueError, match="unknown planner"):
+        make_planner("nope", m0, st)
+    with pytest.raises(ValueError, match="iterations"):
+        PlannerSettings(iterations=0)
