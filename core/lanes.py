@@ -107,31 +107,51 @@ def centre_neighbours(s: np.ndarray, c: int, out: np.ndarray) -> None:
     out = [lead, follow, lead_left, follow_left, lead_right, follow_right] (slot or -1).  For a car at a centre,
     sharing a lane with it is the same as occupying its lane.
     """
-    for k in range(6):
-        out[k] = -1
-    lane = s[Y, c]
-    xc = s[X, c]
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
+    lane = ys[c]
+    xc = xs[c]
+    inf = math.inf
+    l0, f0, l1, f1, l2, f2 = -1, -1, -1, -1, -1, -1
+    lx0, lx1, lx2 = inf, inf, inf
+    fx0, fx1, fx2 = -inf, -inf, -inf
+    near = 1.0 - 1e-9
     for j in range(s.shape[1]):
-        if j == c or s[PRES, j] < 0.5:
+        if j == c or ps[j] < 0.5:
             continue
-        yj = s[Y, j]
-        if abs(yj - lane) > 2.0 - 1e-9:
+        dy = ys[j] - lane
+        if dy <= -2.0 or dy >= 2.0:
             continue
-        xj = s[X, j]
+        xj = xs[j]
         ahead = xj > xc or (xj == xc and j < c)
-        if occupies(yj, lane):
-            _keep_nearest(s, out, 0, j, xj, ahead)
-        if occupies(yj, lane + 1.0):
-            _keep_nearest(s, out, 2, j, xj, ahead)
-        if occupies(yj, lane - 1.0):
-            _keep_nearest(s, out, 4, j, xj, ahead)
-
-
-@kernel
-def _keep_nearest(s: np.ndarray, out: np.ndarray, base: int, j: int, xj: float, ahead: bool) -> None:
-    """Record j as the leader out[base] or follower out[base + 1] of a lane if it is nearer than the current one."""
-    if ahead:
-        if out[base] < 0 or xj < s[X, out[base]]:
-            out[base] = j
-    elif out[base + 1] < 0 or xj > s[X, out[base + 1]]:
-        out[base + 1] = j
+        if abs(dy) < near:
+            if ahead:
+                if xj < lx0:
+                    lx0 = xj
+                    l0 = j
+            elif xj > fx0:
+                fx0 = xj
+                f0 = j
+        if abs(dy - 1.0) < near:
+            if ahead:
+                if xj < lx1:
+                    lx1 = xj
+                    l1 = j
+            elif xj > fx1:
+                fx1 = xj
+                f1 = j
+        if abs(dy + 1.0) < near:
+            if ahead:
+                if xj < lx2:
+                    lx2 = xj
+                    l2 = j
+            elif xj > fx2:
+                fx2 = xj
+                f2 = j
+    out[0] = l0
+    out[1] = f0
+    out[2] = l1
+    out[3] = f1
+    out[4] = l2
+    out[5] = f2
