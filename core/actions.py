@@ -40,13 +40,18 @@ def ongoing_direction(s: np.ndarray) -> int:
 @kernel
 def ego_safe_acc_in_lane(s: np.ndarray, lane: float, pv: np.ndarray) -> float:
     """max_safe_acc of the ego against the nearest car ahead occupying `lane` (+inf when the lane ahead is free)."""
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
     best = -1
-    xe = s[X, 0]
+    bx = INF
+    xe = xs[0]
     for j in range(1, s.shape[1]):
-        if s[PRES, j] < 0.5 or not occupies(s[Y, j], lane) or s[X, j] < xe:
+        if ps[j] < 0.5 or xs[j] < xe or not occupies(ys[j], lane):
             continue
-        if best < 0 or s[X, j] < s[X, best]:
+        if xs[j] < bx:
             best = j
+            bx = xs[j]
     if best < 0:
         return INF
     return max_safe_acc(s[X, best] - xe - pv[P_LCAR], s[V, 0], s[V, best], pv[P_DT], pv[P_BMAX])
@@ -67,16 +72,19 @@ def ego_safe_acc_now(s: np.ndarray, pv: np.ndarray) -> float:
 @kernel
 def lane_change_blocked(s: np.ndarray, entered: float, pv: np.ndarray) -> bool:
     """A lane-change start is blocked by a car alongside or one behind that could not stop behind the braking ego."""
-    xe = s[X, 0]
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
+    xe = xs[0]
     ve = s[V, 0]
-    cur = s[Y, 0]
+    cur = ys[0]
     l_car = pv[P_LCAR]
     for j in range(1, s.shape[1]):
-        if s[PRES, j] < 0.5 or s[X, j] >= xe + l_car:
+        if ps[j] < 0.5 or xs[j] >= xe + l_car:
             continue
-        if not (occupies(s[Y, j], cur) or occupies(s[Y, j], entered)):
+        if not (occupies(ys[j], cur) or occupies(ys[j], entered)):
             continue
-        gap = xe - s[X, j] - l_car
+        gap = xe - xs[j] - l_car
         if gap <= 0.0:
             return True
         if max_safe_acc(gap, s[V, j], ve, pv[P_DT], pv[P_BMAX]) < pv[P_LC_FOLLOW_ACC]:

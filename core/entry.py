@@ -35,12 +35,18 @@ from core.params import (
 @kernel
 def lane_clearance(s: np.ndarray, lane: float, back: bool, v_new: float, th: np.ndarray, pv: np.ndarray) -> float:
     """Clearance for a new car entering `lane` at the back (x = 0) or front (x = scene length); +inf if empty."""
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
     best = -1
+    bx = 0.0
     for j in range(s.shape[1]):
-        if s[PRES, j] < 0.5 or not occupies(s[Y, j], lane):
+        if ps[j] < 0.5 or not occupies(ys[j], lane):
             continue
-        if best < 0 or (back and s[X, j] < s[X, best]) or (not back and s[X, j] > s[X, best]):
+        xj = xs[j]
+        if best < 0 or (back and xj < bx) or (not back and xj > bx):
             best = j
+            bx = xj
     if best < 0:
         return math.inf
     l_car = pv[P_LCAR]
