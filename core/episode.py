@@ -132,6 +132,15 @@ class Episode:
         self.history.append(rec)
         return rec
 
+    def step_n(self, n: int) -> list[StepRecord]:
+        """Up to n closed-loop steps (fewer when the episode ends)."""
+        out = []
+        for _ in range(n):
+            if self.done:
+                break
+            out.append(self.step())
+        return out
+
     def run(self) -> dict[str, Any]:
         while not self.done:
             self.step()
