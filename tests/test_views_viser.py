@@ -1,0 +1,96 @@
+"""viser live view: offline client page, scene contents after a step, port checks, the command queue."""
+
+from __future__ import annotations
+
+import re
+import socket
+import threading
+import urllib.request
+
+import numpy as np
+import pytest
+from server_helpers import free_port
+
+from core.episode import EpisodeConfig
+from server.views.viser_view import PortInUseError, ViserView, check_port_free
+
+pytest.importorskip("viser")
+
+
+@pytest.fixture(scope="module")
+def view():
+    v = ViserView("127.0.0.1", free_port(), EpisodeConfig(planner="pomcpow", seed=2, iterations=40)).start()
+    v.wait_idle()
+    yield v
+    v.stop()
+
+
+def test_client_page_is_served_offline(view):
+    html = urllib.request.urlopen(view.url, timeout=10).read().decode("utf-8", "replace")
+    assert len(html) > 100_000  # the bundled client, not a loader
+    assert "<html" in html.lower()
+    # No script or stylesheet from the internet.
+    external = re.findall(r"""<(?:script|link)[^>]+(?:src|href)=["'](https?://[^"']+)""", html)
+    assert external == []
+
+
+def test_scene_after_a_step_holds_cars_tree_and_particles(view):
+    view.submit("step", wait=True)
+    assert view.error == ""
+    assert view.scene is not None and view.scene.action >= 0
+    nodes = view.server.scene._handle_from_node_name
+    assert "/tree" in nodes and "/particles" in nodes and "/values" in nodes and "/road/dashes" in nodes
+    n_cars = view.scene.n_cars
+    shown = [h for k, h in nodes.items() if re.fullmatch(r"/cars/\d+", k) and h.visible]
+    assert len(shown) == n_cars >= 2
+    tree = nodes["/tree"]
+    assert tree.visible and tree.points.shape[1:] == (2, 3) and len(tree.points) == len(view.scene.seg_points) > 0
+    parts = nodes["/particles"]
+    assert parts.visible and len(parts.points) == len(view.scene.part_points3) > 0
+    assert parts.points.dtype == np.float32  # float16 would round positions near x = 100
+    assert nodes["/values"].visible and len(nodes["/values"].points) == len(view.scene.value_points)
+
+
+def test_layer_toggles_and_new_episode(view):
+    view.submit("layers", {"rollouts": False}, wait=True)
+    tree = view.server.scene._handle_from_node_name["/tree"]
+    assert len(tree.points) < len(view.scene.seg_points)
+    view.submit("layers", {"particles": False}, wait=True)
+    assert not view.server.scene._handle_from_node_name["/particles"].visible
+    view.submit("layers", {"rollouts": True, "particles": True}, wait=True)
+    view.submit("new", EpisodeConfig(planner="omniscient", seed=5, iterations=30), wait=True)
+    assert view.episode.config.planner == "omniscient" and view.episode.steps == 0
+    assert view.episode.config.collect_tree and view.episode.config.collect_rollouts
+
+
+def test_gui_callbacks_only_queue(view):
+    """Commands run on the worker thread, never on the caller's (viser's thread pool)."""
+    seen = []
+    orig = view._step
+
+    def spy() -> None:
+        seen.append(threading.current_thread().name)
+        orig()
+
+    view._step = spy
+    try:
+        view.submit("step")  # returns at once
+        view.wait_idle()
+    finally:
+        view._step = orig
+    assert seen == ["viser-view-worker"]
+
+
+def test_port_in_use_is_an_error(view):
+    with pytest.raises(PortInUseError, match=str(view.port)):
+        check_port_free("127.0.0.1", view.port)
+    with pytest.raises(PortInUseError):
+        ViserView("127.0.0.1", view.port, start_episode=False).start()
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen()
+    try:
+        with pytest.raises(PortInUseError):
+            check_port_free("127.0.0.1", s.getsockname()[1])
+    finally:
+        s.close()
