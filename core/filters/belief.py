@@ -68,25 +68,42 @@ class Belief:
                 self.init_car(c, int(ids[c]), rng)
 
     def update(self, prev: State, action_acc: float, action_lat: int, obs: State, rng: np.random.Generator) -> None:
-        """Resample, propagate jointly through the simulator, weigh by the observed step (SPEC §6)."""
+        """Resample, propagate jointly through the simulator, weigh by the observed step (SPEC §6).
+
+        Every car of `prev` with a filter moves with its particles; a car without one (none in normal use) moves as
+        the normal driver.  Cars still in `obs` are weighed; departed cars are dropped and new ones get the prior.
+        """
         C = prev.capacity
+        present = prev.present
         tracked = np.zeros(C, dtype=np.bool_)
-        for c in range(1, C):
-            tracked[c] = prev.present[c] and obs.present[c] and self.ids[c] == prev.ids[c] == obs.ids[c]
+        tracked[1:] = present[1:] & (self.ids[1:] == prev.ids[1:])
+        weigh = tracked & obs.present & (obs.ids == prev.ids)
+        base = prev.copy()
+        loose = np.flatnonzero(present & ~tracked)
+        base.theta[loose[loose > 0]] = P.NORMAL
         idx = np.empty(self.m, dtype=np.int64)
-        for c in np.nonzero(tracked)[0]:
+        for c in np.flatnonzero(tracked):
             low_variance_indices(self.weights[c], self.m, rng.random(), idx)
-            perm = rng.permutation(self.m)
-            pick = idx[perm]
+            pick = idx[rng.permutation(self.m)]
             self.theta[c] = self.theta[c][pick]
             if self.kind == AGGRESSIVENESS:
                 self.u[c] = self.u[c][pick]
                 self._jitter(c, rng)
         w = np.zeros((C, self.m))
         propagate_and_weigh(
-            prev.data, prev.meta, self.theta, tracked, float(action_acc), int(action_lat), obs.data, self.pv, rng, w
+            base.data,
+            base.meta,
+            self.theta,
+            tracked,
+            weigh,
+            float(action_acc),
+            int(action_lat),
+            obs.data,
+            self.pv,
+            rng,
+            w,
         )
-        for c in np.nonzero(tracked)[0]:
+        for c in np.flatnonzero(weigh):
             total = w[c].sum()
             if not np.isfinite(total) or total <= 0.0:
                 self.init_car(c, int(obs.ids[c]), rng)

@@ -50,6 +50,7 @@ def propagate_and_weigh(
     meta: np.ndarray,
     thetas: np.ndarray,
     tracked: np.ndarray,
+    weigh: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     obs: np.ndarray,
@@ -59,8 +60,9 @@ def propagate_and_weigh(
 ) -> None:
     """Propagate M scenes (scene m: car c has behaviour thetas[c, m]) one step; weigh each car's particle.
 
-    thetas: (C, M, 8); tracked[c]: car c is filtered (present in s and in obs with the same id); w_out: (C, M).
-    Entries are off in pv, so every scene keeps its slots.
+    thetas: (C, M, 8); tracked[c]: car c's particles drive it (every other present car keeps its behaviour in s);
+    weigh[c]: car c is also in obs with the same id and gets weights in w_out (C, M).  Entries are off in pv, so
+    every scene keeps its slots.
     """
     C = s.shape[1]
     M = thetas.shape[1]
@@ -80,7 +82,7 @@ def propagate_and_weigh(
             rnd[i] = rng.random()
         step_core(a, meta, ego_acc, ego_lat, False, rnd, pv, b, mb, info, work, th)
         for c in range(1, C):
-            if tracked[c]:
+            if weigh[c]:
                 w_out[c, m] = car_likelihood(
                     b[P.X, c], b[P.Y, c], b[P.V, c], thetas[c, m, P.A_MAX], obs[P.X, c], obs[P.Y, c], obs[P.V, c], pv
                 )
