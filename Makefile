@@ -33,5 +33,20 @@ test: $(STAMP) lint
 bench: $(STAMP)
 	$(BIN)/lanechange bench sim --json
 
+# `make reproduce-small`: the four SPEC §8 studies at a small episode count (about an hour on 2 cores), then the
+# report (plots, cells.csv, summary.md) in $(SMALL_OUT). Re-running it resumes an interrupted sweep.
+SMALL_EPISODES ?= 20
+SMALL_ITERATIONS ?= 300
+SMALL_DB ?= data/reproduce-small.sqlite
+SMALL_OUT ?= docs/reproduce-small
+SMALL_FLAGS = --episodes $(SMALL_EPISODES) --iterations $(SMALL_ITERATIONS) --db $(SMALL_DB)
+
+reproduce-small: $(STAMP)
+	$(BIN)/lanechange sweep --study pareto $(SMALL_FLAGS)
+	$(BIN)/lanechange sweep --study correlation $(SMALL_FLAGS)
+	$(BIN)/lanechange sweep --study correlation-robustness $(SMALL_FLAGS)
+	$(BIN)/lanechange sweep --study domain-robustness $(SMALL_FLAGS)
+	$(BIN)/lanechange report --all --db $(SMALL_DB) --out $(SMALL_OUT)
+
 clean:
 	rm -rf $(VENV) build *.egg-info

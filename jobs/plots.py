@@ -15,13 +15,12 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
+from jobs.aggregate import CellStats
 
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from jobs.aggregate import CellStats  # noqa: E402
+# Figures are built with the object-oriented API (no pyplot state), so threads may build them concurrently;
+# they are drawn by whatever backend savefig picks (Agg for PNG, the SVG backend for SVG).
 
 # The paper's styles (its pgfplots marks and colours); anything else cycles through the tab10 palette.
 PLANNER_STYLES: dict[str, dict[str, Any]] = {
@@ -61,7 +60,7 @@ def planner_style(name: str) -> dict[str, Any]:
     """Colour, marker and line style of a planner's curve."""
     if name in PLANNER_STYLES:
         return dict(PLANNER_STYLES[name])
-    palette = plt.get_cmap("tab10").colors
+    palette = matplotlib.colormaps["tab10"].colors
     return {"color": palette[sum(map(ord, name)) % len(palette)], "marker": "v", "linestyle": "-."}
 
 
@@ -75,6 +74,11 @@ def load_reference() -> dict[str, Any]:
     """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners."""
     text = resources.files("jobs").joinpath("data/paper_scenario2_brakes_per_km.json").read_text()
     return json.loads(text)
+
+
+def _axes(width: float, height: float) -> tuple[Figure, Any]:
+    fig = Figure(figsize=(width, height))
+    return fig, fig.subplots()
 
 
 def _v(x: float | None) -> float:
@@ -122,7 +126,7 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
     one curve per planner through its λ values, standard-error bars on both axes.  On the ρ = 1 brakes plot the
     paper's curves are overlaid, faint and dashed."""
     xkey = {"unsafe": "unsafe_fraction", "brakes": "hard_brakes_per_km"}[metric]
-    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    fig, ax = _axes(5.2, 4.6)
     for planner, pc in _by_planner([c for c in cells if c.rho_sim == rho]).items():
         pc = sorted(pc, key=lambda c: c.lam)
         _curve(
@@ -166,7 +170,7 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
 
 def correlation_figure(cells: Sequence[CellStats]) -> Figure:
     """Safe-and-successful fraction against ρ, one curve per planner, 68 % Hoeffding error bars."""
-    fig, ax = plt.subplots(figsize=(5.2, 4.2))
+    fig, ax = _axes(5.2, 4.2)
     for planner, pc in _by_planner(cells).items():
         pc = sorted(pc, key=lambda c: c.rho_sim)
         _curve(
@@ -189,12 +193,12 @@ def correlation_figure(cells: Sequence[CellStats]) -> Figure:
 def correlation_robustness_figure(cells: Sequence[CellStats], upper: Sequence[CellStats] = ()) -> Figure:
     """Safe-and-successful fraction against ρ_sim for planners that plan with a fixed ρ_plan (one curve per
     planner and ρ_plan), with `upper` (e.g. Omniscient at ρ_plan = ρ_sim) dashed; Hoeffding error bars."""
-    fig, ax = plt.subplots(figsize=(5.2, 4.2))
+    fig, ax = _axes(5.2, 4.2)
     groups: dict[tuple[str, float], list[CellStats]] = {}
     for c in cells:
         groups.setdefault((c.planner, c.rho_plan), []).append(c)
     plan_rhos = sorted({k[1] for k in groups})
-    cmap = plt.get_cmap("coolwarm")
+    cmap = matplotlib.colormaps["coolwarm"]
     for (planner, rp), pc in sorted(groups.items()):
         pc = sorted(pc, key=lambda c: c.rho_sim)
         t = 0.0 if len(plan_rhos) == 1 else plan_rhos.index(rp) / (len(plan_rhos) - 1)
@@ -235,7 +239,7 @@ def correlation_robustness_figure(cells: Sequence[CellStats], upper: Sequence[Ce
 def domain_robustness_figure(cells: Sequence[CellStats]) -> Figure:
     """Safe-and-successful fraction against the world's expansion factor f (planners use 1), one curve per
     planner, Hoeffding error bars."""
-    fig, ax = plt.subplots(figsize=(5.2, 4.4))
+    fig, ax = _axes(5.2, 4.4)
     for planner, pc in _by_planner(cells).items():
         pc = sorted(pc, key=lambda c: c.expansion)
         _curve(
@@ -349,13 +353,13 @@ def _dedupe(cells: Sequence[CellStats]) -> list[CellStats]:
 
 
 def save_figure(fig: Figure, out_dir: str | Path, stem: str) -> list[Path]:
-    """Write stem.svg and stem.png (150 dpi) and close the figure; returns the paths."""
+    """Write stem.svg and stem.png (150 dpi), then clear the figure; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{stem}.svg", out / f"{stem}.png"]
     fig.savefig(paths[0], bbox_inches="tight")
     fig.savefig(paths[1], dpi=150, bbox_inches="tight")
-    plt.close(fig)
+    fig.clear()
     return paths
 
 

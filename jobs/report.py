@@ -46,13 +46,12 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
     per_job = {job["id"]: aggregate_job(store, job["id"]) for job in jobs}
     all_cells = [c for cells in per_job.values() for c in cells]
     csv_path, json_path = write_cells(all_cells, out)
-    multi = len(jobs) > 1
+    used: set[str] = set()
     md = ["# Experiment report", ""]
     figures: list[dict[str, Any]] = []
     for job in jobs:
         cells = per_job[job["id"]]
         others = [c for c in all_cells if c.job_id != job["id"]] + cells
-        prefix = f"job{job['id']}_" if multi else ""
         spec = job["spec"]
         md += [
             f"## Job {job['id']}: {job['study']}",
@@ -65,10 +64,12 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
             summary_table(cells),
             "",
         ]
-        for fs in figures_for_job(cells, others, prefix):
-            paths = save_figure(fs.figure, out, fs.stem)
-            figures.append({"job_id": job["id"], "stem": fs.stem, "title": fs.title, "paths": [str(p) for p in paths]})
-            md += [f"### {fs.title}", "", f"![{fs.title}]({fs.stem}.png)", ""]
+        for fs in figures_for_job(cells, others):
+            stem = fs.stem if fs.stem not in used else f"job{job['id']}_{fs.stem}"  # two jobs, same figure
+            used.add(stem)
+            paths = save_figure(fs.figure, out, stem)
+            figures.append({"job_id": job["id"], "stem": stem, "title": fs.title, "paths": [str(p) for p in paths]})
+            md += [f"### {fs.title}", "", f"![{fs.title}]({stem}.png)", ""]
     md += [
         "Success, unsafe and hard brakes per km are given ± one standard error; safe & successful ± the 68 % "
         "Hoeffding radius sqrt(ln(2/0.32)/(2n)). Hard brakes per km = total hard brakes / total km driven.",

@@ -112,7 +112,8 @@ class JobRunner:
         self._est: dict[str, float] = {}  # seconds per episode, per planner
         self.current_job: int | None = None
         self.store_seconds = 0.0  # time spent writing results (for the overhead bench)
-        self.episode_seconds = 0.0  # worker time spent in episodes
+        self.episode_seconds = 0.0  # worker wall time spent in episodes
+        self.episode_cpu_seconds = 0.0  # worker CPU time spent in episodes
 
     # -- executor ----------------------------------------------------------------------------------------------
     @property
@@ -408,6 +409,7 @@ class JobRunner:
         outcome: EpisodeOutcome
         for outcome in result:
             self.episode_seconds += outcome.elapsed_s
+            self.episode_cpu_seconds += outcome.cpu_s
             if outcome.record is not None:
                 rows.append((outcome.cell, outcome.episode, outcome.record, outcome.elapsed_s))
                 planner = outcome.record["planner"]

@@ -12,11 +12,12 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from core.episode import EpisodeConfig
+if TYPE_CHECKING:
+    from core.episode import EpisodeConfig
 
 PAPER_PLANNERS: tuple[str, ...] = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
 STUDIES: tuple[str, ...] = ("pareto", "correlation", "correlation-robustness", "domain-robustness", "custom")
@@ -257,6 +258,8 @@ class JobSpec(BaseModel):
 
     def episode_config(self, cell: Cell, episode: int) -> EpisodeConfig:
         """The closed-loop configuration of episode `episode` (0-based) of `cell`."""
+        from core.episode import EpisodeConfig
+
         return EpisodeConfig(
             planner=cell.planner,
             lam=cell.lam,

@@ -38,6 +38,7 @@ class EpisodeOutcome:
     record: dict[str, Any] | None = None
     error: str | None = None
     traceback: str | None = None
+    cpu_s: float = 0.0  # CPU time of this process for the episode (elapsed_s minus time descheduled)
 
 
 def limit_threads() -> None:
@@ -76,22 +77,24 @@ def run_task(task: EpisodeTask) -> EpisodeOutcome:
     from core.episode import EpisodeConfig, run_episode
 
     seed = int(task.config.get("seed", 0))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         if seed in _fault_seeds():
             raise RuntimeError(f"injected fault for seed {seed} ({FAULT_SEEDS_ENV})")
         record = run_episode(EpisodeConfig(**task.config))
-        return EpisodeOutcome(task.job_id, task.cell, task.episode, seed, time.perf_counter() - t0, record=record)
+        out = EpisodeOutcome(task.job_id, task.cell, task.episode, seed, 0.0, record=record)
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the job goes on
-        return EpisodeOutcome(
+        out = EpisodeOutcome(
             task.job_id,
             task.cell,
             task.episode,
             seed,
-            time.perf_counter() - t0,
+            0.0,
             error=f"{type(exc).__name__}: {exc}",
             traceback=traceback.format_exc(),
         )
+    out.elapsed_s, out.cpu_s = time.perf_counter() - t0, time.process_time() - c0
+    return out
 
 
 def run_batch(tasks: list[EpisodeTask]) -> list[EpisodeOutcome]:

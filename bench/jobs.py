@@ -1,0 +1,179 @@
+"""`lanechange bench jobs`: runner throughput with 1 and 2 workers, store overhead, memory over a long sweep.
+
+Episodes are heuristic-planner episodes (about 1.5 ms each), the hardest case for the runner: per-episode costs in
+the parent (pickling, SQLite) weigh most when episodes are shortest. Prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+TARGET_SPEEDUP = 1.8
+TARGET_STORE_OVERHEAD = 0.02
+
+
+def _rss_mb(pid: int | str = "self") -> float:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def _spec(episodes_per_cell: int, seed: int) -> Any:
+    from jobs.spec import parse_spec
+
+    return parse_spec(
+        {"planners": ["heuristic"], "lams": [1.0, 2.0], "rhos": [0.0, 1.0], "episodes": episodes_per_cell, "seed": seed}
+    )
+
+
+def _throughput(workers: int, episodes: int, tmp: Path) -> dict[str, Any]:
+    from jobs.executors import LocalExecutor
+    from jobs.runner import JobRunner
+    from jobs.store import Store
+
+    store = Store(tmp / f"throughput{workers}.sqlite")
+    with LocalExecutor(workers) as ex:
+        runner = JobRunner(store, ex)
+        runner.run_job(store.create_job(_spec(10 * workers, 10**6)))  # warm-up: every worker loads its kernels
+        runner.store_seconds = runner.episode_seconds = runner.episode_cpu_seconds = 0.0
+        job_id = store.create_job(_spec(max(1, episodes // 4), 0))
+        cpu0 = _own_cpu()
+        t0 = time.perf_counter()
+        job = runner.run_job(job_id)
+        wall = time.perf_counter() - t0
+        parent_cpu = _own_cpu() - cpu0
+    n = job["episodes_done"]
+    return {
+        "workers": workers,
+        "episodes": n,
+        "wall_s": wall,
+        "episodes_per_s": n / wall,
+        "mean_episode_ms": 1e3 * runner.episode_seconds / max(n, 1),
+        "mean_episode_cpu_ms": 1e3 * runner.episode_cpu_seconds / max(n, 1),
+        "worker_cpu_utilisation": runner.episode_cpu_seconds / (wall * workers),
+        "parent_cpu_s": parent_cpu,
+        "store_s": runner.store_seconds,
+        "episode_s": runner.episode_seconds,
+    }
+
+
+def _own_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _store_micro(tmp: Path, n: int = 10_000, batch: int = 500) -> float:
+    """Seconds per episode to store results in runner-sized batches."""
+    from core.episode import EpisodeConfig, run_episode
+    from jobs.store import Store
+
+    store = Store(tmp / "micro.sqlite")
+    spec = _spec(n // 4, 0)
+    job_id = store.create_job(spec)
+    rec = run_episode(EpisodeConfig(planner="heuristic"))
+    keys = [(c.index, k) for k in range(spec.episodes) for c in spec.cells()]
+    t0 = time.perf_counter()
+    for i in range(0, len(keys), batch):
+        store.write_results(job_id, [(c, k, rec, 0.0) for c, k in keys[i : i + batch]], run=1)
+    return (time.perf_counter() - t0) / len(keys)
+
+
+def _memory(episodes: int, workers: int, tmp: Path) -> dict[str, Any]:
+    from jobs.executors import LocalExecutor
+    from jobs.runner import JobRunner
+    from jobs.store import Store
+
+    store = Store(tmp / "memory.sqlite")
+    samples: list[tuple[int, float]] = []
+    with LocalExecutor(workers) as ex:
+        runner = JobRunner(store, ex)
+        job_id = store.create_job(_spec(max(1, episodes // 4), 0))
+        runner.run_job(job_id, on_progress=lambda p: samples.append((p.done + p.failed, _rss_mb())))
+        pool = getattr(ex, "_pool", None)
+        worker_rss = [_rss_mb(p) for p in (getattr(pool, "_processes", None) or {})]
+    total = samples[-1][0] if samples else 0
+    after_warmup = [rss for n, rss in samples if n >= 0.1 * total] or [samples[-1][1]]
+    return {
+        "episodes": total,
+        "workers": workers,
+        "parent_rss_mb_at_10pct": after_warmup[0],
+        "parent_rss_mb_end": samples[-1][1],
+        "parent_rss_mb_max": max(r for _, r in samples),
+        "parent_growth_mb_after_10pct": samples[-1][1] - after_warmup[0],
+        "worker_rss_mb_end": worker_rss,
+    }
+
+
+def measure(episodes: int = 4000, sweep_episodes: int = 10_000) -> dict[str, Any]:
+    """Run every measurement and return the JSON-ready result."""
+    with tempfile.TemporaryDirectory(prefix="lanechange-bench-jobs-") as d:
+        tmp = Path(d)
+        load = os.getloadavg()
+        one = _throughput(1, episodes, tmp)
+        two = _throughput(2, episodes, tmp)
+        micro = _store_micro(tmp)
+        mem = _memory(sweep_episodes, 2, tmp)
+    speedup = two["episodes_per_s"] / one["episodes_per_s"]
+    overhead = one["store_s"] / one["episode_s"] if one["episode_s"] else float("nan")
+    return {
+        "episode": "heuristic planner, λ in {1, 2}, ρ in {0, 1}",
+        "cpu_count": os.cpu_count(),
+        "load_avg_before": list(load),
+        "workers_1": one,
+        "workers_2": two,
+        "episodes_per_s_1": one["episodes_per_s"],
+        "episodes_per_s_2": two["episodes_per_s"],
+        "speedup_2_vs_1": speedup,
+        "target_speedup": TARGET_SPEEDUP,
+        "store_overhead_fraction": overhead,
+        "store_us_per_episode": 1e6 * micro,
+        "store_overhead_fraction_micro": micro / (one["episode_s"] / max(one["episodes"], 1)),
+        "target_store_overhead": TARGET_STORE_OVERHEAD,
+        "memory": mem,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of `lanechange bench jobs` (args.json: JSON only; optional args.episodes, args.sweep_episodes)."""
+    episodes = int(getattr(args, "episodes", None) or 4000)
+    sweep_episodes = int(getattr(args, "sweep_episodes", None) or 10_000)
+    res = measure(episodes, sweep_episodes)
+    if getattr(args, "json", False):
+        print(json.dumps(res))
+        return 0
+    print(json.dumps(res, indent=1))
+    ok = res["speedup_2_vs_1"] >= TARGET_SPEEDUP and res["store_overhead_fraction"] <= TARGET_STORE_OVERHEAD
+    print(
+        f"2 workers: {res['speedup_2_vs_1']:.2f}x of 1 (target {TARGET_SPEEDUP}x); store overhead "
+        f"{100 * res['store_overhead_fraction']:.2f}% (target {100 * TARGET_STORE_OVERHEAD:.0f}%); parent RSS growth "
+        f"{res['memory']['parent_growth_mb_after_10pct']:.1f} MB over {res['memory']['episodes']} episodes"
+        + ("" if ok else "  [below target]"),
+        file=sys.stderr,
+    )
+    return 0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Optional flags for a `bench jobs` parser."""
+    p.add_argument("--json", action="store_true", help="print only the JSON object")
+    p.add_argument("--episodes", type=int, default=4000, help="episodes per throughput run")
+    p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=10_000, help="episodes, memory run")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(prog="python -m bench.jobs", description=__doc__)
+    add_arguments(parser)
+    sys.exit(run(parser.parse_args()))
