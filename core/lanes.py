@@ -66,24 +66,40 @@ def follower_in_lane(s: np.ndarray, i: int, lane: float, skip: int) -> int:
 @kernel
 def leader_shared(s: np.ndarray, i: int) -> int:
     """Nearest car ahead of i that shares a lane with it; -1 if none."""
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
+    xi = xs[i]
+    yi = ys[i]
     best = -1
+    bx = 0.0
     for j in range(s.shape[1]):
-        if j == i or s[PRES, j] < 0.5 or not share_lane(s[Y, i], s[Y, j]):
+        if j == i or ps[j] < 0.5 or not share_lane(yi, ys[j]):
             continue
-        if is_ahead(s, j, i) and (best < 0 or s[X, j] < s[X, best]):
+        xj = xs[j]
+        if (xj > xi or (xj == xi and j < i)) and (best < 0 or xj < bx):
             best = j
+            bx = xj
     return best
 
 
 @kernel
 def follower_shared(s: np.ndarray, i: int) -> int:
     """Nearest car behind i that shares a lane with it; -1 if none."""
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
+    xi = xs[i]
+    yi = ys[i]
     best = -1
+    bx = 0.0
     for j in range(s.shape[1]):
-        if j == i or s[PRES, j] < 0.5 or not share_lane(s[Y, i], s[Y, j]):
+        if j == i or ps[j] < 0.5 or not share_lane(yi, ys[j]):
             continue
-        if is_ahead(s, i, j) and (best < 0 or s[X, j] > s[X, best]):
+        xj = xs[j]
+        if (xi > xj or (xi == xj and i < j)) and (best < 0 or xj > bx):
             best = j
+            bx = xj
     return best
 
 
@@ -100,58 +116,62 @@ def idm_behind(s: np.ndarray, i: int, lead: int, l_car: float, free_gap: float) 
     return idm_acc(v, vl, gap, s[TH0 + V0, i], s[TH0 + T_GAP, i], s[TH0 + S0, i], s[TH0 + A_MAX, i], s[TH0 + B_COMF, i])
 
 
-@kernel
-def centre_neighbours(s: np.ndarray, c: int, out: np.ndarray) -> None:
-    """One scan for car c at a lane centre: leader/follower in its lane, the lane to the left and to the right.
+# Neighbour tables (int64, rows x max(C, n_lanes + 2)) built once per step by build_tables and read by the step:
+# T_ORDER[p] the slot of the p-th present car from the front (x descending, ties: lower slot first, as is_ahead);
+# T_POS[i] its position in that order (-1: absent); T_LO / T_HI the lowest / highest lane car i occupies (equal at a
+# centre); T_LAST scratch; rows T_LEAD + lane and T_LEAD + (n_lanes + 2) + lane, lane = 0..n_lanes+1, the nearest car
+# ahead / behind car i occupying `lane` (-1: none), filled for the lanes from T_LO - 1 to T_HI + 1 of car i only.
+T_ORDER, T_POS, T_LO, T_HI, T_LAST = range(5)
+T_LEAD = 5
 
-    out = [lead, follow, lead_left, follow_left, lead_right, follow_right] (slot or -1).  For a car at a centre,
-    sharing a lane with it is the same as occupying its lane.
-    """
-    xs = s[X]
-    ys = s[Y]
-    ps = s[PRES]
-    lane = ys[c]
-    xc = xs[c]
-    inf = math.inf
-    l0, f0, l1, f1, l2, f2 = -1, -1, -1, -1, -1, -1
-    lx0, lx1, lx2 = inf, inf, inf
-    fx0, fx1, fx2 = -inf, -inf, -inf
-    near = 1.0 - 1e-9
-    for j in range(s.shape[1]):
-        if j == c or ps[j] < 0.5:
+
+@kernel
+def table_shape(n_lanes: int, capacity: int) -> tuple[int, int]:
+    """Shape of the neighbour-table array for build_tables."""
+    return T_LEAD + 2 * (n_lanes + 2), max(capacity, n_lanes + 2)
+
+
+@kernel
+def build_tables(s: np.ndarray, n_lanes: int, tab: np.ndarray) -> int:
+    """Sort the present cars front to back and find every car's leader / follower per nearby lane; returns their
+    count.  Lane sets come from floor / ceil of y, so "occupies" and "shares a lane" are as in core.lanes (SPEC §2)."""
+    C = s.shape[1]
+    n = 0
+    for i in range(C):
+        if s[PRES, i] < 0.5:
+            tab[T_POS, i] = -1
             continue
-        dy = ys[j] - lane
-        if dy <= -2.0 or dy >= 2.0:
-            continue
-        xj = xs[j]
-        ahead = xj > xc or (xj == xc and j < c)
-        if abs(dy) < near:
-            if ahead:
-                if xj < lx0:
-                    lx0 = xj
-                    l0 = j
-            elif xj > fx0:
-                fx0 = xj
-                f0 = j
-        if abs(dy - 1.0) < near:
-            if ahead:
-                if xj < lx1:
-                    lx1 = xj
-                    l1 = j
-            elif xj > fx1:
-                fx1 = xj
-                f1 = j
-        if abs(dy + 1.0) < near:
-            if ahead:
-                if xj < lx2:
-                    lx2 = xj
-                    l2 = j
-            elif xj > fx2:
-                fx2 = xj
-                f2 = j
-    out[0] = l0
-    out[1] = f0
-    out[2] = l1
-    out[3] = f1
-    out[4] = l2
-    out[5] = f2
+        y = s[Y, i]
+        tab[T_LO, i] = int(math.floor(y + 1e-9))
+        tab[T_HI, i] = int(math.ceil(y - 1e-9))
+        x = s[X, i]
+        k = n
+        while k > 0 and x > s[X, tab[T_ORDER, k - 1]]:
+            tab[T_ORDER, k] = tab[T_ORDER, k - 1]
+            k -= 1
+        tab[T_ORDER, k] = i
+        n += 1
+    nr = n_lanes + 2
+    fol = T_LEAD + nr
+    for lane in range(nr):
+        tab[T_LAST, lane] = -1
+    for p in range(n):
+        i = tab[T_ORDER, p]
+        tab[T_POS, i] = p
+        lo = tab[T_LO, i]
+        hi = tab[T_HI, i]
+        for lane in range(lo - 1, hi + 2):
+            tab[T_LEAD + lane, i] = tab[T_LAST, lane]
+        for lane in range(lo, hi + 1):
+            tab[T_LAST, lane] = i
+    for lane in range(nr):
+        tab[T_LAST, lane] = -1
+    for p in range(n - 1, -1, -1):
+        i = tab[T_ORDER, p]
+        lo = tab[T_LO, i]
+        hi = tab[T_HI, i]
+        for lane in range(lo - 1, hi + 2):
+            tab[fol + lane, i] = tab[T_LAST, lane]
+        for lane in range(lo, hi + 1):
+            tab[T_LAST, lane] = i
+    return n

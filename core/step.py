@@ -1,4 +1,10 @@
-"""The compiled world step (SPEC §1–5): accelerations, MOBIL, coordination, kinematics, exits, entry, reward."""
+"""The compiled world step (SPEC §1–5): accelerations, MOBIL, coordination, kinematics, exits, entry, reward.
+
+The step is split so that the particle-filter batch (core.batch) can share the work that depends on the physical
+state only: `build_tables` (core.lanes) sorts the cars and finds every neighbour once; `step_physics` then runs
+one scene's accelerations, lane decisions, coordination, kinematics and exits with behaviour parameters read from
+any (8, C) matrix; `try_entry` and `finish_step` complete it.  `step_core` chains them for one plain state.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +13,14 @@ import math
 import numpy as np
 
 from core.entry import try_entry
-from core.idm import max_safe_acc, noisy_acc
+from core.idm import idm_acc, max_safe_acc, noisy_acc
 from core.jit import kernel
-from core.lanes import at_centre, centre_neighbours, idm_behind, leader_shared
-from core.mobil import mobil_from_neighbours
+from core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
 from core.params import (
     A_MAX,
+    A_THR,
+    B_COMF,
+    B_SAFE,
     I_EGO_LAT,
     I_ENTERED,
     I_LANE_REACHED,
@@ -22,6 +30,7 @@ from core.params import (
     I_SLOW,
     I_TERM,
     I_UNSAFE,
+    ID,
     M_DIST,
     M_STEPS,
     M_TIME,
@@ -42,7 +51,10 @@ from core.params import (
     P_TERM_UNSAFE,
     P_VSLOW,
     P_YDOT_LC,
+    POLITE,
     PRES,
+    S0,
+    T_GAP,
     TERM_BRAKE,
     TERM_DISTANCE,
     TERM_LANE,
@@ -50,6 +62,7 @@ from core.params import (
     TERM_SPEED,
     TERM_STEPS,
     TH0,
+    V0,
     YD,
     V,
     X,
@@ -60,59 +73,162 @@ W_ACC, W_DIR, W_ORDER = range(3)
 
 
 @kernel
-def human_accelerations(
-    s: np.ndarray, pv: np.ndarray, rnd: np.ndarray, acc: np.ndarray, dirs: np.ndarray, first: int, mobil: bool
-) -> None:
-    """Noisy capped IDM accelerations (SPEC §2) of present cars from slot `first` on and, with `mobil`, the MOBIL
-    decisions of those at a lane centre, from one neighbour scan per car."""
+def step_physics(
+    s: np.ndarray,
+    th: np.ndarray,
+    tb: int,
+    tab: np.ndarray,
+    n: int,
+    meta: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    ego_idm: bool,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    out: np.ndarray,
+    meta2: np.ndarray,
+    acc: np.ndarray,
+    dirs: np.ndarray,
+) -> int:
+    """Accelerations, MOBIL, coordination, kinematics and exits of one scene (SPEC §1–2); returns the hard brakes.
+
+    Physical rows X..ID come from s, behaviour parameter k of car j from th[tb + k, j]; `tab` / `n` are
+    build_tables(s).  Writes rows X..ID of `out` (not the behaviour rows), meta2, and acc / dirs (dirs[0] is the
+    ego's effective lateral direction after coordination).
+    """
+    C = s.shape[1]
     dt = pv[P_DT]
     b_max = pv[P_BMAX]
     l_car = pv[P_LCAR]
-    nb = np.empty(6, dtype=np.int64)
-    for i in range(first, s.shape[1]):
-        if s[PRES, i] < 0.5:
+    free = pv[P_FREE_GAP]
+    n_lanes = int(pv[P_N_LANES])
+    fol = T_LEAD + n_lanes + 2  # first follower row of the tables
+    for i in range(C):
+        acc[i] = 0.0
+        dirs[i] = 0.0
+    # Accelerations (IDM, crash-free cap, triangular noise) and lateral decisions, both on the current state.
+    first = 0 if ego_idm else 1
+    for p in range(n):
+        i = tab[T_ORDER, p]
+        if i < first:
             continue
-        centre = at_centre(s[Y, i])
-        if centre:
-            centre_neighbours(s, i, nb)
-            lead = nb[0]
-        else:
-            lead = leader_shared(s, i)
-        a_idm = idm_behind(s, i, lead, l_car, pv[P_FREE_GAP])
-        safe = math.inf
+        lo = tab[T_LO, i]
+        hi = tab[T_HI, i]
+        lead = tab[T_LEAD + lo, i]
+        if hi != lo:  # mid-change: the nearer of the two lanes' leaders
+            other = tab[T_LEAD + hi, i]
+            if other >= 0 and (lead < 0 or tab[T_POS, other] > tab[T_POS, lead]):
+                lead = other
+        xi = s[X, i]
+        vi = s[V, i]
+        am = th[tb + A_MAX, i]
         if lead >= 0:
-            safe = max_safe_acc(s[X, lead] - s[X, i] - l_car, s[V, i], s[V, lead], dt, b_max)
-        acc[i] = noisy_acc(min(a_idm, safe), safe, s[TH0 + A_MAX, i], b_max, rnd[i])
-        if not centre:
-            dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0
-        elif mobil and i > 0:
-            dirs[i] = float(mobil_from_neighbours(s, i, pv, nb))
-
-
-@kernel
-def coordinate(s: np.ndarray, pv: np.ndarray, acc: np.ndarray, dirs: np.ndarray, order: np.ndarray) -> None:
-    """Cancel the rear car of each consecutive front-to-back pair of lane-change starters in conflict (SPEC §2)."""
-    n = 0
-    for i in range(s.shape[1]):
-        if s[PRES, i] > 0.5 and dirs[i] != 0.0 and at_centre(s[Y, i]):
-            order[n] = i
-            n += 1
-    if n < 2:
-        return
-    for a in range(1, n):
-        k = a
-        while k > 0 and s[X, int(order[k])] > s[X, int(order[k - 1])]:
-            t = order[k]
-            order[k] = order[k - 1]
-            order[k - 1] = t
-            k -= 1
-    dt = pv[P_DT]
-    l_car = pv[P_LCAR]
-    b_max = pv[P_BMAX]
-    for a in range(1, n):
-        f = int(order[a - 1])
-        r = int(order[a])
-        if abs(s[Y, f] - s[Y, r]) > 2.0 + 1e-9:
+            gap = s[X, lead] - xi - l_car
+            vl = s[V, lead]
+            a_idm = idm_acc(vi, vl, gap, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, th[tb + B_COMF, i])
+            safe = max_safe_acc(gap, vi, vl, dt, b_max)
+        else:
+            a_idm = idm_acc(vi, vi, free, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, th[tb + B_COMF, i])
+            safe = math.inf
+        acc[i] = noisy_acc(min(a_idm, safe), safe, am, b_max, rnd[i])
+        if hi != lo:
+            dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0  # a lane change never reverses
+            continue
+        if i == 0:
+            continue  # the ego's lateral move is its action
+        # MOBIL (SPEC §2) for a human car at a lane centre, written out with scalar IDM calls: numba charges
+        # reference counting for array arguments of calls, and this is the simulator's innermost loop.
+        own = lo
+        old_f = tab[fol + own, i]
+        if (
+            lead < 0
+            and old_f < 0
+            and tab[T_LEAD + own + 1, i] < 0
+            and tab[fol + own + 1, i] < 0
+            and tab[T_LEAD + own - 1, i] < 0
+            and tab[fol + own - 1, i] < 0
+        ):
+            continue  # no neighbours at all: keep the lane
+        v0 = th[tb + V0, i]
+        tg = th[tb + T_GAP, i]
+        s0 = th[tb + S0, i]
+        bc = th[tb + B_COMF, i]
+        have_old = False
+        old_gain = 0.0  # a_o~ - a_o, the same for both sides
+        best = -math.inf
+        best_d = 0
+        for d in (1, -1):  # left first: ties go left
+            lane = own + d
+            if lane < 1 or lane > n_lanes:
+                continue  # the target lane is off the road
+            nl = tab[T_LEAD + lane, i]
+            nf = tab[fol + lane, i]
+            if nl >= 0:
+                vl = s[V, nl]
+                gap = s[X, nl] - xi - l_car
+                if gap < 0.0 or gap + (vl - vi) * dt < 0.0:
+                    continue
+                if max_safe_acc(gap, vi, vl, dt, b_max) < -b_max:
+                    continue  # could not stop behind the new leader
+                a_c_new = idm_acc(vi, vl, gap, v0, tg, s0, am, bc)
+            else:
+                a_c_new = idm_acc(vi, vi, free, v0, tg, s0, am, bc)
+            a_n = 0.0
+            a_n_new = 0.0
+            if nf >= 0:
+                xf = s[X, nf]
+                vf = s[V, nf]
+                gap = xi - xf - l_car
+                if gap < 0.0 or gap + (vi - vf) * dt < 0.0:
+                    continue
+                fv0 = th[tb + V0, nf]
+                ftg = th[tb + T_GAP, nf]
+                fs0 = th[tb + S0, nf]
+                fa = th[tb + A_MAX, nf]
+                fb = th[tb + B_COMF, nf]
+                a_n_new = idm_acc(vf, vi, gap, fv0, ftg, fs0, fa, fb)
+                if a_n_new < -th[tb + B_SAFE, i]:
+                    continue  # the safety criterion
+                if nl >= 0:
+                    a_n = idm_acc(vf, s[V, nl], s[X, nl] - xf - l_car, fv0, ftg, fs0, fa, fb)
+                else:
+                    a_n = idm_acc(vf, vf, free, fv0, ftg, fs0, fa, fb)
+            if old_f >= 0 and not have_old:
+                have_old = True
+                xo = s[X, old_f]
+                vo = s[V, old_f]
+                ov0 = th[tb + V0, old_f]
+                otg = th[tb + T_GAP, old_f]
+                os0 = th[tb + S0, old_f]
+                oa = th[tb + A_MAX, old_f]
+                ob = th[tb + B_COMF, old_f]
+                a_o = idm_acc(vo, vi, xi - xo - l_car, ov0, otg, os0, oa, ob)
+                if lead >= 0:
+                    a_o_new = idm_acc(vo, s[V, lead], s[X, lead] - xo - l_car, ov0, otg, os0, oa, ob)
+                else:
+                    a_o_new = idm_acc(vo, vo, free, ov0, otg, os0, oa, ob)
+                old_gain = a_o_new - a_o
+            incentive = a_c_new - a_idm + th[tb + POLITE, i] * (a_n_new - a_n + old_gain)
+            if incentive > best:
+                best = incentive
+                best_d = d
+        if best_d != 0 and best > th[tb + A_THR, i]:
+            dirs[i] = float(best_d)
+    if not ego_idm:
+        acc[0] = max(ego_acc, -b_max)
+        if tab[T_LO, 0] == tab[T_HI, 0]:
+            dirs[0] = float(ego_lat)
+        else:
+            dirs[0] = 1.0 if s[YD, 0] > 0.0 else -1.0
+    # Coordination: consecutive front-to-back pairs of starters within two lanes; the rear one yields.
+    front = -1
+    for p in range(n):
+        r = tab[T_ORDER, p]
+        if dirs[r] == 0.0 or tab[T_LO, r] != tab[T_HI, r]:
+            continue
+        f = front
+        front = r
+        if f < 0 or abs(s[Y, f] - s[Y, r]) > 2.0 + 1e-9:
             continue
         xf = s[X, f] + s[V, f] * dt + 0.5 * acc[f] * dt * dt
         xr = s[X, r] + s[V, r] * dt + 0.5 * acc[r] * dt * dt
@@ -120,105 +236,81 @@ def coordinate(s: np.ndarray, pv: np.ndarray, acc: np.ndarray, dirs: np.ndarray,
         vr = max(s[V, r] + acc[r] * dt, 0.0)
         if s[X, f] - s[X, r] <= l_car or xf - xr <= l_car or max_safe_acc(xf - xr - l_car, vr, vf, dt, b_max) < -b_max:
             dirs[r] = 0.0
-
-
-@kernel
-def step_core(
-    s: np.ndarray,
-    meta: np.ndarray,
-    ego_acc: float,
-    ego_lat: int,
-    ego_idm: bool,
-    rnd: np.ndarray,
-    pv: np.ndarray,
-    s2: np.ndarray,
-    meta2: np.ndarray,
-    info: np.ndarray,
-    work: np.ndarray,
-    th: np.ndarray,
-) -> None:
-    """Advance state (s, meta) one step into (s2, meta2); `rnd` holds C noise uniforms then 10 entry normals.
-
-    With ego_idm the ego drives as a lane-keeping IDM car with its own (normal) parameters, as in the warm-up.
-    """
-    C = s.shape[1]
-    dt = pv[P_DT]
-    b_max = pv[P_BMAX]
-    acc = work[W_ACC]
-    dirs = work[W_DIR]
-    for i in range(C):
-        acc[i] = 0.0
-        dirs[i] = 0.0
-    human_accelerations(s, pv, rnd, acc, dirs, 0 if ego_idm else 1, True)
-    if not ego_idm:
-        acc[0] = max(ego_acc, -b_max)
-        if at_centre(s[Y, 0]):
-            dirs[0] = float(ego_lat)
-        else:
-            dirs[0] = 1.0 if s[YD, 0] > 0.0 else -1.0
-    coordinate(s, pv, acc, dirs, work[W_ORDER])
+    # Kinematics, lane-change progress, the section moving with the ego, exits and hard brakes.
     ydot_lc = pv[P_YDOT_LC]
-    n_lanes = pv[P_N_LANES]
-    for f in range(s.shape[0]):
-        for i in range(C):
-            s2[f, i] = s[f, i]
+    scene_len = pv[P_SCENE_LEN]
+    b_hard = pv[P_BHARD]
+    dx_e = (s[X, 0] + s[V, 0] * dt + 0.5 * acc[0] * dt * dt) - s[X, 0]
+    n_hard = 0
     for i in range(C):
+        out[X, i] = s[X, i]
+        out[Y, i] = s[Y, i]
+        out[V, i] = s[V, i]
+        out[YD, i] = s[YD, i]
+        out[PRES, i] = s[PRES, i]
+        out[ID, i] = s[ID, i]
         if s[PRES, i] < 0.5:
             continue
         v = s[V, i]
         a = acc[i]
-        s2[X, i] = s[X, i] + v * dt + 0.5 * a * dt * dt
-        s2[V, i] = max(v + a * dt, 0.0)
-        y = s[Y, i]
+        if i == 0:
+            out[X, 0] = pv[P_EGO_X]
+        else:
+            x = (s[X, i] + v * dt + 0.5 * a * dt * dt) - dx_e
+            out[X, i] = x
+            if x < 0.0 or x >= scene_len:
+                out[PRES, i] = 0.0
+        v2 = max(v + a * dt, 0.0)
+        out[V, i] = v2
+        if out[PRES, i] > 0.5 and (v2 - v) / dt < -b_hard:
+            n_hard += 1
         d = dirs[i]
         if d == 0.0:
-            s2[YD, i] = 0.0
+            out[YD, i] = 0.0
             continue
-        if at_centre(y):
-            target = math.floor(y + 0.5) + d
+        y = s[Y, i]
+        if tab[T_LO, i] == tab[T_HI, i]:
+            target = y + d
         elif d > 0.0:
-            target = math.ceil(y)
+            target = float(tab[T_HI, i])
         else:
-            target = math.floor(y)
-        target = min(max(target, 1.0), n_lanes)
+            target = float(tab[T_LO, i])
+        target = min(max(target, 1.0), float(n_lanes))
         ny = y + d * ydot_lc * dt
         if (d > 0.0 and ny >= target - 1e-6) or (d < 0.0 and ny <= target + 1e-6):
-            s2[Y, i] = target
-            s2[YD, i] = 0.0
+            out[Y, i] = target  # snap onto the lane centre, lateral motion stops
+            out[YD, i] = 0.0
         else:
-            s2[Y, i] = ny
-            s2[YD, i] = d * ydot_lc
-    dx_e = s2[X, 0] - s[X, 0]
-    s2[X, 0] = pv[P_EGO_X]
+            out[Y, i] = ny
+            out[YD, i] = d * ydot_lc
     for k in range(N_META):
         meta2[k] = meta[k]
     meta2[M_DIST] = meta[M_DIST] + dx_e
     meta2[M_TIME] = meta[M_TIME] + dt
     meta2[M_STEPS] = meta[M_STEPS] + 1.0
-    n_hard = 0
-    b_hard = pv[P_BHARD]
-    scene_len = pv[P_SCENE_LEN]
-    for i in range(1, C):
-        if s[PRES, i] < 0.5:
-            continue
-        x = s2[X, i] - dx_e
-        s2[X, i] = x
-        if x < 0.0 or x >= scene_len:
-            s2[PRES, i] = 0.0
-    for i in range(C):
-        if s[PRES, i] > 0.5 and s2[PRES, i] > 0.5 and (s2[V, i] - s[V, i]) / dt < -b_hard:
-            n_hard += 1
-    entered = -1
-    if pv[P_ENTRY] > 0.5:
-        entered = try_entry(s2, meta2, rnd[C:], pv, th)
+    return n_hard
+
+
+@kernel
+def finish_step(
+    y_ego_before: float,
+    s2: np.ndarray,
+    meta2: np.ndarray,
+    pv: np.ndarray,
+    n_hard: int,
+    ego_dir: float,
+    entered: int,
+    info: np.ndarray,
+) -> None:
+    """Too-slow check, reward and termination of a transition into s2 (SPEC §5), written into info."""
     min_v = math.inf
-    for i in range(C):
+    for i in range(s2.shape[1]):
         if s2[PRES, i] > 0.5 and s2[V, i] < min_v:
             min_v = s2[V, i]
     slow = min_v < pv[P_VSLOW]
     unsafe = n_hard > 0 or slow
     target_lane = pv[P_TARGET_LANE]
-    reached = s2[Y, 0] == target_lane and s[Y, 0] < target_lane
+    reached = s2[Y, 0] == target_lane and y_ego_before < target_lane
     reward = 0.0
     if reached:
         reward += 1.0
@@ -242,8 +334,45 @@ def step_core(
     info[I_SLOW] = 1.0 if slow else 0.0
     info[I_MINV] = min_v
     info[I_LANE_REACHED] = 1.0 if reached else 0.0
-    info[I_EGO_LAT] = dirs[0]
+    info[I_EGO_LAT] = ego_dir
     info[I_ENTERED] = entered
+
+
+@kernel
+def step_core(
+    s: np.ndarray,
+    meta: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    ego_idm: bool,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    s2: np.ndarray,
+    meta2: np.ndarray,
+    info: np.ndarray,
+    work: np.ndarray,
+    th: np.ndarray,
+) -> None:
+    """Advance state (s, meta) one step into (s2, meta2); `rnd` holds C noise uniforms then 10 entry normals.
+
+    With ego_idm the ego drives as a lane-keeping IDM car with its own (normal) parameters, as in the warm-up.
+    `work` is (3, C) scratch, `th` (8,) scratch; s2 must not alias s.
+    """
+    C = s.shape[1]
+    n_lanes = int(pv[P_N_LANES])
+    rows, cols = table_shape(n_lanes, C)
+    tab = np.empty((rows, cols), dtype=np.int64)
+    n = build_tables(s, n_lanes, tab)
+    acc = work[W_ACC]
+    dirs = work[W_DIR]
+    n_hard = step_physics(s, s, TH0, tab, n, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, acc, dirs)
+    for f in range(TH0, s.shape[0]):
+        for i in range(C):
+            s2[f, i] = s[f, i]
+    entered = -1
+    if pv[P_ENTRY] > 0.5:
+        entered = try_entry(s2, meta2, rnd[C:], pv, th)
+    finish_step(s[Y, 0], s2, meta2, pv, n_hard, dirs[0], entered, info)
 
 
 @kernel

@@ -1,0 +1,64 @@
+"""Shared helpers for the simulator tests: scene builders and step wrappers (SPEC §1-5)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import params as P
+from core.settings import ModelSettings
+from core.state import State
+from core.step import step_core
+
+
+def make_state(settings: ModelSettings, cars: list[dict], ego: dict | None = None) -> State:
+    """A state with the ego (slot 0, x = ego_x) and the given other cars; theta defaults to the normal driver."""
+    st = State.empty(settings)
+    if ego:
+        for key, row in (("y", P.Y), ("v", P.V), ("ydot", P.YD)):
+            if key in ego:
+                st.data[row, 0] = ego[key]
+    for k, car in enumerate(cars):
+        i = k + 1
+        st.data[P.X, i] = car["x"]
+        st.data[P.Y, i] = car.get("y", 1.0)
+        st.data[P.V, i] = car.get("v", 30.0)
+        st.data[P.YD, i] = car.get("ydot", 0.0)
+        st.data[P.PRES, i] = 1.0
+        st.data[P.ID, i] = st.meta[P.M_NEXT_ID]
+        st.meta[P.M_NEXT_ID] += 1
+        th = np.array(car.get("theta", P.NORMAL), dtype=float)
+        st.data[P.TH0 :, i] = th
+    return st
+
+
+def kernel_step(
+    st: State,
+    pv: np.ndarray,
+    ego_acc: float = 0.0,
+    ego_lat: int = 0,
+    ego_idm: bool = False,
+    rnd: np.ndarray | None = None,
+) -> tuple[State, np.ndarray]:
+    """One compiled step with explicit randoms (default: noise-free-ish mid uniforms, no-entry normals)."""
+    C = st.capacity
+    if rnd is None:
+        rnd = np.concatenate([np.full(C, 0.5), np.zeros(10)])
+    s2 = np.empty_like(st.data)
+    m2 = np.empty_like(st.meta)
+    info = np.empty(P.N_INFO)
+    step_core(
+        st.data, st.meta, float(ego_acc), int(ego_lat), ego_idm, rnd, pv, s2, m2, info, np.empty((3, C)), np.empty(8)
+    )
+    return State(s2, m2), info
+
+
+def no_entry(settings: ModelSettings) -> np.ndarray:
+    """Settings vector with scene entry switched off (for constructed scenes)."""
+    pv = settings.vector()
+    pv[P.P_ENTRY] = 0.0
+    return pv
+
+
+def step_randoms(rng: np.random.Generator, capacity: int) -> np.ndarray:
+    """One step's random vector: `capacity` uniforms then 10 standard normals (core.step.draw_step_randoms)."""
+    return np.concatenate([rng.random(capacity), rng.standard_normal(10)])
