@@ -10,10 +10,12 @@ import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -35,6 +37,46 @@ PLACEHOLDER_INDEX = """<!doctype html>
 def _placeholder() -> HTMLResponse:
     """The page at / while static/index.html does not exist yet."""
     return HTMLResponse(PLACEHOLDER_INDEX)
+
+
+def _set_maximum(node: dict[str, Any], value: int) -> None:
+    """Set the maximum of an integer schema (or of the integer branch of an anyOf); a default above it comes down."""
+    for sub in node.get("anyOf", [node]):
+        if sub.get("type") == "integer":
+            sub["maximum"] = value
+    if isinstance(node.get("default"), int) and node["default"] > value:
+        node["default"] = value
+
+
+def _openapi(app: FastAPI, settings: ServerSettings) -> dict[str, Any]:
+    """The OpenAPI document as this server runs: its limits as maxima, and the API-key scheme only when it is on."""
+    if app.openapi_schema:
+        return app.openapi_schema
+    doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+    comps = doc.get("components", {}).get("schemas", {})
+    caps = {
+        ("PlannerSettingsIn", "iterations"): settings.max_iterations,
+        ("PlannerSettingsIn", "depth"): settings.max_depth,
+        ("StepRequest", "n"): settings.max_steps_per_request,
+        ("JobCreate", "iterations"): settings.max_iterations,
+        ("JobCreate", "depth"): settings.max_depth,
+    }
+    for (model, prop), value in caps.items():
+        node = comps.get(model, {}).get("properties", {}).get(prop)
+        if node is not None:
+            _set_maximum(node, value)
+    for param in doc["paths"].get("/api/episodes/{episode_id}/decision", {}).get("get", {}).get("parameters", []):
+        if param.get("name") == "max_nodes":
+            _set_maximum(param["schema"], settings.max_tree_nodes)
+    if not settings.api_key:
+        doc.get("components", {}).pop("securitySchemes", None)
+        for ops in doc["paths"].values():
+            for op in ops.values():
+                if isinstance(op, dict):
+                    op.pop("security", None)
+                    op.get("responses", {}).pop("401", None)
+    app.openapi_schema = doc
+    return doc
 
 
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
@@ -88,7 +130,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.include_router(job_routes.router)
     router = getattr(views, "router", None)
     if router is not None:
-        app.include_router(router)
+        app.include_router(router, responses={k: errors.ERROR_RESPONSES[k] for k in (404, 422)})
+    app.openapi = lambda: _openapi(app, settings)  # type: ignore[method-assign]
     static = Path(settings.static_dir)
     if not (static / "index.html").is_file():
         app.add_api_route("/", _placeholder, methods=["GET"], include_in_schema=False)

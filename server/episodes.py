@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 from typing import Annotated, Any
 
 import numpy as np
@@ -28,8 +29,14 @@ from server.schemas import (
 from server.security import API_KEY_HEADER, key_ok, require_api_key
 from server.settings import ServerSettings
 
+log = logging.getLogger("lanechange.server")
 router = APIRouter(prefix="/api/episodes", tags=["episodes"], responses=ERROR_RESPONSES)
 MUTATING = [Depends(require_api_key)]
+# OpenAPI links from a created episode to the operations on it (stateful API testing, client generators).
+EPISODE_LINKS = {
+    op: {"operationId": op, "parameters": {"episode_id": "$response.body#/id"}}
+    for op in ("getEpisode", "stepEpisode", "getDecision", "getBelief", "deleteEpisode")
+}
 
 
 def _settings(request: Request | WebSocket) -> ServerSettings:
@@ -47,9 +54,14 @@ def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
     names = tuple(core_planners.PLANNER_NAMES)
     if body.planner not in names:
         raise bad_field("planner", f"unknown planner {body.planner!r}; choose from {', '.join(names)}")
-    if body.settings.iterations > s.max_iterations:
+    fields_set = body.settings.model_fields_set
+    iterations = (
+        body.settings.iterations if "iterations" in fields_set else min(body.settings.iterations, s.max_iterations)
+    )
+    depth = body.settings.depth if "depth" in fields_set else min(body.settings.depth, s.max_depth)
+    if iterations > s.max_iterations:
         raise bad_field("settings.iterations", f"at most {s.max_iterations} iterations per decision on this server")
-    if body.settings.depth > s.max_depth:
+    if depth > s.max_depth:
         raise bad_field("settings.depth", f"at most depth {s.max_depth} on this server")
     return EpisodeConfig(
         planner=body.planner,
@@ -60,8 +72,8 @@ def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
         plan_expansion=body.plan_expansion,
         terminate_unsafe=body.terminate_unsafe,
         seed=body.seed,
-        iterations=body.settings.iterations,
-        depth=body.settings.depth,
+        iterations=iterations,
+        depth=depth,
         collect_tree=body.settings.collect_tree,
         collect_rollouts=body.settings.collect_rollouts,
     )
@@ -80,26 +92,58 @@ def episode_out(live: LiveEpisode, evicted: list[str] | None = None) -> dict[str
         "record": convert.record_out(ep),
         "created_at": live.created_at,
         "evicted": evicted or [],
+        "error": live.error,
     }
 
 
-def _play(ep: Episode, n: int) -> list[dict[str, Any]]:
+class StepFailed(Exception):
+    """The core raised while stepping an episode (logged with its traceback; the episode is marked broken)."""
+
+
+def _step(live: LiveEpisode) -> Any:
+    """One core step; an exception marks the episode broken and becomes StepFailed."""
+    try:
+        return live.episode.step()
+    except Exception as exc:
+        log.exception("episode %s (%s) failed at step %d", live.id, live.episode.config, live.episode.steps + 1)
+        live.error = f"the simulator failed at step {live.episode.steps + 1}: {type(exc).__name__}: {exc}"
+        raise StepFailed(live.error) from exc
+
+
+def _play(live: LiveEpisode, n: int) -> list[dict[str, Any]]:
     """Play up to n steps (worker thread), stopping at the end of the episode."""
+    ep = live.episode
     out = []
     for _ in range(n):
         if ep.done:
             break
-        out.append(convert.step_out(ep.step(), ep))
+        out.append(convert.step_out(_step(live), ep))
     return out
 
 
-def _play_one(ep: Episode) -> dict[str, Any]:
+def _play_one(live: LiveEpisode) -> dict[str, Any]:
     """One stream message: the step and the decision that chose it (worker thread)."""
-    step = convert.step_out(ep.step(), ep)
-    return {"type": "step", "step": step, "decision": convert.decision_summary(ep)}
+    step = convert.step_out(_step(live), live.episode)
+    return {"type": "step", "step": step, "decision": convert.decision_summary(live.episode)}
 
 
-@router.post("", status_code=201, response_model=EpisodeOut, dependencies=MUTATING)
+def _ensure_steppable(live: LiveEpisode) -> None:
+    """409 when the episode is over or broken."""
+    ep = live.episode
+    if live.error is not None:
+        raise ApiError(409, f"episode {live.id!r} cannot go on: {live.error}")
+    if ep.done:
+        raise ApiError(409, f"episode {live.id!r} is over (terminal: {ep.terminal}); create a new one")
+
+
+@router.post(
+    "",
+    status_code=201,
+    response_model=EpisodeOut,
+    dependencies=MUTATING,
+    operation_id="createEpisode",
+    responses={201: {"description": "The new episode", "links": EPISODE_LINKS}},
+)
 async def create_episode(body: EpisodeCreate, request: Request) -> dict:
     """Start an episode (its initial scene is simulated off the event loop); evicts the LRU episode when full."""
     config = build_config(body, _settings(request))
@@ -111,7 +155,7 @@ async def create_episode(body: EpisodeCreate, request: Request) -> dict:
     return episode_out(live, evicted)
 
 
-@router.get("", response_model=EpisodeListOut)
+@router.get("", response_model=EpisodeListOut, operation_id="listEpisodes")
 async def list_episodes(request: Request) -> dict:
     """The live episodes, least recently used first."""
     reg = _registry(request)
@@ -132,7 +176,7 @@ async def list_episodes(request: Request) -> dict:
     }
 
 
-@router.get("/{episode_id}", response_model=EpisodeOut)
+@router.get("/{episode_id}", response_model=EpisodeOut, operation_id="getEpisode")
 async def get_episode(episode_id: str, request: Request) -> dict:
     """An episode's configuration, state and record so far."""
     live = _registry(request).get(episode_id)
@@ -140,7 +184,7 @@ async def get_episode(episode_id: str, request: Request) -> dict:
         return episode_out(live)
 
 
-@router.post("/{episode_id}/step", response_model=StepsOut, dependencies=MUTATING)
+@router.post("/{episode_id}/step", response_model=StepsOut, dependencies=MUTATING, operation_id="stepEpisode")
 async def step_episode(episode_id: str, request: Request, body: Annotated[StepRequest | None, Body()] = None) -> dict:
     """Play `n` steps (planning in a worker thread, one request per episode at a time); 409 once it is over."""
     n = 1 if body is None else body.n
@@ -150,9 +194,11 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
     live = _registry(request).get(episode_id)
     async with live.lock:
         ep = live.episode
-        if ep.done:
-            raise ApiError(409, f"episode {episode_id!r} is over (terminal: {ep.terminal}); create a new one")
-        steps = await run_in_threadpool(_play, ep, n)
+        _ensure_steppable(live)
+        try:
+            steps = await run_in_threadpool(_play, live, n)
+        except StepFailed as exc:
+            raise ApiError(409, f"episode {live.id!r}: {exc}") from None
         return {
             "id": live.id,
             "steps": steps,
@@ -162,7 +208,7 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
         }
 
 
-@router.get("/{episode_id}/decision", response_model=DecisionOut)
+@router.get("/{episode_id}/decision", response_model=DecisionOut, operation_id="getDecision")
 async def get_decision(
     episode_id: str,
     request: Request,
@@ -189,7 +235,7 @@ async def get_decision(
         }
 
 
-@router.get("/{episode_id}/belief", response_model=BeliefOut)
+@router.get("/{episode_id}/belief", response_model=BeliefOut, operation_id="getBelief")
 async def get_belief(
     episode_id: str,
     request: Request,
@@ -206,7 +252,9 @@ async def get_belief(
     return out
 
 
-@router.delete("/{episode_id}", status_code=204, dependencies=MUTATING, response_class=Response)
+@router.delete(
+    "/{episode_id}", status_code=204, dependencies=MUTATING, response_class=Response, operation_id="deleteEpisode"
+)
 async def delete_episode(episode_id: str, request: Request) -> Response:
     """Forget an episode."""
     _registry(request).remove(episode_id)
@@ -312,7 +360,12 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
             async with live.lock:
                 if live.episode.done:
                     break
-                msg = await run_in_threadpool(_play_one, live.episode)
+                try:
+                    _ensure_steppable(live)
+                    msg = await run_in_threadpool(_play_one, live)
+                except (StepFailed, ApiError) as exc:
+                    await _close(ws, 4409, 409, str(exc))
+                    return
             played += 1
             await ws.send_json(msg)
             if live.episode.done:

@@ -19,7 +19,10 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorOut, "description": "Bad request"},
     401: {"model": ErrorOut, "description": "Missing or wrong X-API-Key"},
     404: {"model": ErrorOut, "description": "Unknown id"},
-    409: {"model": ErrorOut, "description": "Conflict with the resource's state"},
+    409: {
+        "model": ErrorOut,
+        "description": "Conflict with the resource's state (episode over or broken, job finished)",
+    },
     413: {"description": "Request body too large"},
     422: {"model": ErrorOut, "description": "Invalid input; the message names the field"},
     503: {"model": ErrorOut, "description": "The job store or runner is not running in this server"},
@@ -107,6 +110,8 @@ def install(app: FastAPI) -> None:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         headers = dict(exc.headers or {}) | _auth_headers(exc.status_code)
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(_allowed_methods(request))
         return JSONResponse({"detail": detail, "errors": []}, status_code=exc.status_code, headers=headers)
 
     @app.exception_handler(Exception)
@@ -118,3 +123,14 @@ def install(app: FastAPI) -> None:
 def _auth_headers(status: int) -> dict[str, str]:
     """WWW-Authenticate on 401 answers."""
     return {"WWW-Authenticate": "ApiKey"} if status == 401 else {}
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Every method some route serves at this path (Starlette's 405 names only the first route's)."""
+    path = request.scope.get("path", "")
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        regex, route_methods = getattr(route, "path_regex", None), getattr(route, "methods", None)
+        if regex is not None and route_methods and regex.match(path):
+            methods |= set(route_methods)
+    return sorted(methods)

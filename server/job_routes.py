@@ -36,6 +36,10 @@ MUTATING = [Depends(require_api_key)]
 TERMINAL = ("done", "failed", "cancelled")
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
 _ID = re.compile(r"^[0-9]{1,15}$")
+JOB_LINKS = {
+    op: {"operationId": op, "parameters": {"job_id": "$response.body#/id"}}
+    for op in ("getJob", "cancelJob", "getCells", "getJobEpisodes", "getJobErrors", "listPlots")
+}
 CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"application/json": {}, "text/csv": {}}}}
 
 
@@ -173,14 +177,21 @@ def _clean(v: Any) -> Any:
     status_code=201,
     response_model=JobOut,
     dependencies=MUTATING,
-    responses={200: {"model": JobOut, "description": "An identical unfinished job was resumed"}},
+    operation_id="submitJob",
+    responses={
+        200: {"model": JobOut, "description": "An identical unfinished job was resumed", "links": JOB_LINKS},
+        201: {"description": "The new job", "links": JOB_LINKS},
+    },
 )
 async def submit_job(body: JobCreate, request: Request, response: Response) -> dict:
     """Queue a sweep; an identical spec with an unfinished job resumes that job instead (200, resumed: true)."""
-    from jobs.spec import parse_spec
+    from jobs.spec import JobSpec, parse_spec
 
     s = request.app.state.settings
     data = body.model_dump(exclude_none=True)
+    # Left out, the search budget defaults to the spec's unless this server caps it lower.
+    data.setdefault("iterations", min(JobSpec.model_fields["iterations"].default, s.max_iterations))
+    data.setdefault("depth", min(JobSpec.model_fields["depth"].default, s.max_depth))
     try:
         spec = parse_spec(data, context={"max_episodes": s.max_job_episodes})
     except ValidationError as exc:
@@ -200,7 +211,7 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
     return out
 
 
-@router.get("", response_model=JobListOut)
+@router.get("", response_model=JobListOut, operation_id="listJobs")
 async def list_jobs(
     request: Request,
     status: Literal["queued", "running", "done", "failed", "cancelled"] | None = Query(None),
@@ -212,13 +223,13 @@ async def list_jobs(
     return {"jobs": [job_out(j, progress) for j in jobs]}
 
 
-@router.get("/{job_id}", response_model=JobOut)
+@router.get("/{job_id}", response_model=JobOut, operation_id="getJob")
 async def get_job(job_id: str, request: Request) -> dict:
     """A job's status, progress and ETA."""
     return job_out(await _get_job(request, job_id), _progress(request))
 
 
-@router.delete("/{job_id}", response_model=JobOut, dependencies=MUTATING)
+@router.delete("/{job_id}", response_model=JobOut, dependencies=MUTATING, operation_id="cancelJob")
 async def cancel_job(job_id: str, request: Request) -> dict:
     """Cancel a queued or running job (the runner stops within a few seconds); 409 when it already finished."""
     job = await _get_job(request, job_id)
@@ -228,7 +239,7 @@ async def cancel_job(job_id: str, request: Request) -> dict:
     return job_out(await _get_job(request, job_id), _progress(request))
 
 
-@router.get("/{job_id}/cells", response_model=CellsOut, responses=CSV_RESPONSE)
+@router.get("/{job_id}/cells", response_model=CellsOut, responses=CSV_RESPONSE, operation_id="getCells")
 async def get_cells(job_id: str, request: Request, format: Literal["json", "csv"] = Query("json")) -> Any:
     """Per-cell aggregates (success, unsafe, hard brakes per km, safe-and-successful, standard errors, Hoeffding)."""
     from jobs.aggregate import aggregate_job, cells_to_csv
@@ -240,7 +251,7 @@ async def get_cells(job_id: str, request: Request, format: Literal["json", "csv"
     return {"id": int(job["id"]), "cells": [{k: _clean(v) for k, v in c.to_dict().items()} for c in cells]}
 
 
-@router.get("/{job_id}/episodes", response_model=EpisodeRowsOut, responses=CSV_RESPONSE)
+@router.get("/{job_id}/episodes", response_model=EpisodeRowsOut, responses=CSV_RESPONSE, operation_id="getJobEpisodes")
 async def get_episodes(
     job_id: str,
     request: Request,
@@ -272,7 +283,7 @@ async def get_episodes(
     return {"id": jid, "total": total, "offset": offset, "rows": rows}
 
 
-@router.get("/{job_id}/errors", response_model=JobErrorsOut)
+@router.get("/{job_id}/errors", response_model=JobErrorsOut, operation_id="getJobErrors")
 async def get_errors(job_id: str, request: Request, limit: int = Query(100, ge=1, le=10_000)) -> dict:
     """Episodes that raised, with their tracebacks (the job goes on without them)."""
     job = await _get_job(request, job_id)
@@ -280,7 +291,7 @@ async def get_errors(job_id: str, request: Request, limit: int = Query(100, ge=1
     return {"id": int(job["id"]), "errors": errors}
 
 
-@router.get("/{job_id}/plots", response_model=PlotListOut)
+@router.get("/{job_id}/plots", response_model=PlotListOut, operation_id="listPlots")
 async def get_plot_list(job_id: str, request: Request) -> dict:
     """The plots this job's grid supports (Pareto fronts, correlation, robustness), with their URLs."""
     job = await _get_job(request, job_id)
@@ -304,6 +315,7 @@ async def _plot(request: Request, job_id: str, name: str, fmt: str) -> Response:
 @router.get(
     "/{job_id}/plots/{name}.svg",
     response_class=Response,
+    operation_id="getPlotSvg",
     responses={200: {"content": {"image/svg+xml": {}}, "description": "The plot as SVG"}},
 )
 async def get_plot_svg(job_id: str, name: str, request: Request) -> Response:
@@ -314,6 +326,7 @@ async def get_plot_svg(job_id: str, name: str, request: Request) -> Response:
 @router.get(
     "/{job_id}/plots/{name}.png",
     response_class=Response,
+    operation_id="getPlotPng",
     responses={200: {"content": {"image/png": {}}, "description": "The plot as PNG"}},
 )
 async def get_plot_png(job_id: str, name: str, request: Request) -> Response:
@@ -321,7 +334,12 @@ async def get_plot_png(job_id: str, name: str, request: Request) -> Response:
     return await _plot(request, job_id, name, "png")
 
 
-@router.get("/{job_id}/events", responses={200: {"content": {"text/event-stream": {}}}}, response_class=Response)
+@router.get(
+    "/{job_id}/events",
+    responses={200: {"content": {"text/event-stream": {}}, "description": "Server-sent events"}},
+    response_class=Response,
+    operation_id="jobEvents",
+)
 async def job_events(job_id: str, request: Request) -> StreamingResponse:
     """Server-sent events: `progress` (a JobOut) whenever it changes, then one `done` with the final JobOut."""
     job = await _get_job(request, job_id)

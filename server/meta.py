@@ -44,7 +44,7 @@ def _version() -> str:
         return "0+unknown"
 
 
-@router.get("/health", response_model=HealthOut, tags=["meta"])
+@router.get("/health", response_model=HealthOut, tags=["meta"], operation_id="health")
 async def health(request: Request) -> dict:
     """Liveness: answers from the event loop even while planning runs in worker threads."""
     st = request.app.state
@@ -58,7 +58,7 @@ async def health(request: Request) -> dict:
     }
 
 
-@router.get("/api/planners", response_model=PlannersOut, tags=["meta"])
+@router.get("/api/planners", response_model=PlannersOut, tags=["meta"], operation_id="listPlanners")
 async def planners(request: Request) -> dict:
     """Planner names, descriptions, default search settings and the service's limits."""
     from core import planners as core_planners
@@ -82,7 +82,7 @@ async def planners(request: Request) -> dict:
     }
 
 
-@router.get("/api/scenarios", response_model=ScenariosOut, tags=["meta"])
+@router.get("/api/scenarios", response_model=ScenariosOut, tags=["meta"], operation_id="listScenarios")
 async def scenarios() -> dict:
     """The paper's three scenarios (ρ = 0, 1, 0.75) with the timid / normal / aggressive parameter table."""
     params = [

@@ -22,6 +22,7 @@ class LiveEpisode:
     created_at: float = field(default_factory=time.time)
     last_used: float = field(default_factory=time.time)
     lock: asyncio.Lock = field(default_factory=asyncio.Lock)
+    error: str | None = None  # set when the simulator or planner raised on a step: the episode cannot go on
 
 
 class EpisodeRegistry:

@@ -14,9 +14,9 @@ STEPS_MAX = 10_000
 
 
 class Strict(BaseModel):
-    """Request base: unknown fields and NaN / infinity are rejected with the field named."""
+    """Request base: unknown fields, NaN / infinity and loose types ("1" or true for a number) are rejected."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class Out(BaseModel):
@@ -124,8 +124,8 @@ class EpisodeCreate(Strict):
     lam: float = Field(1.0, ge=0.0, le=1e6, description="λ, the penalty of an unsafe transition")
     rho: float = Field(0.0, ge=0.0, le=1.0, description="ρ of the world's behaviour distribution")
     plan_rho: float | None = Field(None, ge=0.0, le=1.0, description="ρ the planner assumes (default: rho)")
-    expansion: float = Field(1.0, gt=0.0, le=100.0, description="domain expansion factor f of the world")
-    plan_expansion: float = Field(1.0, gt=0.0, le=100.0, description="domain expansion factor f the planner assumes")
+    expansion: float = Field(1.0, ge=0.01, le=10.0, description="domain expansion factor f of the world")
+    plan_expansion: float = Field(1.0, ge=0.01, le=10.0, description="domain expansion factor f the planner assumes")
     terminate_unsafe: bool = Field(False, description="end on a hard brake or a too-slow car (the λ = 0 studies)")
     seed: int = Field(0, ge=0, le=SEED_MAX)
     settings: PlannerSettingsIn = Field(default_factory=PlannerSettingsIn)
@@ -212,6 +212,7 @@ class EpisodeOut(Out):
     record: EpisodeRecordOut
     created_at: float
     evicted: list[str] = Field(default_factory=list, description="ids evicted to make room (POST only)")
+    error: str | None = Field(None, description="set when the simulator failed on a step; the episode cannot go on")
 
 
 class EpisodeSummaryOut(Out):
@@ -337,11 +338,11 @@ class JobCreate(Strict):
     study: Literal["pareto", "correlation", "correlation-robustness", "domain-robustness", "custom"] | None = Field(
         None, description="study preset (default custom)"
     )
-    planners: list[str] | str | None = Field(None, description="planner names, or 'all' for the six paper planners")
-    lams: list[float] | str | None = Field(None, description="λ values; 0 also ends episodes on brake / speed")
-    rhos: list[float] | str | None = Field(None, description="world correlations ρ_sim in [0, 1]")
-    plan_rhos: list[float] | str | None = Field(None, description="planning correlations ρ_plan (null: ρ_sim)")
-    expansions: list[float] | str | None = Field(None, description="world domain expansion factors f > 0")
+    planners: list[str] | None = Field(None, description="planner names, or ['all'] for the six paper planners")
+    lams: list[float] | None = Field(None, description="λ values; 0 also ends episodes on brake / speed")
+    rhos: list[float] | None = Field(None, description="world correlations ρ_sim in [0, 1]")
+    plan_rhos: list[float] | None = Field(None, description="planning correlations ρ_plan (null: ρ_sim)")
+    expansions: list[float] | None = Field(None, description="world domain expansion factors f > 0")
     episodes: int | None = Field(None, ge=1, le=10**9, description="episodes per cell")
     seed: int | None = Field(None, ge=0, le=2**53, description="base seed: episode k of every cell uses seed + k")
     iterations: int | None = Field(None, ge=1, le=ITERATIONS_MAX, description="search iterations per decision")

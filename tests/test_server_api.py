@@ -460,3 +460,22 @@ def test_rng_is_isolated_per_episode(client):
         sa = client.post(f"/api/episodes/{a['id']}/step").json()["steps"][0]["state"]
         sb = client.post(f"/api/episodes/{b['id']}/step").json()["steps"][0]["state"]
         assert np.allclose([c["x"] for c in sa["cars"]], [c["x"] for c in sb["cars"]])
+
+
+def test_core_failure_is_a_409_not_a_500(client, monkeypatch):
+    """A step on which the simulator raises marks the episode broken: 409 now and on every later step or stream."""
+    ep = make(client, seed=13)
+
+    def broken(self):
+        raise ValueError("action 5 is not legal in this state")
+
+    monkeypatch.setattr(Episode, "step", broken)
+    r = client.post(f"/api/episodes/{ep['id']}/step", json={"n": 2})
+    assert r.status_code == 409 and "simulator failed at step 1" in r.json()["detail"]
+    assert "not legal" in client.get(f"/api/episodes/{ep['id']}").json()["error"]
+    monkeypatch.undo()
+    assert client.post(f"/api/episodes/{ep['id']}/step").status_code == 409
+    with client.websocket_connect(f"/api/episodes/{ep['id']}/stream?interval=0") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        msg = ws.receive_json()
+        assert msg["type"] == "error" and msg["status"] == 409
