@@ -50,7 +50,7 @@ def _registry(request: Request) -> Any:
     return request.app.state.episodes
 
 
-@router.get("/api/views")
+@router.get("/api/views", operation_id="getViews")
 async def views_info(request: Request) -> dict:
     """Where the live views are: the viser URL (None when it is not running) and the rerun web viewer path."""
     view = getattr(request.app.state, "viser", None)
@@ -62,7 +62,7 @@ async def views_info(request: Request) -> dict:
     return {"viser_url": viser_url, "rerun_viewer": "/rerun/", "recording": "/api/episodes/{id}/recording.rrd"}
 
 
-@router.get("/api/episodes/{episode_id}/scene")
+@router.get("/api/episodes/{episode_id}/scene", operation_id="getEpisodeScene")
 async def episode_scene(
     episode_id: str,
     request: Request,
@@ -93,6 +93,7 @@ async def episode_scene(
 @router.get(
     "/api/episodes/{episode_id}/recording.rrd",
     response_class=Response,
+    operation_id="getEpisodeRecording",
     responses={200: {"content": {"application/octet-stream": {}}, "description": "a rerun .rrd recording"}},
 )
 async def episode_recording(episode_id: str, request: Request) -> Response:

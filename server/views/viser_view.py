@@ -240,8 +240,9 @@ class ViserView:
         srv = self.server
         srv.scene.set_up_direction("+z")
         srv.scene.world_axes.visible = False
-        srv.initial_camera.position = (50.0, -38.0, 42.0)
-        srv.initial_camera.look_at = (50.0, 6.0, 0.0)
+        srv.initial_camera.fov = 55.0 * np.pi / 180.0
+        srv.initial_camera.position = (50.0, -24.0, 26.0)
+        srv.initial_camera.look_at = (50.0, 5.0, 0.0)
         settings = ModelSettings()
         (x0, x1), road_edges, dashes = road_geometry(settings, 0.0)
         target_y = float(lane_to_m(settings.target_lane))
@@ -270,13 +271,13 @@ class ViserView:
         # The tree and its rollouts as ONE line-segment node, values and particles as point clouds; all updated in
         # place (assigning to the handles) rather than removed and re-added.
         self._h["tree"] = sc.add_line_segments(
-            "/tree", self._seg3(np.zeros((1, 2, 2)), TREE_Z), colors=(255, 255, 255), thickness=0.05, visible=False
+            "/tree", self._seg3(np.zeros((1, 2, 2)), TREE_Z), colors=(255, 255, 255), thickness=0.07, visible=False
         )
         self._h["values"] = sc.add_point_cloud(
             "/values",
             np.zeros((1, 3), np.float32),
             colors=(0, 0, 0),
-            point_size=0.7,
+            point_size=0.9,
             point_shape="circle",
             precision="float32",
             visible=False,
@@ -285,7 +286,7 @@ class ViserView:
             "/particles",
             np.zeros((1, 3), np.float32),
             colors=(0, 0, 0),
-            point_size=0.3,
+            point_size=0.45,
             point_shape="circle",
             precision="float32",
             visible=False,
