@@ -43,7 +43,15 @@ def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
 
 @kernel
 def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> None:
-    """One draw from Θ with the generator (9 standard normals)."""
+    """One draw from Θ with the generator; ρ = 0 and ρ = 1 draw their uniforms directly (same law, no erf)."""
+    if pv[P.P_SQRT_RHO] == 0.0:
+        for k in range(8):
+            lo = pv[P.P_TH_LO + k]
+            out[k] = lo + rng.random() * (pv[P.P_TH_HI + k] - lo)
+        return
+    if pv[P.P_SQRT_1MRHO] == 0.0:
+        theta_from_u(rng.random(), pv, out)
+        return
     z = np.empty(9)
     for k in range(9):
         z[k] = rng.standard_normal()

@@ -271,3 +271,27 @@ def test_registry_and_belief_kinds() -> None:
         make_planner("nope", m0, st)
     with pytest.raises(ValueError, match="iterations"):
         PlannerSettings(iterations=0)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 1.0])
+def test_planner_prior_draws_follow_theta(rho: float) -> None:
+    """draw_theta (the planners' prior draws) has uniform marginals and, at ρ = 1, one common aggressiveness."""
+    from scipy.stats import kstest
+
+    from core.copula import draw_theta, theta_to_u
+
+    st = ModelSettings(rho=rho)
+    pv = st.vector()
+    rng = np.random.default_rng(3)
+    out = np.empty((4000, 8))
+    for i in range(len(out)):
+        draw_theta(rng, pv, out[i])
+    u = theta_to_u(out, st)
+    for k in range(8):
+        assert kstest(u[:, k], "uniform").pvalue > 1e-3
+    if rho == 1.0:
+        assert np.allclose(u, u[:, :1])
+    elif rho == 0.0:
+        assert abs(np.corrcoef(u[:, 0], u[:, 1])[0, 1]) < 0.05
+    else:
+        assert np.corrcoef(u[:, 0], u[:, 1])[0, 1] > 0.3
