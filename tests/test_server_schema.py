@@ -1,0 +1,54 @@
+"""schemathesis over the live OpenAPI schema of a real server (auth on, small limits): no 5xx, responses match
+their schemas, documented status codes and content types, 401 without the key, bad input rejected."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from server_helpers import LiveServer
+
+SCHEMATHESIS = Path(sys.executable).with_name("schemathesis")
+LIMITS = {
+    "LANECHANGE_API_KEY": "schema-key",
+    "LANECHANGE_MAX_ITERATIONS": "50",
+    "LANECHANGE_MAX_DEPTH": "10",
+    "LANECHANGE_MAX_STEPS_PER_REQUEST": "3",
+    "LANECHANGE_MAX_JOB_EPISODES": "40",
+    "LANECHANGE_MAX_LIVE_EPISODES": "16",
+}
+
+
+def test_schemathesis_finds_no_server_errors(tmp_path):
+    with LiveServer(tmp_path / "jobs.sqlite", env=LIMITS) as server:
+        cmd = [
+            str(SCHEMATHESIS),
+            "run",
+            f"{server.url}/openapi.json",
+            "--header",
+            "X-API-Key: schema-key",
+            "--checks",
+            "all",
+            # Cross-field limits (cells × episodes <= max_job_episodes) cannot be written in JSON Schema, so some
+            # schema-valid specs are rightly refused.
+            "--exclude-checks",
+            "positive_data_acceptance",
+            # The SSE stream follows a job to its end and a recording replays an episode: both tested elsewhere.
+            "--exclude-path-regex",
+            "events|recording",
+            "--max-examples",
+            "8",
+            "--seed",
+            "7",
+            "--workers",
+            "2",
+            "--no-shrink",
+            "--request-timeout",
+            "30",
+        ]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+        log = server.log.read_text()
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-6000:]
+    assert "unhandled error" not in log, log[-4000:]
