@@ -125,39 +125,72 @@ def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarr
 
 
 @kernel
+def heuristic_start(s: np.ndarray) -> int:
+    """Acceleration index the heuristic wants when not changing lanes: 1 (keep) with no car ahead or behind in the
+    ego's lanes, 0 (-1 m/s²) when the car ahead is at most as far as the car behind (one at the ego's x counts as
+    ahead), else 2 (+1 m/s²)."""
+    xs = s[X]
+    ys = s[Y]
+    ps = s[PRES]
+    xe = xs[0]
+    y = ys[0]
+    lo = float(math.floor(y + 1e-9))
+    hi = float(math.ceil(y - 1e-9))
+    d_ahead = INF
+    d_behind = INF
+    for k in range(1, s.shape[1]):
+        if ps[k] < 0.5:
+            continue
+        yk = ys[k]
+        if not (occupies(yk, lo) or occupies(yk, hi)):
+            continue
+        dx = xs[k] - xe
+        if dx >= 0.0:
+            d_ahead = min(d_ahead, dx)
+        else:
+            d_behind = min(d_behind, -dx)
+    if d_ahead == INF and d_behind == INF:
+        return 1
+    if d_ahead <= d_behind:
+        return 0
+    return 2
+
+
+@kernel
 def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
     """Heuristic rollout policy (SPEC §7) given the legal-action mask."""
     ongoing = ongoing_direction(s)
     if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and ongoing >= 0 and mask[5]:
         return 5
     j = ongoing + 1
-    xe = s[X, 0]
-    y = s[Y, 0]
-    lo = float(math.floor(y + 1e-9))
-    hi = float(math.ceil(y - 1e-9))
-    d_ahead = INF
-    d_behind = INF
-    for k in range(1, s.shape[1]):
-        if s[PRES, k] < 0.5:
-            continue
-        yk = s[Y, k]
-        if not (occupies(yk, lo) or occupies(yk, hi)):
-            continue
-        dx = s[X, k] - xe
-        if dx >= 0.0:
-            d_ahead = min(d_ahead, dx)
-        else:
-            d_behind = min(d_behind, -dx)
-    if d_ahead == INF and d_behind == INF:
-        start = 1
-    elif d_ahead <= d_behind:
-        start = 0
-    else:
-        start = 2
-    for i in range(start, -1, -1):
+    for i in range(heuristic_start(s), -1, -1):
         if mask[3 * i + j]:
             return 3 * i + j
     return BRAKE
+
+
+@kernel
+def heuristic_pick(s: np.ndarray, pv: np.ndarray) -> tuple[int, float, int]:
+    """(action, acceleration, lateral) of the heuristic, testing only the actions it may take (rollout hot path).
+
+    Same answer as heuristic_choice over the legal_actions mask, without pruning the actions it never looks at.
+    """
+    ongoing = ongoing_direction(s)
+    ms_now = ego_safe_acc_now(s, pv)
+    y = s[Y, 0]
+    if y < pv[P_TARGET_LANE] - 1e-9:
+        if ongoing == 1 and 0.0 < ms_now:
+            return 5, 0.0, 1
+        if ongoing == 0 and y + 1.0 <= pv[P_N_LANES]:
+            ms_left = min(ms_now, ego_safe_acc_in_lane(s, y + 1.0, pv))
+            if 0.0 < ms_left and not lane_change_blocked(s, y + 1.0, pv):
+                return 5, 0.0, 1
+    j = ongoing + 1
+    for i in range(heuristic_start(s), -1, -1):
+        a = float(i - 1)
+        if a < ms_now:
+            return 3 * i + j, a, ongoing
+    return BRAKE, min(ms_now, -pv[P_BHARD] / 2.0), ongoing
 
 
 @kernel

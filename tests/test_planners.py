@@ -295,3 +295,24 @@ def test_planner_prior_draws_follow_theta(rho: float) -> None:
         assert abs(np.corrcoef(u[:, 0], u[:, 1])[0, 1]) < 0.05
     else:
         assert np.corrcoef(u[:, 0], u[:, 1])[0, 1] > 0.3
+
+
+def test_fast_heuristic_matches_pruned_heuristic() -> None:
+    """The rollout's heuristic_pick equals heuristic_choice over the full legal mask, state after state."""
+    from core.actions import heuristic_pick
+
+    checked = 0
+    for seed in range(6):
+        model, s, streams = busy_state(seed, rho=0.5)
+        for _ in range(60):
+            mask, acc, lat = model.actions(s)
+            k = model.heuristic(s)
+            kp, ap, lp = heuristic_pick(s.data, model.pv)
+            assert (kp, ap, lp) == (k, acc[k], lat[k])
+            checked += 1
+            a = int(np.flatnonzero(mask)[streams.planner.integers(mask.sum())])
+            r = model.step(s, a, streams.world)
+            if r.terminal:
+                break
+            s = r.state
+    assert checked > 100

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from core import params as P
-from core.actions import heuristic_choice, legal_actions
+from core.actions import heuristic_pick
 from core.copula import draw_theta
 from core.filters.kernels import sample_index
 from core.jit import kernel
@@ -92,21 +92,17 @@ def rollout(
     info = np.empty(P.N_INFO)
     work = np.empty((3, C))
     th = np.empty(8)
-    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
-    acc = np.empty(P.N_ACTIONS)
-    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
     gamma = pv[P.P_GAMMA]
     disc = 1.0
     total = 0.0
     if record:
         record_row(a, ma, 0, rx, ry, rid, rdist, rtime)
     for t in range(depth):
-        legal_actions(a, pv, mask, acc, lat)
-        k = heuristic_choice(a, pv, mask)
+        _, ax, ay = heuristic_pick(a, pv)
         if redraw:
             redraw_all(a, pv, rng, th)
         draw_step_randoms(rng, rnd, C)
-        step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
+        step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
         total += disc * info[P.I_REWARD]
         disc *= gamma
         a, b = b, a
