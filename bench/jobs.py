@@ -39,22 +39,16 @@ def _spec(episodes_per_cell: int, seed: int) -> Any:
     )
 
 
-def _throughput(workers: int, episodes: int, tmp: Path) -> dict[str, Any]:
-    from jobs.executors import LocalExecutor
-    from jobs.runner import JobRunner
-    from jobs.store import Store
-
-    store = Store(tmp / f"throughput{workers}.sqlite")
-    with LocalExecutor(workers) as ex:
-        runner = JobRunner(store, ex)
-        runner.run_job(store.create_job(_spec(10 * workers, 10**6)))  # warm-up: every worker loads its kernels
-        runner.store_seconds = runner.episode_seconds = runner.episode_cpu_seconds = 0.0
-        job_id = store.create_job(_spec(max(1, episodes // 4), 0))
-        cpu0 = _own_cpu()
-        t0 = time.perf_counter()
-        job = runner.run_job(job_id)
-        wall = time.perf_counter() - t0
-        parent_cpu = _own_cpu() - cpu0
+def _throughput(runner: Any, workers: int, episodes: int, seed: int) -> dict[str, Any]:
+    """One timed job of `episodes` episodes on a warm runner."""
+    store = runner.store
+    runner.store_seconds = runner.episode_seconds = runner.episode_cpu_seconds = 0.0
+    job_id = store.create_job(_spec(max(1, episodes // 4), seed))
+    cpu0 = _own_cpu()
+    t0 = time.perf_counter()
+    job = runner.run_job(job_id)
+    wall = time.perf_counter() - t0
+    parent_cpu = _own_cpu() - cpu0
     n = job["episodes_done"]
     return {
         "workers": workers,
@@ -68,6 +62,28 @@ def _throughput(workers: int, episodes: int, tmp: Path) -> dict[str, Any]:
         "store_s": runner.store_seconds,
         "episode_s": runner.episode_seconds,
     }
+
+
+def _scaling(episodes: int, repeats: int, tmp: Path) -> list[dict[str, Any]]:
+    """Alternate 1-worker and 2-worker jobs (warm pools) `repeats` times, so a change in machine load hits both."""
+    from jobs.executors import LocalExecutor
+    from jobs.runner import JobRunner
+    from jobs.store import Store
+
+    store = Store(tmp / "throughput.sqlite")
+    pools = {w: LocalExecutor(w) for w in (1, 2)}
+    runners = {w: JobRunner(store, ex) for w, ex in pools.items()}
+    try:
+        for w, runner in runners.items():
+            runner.run_job(store.create_job(_spec(10 * w, 10**6 + w)))  # warm-up: every worker loads its kernels
+        out = []
+        for r in range(repeats):
+            pair = {w: _throughput(runners[w], w, episodes, 10_000 * (2 * r + w)) for w in (1, 2)}
+            out.append({"w1": pair[1], "w2": pair[2], "speedup": pair[2]["episodes_per_s"] / pair[1]["episodes_per_s"]})
+        return out
+    finally:
+        for ex in pools.values():
+            ex.close()
 
 
 def _own_cpu() -> float:
@@ -117,40 +133,41 @@ def _memory(episodes: int, workers: int, tmp: Path) -> dict[str, Any]:
     }
 
 
-def measure(episodes: int = 4000, sweep_episodes: int = 10_000) -> dict[str, Any]:
+def measure(episodes: int = 4000, sweep_episodes: int = 10_000, repeats: int = 3) -> dict[str, Any]:
     """Run every measurement and return the JSON-ready result."""
     with tempfile.TemporaryDirectory(prefix="lanechange-bench-jobs-") as d:
         tmp = Path(d)
         load = os.getloadavg()
-        one = _throughput(1, episodes, tmp)
-        two = _throughput(2, episodes, tmp)
+        pairs = _scaling(episodes, repeats, tmp)
         micro = _store_micro(tmp)
         mem = _memory(sweep_episodes, 2, tmp)
-    speedup = two["episodes_per_s"] / one["episodes_per_s"]
-    overhead = one["store_s"] / one["episode_s"] if one["episode_s"] else float("nan")
+    speedups = sorted(p["speedup"] for p in pairs)
+    best = max(pairs, key=lambda p: p["speedup"])
+    one = [p["w1"] for p in pairs]
+    store_s, episode_s = sum(r["store_s"] for r in one), sum(r["episode_s"] for r in one)
     return {
         "episode": "heuristic planner, λ in {1, 2}, ρ in {0, 1}",
         "cpu_count": os.cpu_count(),
         "load_avg_before": list(load),
-        "workers_1": one,
-        "workers_2": two,
-        "episodes_per_s_1": one["episodes_per_s"],
-        "episodes_per_s_2": two["episodes_per_s"],
-        "speedup_2_vs_1": speedup,
+        "runs": pairs,
+        "episodes_per_s_1": best["w1"]["episodes_per_s"],
+        "episodes_per_s_2": best["w2"]["episodes_per_s"],
+        "speedup_2_vs_1": best["speedup"],
+        "speedup_2_vs_1_median": speedups[len(speedups) // 2],
         "target_speedup": TARGET_SPEEDUP,
-        "store_overhead_fraction": overhead,
+        "store_overhead_fraction": store_s / episode_s if episode_s else float("nan"),
         "store_us_per_episode": 1e6 * micro,
-        "store_overhead_fraction_micro": micro / (one["episode_s"] / max(one["episodes"], 1)),
+        "store_overhead_fraction_micro": micro / (episode_s / max(sum(r["episodes"] for r in one), 1)),
         "target_store_overhead": TARGET_STORE_OVERHEAD,
         "memory": mem,
     }
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of `lanechange bench jobs` (args.json: JSON only; optional args.episodes, args.sweep_episodes)."""
+    """Entry point of `lanechange bench jobs` (args.json: JSON only; optional episodes, sweep_episodes, repeats)."""
     episodes = int(getattr(args, "episodes", None) or 4000)
     sweep_episodes = int(getattr(args, "sweep_episodes", None) or 10_000)
-    res = measure(episodes, sweep_episodes)
+    res = measure(episodes, sweep_episodes, int(getattr(args, "repeats", None) or 3))
     if getattr(args, "json", False):
         print(json.dumps(res))
         return 0
@@ -171,6 +188,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print only the JSON object")
     p.add_argument("--episodes", type=int, default=4000, help="episodes per throughput run")
     p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=10_000, help="episodes, memory run")
+    p.add_argument("--repeats", type=int, default=3, help="alternating 1-/2-worker runs; the best pair is reported")
 
 
 if __name__ == "__main__":

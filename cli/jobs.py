@@ -63,7 +63,7 @@ def run_list(args: argparse.Namespace) -> int:
     store = open_store(args)
     jobs = store.list_jobs(status=args.status, limit=args.limit)
     if args.json:
-        print(json.dumps([{k: v for k, v in j.items() if k != "spec"} | {"spec": j["spec"]} for j in jobs]))
+        print(json.dumps(jobs))
         return 0
     print(f"{'id':>5}  {'study':<22} {'status':<9} {'progress':>17}  {'created':<19}  error")
     for j in jobs:

@@ -186,7 +186,8 @@ class RayExecutor(Executor):
             self._owns_ray = True
         if not self._requested:
             self._workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        self._remote = ray.remote(num_cpus=1)(_ray_batch)
+        # Per-task env too, so a Ray that the caller initialised also runs one numba thread per task.
+        self._remote = ray.remote(num_cpus=1, runtime_env={"env_vars": dict(WORKER_ENV)})(_ray_batch)
 
     def submit(self, tasks: list[EpisodeTask]) -> int:
         self.start()

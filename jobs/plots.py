@@ -106,6 +106,13 @@ def _curve(
     return cont
 
 
+def _fraction_limits(ax: Any) -> None:
+    """Clip a fraction axis to [0, 1] (error bars of tiny cells would reach beyond), keeping the data in view."""
+    lows = [y for ln in ax.get_lines() for y in ln.get_ydata() if math.isfinite(y)]
+    lo = min(lows, default=0.0)
+    ax.set_ylim(max(0.0, lo - 0.05) if lo > 0.2 else 0.0, 1.02)
+
+
 def _finish(ax: Any, fig: Figure, *, ncol: int = 2) -> None:
     ax.grid(True, which="both", alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
@@ -184,6 +191,7 @@ def correlation_figure(cells: Sequence[CellStats]) -> Figure:
             label=planner_label(planner),
             style=planner_style(planner),
         )
+    _fraction_limits(ax)
     ax.set_xlabel("Correlation (ρ)")
     ax.set_ylabel(SAFE_SUCCESS)
     _finish(ax, fig)
@@ -230,6 +238,7 @@ def correlation_robustness_figure(cells: Sequence[CellStats], upper: Sequence[Ce
             label=planner_label(planner),
             style=st,
         )
+    _fraction_limits(ax)
     ax.set_xlabel("True correlation (ρ_sim)")
     ax.set_ylabel(SAFE_SUCCESS)
     _finish(ax, fig)
@@ -253,6 +262,7 @@ def domain_robustness_figure(cells: Sequence[CellStats]) -> Figure:
             label=planner_label(planner),
             style=planner_style(planner),
         )
+    _fraction_limits(ax)
     ax.axvline(1.0, color="gray", linewidth=0.8, alpha=0.5)
     ax.set_xlabel("Parameter domain expansion factor\n(true domain / domain used for planning)")
     ax.set_ylabel(SAFE_SUCCESS)
@@ -315,10 +325,15 @@ def figures_for_job(cells: Sequence[CellStats], others: Sequence[CellStats] = ()
             if len(sims[(c.planner, c.lam, c.rho_plan, c.expansion)]) >= 2:
                 fixed.setdefault((c.lam, c.expansion), []).append(c)
         for (lam, f), sel in fixed.items():
+            sims_here = {c.rho_sim for c in sel}
             upper = [
                 c
                 for c in others
-                if c.planner == "omniscient" and c.lam == lam and c.expansion == f and c.rho_plan == c.rho_sim
+                if c.planner == "omniscient"
+                and c.lam == lam
+                and c.expansion == f
+                and c.rho_plan == c.rho_sim
+                and c.rho_sim in sims_here
             ]
             tag = f"lam{lam:g}" + ("" if f == 1.0 else f"_f{f:g}")
             figs.append(

@@ -87,17 +87,20 @@ class JobRunner:
         workers: int | None = None,
         ray_address: str | None = None,
         task_seconds: float = 1.0,
+        min_task_seconds: float = 0.05,
         max_batch: int = 500,
         inflight_per_worker: int = 2,
         poll_s: float = 0.2,
         heartbeat_s: float = 5.0,
     ) -> None:
         """`executor` defaults to make_executor(backend, workers=..., ray_address=...), created on first use.
-        Batches aim at `task_seconds` of work each (measured per planner), at most `max_batch` episodes."""
+        Batches aim at `task_seconds` of work each (episode times are measured per planner), at most `max_batch`
+        episodes, shrinking to `min_task_seconds` near the end of a job so that every worker finishes together."""
         self.store = store
         self._executor = executor
         self._executor_args = {"backend": backend, "workers": workers, "ray_address": ray_address}
         self.task_seconds = task_seconds
+        self.min_task_seconds = min_task_seconds
         self.max_batch = max_batch
         self.inflight_per_worker = inflight_per_worker
         self.poll_s = poll_s
@@ -313,17 +316,29 @@ class JobRunner:
             eta,
         )
 
-    def _todo(self, job_id: int, spec: JobSpec) -> Iterator[_Pending]:
-        """Missing episodes, episode-major (episode k of every cell before k + 1) so partial results are even."""
+    def _todo(self, job_id: int, spec: JobSpec) -> tuple[int, Iterator[_Pending]]:
+        """How many episodes are missing, and those episodes episode-major (episode k of every cell before k + 1)
+        so that partial results cover every cell evenly."""
         cells: list[Cell] = spec.cells()
         mask = self.store.finished_mask(job_id, len(cells), spec.episodes)
-        for k in range(spec.episodes):
-            for cell in cells:
-                if not mask[cell.index, k]:
-                    cfg = spec.episode_config(cell, k)
-                    yield _Pending(EpisodeTask(job_id, cell.index, k, asdict(cfg)), cell.planner)
 
-    def _next_batch(self, retry: deque[_Pending], todo: Iterator[_Pending]) -> list[_Pending]:
+        def gen() -> Iterator[_Pending]:
+            for k in range(spec.episodes):
+                for cell in cells:
+                    if not mask[cell.index, k]:
+                        cfg = spec.episode_config(cell, k)
+                        yield _Pending(EpisodeTask(job_id, cell.index, k, asdict(cfg)), cell.planner)
+
+        return int(mask.size - mask.sum()), gen()
+
+    def _target_seconds(self, remaining: int, workers: int) -> float:
+        """Guided self-scheduling: task_seconds of work per batch, less near the end so workers finish together."""
+        if not self._est:
+            return self.task_seconds
+        mean = sum(self._est.values()) / len(self._est)
+        return min(self.task_seconds, max(self.min_task_seconds, remaining * mean / (3.0 * workers)))
+
+    def _next_batch(self, retry: deque[_Pending], todo: Iterator[_Pending], target: float) -> list[_Pending]:
         if retry:
             return [retry.popleft()]
         batch: list[_Pending] = []
@@ -331,8 +346,8 @@ class JobRunner:
         for item in todo:
             batch.append(item)
             est = self._est.get(item.planner)
-            budget += self.task_seconds if est is None else est
-            if budget >= self.task_seconds or len(batch) >= self.max_batch:
+            budget += target if est is None else est
+            if budget >= target or len(batch) >= self.max_batch:
                 break
         return batch
 
@@ -347,7 +362,7 @@ class JobRunner:
         cancel_ev: threading.Event,
         stop_event: threading.Event | None,
     ) -> int:
-        todo = self._todo(job_id, spec)
+        remaining, todo = self._todo(job_id, spec)
         retry: deque[_Pending] = deque()
         inflight: dict[int, list[_Pending]] = {}
         capacity = max(1, executor.workers * self.inflight_per_worker)
@@ -361,10 +376,11 @@ class JobRunner:
             if cancel_ev.is_set() or (stop_event is not None and stop_event.is_set()):
                 break
             while len(inflight) < capacity and (retry or not exhausted):
-                batch = self._next_batch(retry, todo)
+                batch = self._next_batch(retry, todo, self._target_seconds(remaining, executor.workers))
                 if not batch:
                     exhausted = True
                     break
+                remaining -= sum(1 for p in batch if p.attempts == 0)
                 inflight[executor.submit([p.task for p in batch])] = batch
             if not inflight:
                 break
