@@ -125,3 +125,27 @@ def test_web_viewer_served_from_the_wheel(client, tmp_path, monkeypatch):
     assert wasm.status_code == 200 and wasm.headers["content-type"] == "application/wasm"
     assert wasm.content[:4] == b"\0asm"
     assert client.get("/rerun/../secret").status_code == 404
+
+
+def _texts(path: Path) -> list[str]:
+    out = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path == "/log/actions":
+            out += [t[0] for t in chunk.to_record_batch().column("TextLog:text").to_pylist()]
+    return out
+
+
+def test_replay_matches_the_live_episode(tmp_path):
+    """The service replays an episode from its seed; keeping the tree and rollouts must not change its actions."""
+    from core.episode import Episode, EpisodeConfig
+    from server.views.recording import episode_rrd_bytes
+
+    config = EpisodeConfig(planner="qmdp", seed=5, iterations=40, collect_tree=False, collect_rollouts=False)
+    live = Episode(config)
+    actions = [live.step().action for _ in range(4)]
+    good, bad = tmp_path / "good.rrd", tmp_path / "bad.rrd"
+    good.write_bytes(episode_rrd_bytes(config, 4, actions))
+    bad.write_bytes(episode_rrd_bytes(config, 4, [(a + 1) % 9 for a in actions]))
+    assert not any("differ" in t for t in _texts(good))
+    assert any("differ" in t for t in _texts(bad))
+    assert sum(t.startswith("step ") and "final" not in t for t in _texts(good)) == 4

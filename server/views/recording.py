@@ -151,15 +151,16 @@ class EpisodeRecorder:
         rr, rec = self.rr, self.rec
         rec.log(
             "scene/road",
-            rr.LineStrips2D(_flip(scene.road_edges), colors=[200, 200, 200], radii=0.15),
+            rr.LineStrips2D(_flip(scene.road_edges), colors=[200, 200, 200], radii=0.15, draw_order=-10),
             static=True,
         )
         x0, x1 = scene.road_x
         y = scene.target_lane_y
+        # A translucent band over the target lane (a wide line: 2-D boxes are drawn as outlines only).
         rec.log(
             "scene/target_lane",
-            rr.Boxes2D(
-                mins=[[x0, -(y + 2.0)]], sizes=[[x1 - x0, 4.0]], colors=[[60, 120, 60, 60]], labels=["target lane"]
+            rr.LineStrips2D(
+                [[[x0, -y], [x1, -y]]], colors=[[60, 120, 60, 50]], radii=1.9, labels=["target lane"], draw_order=-20
             ),
             static=True,
         )
@@ -177,7 +178,10 @@ class EpisodeRecorder:
                 self._log_static(scene)
             rec.set_time("step", sequence=int(scene.step))
             rec.set_time("sim_time", duration=float(scene.time))
-            rec.log("scene/road/dashes", rr.LineStrips2D(_flip(scene.lane_dashes), colors=[230, 230, 230], radii=0.1))
+            rec.log(
+                "scene/road/dashes",
+                rr.LineStrips2D(_flip(scene.lane_dashes), colors=[230, 230, 230], radii=0.1, draw_order=-10),
+            )
             labels = [f"{lab} {v:.1f}" for lab, v in zip(scene.car_label, scene.car_speed, strict=True)]
             rec.log(
                 "scene/cars",
@@ -187,9 +191,13 @@ class EpisodeRecorder:
                     colors=scene.car_color,
                     labels=labels,
                     show_labels=True,
+                    draw_order=30,
                 ),
             )
-            rec.log("scene/tree", rr.LineStrips2D(_flip(scene.seg_points), colors=scene.seg_color, radii=0.05))
+            rec.log(
+                "scene/tree",
+                rr.LineStrips2D(_flip(scene.seg_points), colors=scene.seg_color, radii=0.05, draw_order=10),
+            )
             rec.log(
                 "scene/values",
                 rr.Points2D(
@@ -201,10 +209,17 @@ class EpisodeRecorder:
                         for a, q, n in zip(scene.value_action, scene.value, scene.value_visits, strict=True)
                     ],
                     show_labels=False,
+                    draw_order=20,
                 ),
             )
-            rec.log("scene/particles", rr.Points2D(_flip(scene.part_points2), colors=scene.part_color, radii=0.12))
-            rec.log("scene/particles/true", rr.Points2D(_flip(scene.true_points2), colors=scene.true_color, radii=0.25))
+            rec.log(
+                "scene/particles",
+                rr.Points2D(_flip(scene.part_points2), colors=scene.part_color, radii=0.12, draw_order=25),
+            )
+            rec.log(
+                "scene/particles/true",
+                rr.Points2D(_flip(scene.true_points2), colors=scene.true_color, radii=0.25, draw_order=26),
+            )
             rec.log("metrics/speed", rr.Scalars(scene.ego_speed))
             if np.isfinite(scene.plan_ms):
                 rec.log("metrics/plan_ms", rr.Scalars(scene.plan_ms))
