@@ -117,6 +117,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.episodes = EpisodeRegistry(settings.max_live_episodes)
     app.state.store = None
     app.state.runner = None
+    app.state.job_cache = {}
     errors.install(app)
     if settings.cors_origins:
         app.add_middleware(

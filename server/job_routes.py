@@ -204,6 +204,7 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
     existing = await run_in_threadpool(store.find_unfinished, spec.spec_hash())
     job_id = await run_in_threadpool(runner.submit, spec)
     job = await run_in_threadpool(store.get_job, job_id)
+    request.app.state.job_cache.pop(job_id, None)
     out = job_out(job, _progress(request))
     out["resumed"] = existing is not None and int(existing["id"]) == job_id
     if out["resumed"]:
@@ -224,9 +225,18 @@ async def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobOut, operation_id="getJob")
-async def get_job(job_id: str, request: Request) -> dict:
-    """A job's status, progress and ETA."""
-    return job_out(await _get_job(request, job_id), _progress(request))
+async def get_job(job_id: str, request: Request) -> Response:
+    """A job's status, progress and ETA (cached for status_cache_s, so many pollers cost one store read)."""
+    jid = _job_id(job_id)
+    cache: dict[int, tuple[float, bytes]] = request.app.state.job_cache
+    now = time.monotonic()
+    hit = cache.get(jid)
+    if hit is None or hit[0] <= now:
+        body = JobOut.model_validate(job_out(await _get_job(request, job_id), _progress(request)))
+        if len(cache) > 1000:
+            cache.clear()
+        hit = cache[jid] = (now + request.app.state.settings.status_cache_s, body.model_dump_json().encode())
+    return Response(hit[1], media_type="application/json")
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=MUTATING, operation_id="cancelJob")
@@ -236,6 +246,7 @@ async def cancel_job(job_id: str, request: Request) -> dict:
     if job["status"] in ("done", "failed"):
         raise ApiError(409, f"job {job['id']} is already {job['status']}; nothing to cancel")
     await run_in_threadpool(_runner(request).cancel, int(job["id"]))
+    request.app.state.job_cache.pop(int(job["id"]), None)
     return job_out(await _get_job(request, job_id), _progress(request))
 
 

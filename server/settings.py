@@ -39,6 +39,7 @@ class ServerSettings:
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
+    status_cache_s: float = 0.25  # GET /api/jobs/{id} answers from a cache at most this old
 
     def with_(self, **changes: Any) -> ServerSettings:
         """A copy with some fields replaced (None values are ignored)."""
