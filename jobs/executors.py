@@ -78,6 +78,7 @@ class LocalExecutor(Executor):
         self._workers = workers or cpu_count()
         self._pool: cf.ProcessPoolExecutor | None = None
         self._futures: dict[cf.Future[list[EpisodeOutcome]], int] = {}
+        self._dropped: list[cf.Future[list[EpisodeOutcome]]] = []  # cancelled while running
         self._ids = itertools.count(1)
 
     @property
@@ -131,16 +132,30 @@ class LocalExecutor(Executor):
         wanted = set(handles)
         for fut, handle in list(self._futures.items()):
             if handle in wanted:
-                fut.cancel()
+                if not fut.cancel():
+                    self._dropped.append(fut)
                 del self._futures[fut]
+        self._dropped = [f for f in self._dropped if not f.done()]
 
     def close(self) -> None:
-        if self._pool is not None:
-            for fut in self._futures:
-                fut.cancel()
-            self._futures.clear()
+        """Shut the pool down; workers still busy with forgotten or unfinished batches are terminated."""
+        if self._pool is None:
+            return
+        for fut in self._futures:
+            fut.cancel()
+        busy = any(not f.done() for f in [*self._futures, *self._dropped])
+        self._futures.clear()
+        self._dropped.clear()
+        if busy:
+            procs = list((getattr(self._pool, "_processes", None) or {}).values())
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(5)
+        else:
             self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        self._pool = None
 
 
 def _noop(_: Any) -> None:
