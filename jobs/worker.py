@@ -67,6 +67,13 @@ def init_worker() -> None:
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
 
 
+def worker_info() -> dict[str, Any]:
+    """This process's pid and numba thread count (loads numba; for diagnostics and tests)."""
+    import numba
+
+    return {"pid": os.getpid(), "numba_threads": int(numba.get_num_threads())}
+
+
 def _fault_seeds() -> set[int]:
     raw = os.environ.get(FAULT_SEEDS_ENV, "")
     return {int(s) for s in raw.split(",") if s.strip()}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
@@ -11,7 +12,7 @@ from jobs.executors import InlineExecutor, LocalExecutor
 from jobs.runner import JobRunner
 from jobs.spec import parse_spec
 from jobs.store import RECORD_KEYS, Store
-from jobs.worker import FAULT_SEEDS_ENV
+from jobs.worker import FAULT_SEEDS_ENV, worker_info
 
 TINY = {"planners": ["heuristic"], "lams": [1.0, 2.0], "rhos": [0.0, 1.0], "episodes": 5, "seed": 11}
 
@@ -23,6 +24,12 @@ def pool():
     ex.start()
     yield ex
     ex.close()
+
+
+def test_workers_are_separate_processes_with_one_numba_thread(pool):
+    infos = [f.result(timeout=60) for f in [pool._pool.submit(worker_info) for _ in range(4)]]
+    assert all(i["numba_threads"] == 1 for i in infos)
+    assert all(i["pid"] != os.getpid() for i in infos)
 
 
 def test_local_job_stores_exactly_the_grid(tmp_path, pool):
