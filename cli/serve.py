@@ -16,7 +16,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--host", default=None, help="bind address (default 127.0.0.1; LANECHANGE_HOST)")
     p.add_argument("--port", type=int, default=None, help="API port (default 8000; LANECHANGE_PORT)")
-    p.add_argument("--db", default=None, help="SQLite job store (default data/lanechange.sqlite; LANECHANGE_DB)")
+    p.add_argument(
+        "--db", default=None, help="SQLite job store (default data/jobs.sqlite, as for sweep; LANECHANGE_DB)"
+    )
     p.add_argument("--workers", type=int, default=None, help="job worker processes (default: CPU count)")
     p.add_argument("--viser-port", type=int, default=None, help="viser live view port (default 8080; 0 disables)")
     p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DB = REPO_ROOT / "data" / "lanechange.sqlite"
+DEFAULT_DB = Path("data") / "jobs.sqlite"  # the same default store as `lanechange sweep` / `lanechange jobs`
 DEFAULT_STATIC = REPO_ROOT / "static"
 
 
