@@ -87,7 +87,9 @@ class ModelSettings:
         v[P.P_SQRT_RHO] = np.sqrt(self.rho)
         v[P.P_SQRT_1MRHO] = np.sqrt(1.0 - self.rho)
         v[P.P_ENTRY] = 1.0
-        v[P.P_LC_FOLLOW_ACC] = 1.5 * max(lo[P.A_MAX], hi[P.A_MAX])
+        # 1.5 x the largest IDM a of the nominal Θ (3.0): the ego's action space is part of the world, so it must
+        # not depend on the expansion factor a planner assumes (world and planner would prune differently).
+        v[P.P_LC_FOLLOW_ACC] = 1.5 * float(P.AGGRESSIVE[P.A_MAX])
         v[P.P_GAMMA] = self.gamma
         v[P.P_SCENE_LEN] = self.scene_length
         v[P.P_EGO_X] = self.ego_x

@@ -316,3 +316,11 @@ def test_fast_heuristic_matches_pruned_heuristic() -> None:
                 break
             s = r.state
     assert checked > 100
+
+
+def test_world_and_planner_prune_alike_under_expansion() -> None:
+    """Domain-robustness runs plan with f = 1 in a world with another f: both must allow the same actions."""
+    for f in (0.2, 2.0, 9.13):
+        rec = Episode(EpisodeConfig(planner="heuristic", expansion=f, terminate_unsafe=True, seed=0)).run()
+        assert rec["steps"] >= 1
+    assert ModelSettings(expansion=2.0).vector()[P.P_LC_FOLLOW_ACC] == ModelSettings().vector()[P.P_LC_FOLLOW_ACC]
