@@ -378,11 +378,16 @@ class Store:
         return run
 
     def heartbeat(self, job_id: int, owner: str) -> str | None:
-        """Refresh the owner's heartbeat; returns the job's current status (None if gone)."""
+        """Refresh the owner's heartbeat; returns the job's status, "lost" if another runner took it over, or None
+        if the job is gone."""
         with self._write() as conn:
             conn.execute("UPDATE jobs SET heartbeat = ? WHERE id = ? AND owner = ?", (time.time(), job_id, owner))
-            row = conn.execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return None if row is None else str(row[0])
+            row = conn.execute("SELECT status, owner FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        if row is None:
+            return None
+        if row["status"] == "running" and row["owner"] != owner:
+            return "lost"
+        return str(row["status"])
 
     def status(self, job_id: int) -> str | None:
         """A job's status, or None."""

@@ -104,7 +104,8 @@ def test_status_claim_cancel_and_interrupted_jobs(tmp_path):
     ghost = me.split("|")[0] + "|" + dead.stdout.strip() + "|x"
     store._conn().execute("UPDATE jobs SET owner = ? WHERE id = ?", (ghost, job_id))
     assert store.requeue_interrupted() == [job_id] and store.status(job_id) == "queued"
-    assert store.claim(job_id, me) == 2
+    assert store.claim(job_id, me) == 2 and store.heartbeat(job_id, me) == "running"
+    assert store.heartbeat(job_id, new_owner()) == "lost"  # a runner that was taken over learns it
     assert store.request_cancel(job_id) and store.status(job_id) == "cancelled"
     assert not store.finish(job_id, me, "done")  # a cancelled job stays cancelled
     assert store.find_unfinished(parse_spec(SPEC).spec_hash())["id"] == job_id
