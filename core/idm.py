@@ -45,8 +45,11 @@ def triangular(mode: float, lo: float, hi: float, u: float) -> float:
 
 @kernel
 def noisy_acc(acc: float, safe: float, a: float, b_max: float, u: float) -> float:
-    """Applied acceleration: triangular noise around acc that never causes a crash or exceeds b_max (SPEC §2)."""
-    lo = acc + min(-1e-5, max(-a / 2.0, -b_max - acc))
-    hi = acc + min(a / 2.0, max(safe - acc, 1e-5))
-    out = triangular(acc, lo, hi, u)
-    return max(out, -b_max)
+    """Applied acceleration: triangular noise around acc that never causes a crash or exceeds b_max (SPEC §2).
+
+    The triangle is drawn as an offset from acc (support [min(-1e-5, ...), min(a/2, ...)] around 0), which keeps
+    its width >= 2e-5 even when acc is huge (a car already too close: the result is then just -b_max).
+    """
+    lo = min(-1e-5, max(-a / 2.0, -b_max - acc))
+    hi = min(a / 2.0, max(safe - acc, 1e-5))
+    return max(acc + triangular(0.0, lo, hi, u), -b_max)

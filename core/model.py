@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from core import params as P
 from core.actions import heuristic_action, legal_actions
+from core.jit import kernel
 from core.scene import initial_state
 from core.settings import ModelSettings
 from core.state import State
-from core.step import draw_step_randoms, step_core
+from core.step import step_core
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """One transition's outcome (SPEC §5)."""
+class StepResult(NamedTuple):
+    """One transition's outcome (SPEC §5); an immutable record (a NamedTuple: cheap to create per step)."""
 
     state: State
     reward: float
@@ -35,12 +35,10 @@ class LaneChangeModel:
         self.pv = self.settings.vector()
         c = self.settings.capacity
         self._rnd = np.empty(P.n_rand(c))
+        self._rnd_u = self._rnd[:c]  # views the numpy draws fill (same stream as core.step.draw_step_randoms)
+        self._rnd_z = self._rnd[c:]
         self._info = np.empty(P.N_INFO)
-        self._work = np.empty((3, c))
-        self._th = np.empty(8)
-        self._mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
-        self._acc = np.empty(P.N_ACTIONS)
-        self._lat = np.empty(P.N_ACTIONS, dtype=np.int64)
+        self._scratch = np.empty((4, max(c, 8)))  # step_core's work rows (3, C) and its theta scratch
 
     @property
     def gamma(self) -> float:
@@ -62,36 +60,60 @@ class LaneChangeModel:
 
     def step_with(self, state: State, action: int, rnd: np.ndarray, out: State | None = None) -> StepResult:
         """Step with explicit random numbers (C uniforms, then 10 normals); the oracle tests use this."""
-        legal_actions(state.data, self.pv, self._mask, self._acc, self._lat)
-        if not 0 <= action < P.N_ACTIONS or not self._mask[action]:
-            raise ValueError(f"action {action} is not legal in this state")
         nxt = out or State(np.empty_like(state.data), np.empty_like(state.meta))
-        step_core(
-            state.data,
-            state.meta,
-            float(self._acc[action]),
-            int(self._lat[action]),
-            False,
-            rnd,
-            self.pv,
-            nxt.data,
-            nxt.meta,
-            self._info,
-            self._work,
-            self._th,
+        legal, reward, term, n_hard, unsafe, min_v, entered = _transition(
+            state.data, state.meta, int(action), rnd, self.pv, nxt.data, nxt.meta, self._info, self._scratch
         )
-        info = self._info
-        return StepResult(
-            nxt,
-            float(info[P.I_REWARD]),
-            P.TERMINAL_NAMES[int(info[P.I_TERM])],
-            int(info[P.I_NHARD]),
-            bool(info[P.I_UNSAFE]),
-            float(info[P.I_MINV]),
-            int(info[P.I_ENTERED]),
-        )
+        if not legal:
+            raise ValueError(f"action {action} is not legal in this state")
+        return StepResult(nxt, reward, P.TERMINAL_NAMES[term], n_hard, unsafe, min_v, entered)
 
     def step(self, state: State, action: int, rng: np.random.Generator, out: State | None = None) -> StepResult:
-        """Sample the next state and reward with the generator (fixed draw count per step)."""
-        draw_step_randoms(rng, self._rnd, state.capacity)
+        """Sample the next state and reward with the generator (fixed draw count per step, SPEC §1–5).
+
+        The draws are numpy's `rng.random(C)` then `rng.standard_normal(10)`: the same stream as the compiled
+        core.step.draw_step_randoms, without the cost of handing a Generator to numba.
+        """
+        if state.capacity != self.settings.capacity:
+            raise ValueError(f"state capacity {state.capacity} != model capacity {self.settings.capacity}")
+        rng.random(out=self._rnd_u)
+        rng.standard_normal(out=self._rnd_z)
         return self.step_with(state, action, self._rnd, out)
+
+
+@kernel
+def _transition(
+    s: np.ndarray,
+    meta: np.ndarray,
+    action: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    s2: np.ndarray,
+    meta2: np.ndarray,
+    info: np.ndarray,
+    scratch: np.ndarray,
+) -> tuple[bool, float, int, int, bool, float, int]:
+    """Check that `action` is legal (SPEC §5 pruning) and step with it.
+
+    Returns (legal, reward, terminal code, hard brakes, unsafe, min speed, entered slot); nothing is written when
+    the action is not legal.
+    """
+    if action < 0 or action >= P.N_ACTIONS:
+        return False, 0.0, 0, 0, False, 0.0, -1
+    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
+    acc = np.empty(P.N_ACTIONS)
+    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
+    legal_actions(s, pv, mask, acc, lat)
+    if not mask[action]:
+        return False, 0.0, 0, 0, False, 0.0, -1
+    C = s.shape[1]
+    step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, scratch[:3, :C], scratch[3, :8])
+    return (
+        True,
+        info[P.I_REWARD],
+        int(info[P.I_TERM]),
+        int(info[P.I_NHARD]),
+        info[P.I_UNSAFE] > 0.5,
+        info[P.I_MINV],
+        int(info[P.I_ENTERED]),
+    )

@@ -241,9 +241,11 @@ def human_acceleration(world: World, cars: list[Car], car: Car, u: float) -> flo
     acc_idm = idm(car.v, v_leader, gap, car.v0, car.t_gap, car.s0, car.a, car.b)
     safe = max_safe_acc(gap, car.v, v_leader, world.dt, world.b_max)
     acc = min(acc_idm, safe)
-    lower = acc + min(-1e-5, max(-car.a / 2.0, -world.b_max - acc))
-    upper = acc + min(car.a / 2.0, max(safe - acc, 1e-5))
-    return max(triangular_quantile(u, lower, acc, upper), -world.b_max)
+    # limits acc + min(-1e-5, max(-a/2, -b_max - acc)) and acc + min(a/2, max(max_safe - acc, 1e-5)), drawn as an
+    # offset from acc so that the triangle keeps its width when acc is huge (then the clip gives -b_max)
+    lower = min(-1e-5, max(-car.a / 2.0, -world.b_max - acc))
+    upper = min(car.a / 2.0, max(safe - acc, 1e-5))
+    return max(acc + triangular_quantile(u, lower, 0.0, upper), -world.b_max)
 
 
 # ---------------------------------------------------------------------------------------------------- MOBIL (§2)

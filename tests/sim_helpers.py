@@ -62,3 +62,51 @@ def no_entry(settings: ModelSettings) -> np.ndarray:
 def step_randoms(rng: np.random.Generator, capacity: int) -> np.ndarray:
     """One step's random vector: `capacity` uniforms then 10 standard normals (core.step.draw_step_randoms)."""
     return np.concatenate([rng.random(capacity), rng.standard_normal(10)])
+
+
+def theta_with(**changes: float) -> np.ndarray:
+    """The normal driver's parameters with some changed by name (v0, T, s0, a, b, p, b_safe, a_thr)."""
+    th = P.NORMAL.copy()
+    for name, value in changes.items():
+        th[P.THETA_NAMES.index(name)] = value
+    return th
+
+
+def overlapping_pairs(st: State, l_car: float = 4.0, width_lanes: float = 0.5) -> list[tuple[int, int]]:
+    """Pairs of present cars whose 4 m x 2 m boxes overlap (lanes are 4 m wide, so 2 m is half a lane)."""
+    idx = np.nonzero(st.present)[0]
+    out = []
+    for a, i in enumerate(idx):
+        for j in idx[a + 1 :]:
+            if abs(st.x[i] - st.x[j]) < l_car and abs(st.y[i] - st.y[j]) < width_lanes:
+                out.append((int(i), int(j)))
+    return out
+
+
+def random_scene(settings: ModelSettings, rng: np.random.Generator) -> State:
+    """A random, not necessarily calm, scene: up to N_max cars (some mid-change) with no two boxes touching."""
+    from core.copula import sample_theta
+
+    n = int(rng.integers(1, settings.n_max + 1))
+    ego_y = float(rng.integers(1, settings.n_lanes + 1))
+    ego_ydot = 0.0
+    if rng.random() < 0.3 and ego_y < settings.n_lanes:
+        ego_y += 0.5
+        ego_ydot = (1.0 if rng.random() < 0.5 else -1.0) * settings.ydot_lc
+    placed = [(settings.ego_x, ego_y)]
+    theta = sample_theta(settings, n, rng)
+    cars: list[dict] = []
+    for _ in range(1000):
+        if len(cars) == n:
+            break
+        x = rng.uniform(0.0, settings.scene_length)
+        y = float(rng.integers(1, settings.n_lanes + 1))
+        ydot = 0.0
+        if rng.random() < 0.25 and y < settings.n_lanes:
+            y += 0.5
+            ydot = (1.0 if rng.random() < 0.5 else -1.0) * settings.ydot_lc
+        if any(abs(x - px) < settings.l_car + rng.uniform(0.0, 3.0) and abs(y - py) <= 1.0 for px, py in placed):
+            continue
+        placed.append((x, y))
+        cars.append(dict(x=x, y=y, v=rng.uniform(15.0, 40.0), ydot=ydot, theta=theta[len(cars)]))
+    return make_state(settings, cars, ego=dict(y=ego_y, v=rng.uniform(15.0, 40.0), ydot=ego_ydot))

@@ -1,0 +1,50 @@
+"""`lanechange bench sim|plan|jobs`: the project's benchmarks (simulator: issue 2 item 8; planners; job runner).
+
+`sim` measures the simulator (bench/sim.py); `plan` and `jobs` run bench/plan.py and bench/jobs.py when those
+modules are installed.  With --json each prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from cli.main import CliError
+
+WHICH = ("sim", "plan", "jobs")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register `bench`."""
+    p = sub.add_parser("bench", help="run a benchmark: sim, plan or jobs", description=__doc__)
+    p.add_argument("which", metavar="{sim,plan,jobs}", help="which benchmark")
+    p.add_argument("--json", action="store_true", help="print only the JSON object")
+    p.add_argument("--peer", metavar="PYTHON", help="sim: also run ../shared/bench/peer_highway_env.py with PYTHON")
+    p.add_argument("--quick", action="store_true", help="sim: short measurement (a smoke test, noisy numbers)")
+    p.add_argument("--seeds", type=int, default=None, help="plan: initial scenes to time over")
+    p.add_argument("--episodes", type=int, default=None, help="jobs: episodes per throughput run")
+    p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=None, help="jobs: memory-run episodes")
+
+    def error(message: str) -> None:
+        print(f"lanechange bench: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+    p.error = error  # type: ignore[method-assign]
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of `lanechange bench`."""
+    if args.which not in WHICH:
+        raise CliError(f"unknown benchmark {args.which!r} (choose from {', '.join(WHICH)})")
+    if args.peer is not None and args.which != "sim":
+        raise CliError("--peer applies to `bench sim` only")
+    name = f"bench.{args.which}"
+    try:
+        mod = importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name != name:
+            raise
+        raise CliError(f"the {args.which} benchmark ({name}) is not installed in this checkout") from None
+    return int(mod.run(args) or 0)

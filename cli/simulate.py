@@ -1,0 +1,144 @@
+"""`lanechange simulate`: fixed-policy episodes of the simulator with the independent safety counters (issue 2 item 7).
+
+Episode k uses seed S + k: its scene stream builds the initial scene (SPEC §4), its world stream drives the episode
+(core.rng.EpisodeStreams), and core.rollout.run_policy_episode runs it compiled, counting crashes with an
+independent geometric overlap check of every pair of cars after every step and lateral reversals mid-change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from cli.main import CliError
+from core import params as P
+from core.rng import EpisodeStreams
+from core.rollout import (
+    N_REC,
+    POLICIES,
+    R_CRASH,
+    R_DIST,
+    R_MINV,
+    R_NHARD,
+    R_RETURN,
+    R_REVERSAL,
+    R_STEPS,
+    R_SUCCESS,
+    R_TERM,
+    R_UNSAFE,
+    run_policy_episode,
+)
+from core.scene import initial_state
+from core.settings import ModelSettings
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register `simulate` (issue 2 item 7)."""
+    p = sub.add_parser(
+        "simulate",
+        help="run fixed-policy episodes and report success, safety and crash counts",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--policy", required=True, metavar="heuristic|keep-lane", help="the ego's policy")
+    p.add_argument("--rho", type=float, required=True, metavar="R", help="behaviour correlation in [0, 1] (SPEC §3)")
+    p.add_argument("--expansion", type=float, default=1.0, metavar="F", help="domain expansion factor > 0")
+    p.add_argument("--lam", type=float, default=1.0, metavar="L", help="unsafe-event penalty λ of the reward")
+    p.add_argument("--terminate-unsafe", action="store_true", help="end episodes at a hard brake or too-slow car")
+    p.add_argument("--episodes", type=int, required=True, metavar="N", help="number of episodes (>= 1)")
+    p.add_argument("--seed", type=int, required=True, metavar="S", help="episode k uses seed S + k")
+    p.add_argument("--json", action="store_true", help="print one JSON object, no progress bar")
+    _one_line_errors(p)
+    p.set_defaults(func=run)
+
+
+def _one_line_errors(p: argparse.ArgumentParser) -> None:
+    """argparse's own errors (missing or malformed options) as one line and exit code 2, like CliError."""
+
+    def error(message: str) -> None:
+        print(f"lanechange {p.prog.split()[-1]}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+    p.error = error  # type: ignore[method-assign]
+
+
+def settings_from(args: argparse.Namespace) -> ModelSettings:
+    """Validate the arguments (one-line CliError on a bad value) and build the model settings."""
+    if args.policy not in POLICIES:
+        raise CliError(f"unknown policy {args.policy!r} (choose from {', '.join(POLICIES)})")
+    if not (math.isfinite(args.rho) and 0.0 <= args.rho <= 1.0):
+        raise CliError(f"--rho must be in [0, 1], got {args.rho}")
+    if not (math.isfinite(args.expansion) and args.expansion > 0.0):
+        raise CliError(f"--expansion must be > 0, got {args.expansion}")
+    if not math.isfinite(args.lam):
+        raise CliError(f"--lam must be a finite number, got {args.lam}")
+    if args.episodes < 1:
+        raise CliError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.seed < 0:
+        raise CliError(f"--seed must be >= 0, got {args.seed}")
+    return ModelSettings(rho=args.rho, expansion=args.expansion, lam=args.lam, terminate_unsafe=args.terminate_unsafe)
+
+
+def simulate(settings: ModelSettings, policy: str, episodes: int, seed: int, progress: bool = False) -> dict[str, Any]:
+    """Run the episodes and aggregate them into the `simulate` JSON object (issue 2 item 7)."""
+    pv = settings.vector()
+    code = POLICIES[policy]
+    recs = np.empty((episodes, N_REC))
+    t0 = time.perf_counter()
+    rows = range(episodes)
+    if progress:
+        from tqdm import tqdm
+
+        rows = tqdm(rows, desc=f"simulate {policy} rho={settings.rho:g}", unit="ep", file=sys.stderr)
+    for k in rows:
+        streams = EpisodeStreams.from_seed(seed + k)
+        st = initial_state(settings, streams.scene)
+        run_policy_episode(st.data, st.meta, pv, streams.world, code, recs[k])
+    seconds = time.perf_counter() - t0
+    km = recs[:, R_DIST].sum() / 1000.0
+    terms = {name: int(np.sum(recs[:, R_TERM] == code_)) for code_, name in enumerate(P.TERMINAL_NAMES) if name}
+    return {
+        "episodes": episodes,
+        "success_fraction": float(recs[:, R_SUCCESS].mean()),
+        "unsafe_fraction": float(recs[:, R_UNSAFE].mean()),
+        "hard_brakes_per_km": float(recs[:, R_NHARD].sum() / km) if km > 0 else 0.0,
+        "mean_steps": float(recs[:, R_STEPS].mean()),
+        "crashes": int(recs[:, R_CRASH].sum()),
+        "lane_change_reversals": int(recs[:, R_REVERSAL].sum()),
+        "seconds": seconds,
+        "policy": policy,
+        "rho": settings.rho,
+        "expansion": settings.expansion,
+        "lam": settings.lam,
+        "terminate_unsafe": settings.terminate_unsafe,
+        "seed": seed,
+        "terminals": terms,
+        "mean_distance": float(recs[:, R_DIST].mean()),
+        "mean_return": float(recs[:, R_RETURN].mean()),
+        "min_speed": float(recs[:, R_MINV].min()),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of `lanechange simulate`."""
+    settings = settings_from(args)
+    res = simulate(settings, args.policy, args.episodes, args.seed, progress=not args.json)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    print(
+        f"{res['episodes']} episodes, policy {res['policy']}, rho {res['rho']:g}, expansion {res['expansion']:g}, "
+        f"seeds {args.seed}..{args.seed + args.episodes - 1}\n"
+        f"  success {res['success_fraction']:.3f}, unsafe {res['unsafe_fraction']:.3f}, "
+        f"hard brakes/km {res['hard_brakes_per_km']:.3f}, mean steps {res['mean_steps']:.1f}\n"
+        f"  terminals {res['terminals']}\n"
+        f"  crashes {res['crashes']}, lane-change reversals {res['lane_change_reversals']}, "
+        f"{res['seconds']:.2f} s"
+    )
+    return 0

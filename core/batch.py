@@ -1,0 +1,355 @@
+"""Batch stepping (issue 2 item 5): one call advances K scenes, in parallel over cores or on one thread.
+
+Two cases, both with pre-drawn random numbers `rnd` of shape (K, C + 10) (C noise uniforms, then 10 entry normals, as
+one step of core.step.step_core consumes), so the result depends on the randoms only, never on the thread count:
+
+* `step_shared`: K scenes that share one physical state and the ego's action but differ in the other cars'
+  behaviour matrices `thetas` (K, C, 8) -- the particle filter's propagation (SPEC §6).  The neighbour tables are
+  built once for all K.  Entries are off by default: then it writes the next physical rows (K, TH0, C) (X, Y, V,
+  YD, PRES, ID; behaviour does not change in a step); with entries on, full next states (K, NF, C).  Also the meta
+  vectors and the step infos.
+* `step_independent`: K unrelated full states (K, NF, C) with their own metas and ego actions.
+
+Each has a compiled parallel kernel (numba prange, parallel=True) and a single-threaded one; `parallel` selects.
+`draw_batch_randoms` draws the randoms from a numpy Generator.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from core import params as P
+from core.entry import try_entry
+from core.jit import FASTMATH, kernel
+from core.lanes import build_tables, table_shape
+from core.step import finish_step, step_core, step_physics
+
+_parallel_kernel = njit(cache=True, error_model="numpy", fastmath=FASTMATH, parallel=True)
+
+
+class SharedBatch(NamedTuple):
+    """Outputs of step_shared: next physical rows (K, TH0, C), metas (K, N_META), infos (K, N_INFO)."""
+
+    phys: np.ndarray
+    meta: np.ndarray
+    info: np.ndarray
+
+
+class IndependentBatch(NamedTuple):
+    """Outputs of step_independent: next states (K, NF, C), metas (K, N_META), infos (K, N_INFO)."""
+
+    states: np.ndarray
+    meta: np.ndarray
+    info: np.ndarray
+
+
+def draw_batch_randoms(rng: np.random.Generator, k: int, capacity: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Randoms for K scene steps, shape (K, C + 10): uniforms (K, C), then standard normals (K, 10) (issue 2 item 5)."""
+    if out is None:
+        out = np.empty((k, capacity + 10))
+    out[:, :capacity] = rng.random((k, capacity))
+    out[:, capacity:] = rng.standard_normal((k, 10))
+    return out
+
+
+@kernel
+def _shared_range(
+    s_in: np.ndarray,
+    meta_in: np.ndarray,
+    tab_in: np.ndarray,
+    n: int,
+    thetas: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv_in: np.ndarray,
+    out: np.ndarray,
+    out_meta: np.ndarray,
+    out_info: np.ndarray,
+    lo: int,
+    hi: int,
+) -> None:
+    """Scenes lo..hi-1 of a shared-state batch (the ego keeps its own behaviour row of s).
+
+    Each range works on private copies and writes results element by element: numba reference-counts arrays
+    passed to calls, and counters shared between threads would serialise them.
+    """
+    s = s_in.copy()
+    meta = meta_in.copy()
+    tab = tab_in.copy()
+    pv = pv_in.copy()
+    C = s.shape[1]
+    rows = out.shape[1]
+    full = rows == P.NF  # full next states (behaviour rows and entries) rather than physical rows only
+    acc = np.empty(C)
+    dirs = np.empty(C)
+    th = np.empty((P.N_THETA, C))
+    new_th = np.empty(P.N_THETA)
+    rk = np.empty(rnd.shape[1])
+    o = np.empty((P.NF, C))
+    om = np.empty(P.N_META)
+    oi = np.empty(P.N_INFO)
+    for q in range(P.N_THETA):
+        th[q, 0] = s[P.TH0 + q, 0]
+    for k in range(lo, hi):
+        for i in range(1, C):
+            for q in range(P.N_THETA):
+                th[q, i] = thetas[k, i, q]
+        for j in range(rk.shape[0]):
+            rk[j] = rnd[k, j]
+        n_hard = step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs)
+        entered = -1
+        if full:
+            for q in range(P.N_THETA):
+                for i in range(C):
+                    o[P.TH0 + q, i] = th[q, i]
+            if pv[P.P_ENTRY] > 0.5:
+                entered = try_entry(o, om, rk[C:], pv, new_th)
+        finish_step(s[P.Y, 0], o, om, pv, n_hard, dirs[0], entered, oi)
+        for f in range(rows):
+            for i in range(C):
+                out[k, f, i] = o[f, i]
+        for j in range(P.N_META):
+            out_meta[k, j] = om[j]
+        for j in range(P.N_INFO):
+            out_info[k, j] = oi[j]
+
+
+@kernel
+def _shared_serial(
+    s: np.ndarray,
+    meta: np.ndarray,
+    thetas: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    out: np.ndarray,
+    out_meta: np.ndarray,
+    out_info: np.ndarray,
+) -> None:
+    """Single-threaded shared-state batch step."""
+    n_lanes = int(pv[P.P_N_LANES])
+    rows, cols = table_shape(n_lanes, s.shape[1])
+    tab = np.empty((rows, cols), dtype=np.int64)
+    n = build_tables(s, n_lanes, tab)
+    _shared_range(s, meta, tab, n, thetas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, thetas.shape[0])
+
+
+@_parallel_kernel
+def _shared_parallel(
+    s: np.ndarray,
+    meta: np.ndarray,
+    thetas: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    out: np.ndarray,
+    out_meta: np.ndarray,
+    out_info: np.ndarray,
+    n_chunks: int,
+) -> None:
+    """Shared-state batch step, chunks of scenes spread over numba's threads."""
+    n_lanes = int(pv[P.P_N_LANES])
+    rows, cols = table_shape(n_lanes, s.shape[1])
+    tab = np.empty((rows, cols), dtype=np.int64)
+    n = build_tables(s, n_lanes, tab)
+    K = thetas.shape[0]
+    for c in prange(n_chunks):
+        _shared_range(
+            s,
+            meta,
+            tab,
+            n,
+            thetas,
+            ego_acc,
+            ego_lat,
+            rnd,
+            pv,
+            out,
+            out_meta,
+            out_info,
+            c * K // n_chunks,
+            (c + 1) * K // n_chunks,
+        )
+
+
+@kernel
+def _independent_range(
+    states: np.ndarray,
+    metas: np.ndarray,
+    ego_acc: np.ndarray,
+    ego_lat: np.ndarray,
+    rnd: np.ndarray,
+    pv_in: np.ndarray,
+    out: np.ndarray,
+    out_meta: np.ndarray,
+    out_info: np.ndarray,
+    lo: int,
+    hi: int,
+) -> None:
+    """Scenes lo..hi-1 of an independent batch, on private copies (see _shared_range)."""
+    C = states.shape[2]
+    pv = pv_in.copy()
+    work = np.empty((3, C))
+    th = np.empty(P.N_THETA)
+    sk = np.empty((P.NF, C))
+    mk = np.empty(P.N_META)
+    rk = np.empty(rnd.shape[1])
+    o = np.empty((P.NF, C))
+    om = np.empty(P.N_META)
+    oi = np.empty(P.N_INFO)
+    for k in range(lo, hi):
+        for f in range(P.NF):
+            for i in range(C):
+                sk[f, i] = states[k, f, i]
+        for j in range(P.N_META):
+            mk[j] = metas[k, j]
+        for j in range(rk.shape[0]):
+            rk[j] = rnd[k, j]
+        step_core(sk, mk, ego_acc[k], ego_lat[k], False, rk, pv, o, om, oi, work, th)
+        for f in range(P.NF):
+            for i in range(C):
+                out[k, f, i] = o[f, i]
+        for j in range(P.N_META):
+            out_meta[k, j] = om[j]
+        for j in range(P.N_INFO):
+            out_info[k, j] = oi[j]
+
+
+@kernel
+def _independent_serial(
+    states: np.ndarray,
+    metas: np.ndarray,
+    ego_acc: np.ndarray,
+    ego_lat: np.ndarray,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    out: np.ndarray,
+    out_meta: np.ndarray,
+    out_info: np.ndarray,
+) -> None:
+    """Single-threaded independent batch step."""
+    _independent_range(states, metas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, states.shape[0])
+
+
+@_parallel_kernel
+def _independent_parallel(
+    states: np.ndarray,
+    metas: np.ndarray,
+    ego_acc: np.ndarray,
+    ego_lat: np.ndarray,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    out: np.ndarray,
+    out_meta: np.ndarray,
+    out_info: np.ndarray,
+    n_chunks: int,
+) -> None:
+    """Independent batch step, chunks of scenes spread over numba's threads."""
+    K = states.shape[0]
+    for c in prange(n_chunks):
+        _independent_range(
+            states,
+            metas,
+            ego_acc,
+            ego_lat,
+            rnd,
+            pv,
+            out,
+            out_meta,
+            out_info,
+            c * K // n_chunks,
+            (c + 1) * K // n_chunks,
+        )
+
+
+def _chunks(k: int) -> int:
+    """Work units for the parallel kernels: a few per thread, at least 64 scenes each."""
+    from numba import get_num_threads
+
+    return max(1, min(k // 64, 4 * get_num_threads()))
+
+
+def _check_rnd(rnd: np.ndarray, k: int, capacity: int) -> np.ndarray:
+    rnd = np.ascontiguousarray(rnd, dtype=np.float64)
+    if rnd.shape != (k, capacity + 10):
+        raise ValueError(f"rnd must have shape {(k, capacity + 10)}, got {rnd.shape}")
+    return rnd
+
+
+def step_shared(
+    s: np.ndarray,
+    meta: np.ndarray,
+    thetas: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    *,
+    entries: bool = False,
+    parallel: bool = True,
+    out: SharedBatch | None = None,
+) -> SharedBatch:
+    """Step K scenes sharing physical state (s, meta) with behaviour matrices thetas (K, C, 8) (issue 2 item 5).
+
+    `thetas[:, 0]` is ignored (the ego keeps its row of s).  Scene entry is off by default (particle propagation)
+    and the output holds the physical rows (K, TH0, C); with entries=True it holds full next states (K, NF, C),
+    behaviour rows and each scene's new car included.  `out` may supply the arrays.
+    """
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    C = s.shape[1]
+    thetas = np.ascontiguousarray(thetas, dtype=np.float64)
+    if thetas.ndim != 3 or thetas.shape[1:] != (C, P.N_THETA):
+        raise ValueError(f"thetas must have shape (K, {C}, {P.N_THETA}), got {thetas.shape}")
+    K = thetas.shape[0]
+    rnd = _check_rnd(rnd, K, C)
+    pv = np.array(pv, dtype=np.float64)
+    pv[P.P_ENTRY] = 1.0 if entries else 0.0
+    rows = P.NF if entries else P.TH0
+    if out is None:
+        out = SharedBatch(np.empty((K, rows, C)), np.empty((K, P.N_META)), np.empty((K, P.N_INFO)))
+    elif out.phys.shape != (K, rows, C):
+        raise ValueError(f"out.phys must have shape {(K, rows, C)}, got {out.phys.shape}")
+    meta = np.ascontiguousarray(meta, dtype=np.float64)
+    if parallel:
+        _shared_parallel(s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out, _chunks(K))
+    else:
+        _shared_serial(s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out)
+    return out
+
+
+def step_independent(
+    states: np.ndarray,
+    metas: np.ndarray,
+    ego_acc: np.ndarray,
+    ego_lat: np.ndarray,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    *,
+    entries: bool = True,
+    parallel: bool = True,
+    out: IndependentBatch | None = None,
+) -> IndependentBatch:
+    """Step K independent scenes (K, NF, C) with per-scene ego accelerations and lateral requests (issue 2 item 5)."""
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    if states.ndim != 3 or states.shape[1] != P.NF:
+        raise ValueError(f"states must have shape (K, {P.NF}, C), got {states.shape}")
+    K, _, C = states.shape
+    metas = np.ascontiguousarray(metas, dtype=np.float64).reshape(K, P.N_META)
+    ego_acc = np.ascontiguousarray(np.broadcast_to(ego_acc, (K,)), dtype=np.float64)
+    ego_lat = np.ascontiguousarray(np.broadcast_to(ego_lat, (K,)), dtype=np.int64)
+    rnd = _check_rnd(rnd, K, C)
+    pv = np.array(pv, dtype=np.float64)
+    pv[P.P_ENTRY] = 1.0 if entries else 0.0
+    if out is None:
+        out = IndependentBatch(np.empty_like(states), np.empty((K, P.N_META)), np.empty((K, P.N_INFO)))
+    if parallel:
+        _independent_parallel(states, metas, ego_acc, ego_lat, rnd, pv, *out, _chunks(K))
+    else:
+        _independent_serial(states, metas, ego_acc, ego_lat, rnd, pv, *out)
+    return out

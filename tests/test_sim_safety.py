@@ -1,0 +1,64 @@
+"""No crash, no overlap, no reversal (SPEC §5: "a test must show it over many random episodes")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sim_helpers import kernel_step, overlapping_pairs
+
+from core import params as P
+from core.model import LaneChangeModel
+from core.rng import EpisodeStreams
+from core.rollout import POLICY_HEURISTIC, R_CRASH, R_REVERSAL, R_STEPS, R_TERM, run_policy_episode
+from core.scene import initial_state
+from core.settings import ModelSettings
+from core.state import State
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
+def test_no_crash_in_heuristic_episodes(rho):
+    """120 compiled heuristic episodes per rho (360 in all): the geometric overlap and reversal counts stay 0."""
+    settings = ModelSettings(rho=rho)
+    pv = settings.vector()
+    rec = np.empty(10)
+    terms = set()
+    for seed in range(120):
+        streams = EpisodeStreams.from_seed(1000 + seed)
+        st = initial_state(settings, streams.scene)
+        assert not overlapping_pairs(st)
+        run_policy_episode(st.data, st.meta, pv, streams.world, POLICY_HEURISTIC, rec)
+        assert rec[R_CRASH] == 0 and rec[R_REVERSAL] == 0, (seed, rec)
+        assert 1 <= rec[R_STEPS] <= settings.max_steps
+        terms.add(int(rec[R_TERM]))
+    assert P.TERM_LANE in terms
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
+def test_no_overlap_stepping_warm_up_and_random_ego_from_python(rho):
+    """Our own box check after every step, warm-up included, with the ego picking random legal actions."""
+    settings = ModelSettings(rho=rho)
+    model = LaneChangeModel(settings)
+    pv = settings.vector()
+    steps = 0
+    for seed in range(10):
+        streams = EpisodeStreams.from_seed(seed)
+        st = State.empty(settings)
+        for _ in range(settings.warmup_steps):  # the warm-up, step by step with the scene stream's draws
+            rnd = np.concatenate([streams.scene.random(st.capacity), streams.scene.standard_normal(10)])
+            st, _ = kernel_step(st, pv, 0.0, 0, True, rnd)
+            assert not overlapping_pairs(st)
+        ref = initial_state(settings, EpisodeStreams.from_seed(seed).scene)
+        np.testing.assert_array_equal(st.data, ref.data)  # the same scene as the compiled warm-up
+        st = ref
+        for _ in range(settings.max_steps):
+            mask, _, _ = model.actions(st)
+            res = model.step(st, int(streams.planner.choice(np.nonzero(mask)[0])), streams.world)
+            assert not overlapping_pairs(res.state), (seed, overlapping_pairs(res.state))
+            for i in np.nonzero(st.present & res.state.present)[0]:
+                if st.ids[i] == res.state.ids[i] and st.y[i] != round(st.y[i]):
+                    assert np.sign(res.state.y[i] - st.y[i]) == np.sign(st.ydot[i])  # never reverses
+            st = res.state
+            steps += 1
+            if res.terminal:
+                break
+    assert steps > 200
