@@ -72,7 +72,7 @@ def scenario_title(rho: float) -> str:
 
 def load_reference() -> dict[str, Any]:
     """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners."""
-    text = resources.files("jobs").joinpath("data/paper_scenario2_brakes_per_km.json").read_text()
+    text = resources.files("jobs").joinpath("paper_scenario2_brakes_per_km.json").read_text()
     return json.loads(text)
 
 
