@@ -1,10 +1,11 @@
 """Bounded loopback load test of the HTTP service: many concurrent clients poll a job's status while a sweep runs.
 
-    python -m bench.load [--clients 200] [--duration 10] [--episodes 300] [--workers 1] [--url URL]
+    python -m bench.load [--clients 200] [--duration 10] [--interval 0] [--episodes 300] [--workers 1] [--url URL]
 
 Starts `lanechange serve` on a free loopback port with a temporary store (unless --url names a running server),
 submits a sweep, then runs `clients` concurrent pollers of GET /api/jobs/{id} (every 10th request GET /health) for
-`duration` seconds. Prints one JSON object: requests/s, latency percentiles (ms), errors, and the job's progress.
+`duration` seconds, back to back (saturation) or `interval` seconds apart (a UI polling its jobs). Prints one JSON
+object: requests/s, latency percentiles (ms), errors, and the job's progress.
 """
 
 from __future__ import annotations
@@ -74,8 +75,10 @@ async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, host:
     return status
 
 
-async def _client(url: str, path: str, stop_at: float, lat: list[float], errors: list[str], idx: int) -> None:
-    """One poller on its own connection: back-to-back requests until stop_at (every 10th is GET /health)."""
+async def _client(
+    url: str, path: str, stop_at: float, interval: float, lat: list[float], errors: list[str], idx: int
+) -> None:
+    """One poller on its own connection until stop_at (every 10th request is GET /health), `interval` s apart."""
     u = httpx.URL(url)
     host = f"{u.host}:{u.port}"
     reader, writer = await asyncio.open_connection(u.host, u.port)
@@ -94,22 +97,32 @@ async def _client(url: str, path: str, stop_at: float, lat: list[float], errors:
                 writer.close()
                 reader, writer = await asyncio.open_connection(u.host, u.port)
             lat.append(time.perf_counter() - t0)
+            if interval > 0:
+                await asyncio.sleep(interval)
     finally:
         writer.close()
 
 
-async def run_load(url: str, job_id: int, clients: int, duration: float) -> dict[str, Any]:
+async def run_load(url: str, job_id: int, clients: int, duration: float, interval: float = 0.0) -> dict[str, Any]:
     """Run the pollers and summarise their latencies."""
     lat: list[float] = []
     errors: list[str] = []
     t0 = time.perf_counter()
     stop_at = t0 + duration
     path = f"/api/jobs/{job_id}"
-    await asyncio.gather(*(_client(url, path, stop_at, lat, errors, i) for i in range(clients)))
+    if interval > 0:
+        await asyncio.sleep(0)
+    tasks = []
+    for i in range(clients):
+        tasks.append(asyncio.create_task(_client(url, path, stop_at, interval, lat, errors, i)))
+        if interval > 0:
+            await asyncio.sleep(interval / clients)  # spread the pollers' phases over one interval
+    await asyncio.gather(*tasks)
     wall = time.perf_counter() - t0
     ms = np.array(lat) * 1e3
     return {
         "clients": clients,
+        "interval_s": interval,
         "duration_s": round(wall, 3),
         "requests": len(lat),
         "requests_per_s": round(len(lat) / wall, 1),
@@ -127,6 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.load", description=__doc__.split("\n\n")[0])
     p.add_argument("--clients", type=int, default=200, help="concurrent pollers (default 200)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds of load (default 10)")
+    p.add_argument(
+        "--interval", type=float, default=0.0, help="seconds each client waits between polls (default 0: saturate)"
+    )
     p.add_argument("--episodes", type=int, default=300, help="episodes per cell of the background sweep")
     p.add_argument("--workers", type=int, default=1, help="job worker processes of the started server")
     p.add_argument("--url", default=None, help="load a running server instead of starting one")
@@ -148,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         job_id = r.json()["id"]
         time.sleep(1.0)  # let the runner pick it up
         before = httpx.get(f"{url}/api/jobs/{job_id}", timeout=30).json()
-        result = asyncio.run(run_load(url, job_id, args.clients, args.duration))
+        result = asyncio.run(run_load(url, job_id, args.clients, args.duration, args.interval))
         after = httpx.get(f"{url}/api/jobs/{job_id}", timeout=30).json()
         if proc is not None:
             httpx.delete(f"{url}/api/jobs/{job_id}", headers=headers, timeout=30)
