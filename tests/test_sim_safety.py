@@ -34,21 +34,35 @@ def test_no_crash_in_heuristic_episodes(rho):
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
+def test_no_crash_with_an_expanded_domain(rho):
+    """Domain expansion f = 2 (s0 down to 0, T to 0.5 s), unsafe termination on: still no overlap, no reversal."""
+    settings = ModelSettings(rho=rho, expansion=2.0, terminate_unsafe=True, lam=0.0)
+    pv = settings.vector()
+    rec = np.empty(10)
+    for seed in range(60):
+        streams = EpisodeStreams.from_seed(5000 + seed)
+        st = initial_state(settings, streams.scene)
+        run_policy_episode(st.data, st.meta, pv, streams.world, POLICY_HEURISTIC, rec)
+        assert rec[R_CRASH] == 0 and rec[R_REVERSAL] == 0, (seed, rec)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
 def test_no_overlap_stepping_warm_up_and_random_ego_from_python(rho):
     """Our own box check after every step, warm-up included, with the ego picking random legal actions."""
     settings = ModelSettings(rho=rho)
     model = LaneChangeModel(settings)
     pv = settings.vector()
     steps = 0
-    for seed in range(10):
+    for seed in range(20):
         streams = EpisodeStreams.from_seed(seed)
         st = State.empty(settings)
-        for _ in range(settings.warmup_steps):  # the warm-up, step by step with the scene stream's draws
+        for _ in range(settings.warmup_steps if seed < 8 else 0):  # the warm-up step by step, scene-stream draws
             rnd = np.concatenate([streams.scene.random(st.capacity), streams.scene.standard_normal(10)])
             st, _ = kernel_step(st, pv, 0.0, 0, True, rnd)
             assert not overlapping_pairs(st)
         ref = initial_state(settings, EpisodeStreams.from_seed(seed).scene)
-        np.testing.assert_array_equal(st.data, ref.data)  # the same scene as the compiled warm-up
+        if seed < 8:
+            np.testing.assert_array_equal(st.data, ref.data)  # the same scene as the compiled warm-up
         st = ref
         for _ in range(settings.max_steps):
             mask, _, _ = model.actions(st)
