@@ -47,7 +47,9 @@ def test_schemathesis_finds_no_server_errors(tmp_path):
             "--request-timeout",
             "30",
         ]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+        proc = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=240, cwd=tmp_path
+        )  # its cache dir goes there
         log = server.log.read_text()
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-6000:]
