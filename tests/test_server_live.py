@@ -33,7 +33,7 @@ def test_binds_loopback_and_serves_ui_and_docs(server):
 
 
 def test_episode_create_and_step(server):
-    with httpx.Client(base_url=server.url, timeout=60) as c:
+    with httpx.Client(base_url=server.url, timeout=180) as c:
         r = c.post("/api/episodes", json={"planner": "qmdp", "rho": 0.75, "seed": 3, "settings": FAST})
         assert r.status_code == 201, r.text
         eid = r.json()["id"]
@@ -45,7 +45,7 @@ def test_episode_create_and_step(server):
 
 
 def test_websocket_stream_delivers_steps_in_order(server):
-    with httpx.Client(base_url=server.url, timeout=60) as c:
+    with httpx.Client(base_url=server.url, timeout=180) as c:
         eid = c.post("/api/episodes", json={"planner": "heuristic", "seed": 5, "settings": FAST}).json()["id"]
     url = server.url.replace("http://", "ws://") + f"/api/episodes/{eid}/stream?interval=0.01&steps=6"
     with connect(url, open_timeout=10) as ws:
@@ -63,7 +63,7 @@ def test_websocket_stream_delivers_steps_in_order(server):
 
 def test_tiny_job_events_cells_csv_plot(server):
     spec = {"planners": ["heuristic", "omniscient"], "lams": [1.0, 4.0], "episodes": 3, "iterations": 10, "depth": 5}
-    with httpx.Client(base_url=server.url, timeout=60) as c:
+    with httpx.Client(base_url=server.url, timeout=180) as c:
         r = c.post("/api/jobs", json=spec)
         assert r.status_code == 201, r.text
         jid = r.json()["id"]
@@ -84,7 +84,7 @@ def test_tiny_job_events_cells_csv_plot(server):
 def test_auth_on_live(tmp_path):
     with (
         LiveServer(tmp_path / "jobs.sqlite", env={"LANECHANGE_API_KEY": "live-key"}) as s,
-        httpx.Client(base_url=s.url, timeout=60) as c,
+        httpx.Client(base_url=s.url, timeout=180) as c,
     ):
         assert c.get("/health").json()["auth"] is True
         assert c.post("/api/episodes", json={"settings": FAST}).status_code == 401
@@ -121,7 +121,7 @@ def test_restart_mid_job_resumes_without_lost_or_repeated_rows(tmp_path):
     total = 800
 
     first = LiveServer(db).start()
-    with httpx.Client(base_url=first.url, timeout=60) as c:
+    with httpx.Client(base_url=first.url, timeout=180) as c:
         jid = c.post("/api/jobs", json=spec).json()["id"]
         at_kill = _wait_progress(c, jid, 50)["done"]
     first.stop(signal.SIGKILL)
@@ -131,13 +131,13 @@ def test_restart_mid_job_resumes_without_lost_or_repeated_rows(tmp_path):
     assert stored >= at_kill
 
     second = LiveServer(db).start()
-    with httpx.Client(base_url=second.url, timeout=60) as c:
+    with httpx.Client(base_url=second.url, timeout=180) as c:
         job = _wait_progress(c, jid, stored + 50)
     assert job["done"] < total, "the job finished before the graceful stop; make it longer"
     assert second.stop(signal.SIGTERM) in (0, -signal.SIGTERM)  # uvicorn re-raises the signal after shutting down
     assert _status(db, jid) == "queued"  # graceful shutdown re-queued the running job
 
-    with LiveServer(db) as third, httpx.Client(base_url=third.url, timeout=60) as c:
+    with LiveServer(db) as third, httpx.Client(base_url=third.url, timeout=180) as c:
         events = list(sse_events(c, f"/api/jobs/{jid}/events"))
         final = events[-1][1]
         assert events[-1][0] == "done" and final["status"] == "done"

@@ -45,7 +45,10 @@ def test_schemathesis_finds_no_server_errors(tmp_path):
             "2",
             "--no-shrink",
             "--request-timeout",
-            "30",
+            "120",
+            # A first request may compile numba kernels (a fresh cache after a core edit): not a latency test.
+            "--max-response-time",
+            "120",
         ]
         proc = subprocess.run(
             cmd, capture_output=True, text=True, timeout=240, cwd=tmp_path
