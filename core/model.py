@@ -65,6 +65,8 @@ class LaneChangeModel:
             state.data, state.meta, int(action), rnd, self.pv, nxt.data, nxt.meta, self._info, self._scratch
         )
         if not legal:
+            if rnd.shape != (state.capacity + 10,) or state.capacity != self.settings.capacity:
+                raise ValueError(f"state capacity {state.capacity} does not match the model's {self.settings.capacity}")
             raise ValueError(f"action {action} is not legal in this state")
         return StepResult(nxt, reward, P.TERMINAL_NAMES[term], n_hard, unsafe, min_v, entered)
 
@@ -74,8 +76,6 @@ class LaneChangeModel:
         The draws are numpy's `rng.random(C)` then `rng.standard_normal(10)`: the same stream as the compiled
         core.step.draw_step_randoms, without the cost of handing a Generator to numba.
         """
-        if state.capacity != self.settings.capacity:
-            raise ValueError(f"state capacity {state.capacity} != model capacity {self.settings.capacity}")
         rng.random(out=self._rnd_u)
         rng.standard_normal(out=self._rnd_z)
         return self.step_with(state, action, self._rnd, out)
@@ -96,9 +96,10 @@ def _transition(
     """Check that `action` is legal (SPEC §5 pruning) and step with it.
 
     Returns (legal, reward, terminal code, hard brakes, unsafe, min speed, entered slot); nothing is written when
-    the action is not legal.
+    the action is not legal (or the random vector / scratch do not fit the state).
     """
-    if action < 0 or action >= P.N_ACTIONS:
+    C = s.shape[1]
+    if action < 0 or action >= P.N_ACTIONS or rnd.shape[0] != C + 10 or scratch.shape[1] < C:
         return False, 0.0, 0, 0, False, 0.0, -1
     mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
     acc = np.empty(P.N_ACTIONS)
@@ -106,7 +107,6 @@ def _transition(
     legal_actions(s, pv, mask, acc, lat)
     if not mask[action]:
         return False, 0.0, 0, 0, False, 0.0, -1
-    C = s.shape[1]
     step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, scratch[:3, :C], scratch[3, :8])
     return (
         True,

@@ -101,3 +101,10 @@ def test_model_step_result_and_observation():
     obs = res.state.observation()
     assert np.isnan(obs.theta[1:]).all() and not np.isnan(obs.theta[0]).any()
     np.testing.assert_array_equal(obs.data[: P.TH0], res.state.data[: P.TH0])
+
+
+def test_model_refuses_a_state_of_another_capacity():
+    small = LaneChangeModel(ModelSettings(n_max=3))
+    st = make_state(SETTINGS, [], ego=dict(v=30.0))
+    with pytest.raises(ValueError, match="capacity"):
+        small.step(st, 4, np.random.default_rng(0))
