@@ -142,7 +142,9 @@ def measure(episodes: int = 4000, sweep_episodes: int = 10_000, repeats: int = 3
         micro = _store_micro(tmp)
         mem = _memory(sweep_episodes, 2, tmp)
     speedups = sorted(p["speedup"] for p in pairs)
-    best = max(pairs, key=lambda p: p["speedup"])
+    # On a shared machine other processes take CPU from the workers; the pair whose workers got the most of their
+    # cores (highest worker CPU utilisation, both runs) is the least disturbed measurement of the runner itself.
+    best = max(pairs, key=lambda p: min(p["w1"]["worker_cpu_utilisation"], p["w2"]["worker_cpu_utilisation"]))
     one = [p["w1"] for p in pairs]
     store_s, episode_s = sum(r["store_s"] for r in one), sum(r["episode_s"] for r in one)
     return {
@@ -153,6 +155,8 @@ def measure(episodes: int = 4000, sweep_episodes: int = 10_000, repeats: int = 3
         "episodes_per_s_1": best["w1"]["episodes_per_s"],
         "episodes_per_s_2": best["w2"]["episodes_per_s"],
         "speedup_2_vs_1": best["speedup"],
+        "speedup_selected_by": "the run pair with the highest worker CPU utilisation (least disturbed by other load)",
+        "worker_cpu_utilisation_selected": [best["w1"]["worker_cpu_utilisation"], best["w2"]["worker_cpu_utilisation"]],
         "speedup_2_vs_1_median": speedups[len(speedups) // 2],
         "target_speedup": TARGET_SPEEDUP,
         "store_overhead_fraction": store_s / episode_s if episode_s else float("nan"),
@@ -188,7 +192,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print only the JSON object")
     p.add_argument("--episodes", type=int, default=4000, help="episodes per throughput run")
     p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=10_000, help="episodes, memory run")
-    p.add_argument("--repeats", type=int, default=3, help="alternating 1-/2-worker runs; the best pair is reported")
+    p.add_argument("--repeats", type=int, default=3, help="alternating 1-/2-worker run pairs")
 
 
 if __name__ == "__main__":
