@@ -51,7 +51,7 @@ TARGETS = {
 
 
 def dense_scene(settings: ModelSettings, rng: np.random.Generator, n_cars: int = 10, min_gap: float = 22.0) -> State:
-    """A scene with n_cars other cars at lane centres, at least min_gap apart in a lane, speeds 27-33 m/s."""
+    """A scene (SPEC §1) with n_cars other cars at lane centres, >= min_gap apart in a lane, at 27-33 m/s."""
     st = State.empty(settings)
     theta = sample_theta(settings, n_cars, rng)
     placed = [(settings.ego_x, 1.0)]
@@ -78,7 +78,7 @@ def dense_scene(settings: ModelSettings, rng: np.random.Generator, n_cars: int =
 def rollout_steps(
     pool: np.ndarray, metas: np.ndarray, pv: np.ndarray, rng: np.random.Generator, depth: int
 ) -> tuple[int, int]:
-    """Heuristic rollouts of `depth` steps from every pool scene, the loop of core.rollout.rollout_value.
+    """Heuristic rollouts (SPEC §7) of `depth` steps from every pool scene: the loop of core.rollout.rollout_value.
 
     Returns (steps, other-car steps) so the caller knows the traffic it measured.
     """
@@ -221,7 +221,7 @@ def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
 
 
 def peer_ratio(python: str, rollout_us: float, mean_cars: float, timeout: float = 900.0) -> tuple[float | None, str]:
-    """Our vehicle-steps per second over highway-env's, per 0.75 s of simulated time; (None, reason) if not run."""
+    """Our vehicle-steps/s over highway-env's, per 0.75 s simulated (issue 2 item 8); (None, reason) if not run."""
     if not PEER_SCRIPT.exists():
         return None, f"peer script not found at {PEER_SCRIPT}"
     try:
@@ -250,7 +250,7 @@ def peer_ratio(python: str, rollout_us: float, mean_cars: float, timeout: float 
 
 
 def run(args: Any) -> int:
-    """Entry point of `lanechange bench sim`."""
+    """Entry point of `lanechange bench sim` (issue 2 item 8)."""
     figures, context = measure(quick=bool(getattr(args, "quick", False)))
     peer = getattr(args, "peer", None)
     note = ""

@@ -16,7 +16,7 @@ WHICH = ("sim", "plan", "jobs")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Register `bench`."""
+    """Register `bench` (issue 2 item 8)."""
     p = sub.add_parser("bench", help="run a benchmark: sim, plan or jobs", description=__doc__)
     p.add_argument("which", metavar="{sim,plan,jobs}", help="which benchmark")
     p.add_argument("--json", action="store_true", help="print only the JSON object")
@@ -35,7 +35,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of `lanechange bench`."""
+    """Entry point of `lanechange bench` (issue 2 item 8)."""
     if args.which not in WHICH:
         raise CliError(f"unknown benchmark {args.which!r} (choose from {', '.join(WHICH)})")
     if args.peer is not None and args.which != "sim":

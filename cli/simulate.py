@@ -69,7 +69,7 @@ def _one_line_errors(p: argparse.ArgumentParser) -> None:
 
 
 def settings_from(args: argparse.Namespace) -> ModelSettings:
-    """Validate the arguments (one-line CliError on a bad value) and build the model settings."""
+    """Validate the arguments (one-line CliError on a bad value) and build the settings (SPEC §1–5, issue 2 item 7)."""
     if args.policy not in POLICIES:
         raise CliError(f"unknown policy {args.policy!r} (choose from {', '.join(POLICIES)})")
     if not (math.isfinite(args.rho) and 0.0 <= args.rho <= 1.0):
@@ -126,7 +126,7 @@ def simulate(settings: ModelSettings, policy: str, episodes: int, seed: int, pro
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of `lanechange simulate`."""
+    """Entry point of `lanechange simulate` (issue 2 item 7)."""
     settings = settings_from(args)
     res = simulate(settings, args.policy, args.episodes, args.seed, progress=not args.json)
     if args.json:

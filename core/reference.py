@@ -14,6 +14,7 @@ same `x` are ordered by slot (lower slot counts as ahead) so "nearest ahead" is 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,7 +99,7 @@ class World:
 
     @classmethod
     def from_vector(cls, pv: np.ndarray) -> World:
-        """Decode the settings vector (layout in core.params)."""
+        """Decode the settings vector (layout in core.params; values of SPEC §1–5)."""
         f = [float(x) for x in pv]
         return cls(
             dt=f[P.P_DT],
@@ -130,12 +131,12 @@ class World:
 
 
 def at_lane_centre(y: float) -> bool:
-    """y is an integer (lane changes move in exact half lanes, so a tiny tolerance suffices)."""
+    """y is a lane centre, an integer (SPEC §1; lane changes move in exact half lanes, a tiny tolerance suffices)."""
     return abs(y - round(y)) < 1e-9
 
 
 def occupies(car: Car, lane: float) -> bool:
-    """A car occupies a lane whose centre is less than one lane away: its own, or both while mid-change."""
+    """A car occupies a lane whose centre is less than one lane away: its own, or both while mid-change (SPEC §2)."""
     return abs(car.y - lane) < 1.0
 
 
@@ -145,12 +146,12 @@ def share_lane(a: Car, b: Car) -> bool:
 
 
 def is_ahead(j: Car, i: Car) -> bool:
-    """j is ahead of i (equal x: the lower slot is ahead)."""
+    """j is ahead of i (SPEC §2 neighbours; equal x: the lower slot is ahead)."""
     return j.x > i.x or (j.x == i.x and j.slot < i.slot)
 
 
-def nearest_ahead(cars: list[Car], car: Car, admit) -> Car | None:
-    """The nearest car ahead of `car` among the cars `admit` accepts."""
+def nearest_ahead(cars: list[Car], car: Car, admit: Callable[[Car], bool]) -> Car | None:
+    """The nearest car ahead of `car` among the cars `admit` accepts (SPEC §2 leader)."""
     best = None
     for other in cars:
         if other is car or not admit(other) or not is_ahead(other, car):
@@ -160,8 +161,8 @@ def nearest_ahead(cars: list[Car], car: Car, admit) -> Car | None:
     return best
 
 
-def nearest_behind(cars: list[Car], car: Car, admit) -> Car | None:
-    """The nearest car behind `car` among the cars `admit` accepts."""
+def nearest_behind(cars: list[Car], car: Car, admit: Callable[[Car], bool]) -> Car | None:
+    """The nearest car behind `car` among the cars `admit` accepts (SPEC §2 follower)."""
     best = None
     for other in cars:
         if other is car or not admit(other) or not is_ahead(car, other):
@@ -172,22 +173,22 @@ def nearest_behind(cars: list[Car], car: Car, admit) -> Car | None:
 
 
 def own_leader(cars: list[Car], car: Car) -> Car | None:
-    """Nearest car ahead that shares a lane with `car`."""
+    """Nearest car ahead that shares a lane with `car`: its leader for IDM (SPEC §2)."""
     return nearest_ahead(cars, car, lambda o: share_lane(o, car))
 
 
 def own_follower(cars: list[Car], car: Car) -> Car | None:
-    """Nearest car behind that shares a lane with `car`."""
+    """Nearest car behind that shares a lane with `car`: MOBIL's old follower (SPEC §2)."""
     return nearest_behind(cars, car, lambda o: share_lane(o, car))
 
 
 def leader_in(cars: list[Car], car: Car, lane: float) -> Car | None:
-    """Nearest car ahead of `car` occupying `lane`."""
+    """Nearest car ahead of `car` occupying `lane`: MOBIL's new leader (SPEC §2)."""
     return nearest_ahead(cars, car, lambda o: occupies(o, lane))
 
 
 def follower_in(cars: list[Car], car: Car, lane: float) -> Car | None:
-    """Nearest car behind `car` occupying `lane`."""
+    """Nearest car behind `car` occupying `lane`: MOBIL's new follower (SPEC §2)."""
     return nearest_behind(cars, car, lambda o: occupies(o, lane))
 
 
@@ -195,19 +196,19 @@ def follower_in(cars: list[Car], car: Car, lane: float) -> Car | None:
 
 
 def desired_gap(v: float, dv: float, s0: float, t_gap: float, a: float, b: float) -> float:
-    """s* = s0 + max(0, v T + v dv / (2 sqrt(a b)))."""
+    """IDM desired gap s* = s0 + max(0, v T + v dv / (2 sqrt(a b))) (SPEC §2)."""
     return s0 + max(0.0, v * t_gap + v * dv / (2.0 * math.sqrt(a * b)))
 
 
 def idm(v: float, v_leader: float, gap: float, v0: float, t_gap: float, s0: float, a: float, b: float) -> float:
-    """acc_idm = a (1 - (v/v0)^4 - (s*/s)^2); a gap at or below zero is treated as 1e-6 m (no division by 0)."""
+    """acc_idm = a (1 - (v/v0)^4 - (s*/s)^2) (SPEC §2); a gap at or below 0 counts as 1e-6 m (no division by 0)."""
     s_des = desired_gap(v, v - v_leader, s0, t_gap, a, b)
     s = max(gap, 1e-6)
     return a * (1.0 - (v / v0) ** 4 - (s_des / s) ** 2)
 
 
 def idm_car(world: World, car: Car, leader: Car | None) -> float:
-    """IDM acceleration of `car` behind `leader` with its own parameters; no leader: s = 1000 m and dv = 0."""
+    """IDM acceleration of `car` behind `leader`, its own parameters; no leader: s = 1000 m, dv = 0 (SPEC §2)."""
     if leader is None:
         gap, v_leader = world.free_gap, car.v
     else:
@@ -224,7 +225,7 @@ def max_safe_acc(g: float, v: float, v_lead: float, dt: float, b_max: float) -> 
 
 
 def triangular_quantile(u: float, lo: float, mode: float, hi: float) -> float:
-    """The u-quantile of the triangular distribution on [lo, hi] with the given mode."""
+    """The u-quantile of the triangular distribution on [lo, hi] with the given mode (SPEC §2 noise)."""
     cut = (mode - lo) / (hi - lo)
     if u < cut:
         return lo + math.sqrt(u * (hi - lo) * (mode - lo))
@@ -252,7 +253,7 @@ def human_acceleration(world: World, cars: list[Car], car: Car, u: float) -> flo
 
 
 def mobil_side(world: World, cars: list[Car], c: Car, d: int) -> float | None:
-    """MOBIL incentive of car c for moving to side d (+1 left, -1 right); None when not allowed."""
+    """MOBIL incentive of car c for moving to side d (+1 left, -1 right); None when not allowed (SPEC §2)."""
     lane = c.y + d
     if lane < 1 or lane > world.n_lanes:
         return None  # target lane off the road
@@ -321,12 +322,12 @@ def coordinate(world: World, starters: list[Car], acc: dict[int, float], directi
 
 
 def std_normal_cdf(z: float) -> float:
-    """Φ(z)."""
+    """Φ(z), the standard normal CDF (SPEC §3 copula)."""
     return 0.5 * math.erfc(-z / math.sqrt(2.0))
 
 
 def theta_from_normals(world: World, z: list[float]) -> list[float]:
-    """Θ from 9 normals (w, e_1..e_8): ρ = 0 independent, ρ = 1 one aggressiveness, else the Gaussian copula."""
+    """Θ from 9 normals (w, e_1..e_8): ρ = 0 independent, ρ = 1 one aggressiveness, else the copula (SPEC §3)."""
     if world.sqrt_rho == 0.0:
         u = [std_normal_cdf(z[1 + k]) for k in range(8)]
     elif world.sqrt_1mrho == 0.0:
@@ -340,7 +341,7 @@ def theta_from_normals(world: World, z: list[float]) -> list[float]:
 
 
 def entry_clearance(world: World, cars: list[Car], lane: int, back: bool, v_new: float, theta: list[float]) -> float:
-    """Clearance for the new car in `lane` at the back (x = 0) or front (x = scene length); inf for an empty lane."""
+    """Clearance for the new car in `lane` at the back (x = 0) or front (x = 100); inf for an empty lane (SPEC §4)."""
     in_lane = [c for c in cars if occupies(c, lane)]
     if not in_lane:
         return math.inf

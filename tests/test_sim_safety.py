@@ -17,11 +17,13 @@ from core.state import State
 
 @pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
 def test_no_crash_in_heuristic_episodes(rho):
-    """120 compiled heuristic episodes per rho (360 in all): the geometric overlap and reversal counts stay 0."""
+    """120 compiled heuristic episodes per rho (360 in all): the kernel's overlap and reversal counts stay 0, and
+    stepping 100 of them from Python our own box check finds no overlap either."""
     settings = ModelSettings(rho=rho)
     pv = settings.vector()
     rec = np.empty(10)
     terms = set()
+    model = LaneChangeModel(settings)
     for seed in range(120):
         streams = EpisodeStreams.from_seed(1000 + seed)
         st = initial_state(settings, streams.scene)
@@ -30,6 +32,16 @@ def test_no_crash_in_heuristic_episodes(rho):
         assert rec[R_CRASH] == 0 and rec[R_REVERSAL] == 0, (seed, rec)
         assert 1 <= rec[R_STEPS] <= settings.max_steps
         terms.add(int(rec[R_TERM]))
+        if seed < 100:  # the same episode stepped from Python, with our own box check after every step
+            streams = EpisodeStreams.from_seed(1000 + seed)
+            st = model.initial_state(streams.scene)
+            while True:
+                res = model.step(st, model.heuristic(st), streams.world)
+                st = res.state
+                assert not overlapping_pairs(st), (seed, st.steps, overlapping_pairs(st))
+                if res.terminal:
+                    break
+            assert st.steps == rec[R_STEPS]
     assert P.TERM_LANE in terms
 
 
