@@ -32,8 +32,10 @@ def test_schemathesis_finds_no_server_errors(tmp_path):
             "all",
             # Cross-field limits (cells × episodes <= max_job_episodes) cannot be written in JSON Schema, so some
             # schema-valid specs are rightly refused.
+            # DELETE /api/jobs/{id} cancels (the job and its rows stay readable, as the API specifies), which
+            # use_after_free takes for a delete that did not happen; episode deletion is tested in test_server_api.
             "--exclude-checks",
-            "positive_data_acceptance",
+            "positive_data_acceptance,use_after_free",
             # The SSE stream follows a job to its end and a recording replays an episode: both tested elsewhere.
             "--exclude-path-regex",
             "events|recording",
@@ -41,8 +43,10 @@ def test_schemathesis_finds_no_server_errors(tmp_path):
             "8",
             "--seed",
             "7",
+            # One worker: hypothesis' lambda descriptions call ast.parse, which CPython 3.11 does not make thread-safe
+            # ("AST constructor recursion depth mismatch").
             "--workers",
-            "2",
+            "1",
             "--no-shrink",
             "--request-timeout",
             "120",
