@@ -1,4 +1,5 @@
-"""The one compilation setting of every simulation kernel: cached, numpy error model, IEEE-safe fast math.
+"""The one compilation setting of every simulation kernel: cached, GIL released, numpy error model, IEEE-safe fast
+math (the service plans in worker threads while the event loop keeps answering).
 
 Numba's on-disk cache only notices edits to a kernel's own file, not to the kernels it inlines from other files, so
 the cache lives in a folder keyed by a hash of all of core/'s sources: any edit starts a fresh cache.
@@ -37,4 +38,4 @@ numba.config.CACHE_DIR = str(cache_dir())
 # No 'nnan'/'ninf': the kernels use +-inf for "no leader" and "unsafe side".
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-kernel = njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+kernel = njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH)
