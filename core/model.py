@@ -27,6 +27,9 @@ class StepResult(NamedTuple):
     entered_slot: int
 
 
+TERMINAL_NAMES = P.TERMINAL_NAMES
+
+
 class LaneChangeModel:
     """Seedable generative freeway model; the world, the planners and the filters all step through it."""
 
@@ -59,26 +62,39 @@ class LaneChangeModel:
         return int(heuristic_action(state.data, self.pv))
 
     def step_with(self, state: State, action: int, rnd: np.ndarray, out: State | None = None) -> StepResult:
-        """Step with explicit random numbers (C uniforms, then 10 normals); the oracle tests use this."""
-        nxt = out or State(np.empty_like(state.data), np.empty_like(state.meta))
+        """Step with explicit random numbers (C uniforms, then 10 normals, SPEC §1–5); the oracle tests use this."""
+        data = state.data
+        nxt = out or State(np.empty(data.shape), np.empty(P.N_META))
         legal, reward, term, n_hard, unsafe, min_v, entered = _transition(
-            state.data, state.meta, int(action), rnd, self.pv, nxt.data, nxt.meta, self._info, self._scratch
+            data, state.meta, int(action), rnd, self.pv, nxt.data, nxt.meta, self._info, self._scratch
         )
         if not legal:
-            if rnd.shape != (state.capacity + 10,) or state.capacity != self.settings.capacity:
-                raise ValueError(f"state capacity {state.capacity} does not match the model's {self.settings.capacity}")
-            raise ValueError(f"action {action} is not legal in this state")
-        return StepResult(nxt, reward, P.TERMINAL_NAMES[term], n_hard, unsafe, min_v, entered)
+            self._refuse(state, action, rnd)
+        return StepResult(nxt, reward, TERMINAL_NAMES[term], n_hard, unsafe, min_v, entered)
 
     def step(self, state: State, action: int, rng: np.random.Generator, out: State | None = None) -> StepResult:
         """Sample the next state and reward with the generator (fixed draw count per step, SPEC §1–5).
 
         The draws are numpy's `rng.random(C)` then `rng.standard_normal(10)`: the same stream as the compiled
-        core.step.draw_step_randoms, without the cost of handing a Generator to numba.
+        core.step.draw_step_randoms, without the cost of handing a Generator to numba.  (step_with written out
+        once more: this is the per-step path of every episode.)
         """
         rng.random(out=self._rnd_u)
         rng.standard_normal(out=self._rnd_z)
-        return self.step_with(state, action, self._rnd, out)
+        data = state.data
+        nxt = out or State(np.empty(data.shape), np.empty(P.N_META))
+        legal, reward, term, n_hard, unsafe, min_v, entered = _transition(
+            data, state.meta, int(action), self._rnd, self.pv, nxt.data, nxt.meta, self._info, self._scratch
+        )
+        if not legal:
+            self._refuse(state, action, self._rnd)
+        return StepResult(nxt, reward, TERMINAL_NAMES[term], n_hard, unsafe, min_v, entered)
+
+    def _refuse(self, state: State, action: int, rnd: np.ndarray) -> None:
+        """Raise the reason why _transition refused the step."""
+        if rnd.shape != (state.capacity + 10,) or state.capacity != self.settings.capacity:
+            raise ValueError(f"state capacity {state.capacity} does not match the model's {self.settings.capacity}")
+        raise ValueError(f"action {action} is not legal in this state")
 
 
 @kernel
