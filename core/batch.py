@@ -16,10 +16,11 @@ Each has a compiled parallel kernel (numba prange, parallel=True) and a single-t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, get_parallel_chunksize, njit, prange, set_parallel_chunksize
 
 from core import params as P
 from core.entry import try_entry
@@ -269,10 +270,19 @@ def _independent_parallel(
 
 
 def _chunks(k: int) -> int:
-    """Work units for the parallel kernels: a few per thread, at least 64 scenes each."""
-    from numba import get_num_threads
+    """Work units for the parallel kernels: several per thread, at least 64 scenes each."""
+    return max(1, min(k // 64, 8 * get_num_threads()))
 
-    return max(1, min(k // 64, 4 * get_num_threads()))
+
+def _run_parallel(kernel_fn: Callable[..., None], *args: object) -> None:
+    """Call a prange kernel with dynamic scheduling (chunks of one work unit): a thread slowed by another process
+    then does less of the batch instead of holding everyone up; results do not depend on the schedule."""
+    old = get_parallel_chunksize()
+    set_parallel_chunksize(1)
+    try:
+        kernel_fn(*args)
+    finally:
+        set_parallel_chunksize(old)
 
 
 def _check_rnd(rnd: np.ndarray, k: int, capacity: int) -> np.ndarray:
@@ -317,7 +327,7 @@ def step_shared(
         raise ValueError(f"out.phys must have shape {(K, rows, C)}, got {out.phys.shape}")
     meta = np.ascontiguousarray(meta, dtype=np.float64)
     if parallel:
-        _shared_parallel(s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out, _chunks(K))
+        _run_parallel(_shared_parallel, s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out, _chunks(K))
     else:
         _shared_serial(s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out)
     return out
@@ -349,7 +359,7 @@ def step_independent(
     if out is None:
         out = IndependentBatch(np.empty_like(states), np.empty((K, P.N_META)), np.empty((K, P.N_INFO)))
     if parallel:
-        _independent_parallel(states, metas, ego_acc, ego_lat, rnd, pv, *out, _chunks(K))
+        _run_parallel(_independent_parallel, states, metas, ego_acc, ego_lat, rnd, pv, *out, _chunks(K))
     else:
         _independent_serial(states, metas, ego_acc, ego_lat, rnd, pv, *out)
     return out
