@@ -139,21 +139,21 @@ def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
         depth = 10
         rollout_steps(pool[:2], metas[:2], pv, rng, 2)  # compile / load
         counts = rollout_steps(pool, metas, pv, rng, depth)
-        t = _best(lambda: rollout_steps(pool, metas, pv, rng, depth), 3 if quick else 7)
+        t = _best(lambda: rollout_steps(pool, metas, pv, rng, depth), 3 if quick else 15)
         rollout_us = 1e6 * t / counts[0]
         mean_cars = counts[1] / counts[0]
 
         st = scenes[0]
         action = model.heuristic(st)
         out = st.copy()
-        n_py = 2000 if quick else 20000
+        n_py = 2000
         model.step(st, action, rng)
 
         def python_steps() -> None:
             for _ in range(n_py):
                 model.step(st, action, rng)
 
-        python_us = 1e6 * _best(python_steps, 3 if quick else 5) / n_py
+        python_us = 1e6 * _best(python_steps, 3 if quick else 30) / n_py  # short repetitions: the best is undisturbed
         del out
 
         K = 5000
@@ -184,7 +184,7 @@ def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
         oracle_us = 1e6 * _best(oracle_steps, 3) / n_or
 
         rec = np.empty(10)
-        n_ep = 50 if quick else 500
+        n_ep = 50 if quick else 100
         streams0 = EpisodeStreams.from_seed(0)
         s0 = initial_state(settings, streams0.scene)
         run_policy_episode(s0.data, s0.meta, pv, streams0.world, POLICY_HEURISTIC, rec)
@@ -199,7 +199,7 @@ def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
                 total += int(rec[1])
             ep_steps[0] = total
 
-        episode_ms = 1e3 * _best(episodes, 3) / n_ep
+        episode_ms = 1e3 * _best(episodes, 3 if quick else 15) / n_ep
     finally:
         numba.set_num_threads(all_threads)
     figures = {
