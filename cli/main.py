@@ -6,6 +6,8 @@ import argparse
 import importlib
 import sys
 
+from cli.errors import CliError
+
 # Subcommand name -> module in this package.  Each module defines add_parser(subparsers) and run(args) -> int.
 SUBCOMMANDS = {
     "simulate": "cli.simulate",
@@ -17,10 +19,6 @@ SUBCOMMANDS = {
     "record": "cli.record",
     "bench": "cli.bench",
 }
-
-
-class CliError(Exception):
-    """A bad argument: printed as one line, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:
