@@ -12,23 +12,10 @@ from core.episode import Episode, EpisodeConfig
 from core.filters import make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
-from core.rng import EpisodeStreams
+from core.planners import PlannerSettings, make_planner
 from core.settings import ModelSettings
-from core.state import State
 
 SEARCH_PLANNERS = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
-
-
-def busy_scene(model: LaneChangeModel, seed: int, min_cars: int = 10, max_steps: int = 400) -> State:
-    """An initial scene, stepped with the heuristic until it holds min_cars other cars (or max_steps pass)."""
-    streams = EpisodeStreams.from_seed(seed)
-    s = model.initial_state(streams.scene)
-    for _ in range(max_steps):
-        if len(s.others()) >= min_cars:
-            break
-        r = model.step(s, model.heuristic(s), streams.world)
-        s = r.state if not r.terminal else model.initial_state(streams.scene)
-    return s
 
 
 def decision_times(name: str, seeds: int, iterations: int, depth: int, rho: float) -> list[float]:
@@ -44,12 +31,37 @@ def decision_times(name: str, seeds: int, iterations: int, depth: int, rho: floa
     return ms
 
 
+def dense_decisions(scenes: int, iterations: int, depth: int) -> dict[str, dict[str, float]]:
+    """Median ms per decision in crowded scenes with 10 other cars (beliefs from the prior), for context."""
+    from bench.sim import dense_scene
+
+    out = {}
+    for name in SEARCH_PLANNERS:
+        ms = []
+        for k in range(scenes):
+            st = ModelSettings(rho=0.0)
+            model = LaneChangeModel(st)
+            s = dense_scene(st, np.random.default_rng(100 + k), n_cars=10)
+            planner = make_planner(name, model, PlannerSettings(iterations=iterations, depth=depth, collect_tree=False))
+            belief = None
+            if planner.belief_kind is not None:
+                belief = make_belief(planner.belief_kind, st, s, np.random.default_rng(k))
+            view = s if planner.needs_true_state else s.observation()
+            t0 = time.perf_counter()
+            planner.plan(view, belief, np.random.default_rng(k))
+            ms.append((time.perf_counter() - t0) * 1e3)
+        out[name] = {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90))}
+    return out
+
+
 def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
-    """Median ms of one belief update in a scene with 10 other cars."""
+    """Median ms of one belief update in a scene with 10 other cars (bench.sim's dense scene)."""
+    from bench.sim import dense_scene
+
     st = ModelSettings(rho=0.0 if kind == JOINT else 1.0)
     model = LaneChangeModel(st)
-    s = busy_scene(model, 7)
     rng = np.random.default_rng(0)
+    s = dense_scene(st, rng, n_cars=10)
     times = []
     for _ in range(repeats):
         b = make_belief(kind, st, s, rng)
@@ -70,6 +82,7 @@ def run_bench(seeds: int = 20, iterations: int = 1000, depth: int = 40) -> dict[
     for name in SEARCH_PLANNERS:
         ms = decision_times(name, seeds, iterations, depth, 0.0)
         out["planners"][name] = {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90))}
+    out["planners_dense10"] = dense_decisions(max(5, seeds // 2), iterations, depth)
     out["filter_joint_ms"], n1 = filter_ms(JOINT, 5)
     out["filter_aggressiveness_ms"], _ = filter_ms(AGGRESSIVENESS, 5)
     out["filter_cars"] = n1
