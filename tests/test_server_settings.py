@@ -50,3 +50,20 @@ def test_serve_rejects_bad_environment(monkeypatch, capsys):
     monkeypatch.setenv("LANECHANGE_PORT", "eighty")
     assert main(["serve"]) == 2
     assert "LANECHANGE_" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag", ["--port", "--viser-port"])
+def test_serve_refuses_a_port_in_use(flag, capsys):
+    """A taken port is an error at once, never a silent move to the next port (viser's habit)."""
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        other = "--viser-port" if flag == "--port" else "--port"
+        with socket.socket() as free:
+            free.bind(("127.0.0.1", 0))
+            free_port = free.getsockname()[1]
+        assert main(["serve", flag, str(port), other, str(free_port)]) == 2
+    assert f"{flag} {port} is already in use" in capsys.readouterr().err
