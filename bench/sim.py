@@ -29,13 +29,14 @@ import numba
 import numpy as np
 
 from core import params as P
+from core.actions import heuristic_pick
 from core.batch import draw_batch_randoms, step_shared
 from core.copula import sample_theta
 from core.jit import kernel
 from core.model import LaneChangeModel
 from core.reference import reference_step
 from core.rng import EpisodeStreams
-from core.rollout import POLICY_HEURISTIC, heuristic_choice_fill, run_policy_episode
+from core.rollout import POLICY_HEURISTIC, run_policy_episode
 from core.scene import initial_state
 from core.settings import ModelSettings
 from core.state import State
@@ -78,7 +79,7 @@ def dense_scene(settings: ModelSettings, rng: np.random.Generator, n_cars: int =
 def rollout_steps(
     pool: np.ndarray, metas: np.ndarray, pv: np.ndarray, rng: np.random.Generator, depth: int
 ) -> tuple[int, int]:
-    """Heuristic rollouts (SPEC §7) of `depth` steps from every pool scene: the loop of core.rollout.rollout_value.
+    """Heuristic rollouts (SPEC §7) of `depth` steps from every pool scene: the planners' rollout loop.
 
     Returns (steps, other-car steps) so the caller knows the traffic it measured.
     """
@@ -91,9 +92,6 @@ def rollout_steps(
     info = np.empty(P.N_INFO)
     work = np.empty((3, C))
     th = np.empty(8)
-    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
-    acc = np.empty(P.N_ACTIONS)
-    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
     steps = 0
     cars = 0
     for q in range(pool.shape[0]):
@@ -103,9 +101,9 @@ def rollout_steps(
             for i in range(1, C):
                 if a[P.PRES, i] > 0.5:
                     cars += 1
-            k = heuristic_choice_fill(a, pv, mask, acc, lat)
+            _, ax, ay = heuristic_pick(a, pv)
             draw_step_randoms(rng, rnd, C)
-            step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
+            step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
             a, b = b, a
             ma, mb = mb, ma
             steps += 1

@@ -41,44 +41,6 @@ def choose(s: np.ndarray, pv: np.ndarray, policy: int, mask: np.ndarray, acc: np
 
 
 @kernel
-def rollout_value(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, depth: int) -> float:
-    """Discounted return of the heuristic policy from (s, meta) for at most `depth` steps."""
-    C = s.shape[1]
-    a = s.copy()
-    b = np.empty_like(s)
-    ma = meta.copy()
-    mb = np.empty_like(meta)
-    rnd = np.empty(C + 10)
-    info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(8)
-    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
-    acc = np.empty(P.N_ACTIONS)
-    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
-    gamma = pv[P.P_GAMMA]
-    disc = 1.0
-    total = 0.0
-    for _ in range(depth):
-        k = heuristic_choice_fill(a, pv, mask, acc, lat)
-        draw_step_randoms(rng, rnd, C)
-        step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
-        total += disc * info[P.I_REWARD]
-        disc *= gamma
-        a, b = b, a
-        ma, mb = mb, ma
-        if info[P.I_TERM] != P.TERM_NONE:
-            break
-    return total
-
-
-@kernel
-def heuristic_choice_fill(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> int:
-    """Heuristic action with the legal mask and action values filled."""
-    legal_actions(s, pv, mask, acc, lat)
-    return heuristic_choice(s, pv, mask)
-
-
-@kernel
 def count_overlaps(s: np.ndarray, l_car: float) -> int:
     """Independent geometric crash check: pairs of 4 m x 2 m boxes (lanes 4 m apart) that overlap."""
     n = 0

@@ -15,6 +15,19 @@ from core.step import draw_step_randoms, step_core
 
 
 @kernel
+def alloc_rollouts(n: int, d: int, C: int):
+    """Rollout record arrays for n rollouts of d rows: leaf node, x, y, ids (C per row), distance and time."""
+    return (
+        np.full(n, -1, dtype=np.int64),
+        np.full((n, d, C), np.nan),
+        np.full((n, d, C), np.nan),
+        np.full((n, d, C), -1, dtype=np.int64),
+        np.full((n, d), np.nan),
+        np.full((n, d), np.nan),
+    )
+
+
+@kernel
 def ucb_select(
     node: int, s_N: np.ndarray, s_astart: np.ndarray, s_acount: np.ndarray, a_N: np.ndarray, a_Q: np.ndarray, c: float
 ) -> int:

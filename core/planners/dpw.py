@@ -6,7 +6,7 @@ import numpy as np
 
 from core import params as P
 from core.jit import kernel
-from core.planners.common import draw_from_belief, ucb_select
+from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
 from core.planners.models import expand, m_redraw, m_rollout, m_transition
 
 MODE_MDP = 0  # plan on the given root state (omniscient, assume-normal, mean-state)
@@ -59,14 +59,9 @@ def dpw_search(
     a_Q = np.zeros(na_cap)
     a_nchild = np.zeros(na_cap, dtype=np.int64)
     a_head = np.full(na_cap, -1, dtype=np.int64)
-    nr_cap = ns_cap if collect else 1
-    dr = depth + 1 if collect else 1
-    ro_node = np.full(nr_cap, -1, dtype=np.int64)
-    ro_x = np.full((nr_cap, dr, C), np.nan)
-    ro_y = np.full((nr_cap, dr, C), np.nan)
-    ro_id = np.full((nr_cap, dr, C), -1, dtype=np.int64)
-    ro_dist = np.full((nr_cap, dr), np.nan)
-    ro_time = np.full((nr_cap, dr), np.nan)
+    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = alloc_rollouts(
+        ns_cap if collect else 1, depth + 1 if collect else 1, C
+    )
 
     S[0] = root
     SM[0] = root_meta

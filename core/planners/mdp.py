@@ -13,7 +13,7 @@ from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.dpw import MODE_MDP, MODE_NAIVE, MODE_QMDP, dpw_search
 from core.planners.models import MODEL_LANECHANGE
-from core.planners.tree import assemble_tree
+from core.planners.tree import assemble_tree, rollout_fields
 from core.state import State
 
 
@@ -133,12 +133,5 @@ class DPWPlanner:
                 ns, na, S, SM, s_N, s_V, s_reward, s_depth, s_parent, a_action, a_parent, a_N, a_Q, agg
             )
             if st.collect_rollouts:
-                tree.update(
-                    rollout_node=ro_node[:nr].astype(np.int32),
-                    rollout_x=ro_x[:nr],
-                    rollout_y=ro_y[:nr],
-                    rollout_ids=ro_id[:nr],
-                    rollout_dist=ro_dist[:nr],
-                    rollout_time=ro_time[:nr],
-                )
+                tree.update(rollout_fields(nr, ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time))
         return Decision(action=action, plan_ms=plan_ms, iterations=st.iterations, q=q, n=n, tree=tree)

@@ -7,7 +7,7 @@ import numpy as np
 from core import params as P
 from core.copula import draw_theta
 from core.jit import kernel
-from core.planners.common import draw_from_belief, ucb_select
+from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
 from core.planners.models import expand, m_rollout, m_transition, m_weight
 
 
@@ -104,14 +104,9 @@ def pomcpow_search(
     p_w = np.zeros((particle_cap, C))
     p_node = np.full(particle_cap, -1, dtype=np.int64)
     p_next = np.full(particle_cap, -1, dtype=np.int64)
-    nr_cap = no_cap if collect else 1
-    dr = depth + 1 if collect else 1
-    ro_node = np.full(nr_cap, -1, dtype=np.int64)
-    ro_x = np.full((nr_cap, dr, C), np.nan)
-    ro_y = np.full((nr_cap, dr, C), np.nan)
-    ro_id = np.full((nr_cap, dr, C), -1, dtype=np.int64)
-    ro_dist = np.full((nr_cap, dr), np.nan)
-    ro_time = np.full((nr_cap, dr), np.nan)
+    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = alloc_rollouts(
+        no_cap if collect else 1, depth + 1 if collect else 1, C
+    )
 
     O[0] = obs
     OM[0] = obs_meta

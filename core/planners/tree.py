@@ -121,3 +121,23 @@ def assemble_tree(
         "dist": dist,
         "time": time,
     }
+
+
+def rollout_fields(
+    nr: int,
+    ro_node: np.ndarray,
+    ro_x: np.ndarray,
+    ro_y: np.ndarray,
+    ro_id: np.ndarray,
+    ro_dist: np.ndarray,
+    ro_time: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """The rollout_* entries of a tree record from a search's first nr rollout rows."""
+    return {
+        "rollout_node": ro_node[:nr].astype(np.int32),
+        "rollout_x": ro_x[:nr],
+        "rollout_y": ro_y[:nr],
+        "rollout_ids": ro_id[:nr],
+        "rollout_dist": ro_dist[:nr],
+        "rollout_time": ro_time[:nr],
+    }
