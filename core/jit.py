@@ -33,7 +33,26 @@ def cache_dir() -> Path:
     return base / _source_hash()
 
 
-numba.config.CACHE_DIR = str(cache_dir())
+def prune_stale(current: Path, keep_s: float = 86400.0) -> None:
+    """Delete sibling caches of older sources untouched for keep_s seconds (each is ~10 MB)."""
+    import shutil
+    import time
+
+    try:
+        siblings = [p for p in current.parent.iterdir() if p.is_dir() and p != current]
+    except OSError:
+        return
+    for p in siblings:
+        try:
+            if time.time() - p.stat().st_mtime > keep_s:
+                shutil.rmtree(p, ignore_errors=True)
+        except OSError:
+            continue
+
+
+_DIR = cache_dir()
+prune_stale(_DIR)
+numba.config.CACHE_DIR = str(_DIR)
 
 # No 'nnan'/'ninf': the kernels use +-inf for "no leader" and "unsafe side".
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
