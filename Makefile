@@ -33,9 +33,9 @@ test: $(STAMP) lint
 bench: $(STAMP)
 	$(BIN)/lanechange bench sim --json
 
-# `make reproduce-small`: the four SPEC §8 studies at a small episode count (about an hour on 2 cores), then the
+# `make reproduce-small`: the four SPEC §8 studies at a small episode count (about 35 minutes on 2 cores), then the
 # report (plots, cells.csv, summary.md) in $(SMALL_OUT). Re-running it resumes an interrupted sweep.
-SMALL_EPISODES ?= 20
+SMALL_EPISODES ?= 60
 SMALL_ITERATIONS ?= 300
 SMALL_DB ?= data/reproduce-small.sqlite
 SMALL_OUT ?= docs/reproduce-small
