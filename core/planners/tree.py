@@ -9,7 +9,8 @@ A tree record (``Decision.tree``) is a dict of numpy arrays, ``n`` nodes in all,
 - ``value``  float64 (n,) mean value estimate (Q at action nodes, mean return at state nodes)
 - ``depth``  int16 (n,)  steps below the root (an action node has its parent state node's depth)
 - ``reward`` float64 (n,) reward of the transition into a state node (0 at the root and action nodes)
-- ``x``, ``y`` float64 (n, C): the cars' section positions at state nodes (NaN where absent and at action nodes)
+- ``x``, ``y``, ``v`` float64 (n, C): the cars' section positions and speeds at state nodes (NaN where absent and
+  at action nodes)
 - ``ids``    int64 (n, C): car ids at state nodes (-1 where absent)
 - ``agg``    float64 (n, C): aggressiveness in [0, 1] of the behaviour sampled for each car at that node
 - ``dist``, ``time`` float64 (n,): ego distance travelled and time at state nodes
@@ -98,10 +99,12 @@ def assemble_tree(
     pres = S[:ns, P.PRES] > 0.5
     x = np.full((n, C), np.nan)
     y = np.full((n, C), np.nan)
+    v = np.full((n, C), np.nan)
     ids = np.full((n, C), -1, dtype=np.int64)
     ag = np.full((n, C), np.nan)
     x[:ns] = np.where(pres, S[:ns, P.X], np.nan)
     y[:ns] = np.where(pres, S[:ns, P.Y], np.nan)
+    v[:ns] = np.where(pres, S[:ns, P.V], np.nan)
     ids[:ns] = np.where(pres, S[:ns, P.ID], -1).astype(np.int64)
     ag[:ns] = np.where(pres, agg, np.nan)
     dist = np.concatenate([SM[:ns, P.M_DIST], np.full(na, np.nan)])
@@ -116,6 +119,7 @@ def assemble_tree(
         "reward": reward,
         "x": x,
         "y": y,
+        "v": v,
         "ids": ids,
         "agg": ag,
         "dist": dist,
