@@ -17,6 +17,7 @@ from core.planners.dpw import MODE_MDP, dpw_search
 from core.planners.mdp import root_decision
 from core.planners.models import MODEL_CHAIN, MODEL_TIGER
 from core.planners.pomcpow_kernel import pomcpow_search
+from core.planners.search import A_ACTION, A_N, A_Q, N_ACOUNT, N_ASTART
 from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
@@ -29,9 +30,12 @@ def no_belief(c: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.zeros((c, 1, 8)), np.ones((c, 1)), np.zeros(c, dtype=np.bool_)
 
 
-def root_of(out: tuple, astart: int, acount: int, action: int, n: int, q: int) -> tuple[int, np.ndarray, np.ndarray]:
-    a0, cnt = out[astart][0], out[acount][0]
-    return root_decision(out[n][a0 : a0 + cnt], out[q][a0 : a0 + cnt], out[action][a0 : a0 + cnt])
+def root_of(out: tuple) -> tuple[int, np.ndarray, np.ndarray]:
+    """The root decision of a compiled search's output (counts, nodes, actions, ...)."""
+    nodes, acts = out[1], out[2]
+    a0, cnt = nodes[N_ASTART][0], nodes[N_ACOUNT][0]
+    sl = slice(a0, a0 + cnt)
+    return root_decision(acts[A_N][sl], acts[A_Q][sl], acts[A_ACTION][sl])
 
 
 def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
@@ -42,7 +46,7 @@ def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
         out = dpw_search(
             MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, MODE_MDP, *no_belief(), False
         )
-        action, q, _ = root_of(out, 11, 12, 13, 15, 16)
+        action, q, _ = root_of(out)
         assert action == 1
         assert q[0] == pytest.approx(0.5)
         assert 0.5 < q[1] <= 0.95 * 1.0 + 1e-9, "UCB exploration below the root only biases Q(A, 1) down"
@@ -74,7 +78,7 @@ def test_pomcpow_tiger(confident: bool) -> None:
         False,
         30000,
     )
-    action, _, _ = root_of(out, 12, 13, 14, 16, 17)
+    action, _, _ = root_of(out)
     assert action == (2 if confident else 0)
 
 

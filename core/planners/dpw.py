@@ -8,6 +8,7 @@ from core import params as P
 from core.jit import kernel
 from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
 from core.planners.models import expand, m_redraw, m_rollout, m_transition
+from core.planners.search import alloc_actions, alloc_nodes, backup, link_child, pick_child
 
 MODE_MDP = 0  # plan on the given root state (omniscient, assume-normal, mean-state)
 MODE_NAIVE = 1  # every car's behaviour drawn afresh from Θ at every simulated step
@@ -32,36 +33,19 @@ def dpw_search(
     tracked: np.ndarray,
     collect: bool,
 ):
-    """Run MCTS-DPW from the root; returns the tree arrays (state nodes, action nodes, rollouts) and counts.
+    """Run MCTS-DPW from the root; returns ((states, actions, rollouts) counts, node, action and rollout tuples).
 
     At an action node a new child state is sampled while #children <= k N^alpha, otherwise an existing child is
     picked uniformly at random; every legal action is expanded at once and new leaves are valued by a rollout.
     """
     NF, C = root.shape
     ns_cap = iterations + 1
-    na_cap = P.N_ACTIONS * ns_cap
-    S = np.empty((ns_cap, NF, C))
-    SM = np.empty((ns_cap, P.N_META))
-    s_N = np.zeros(ns_cap, dtype=np.int64)
-    s_V = np.zeros(ns_cap)
-    s_reward = np.zeros(ns_cap)
-    s_term = np.zeros(ns_cap, dtype=np.bool_)
-    s_depth = np.zeros(ns_cap, dtype=np.int64)
-    s_parent = np.full(ns_cap, -1, dtype=np.int64)
-    s_next = np.full(ns_cap, -1, dtype=np.int64)
-    s_astart = np.zeros(ns_cap, dtype=np.int64)
-    s_acount = np.full(ns_cap, -1, dtype=np.int64)
-    a_action = np.zeros(na_cap, dtype=np.int64)
-    a_acc = np.zeros(na_cap)
-    a_lat = np.zeros(na_cap, dtype=np.int64)
-    a_parent = np.zeros(na_cap, dtype=np.int64)
-    a_N = np.zeros(na_cap, dtype=np.int64)
-    a_Q = np.zeros(na_cap)
-    a_nchild = np.zeros(na_cap, dtype=np.int64)
-    a_head = np.full(na_cap, -1, dtype=np.int64)
-    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = alloc_rollouts(
-        ns_cap if collect else 1, depth + 1 if collect else 1, C
-    )
+    nodes = alloc_nodes(ns_cap, NF, C)
+    S, SM, s_N, s_V, s_reward, s_term, s_depth, s_parent, s_next, s_astart, s_acount = nodes
+    acts = alloc_actions(P.N_ACTIONS * ns_cap)
+    a_action, a_acc, a_lat, a_parent, a_N, a_Q, a_nchild, a_head = acts
+    ro = alloc_rollouts(ns_cap if collect else 1, depth + 1 if collect else 1, C)
+    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = ro
 
     S[0] = root
     SM[0] = root_meta
@@ -105,13 +89,7 @@ def dpw_search(
                 )
                 r = info[P.I_REWARD]
                 term = info[P.I_TERM] != P.TERM_NONE
-                s_reward[j] = r
-                s_term[j] = term
-                s_depth[j] = d + 1
-                s_parent[j] = a
-                s_next[j] = a_head[a]
-                a_head[a] = j
-                a_nchild[a] += 1
+                link_child(j, a, d + 1, r, term, s_reward, s_term, s_depth, s_parent, s_next, a_head, a_nchild)
                 v = 0.0
                 if not term and depth - d - 1 > 0:
                     k = nr if collect else 0
@@ -140,10 +118,7 @@ def dpw_search(
                 leaf = v
                 created = True
                 break
-            pick = rng.integers(0, a_nchild[a])
-            child = a_head[a]
-            for _k in range(pick):
-                child = s_next[child]
+            child = pick_child(a, a_nchild, a_head, s_next, rng)
             path_r[plen] = s_reward[child]
             plen += 1
             node = child
@@ -152,38 +127,5 @@ def dpw_search(
             d += 1
         if not created:
             s_N[node] += 1
-        q = leaf
-        for i in range(plen - 1, -1, -1):
-            q = path_r[i] + gamma * q
-            a = path_a[i]
-            a_N[a] += 1
-            a_Q[a] += (q - a_Q[a]) / a_N[a]
-            sn = a_parent[a]
-            s_N[sn] += 1
-            s_V[sn] += q
-    return (
-        ns,
-        na,
-        nr,
-        S,
-        SM,
-        s_N,
-        s_V,
-        s_reward,
-        s_term,
-        s_depth,
-        s_parent,
-        s_astart,
-        s_acount,
-        a_action,
-        a_parent,
-        a_N,
-        a_Q,
-        a_nchild,
-        ro_node,
-        ro_x,
-        ro_y,
-        ro_id,
-        ro_dist,
-        ro_time,
-    )
+        backup(plen, leaf, gamma, path_a, path_r, a_N, a_Q, a_parent, s_N, s_V)
+    return (ns, na, nr), nodes, acts, ro

@@ -13,6 +13,21 @@ from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.dpw import MODE_MDP, MODE_NAIVE, MODE_QMDP, dpw_search
 from core.planners.models import MODEL_LANECHANGE
+from core.planners.search import (
+    A_ACTION,
+    A_N,
+    A_PARENT,
+    A_Q,
+    N_ACOUNT,
+    N_ASTART,
+    N_DEPTH,
+    N_M,
+    N_N,
+    N_PARENT,
+    N_R,
+    N_S,
+    N_V,
+)
 from core.planners.tree import assemble_tree, rollout_fields
 from core.state import State
 
@@ -22,6 +37,39 @@ def belief_arrays(belief: Belief | None, capacity: int) -> tuple[np.ndarray, np.
     if belief is None:
         return np.zeros((capacity, 1, 8)), np.ones((capacity, 1)), np.zeros(capacity, dtype=np.bool_)
     return belief.theta, belief.cdf(), belief.ids >= 0
+
+
+def make_decision(nodes: tuple, acts: tuple, iterations: int, t0: float, tree: dict | None) -> Decision:
+    """The Decision of a finished search: the root's best child, its action values and visits, and the tree."""
+    a0, cnt = nodes[N_ASTART][0], nodes[N_ACOUNT][0]
+    sl = slice(a0, a0 + cnt)
+    action, q, n = root_decision(acts[A_N][sl], acts[A_Q][sl], acts[A_ACTION][sl])
+    plan_ms = (time.perf_counter() - t0) * 1e3
+    return Decision(action=action, plan_ms=plan_ms, iterations=iterations, q=q, n=n, tree=tree)
+
+
+def tree_record(counts: tuple, nodes: tuple, acts: tuple, ro: tuple, agg: np.ndarray, rollouts: bool) -> dict:
+    """The flat tree record (core.planners.tree) of a search's node and action tuples."""
+    ns, na, nr = counts
+    tree = assemble_tree(
+        ns,
+        na,
+        nodes[N_S],
+        nodes[N_M],
+        nodes[N_N],
+        nodes[N_V],
+        nodes[N_R],
+        nodes[N_DEPTH],
+        nodes[N_PARENT],
+        acts[A_ACTION],
+        acts[A_PARENT],
+        acts[A_N],
+        acts[A_Q],
+        agg,
+    )
+    if rollouts:
+        tree.update(rollout_fields(nr, *ro))
+    return tree
 
 
 def root_decision(
@@ -80,7 +128,7 @@ class DPWPlanner:
         st = self.settings
         root = self.root_state(obs, belief, rng)
         bt, bc, tr = belief_arrays(belief if self.mode == MODE_QMDP else None, root.capacity)
-        out = dpw_search(
+        counts, nodes, acts, ro = dpw_search(
             MODEL_LANECHANGE,
             root.data,
             root.meta,
@@ -97,41 +145,10 @@ class DPWPlanner:
             tr,
             st.collect_rollouts,
         )
-        (
-            ns,
-            na,
-            nr,
-            S,
-            SM,
-            s_N,
-            s_V,
-            s_reward,
-            s_term,
-            s_depth,
-            s_parent,
-            s_astart,
-            s_acount,
-            a_action,
-            a_parent,
-            a_N,
-            a_Q,
-            a_nchild,
-            ro_node,
-            ro_x,
-            ro_y,
-            ro_id,
-            ro_dist,
-            ro_time,
-        ) = out
-        a0, cnt = s_astart[0], s_acount[0]
-        action, q, n = root_decision(a_N[a0 : a0 + cnt], a_Q[a0 : a0 + cnt], a_action[a0 : a0 + cnt])
-        plan_ms = (time.perf_counter() - t0) * 1e3
         tree = None
         if st.collect_tree:
-            agg = theta_to_u(np.transpose(S[:ns, P.TH0 :], (0, 2, 1)), self.model.settings).mean(axis=2)
-            tree = assemble_tree(
-                ns, na, S, SM, s_N, s_V, s_reward, s_depth, s_parent, a_action, a_parent, a_N, a_Q, agg
-            )
-            if st.collect_rollouts:
-                tree.update(rollout_fields(nr, ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time))
-        return Decision(action=action, plan_ms=plan_ms, iterations=st.iterations, q=q, n=n, tree=tree)
+            ns = counts[0]
+            states = nodes[N_S][:ns]
+            agg = theta_to_u(np.transpose(states[:, P.TH0 :], (0, 2, 1)), self.model.settings).mean(axis=2)
+            tree = tree_record(counts, nodes, acts, ro, agg, st.collect_rollouts)
+        return make_decision(nodes, acts, st.iterations, t0, tree)

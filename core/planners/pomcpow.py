@@ -10,10 +10,9 @@ from core.copula import theta_to_u
 from core.filters.belief import AGGRESSIVENESS, JOINT, Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
-from core.planners.mdp import belief_arrays, root_decision
+from core.planners.mdp import belief_arrays, make_decision, tree_record
 from core.planners.models import MODEL_LANECHANGE
 from core.planners.pomcpow_kernel import pomcpow_search
-from core.planners.tree import assemble_tree, rollout_fields
 from core.state import State
 
 
@@ -33,7 +32,7 @@ class POMCPOWPlanner:
         t0 = time.perf_counter()
         st = self.settings
         bt, bc, tr = belief_arrays(belief, obs.capacity)
-        out = pomcpow_search(
+        counts, nodes, acts, ro, parts = pomcpow_search(
             MODEL_LANECHANGE,
             obs.data,
             obs.meta,
@@ -50,50 +49,14 @@ class POMCPOWPlanner:
             st.collect_rollouts,
             st.iterations * 8,
         )
-        (
-            no,
-            na,
-            npart,
-            nr,
-            O,
-            OM,
-            o_N,
-            o_V,
-            o_reward,
-            o_term,
-            o_depth,
-            o_parent,
-            o_astart,
-            o_acount,
-            a_action,
-            a_parent,
-            a_N,
-            a_Q,
-            p_theta,
-            p_w,
-            p_node,
-            ro_node,
-            ro_x,
-            ro_y,
-            ro_id,
-            ro_dist,
-            ro_time,
-        ) = out
-        a0, cnt = o_astart[0], o_acount[0]
-        action, q, n = root_decision(a_N[a0 : a0 + cnt], a_Q[a0 : a0 + cnt], a_action[a0 : a0 + cnt])
-        plan_ms = (time.perf_counter() - t0) * 1e3
         tree = None
         if st.collect_tree:
-            mean, std = particle_summary(no, npart, p_theta, p_w, p_node, self.model)
-            tree = assemble_tree(
-                no, na, O, OM, o_N, o_V, o_reward, o_depth, o_parent, a_action, a_parent, a_N, a_Q, mean
-            )
-            pad = np.full((na, O.shape[2]), np.nan)
+            mean, std = particle_summary(counts[0], *parts, self.model)
+            tree = tree_record(counts, nodes, acts, ro, mean, st.collect_rollouts)
+            pad = np.full((counts[1], obs.capacity), np.nan)
             tree["particle_mean"] = np.concatenate([mean, pad])
             tree["particle_std"] = np.concatenate([std, pad])
-            if st.collect_rollouts:
-                tree.update(rollout_fields(nr, ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time))
-        return Decision(action=action, plan_ms=plan_ms, iterations=st.iterations, q=q, n=n, tree=tree)
+        return make_decision(nodes, acts, st.iterations, t0, tree)
 
 
 def particle_summary(

@@ -9,6 +9,7 @@ from core.copula import draw_theta
 from core.jit import kernel
 from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
 from core.planners.models import expand, m_rollout, m_transition, m_weight
+from core.planners.search import alloc_actions, alloc_nodes, backup, link_child, pick_child
 
 
 @kernel
@@ -71,7 +72,7 @@ def pomcpow_search(
     collect: bool,
     particle_cap: int,
 ):
-    """Run POMCPOW from the filter belief at the root; returns node, action, particle and rollout arrays.
+    """Run POMCPOW from the filter belief at the root; returns counts, node, action, rollout and particle tuples.
 
     A new observation child is made while #children <= k N(ha)^alpha; otherwise a uniformly chosen child gets the
     fresh simulation appended to its per-car particles with the observation weight, and the search goes on from a
@@ -79,34 +80,17 @@ def pomcpow_search(
     """
     NF, C = obs.shape
     no_cap = iterations + 1
-    na_cap = P.N_ACTIONS * no_cap
-    O = np.empty((no_cap, NF, C))
-    OM = np.empty((no_cap, P.N_META))
-    o_N = np.zeros(no_cap, dtype=np.int64)
-    o_V = np.zeros(no_cap)
-    o_reward = np.zeros(no_cap)
-    o_term = np.zeros(no_cap, dtype=np.bool_)
-    o_depth = np.zeros(no_cap, dtype=np.int64)
-    o_parent = np.full(no_cap, -1, dtype=np.int64)
-    o_next = np.full(no_cap, -1, dtype=np.int64)
-    o_astart = np.zeros(no_cap, dtype=np.int64)
-    o_acount = np.full(no_cap, -1, dtype=np.int64)
+    nodes = alloc_nodes(no_cap, NF, C)
+    O, OM, o_N, o_V, o_reward, o_term, o_depth, o_parent, o_next, o_astart, o_acount = nodes
+    acts = alloc_actions(P.N_ACTIONS * no_cap)
+    a_action, a_acc, a_lat, a_parent, a_N, a_Q, a_nchild, a_head = acts
     p_head = np.full(no_cap, -1, dtype=np.int64)
-    a_action = np.zeros(na_cap, dtype=np.int64)
-    a_acc = np.zeros(na_cap)
-    a_lat = np.zeros(na_cap, dtype=np.int64)
-    a_parent = np.zeros(na_cap, dtype=np.int64)
-    a_N = np.zeros(na_cap, dtype=np.int64)
-    a_Q = np.zeros(na_cap)
-    a_nchild = np.zeros(na_cap, dtype=np.int64)
-    a_head = np.full(na_cap, -1, dtype=np.int64)
     p_theta = np.empty((particle_cap, 8, C))
     p_w = np.zeros((particle_cap, C))
     p_node = np.full(particle_cap, -1, dtype=np.int64)
     p_next = np.full(particle_cap, -1, dtype=np.int64)
-    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = alloc_rollouts(
-        no_cap if collect else 1, depth + 1 if collect else 1, C
-    )
+    ro = alloc_rollouts(no_cap if collect else 1, depth + 1 if collect else 1, C)
+    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = ro
 
     O[0] = obs
     OM[0] = obs_meta
@@ -149,13 +133,7 @@ def pomcpow_search(
                 OM[j] = nxtm
                 r = info[P.I_REWARD]
                 term = info[P.I_TERM] != P.TERM_NONE
-                o_reward[j] = r
-                o_term[j] = term
-                o_depth[j] = d + 1
-                o_parent[j] = a
-                o_next[j] = a_head[a]
-                a_head[a] = j
-                a_nchild[a] += 1
+                link_child(j, a, d + 1, r, term, o_reward, o_term, o_depth, o_parent, o_next, a_head, a_nchild)
                 if npart < particle_cap:
                     p_theta[npart] = nxt[P.TH0 :]
                     for c in range(C):
@@ -192,10 +170,7 @@ def pomcpow_search(
                 leaf = v
                 created = True
                 break
-            pick = rng.integers(0, a_nchild[a])
-            child = a_head[a]
-            for _k in range(pick):
-                child = o_next[child]
+            child = pick_child(a, a_nchild, a_head, o_next, rng)
             if npart < particle_cap:
                 p_theta[npart] = nxt[P.TH0 :]
                 for c in range(C):
@@ -212,41 +187,5 @@ def pomcpow_search(
             d += 1
         if not created:
             o_N[node] += 1
-        q = leaf
-        for i in range(plen - 1, -1, -1):
-            q = path_r[i] + gamma * q
-            a = path_a[i]
-            a_N[a] += 1
-            a_Q[a] += (q - a_Q[a]) / a_N[a]
-            sn = a_parent[a]
-            o_N[sn] += 1
-            o_V[sn] += q
-    return (
-        no,
-        na,
-        npart,
-        nr,
-        O,
-        OM,
-        o_N,
-        o_V,
-        o_reward,
-        o_term,
-        o_depth,
-        o_parent,
-        o_astart,
-        o_acount,
-        a_action,
-        a_parent,
-        a_N,
-        a_Q,
-        p_theta,
-        p_w,
-        p_node,
-        ro_node,
-        ro_x,
-        ro_y,
-        ro_id,
-        ro_dist,
-        ro_time,
-    )
+        backup(plen, leaf, gamma, path_a, path_r, a_N, a_Q, a_parent, o_N, o_V)
+    return (no, na, nr), nodes, acts, ro, (npart, p_theta, p_w, p_node)
