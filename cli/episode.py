@@ -26,20 +26,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def validate(args: argparse.Namespace) -> None:
-    """One-line errors for bad values (exit code 2)."""
+    """One-line errors for bad episode values (exit code 2); flags a command lacks are skipped."""
     from core.planners import PLANNER_NAMES
 
     if args.planner not in PLANNER_NAMES:
         raise CliError(f"--planner: unknown planner {args.planner!r}; choose from {', '.join(PLANNER_NAMES)}")
     for name in ("rho", "plan_rho"):
-        v = getattr(args, name)
+        v = getattr(args, name, None)
         if v is not None and not 0.0 <= v <= 1.0:
             raise CliError(f"--{name.replace('_', '-')} must be in [0, 1], got {v}")
     for name in ("expansion", "plan_expansion"):
-        if not getattr(args, name) > 0.0:
-            raise CliError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
-    if args.lam < 0:
+        v = getattr(args, name, 1.0)
+        if not v > 0.0:
+            raise CliError(f"--{name.replace('_', '-')} must be > 0, got {v}")
+    if not args.lam >= 0:
         raise CliError(f"--lam must be >= 0, got {args.lam}")
+    if args.seed < 0:
+        raise CliError(f"--seed must be >= 0, got {args.seed}")
     if args.iterations < 1:
         raise CliError(f"--iterations must be >= 1, got {args.iterations}")
     if args.depth < 1:

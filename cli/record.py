@@ -47,23 +47,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cli.episode import validate
     from cli.main import CliError
     from core.episode import Episode, EpisodeConfig
-    from core.planners import PLANNER_NAMES
     from server.views.recording import EpisodeRecorder, record_episode
 
-    if args.planner not in PLANNER_NAMES:
-        raise CliError(f"--planner: unknown planner {args.planner!r}; choose from {', '.join(PLANNER_NAMES)}")
-    if not args.lam >= 0:
-        raise CliError(f"--lam must be >= 0, got {args.lam}")
-    if not 0.0 <= args.rho <= 1.0:
-        raise CliError(f"--rho must be in [0, 1], got {args.rho}")
-    if args.seed < 0:
-        raise CliError(f"--seed must be >= 0, got {args.seed}")
-    if args.iterations < 1:
-        raise CliError(f"--iterations must be >= 1, got {args.iterations}")
-    if args.depth < 1:
-        raise CliError(f"--depth must be >= 1, got {args.depth}")
+    validate(args)
     if args.max_steps is not None and args.max_steps < 0:
         raise CliError(f"--max-steps must be >= 0, got {args.max_steps}")
     if args.grpc_port is not None and not 0 < args.grpc_port < 65536:
