@@ -175,15 +175,14 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
     return fig
 
 
-def correlation_figure(cells: Sequence[CellStats]) -> Figure:
-    """Safe-and-successful fraction against ρ, one curve per planner, 68 % Hoeffding error bars."""
-    fig, ax = _axes(5.2, 4.2)
+def _safe_success_curves(ax: Any, cells: Sequence[CellStats], x: str) -> None:
+    """Safe-and-successful fraction against the cell field x, one curve per planner, 68 % Hoeffding error bars."""
     for planner, pc in _by_planner(cells).items():
-        pc = sorted(pc, key=lambda c: c.rho_sim)
+        pc = sorted(pc, key=lambda c: getattr(c, x))
         _curve(
             ax,
             pc,
-            "rho_sim",
+            x,
             "safe_success_fraction",
             None,
             "hoeffding_68",
@@ -192,6 +191,12 @@ def correlation_figure(cells: Sequence[CellStats]) -> Figure:
             style=planner_style(planner),
         )
     _fraction_limits(ax)
+
+
+def correlation_figure(cells: Sequence[CellStats]) -> Figure:
+    """Safe-and-successful fraction against ρ, one curve per planner, 68 % Hoeffding error bars."""
+    fig, ax = _axes(5.2, 4.2)
+    _safe_success_curves(ax, cells, "rho_sim")
     ax.set_xlabel("Correlation (ρ)")
     ax.set_ylabel(SAFE_SUCCESS)
     _finish(ax, fig)
@@ -249,20 +254,7 @@ def domain_robustness_figure(cells: Sequence[CellStats]) -> Figure:
     """Safe-and-successful fraction against the world's expansion factor f (planners use 1), one curve per
     planner, Hoeffding error bars."""
     fig, ax = _axes(5.2, 4.4)
-    for planner, pc in _by_planner(cells).items():
-        pc = sorted(pc, key=lambda c: c.expansion)
-        _curve(
-            ax,
-            pc,
-            "expansion",
-            "safe_success_fraction",
-            None,
-            "hoeffding_68",
-            gid=f"curve-{planner}",
-            label=planner_label(planner),
-            style=planner_style(planner),
-        )
-    _fraction_limits(ax)
+    _safe_success_curves(ax, cells, "expansion")
     ax.axvline(1.0, color="gray", linewidth=0.8, alpha=0.5)
     ax.set_xlabel("Parameter domain expansion factor\n(true domain / domain used for planning)")
     ax.set_ylabel(SAFE_SUCCESS)

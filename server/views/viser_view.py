@@ -273,33 +273,22 @@ class ViserView:
         self._h["tree"] = sc.add_line_segments(
             "/tree", self._seg3(np.zeros((1, 2, 2)), TREE_Z), colors=(255, 255, 255), thickness=0.07, visible=False
         )
-        self._h["values"] = sc.add_point_cloud(
-            "/values",
-            np.zeros((1, 3), np.float32),
-            colors=(0, 0, 0),
-            point_size=0.9,
-            point_shape="circle",
-            precision="float32",
-            visible=False,
-        )
-        self._h["particles"] = sc.add_point_cloud(
-            "/particles",
-            np.zeros((1, 3), np.float32),
-            colors=(0, 0, 0),
-            point_size=0.45,
-            point_shape="circle",
-            precision="float32",
-            visible=False,
-        )
-        self._h["truth"] = sc.add_point_cloud(
-            "/particles/true",
-            np.zeros((1, 3), np.float32),
-            colors=(255, 255, 255),
-            point_size=0.6,
-            point_shape="diamond",
-            precision="float32",
-            visible=False,
-        )
+
+        def cloud(name: str, color: tuple[int, int, int], size: float, shape: str):
+            """An empty float32 point cloud (float16 would round positions), hidden until drawn."""
+            return sc.add_point_cloud(
+                name,
+                np.zeros((1, 3), np.float32),
+                colors=color,
+                point_size=size,
+                point_shape=shape,
+                precision="float32",
+                visible=False,
+            )
+
+        self._h["values"] = cloud("/values", (0, 0, 0), 0.9, "circle")
+        self._h["particles"] = cloud("/particles", (0, 0, 0), 0.45, "circle")
+        self._h["truth"] = cloud("/particles/true", (255, 255, 255), 0.6, "diamond")
         self._h["poles"] = sc.add_line_segments(
             "/particles/poles",
             self._seg3(np.zeros((1, 2, 2)), 0.0),
