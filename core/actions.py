@@ -20,7 +20,6 @@ from core.params import (
     P_N_LANES,
     P_TARGET_LANE,
     PRES,
-    YD,
     V,
     X,
     Y,
@@ -30,11 +29,9 @@ INF = math.inf
 
 
 @kernel
-def ongoing_direction(s: np.ndarray) -> int:
-    """Lateral direction the ego is locked into: 0 at a lane centre, else the sign of its ydot."""
-    if at_centre(s[Y, 0]):
-        return 0
-    return 1 if s[YD, 0] > 0.0 else -1
+def between_lanes(s: np.ndarray) -> bool:
+    """Whether the ego is half-way between two lane centres (mid-change or paused, SPEC §5)."""
+    return not at_centre(s[Y, 0])
 
 
 @kernel
@@ -94,8 +91,13 @@ def lane_change_blocked(s: np.ndarray, entered: float, pv: np.ndarray) -> bool:
 
 @kernel
 def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> None:
-    """Fill the legal-action mask, each action's acceleration and its effective lateral direction (SPEC §5)."""
-    ongoing = ongoing_direction(s)
+    """Fill the legal-action mask, each action's acceleration and its lateral direction (SPEC §5).
+
+    At a lane centre a lane-change start is checked against the entered lane; between lanes the ego may continue,
+    pause or go back, and only the max_safe_acc check applies (both lanes are occupied already).  The brake action
+    has lateral part 0 and is always legal.
+    """
+    mid = between_lanes(s)
     ms_now = ego_safe_acc_now(s, pv)
     y = s[Y, 0]
     ms_side = np.empty(3)
@@ -104,23 +106,23 @@ def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarr
     ok_side[1] = True
     for d in (-1, 1):
         entered = y + d
-        if ongoing != 0 or entered < 1.0 or entered > pv[P_N_LANES]:
+        if mid:
+            ok_side[d + 1] = True
+            ms_side[d + 1] = ms_now
+        elif entered < 1.0 or entered > pv[P_N_LANES]:
             ok_side[d + 1] = False
             ms_side[d + 1] = -INF
-            continue
-        ms_side[d + 1] = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
-        ok_side[d + 1] = not lane_change_blocked(s, entered, pv)
+        else:
+            ms_side[d + 1] = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
+            ok_side[d + 1] = not lane_change_blocked(s, entered, pv)
     for idx in range(N_ACTIONS - 1):
         a = float(idx // 3 - 1)
         d = idx % 3 - 1
         acc[idx] = a
         lat[idx] = d
-        if ongoing != 0:
-            mask[idx] = d == ongoing and a < ms_now
-        else:
-            mask[idx] = ok_side[d + 1] and a < ms_side[d + 1]
+        mask[idx] = ok_side[d + 1] and a < ms_side[d + 1]
     acc[BRAKE] = min(ms_now, -pv[P_BHARD] / 2.0)
-    lat[BRAKE] = ongoing
+    lat[BRAKE] = 0
     mask[BRAKE] = True
 
 
@@ -158,14 +160,16 @@ def heuristic_start(s: np.ndarray) -> int:
 
 @kernel
 def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
-    """Heuristic rollout policy (SPEC §7) given the legal-action mask."""
-    ongoing = ongoing_direction(s)
-    if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and ongoing >= 0 and mask[5]:
+    """Heuristic rollout policy (SPEC §7, the original's `Simple`) given the legal-action mask.
+
+    A move towards the target lane at acceleration 0 when it is legal (a start at a lane centre, a continuation
+    between lanes); otherwise lateral part 0 (between lanes: a pause) with the wanted acceleration capped.
+    """
+    if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and mask[5]:
         return 5
-    j = ongoing + 1
     for i in range(heuristic_start(s), -1, -1):
-        if mask[3 * i + j]:
-            return 3 * i + j
+        if mask[3 * i + 1]:
+            return 3 * i + 1
     return BRAKE
 
 
@@ -175,22 +179,20 @@ def heuristic_pick(s: np.ndarray, pv: np.ndarray) -> tuple[int, float, int]:
 
     Same answer as heuristic_choice over the legal_actions mask, without pruning the actions it never looks at.
     """
-    ongoing = ongoing_direction(s)
     ms_now = ego_safe_acc_now(s, pv)
     y = s[Y, 0]
-    if y < pv[P_TARGET_LANE] - 1e-9:
-        if ongoing == 1 and 0.0 < ms_now:
+    if y < pv[P_TARGET_LANE] - 1e-9 and 0.0 < ms_now:
+        if between_lanes(s):
             return 5, 0.0, 1
-        if ongoing == 0 and y + 1.0 <= pv[P_N_LANES]:
+        if y + 1.0 <= pv[P_N_LANES]:
             ms_left = min(ms_now, ego_safe_acc_in_lane(s, y + 1.0, pv))
             if 0.0 < ms_left and not lane_change_blocked(s, y + 1.0, pv):
                 return 5, 0.0, 1
-    j = ongoing + 1
     for i in range(heuristic_start(s), -1, -1):
         a = float(i - 1)
         if a < ms_now:
-            return 3 * i + j, a, ongoing
-    return BRAKE, min(ms_now, -pv[P_BHARD] / 2.0), ongoing
+            return 3 * i + 1, a, 0
+    return BRAKE, min(ms_now, -pv[P_BHARD] / 2.0), 0
 
 
 @kernel

@@ -11,6 +11,7 @@ from core import params as P
 from core.filters import Belief, make_belief
 from core.model import LaneChangeModel, StepResult
 from core.planners import Decision, PlannerSettings, make_planner
+from core.planners.registry import planning_settings
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State
@@ -76,8 +77,12 @@ class Episode:
 
     def __init__(self, config: EpisodeConfig) -> None:
         self.config = config
-        self.world = LaneChangeModel(config.world_settings())
-        self.plan_model = LaneChangeModel(config.plan_settings())
+        self.plan_model = LaneChangeModel(planning_settings(config.planner, config.plan_settings()))
+        # The world executes the planner's action under the planner's own pruning, as the original's world does
+        # not re-check it (Assume normal, SPEC §7); the humans' crash-free cap keeps the world crash-free.
+        self.world = LaneChangeModel(
+            config.world_settings().with_(lc_follow_acc=self.plan_model.settings.lc_follow_acc)
+        )
         self.streams = EpisodeStreams.from_seed(config.seed)
         self.planner = make_planner(config.planner, self.plan_model, config.planner_settings())
         self.state: State = self.world.initial_state(self.streams.scene)

@@ -15,6 +15,10 @@ AGGRESSIVE = np.array([38.93, 1.0, 0.0, 2.0, 3.0, 0.0, 3.0, 0.0])
 # The "normal" driver of SPEC §3: the middle column with v0 = 120 km/h.
 NORMAL = NORMAL_MID.copy()
 NORMAL[V0] = 120.0 / 3.6
+# The original code's normal driver (`agents_behavior` in Multilane.jl's src/test_sets.jl): SPEC §3's normal driver
+# with politeness 0.6; the Assume-normal planner's single behaviour (SPEC §7).
+ASSUMED_NORMAL = NORMAL.copy()
+ASSUMED_NORMAL[POLITE] = 0.6
 # Lower truncation bounds under domain expansion (SPEC §3).
 LOWER_BOUND = np.array([0.01, 0.0, 0.0, 0.01, 0.01, 0.0, 0.01, 0.0])
 
@@ -53,11 +57,12 @@ N_META = 4
     P_N_LANES,
     P_GAMMA_LANE,
     P_GATE_X,
-) = range(24)
-P_TH_LO = 24  # 8 values: the timid end of each parameter's range
-P_TH_HI = 32  # 8 values: the aggressive end
-P_TH_NORMAL = 40  # 8 values: the normal driver
-N_P = 48
+    P_TERMINALS,
+) = range(25)
+P_TH_LO = 25  # 8 values: the timid end of each parameter's range
+P_TH_HI = 33  # 8 values: the aggressive end
+P_TH_NORMAL = 41  # 8 values: the normal driver
+N_P = 49
 
 # Ego actions (SPEC §5): index 3*i + j with acc in {-1, 0, 1}[i] and lateral in {-1, 0, +1}[j]; 9 is the brake.
 N_ACTIONS = 10

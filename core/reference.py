@@ -85,6 +85,8 @@ class World:
     v_slow: float
     lam: float
     terminate_unsafe: bool
+    terminal_states: bool
+    lc_follow_acc: float
     sigma_vel: float
     sqrt_rho: float
     sqrt_1mrho: float
@@ -113,6 +115,8 @@ class World:
             v_slow=f[P.P_VSLOW],
             lam=f[P.P_LAM],
             terminate_unsafe=f[P.P_TERM_UNSAFE] > 0.5,
+            terminal_states=f[P.P_TERMINALS] > 0.5,
+            lc_follow_acc=f[P.P_LC_FOLLOW_ACC],
             sigma_vel=f[P.P_SIGMA_VEL],
             sqrt_rho=f[P.P_SQRT_RHO],
             sqrt_1mrho=f[P.P_SQRT_1MRHO],
@@ -408,19 +412,21 @@ def reference_step(
         else:
             acc[car.slot] = human_acceleration(world, cars, car, float(rnd[car.slot]))
 
-    # Lateral decisions on the current state: mid-change cars continue, humans at a centre ask MOBIL.
+    # Lateral decisions on the current state: the ego's is its action (between lanes too: continue, pause or go
+    # back), mid-change humans continue, humans at a centre ask MOBIL.
     direction = {}
     for car in cars:
-        if not at_lane_centre(car.y):
-            direction[car.slot] = LEFT if car.ydot > 0.0 else RIGHT
-        elif car is ego:
+        if car is ego:
             direction[car.slot] = KEEP if ego_idm else int(ego_lat)
+        elif not at_lane_centre(car.y):
+            direction[car.slot] = LEFT if car.ydot > 0.0 else RIGHT
         else:
             direction[car.slot] = mobil_decision(world, cars, car)
     starters = [c for c in cars if at_lane_centre(c.y) and direction[c.slot] != KEEP]
     coordinate(world, starters, acc, direction)
 
-    # Kinematics: constant acceleration; lane changes at ydot_lc, never reversing, snapped on reaching a centre.
+    # Kinematics: constant acceleration; lateral moves at ydot_lc towards the next centre in their direction,
+    # snapped on reaching it (humans never reverse; the ego's direction is its action).
     s2 = np.array(s, dtype=float, copy=True)
     moved = {}
     for car in cars:
@@ -481,20 +487,23 @@ def reference_step(
                 s2[P.TH0 :, i] = car.theta
                 entered = i
 
-    # Too slow, reward (SPEC §5) and termination: distance first, then the optional unsafe ends, lane, step cap.
+    # Too slow, reward (SPEC §5) and termination: distance first, then lane, then the optional unsafe ends, the
+    # step cap; a model without terminal states (the Naive MDP's, SPEC §7) never ends.
     min_v = min(float(s2[P.V, i]) for i in range(C) if s2[P.PRES, i] > 0.5)
     slow = min_v < world.v_slow
     unsafe = n_hard > 0 or slow
     reached = s2[P.Y, 0] == world.target_lane and s[P.Y, 0] < world.target_lane
     reward = (1.0 if reached else 0.0) - (world.lam if unsafe else 0.0)
-    if meta2[P.M_DIST] > world.road_length:
+    if not world.terminal_states:
+        term = P.TERM_NONE
+    elif meta2[P.M_DIST] > world.road_length:
         term = P.TERM_DISTANCE
+    elif s2[P.Y, 0] == world.target_lane:
+        term = P.TERM_LANE
     elif world.terminate_unsafe and n_hard > 0:
         term = P.TERM_BRAKE
     elif world.terminate_unsafe and slow:
         term = P.TERM_SPEED
-    elif s2[P.Y, 0] == world.target_lane:
-        term = P.TERM_LANE
     elif meta2[P.M_STEPS] >= world.max_steps:
         term = P.TERM_STEPS
     else:
@@ -524,8 +533,7 @@ def reference_legal_actions(s: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, 
         if s[P.PRES, i] > 0.5
     ]
     ego, others = cars[0], cars[1:]
-    follow_acc = float(pv[P.P_LC_FOLLOW_ACC])
-    ongoing = KEEP if at_lane_centre(ego.y) else (LEFT if ego.ydot > 0 else RIGHT)
+    between = not at_lane_centre(ego.y)
 
     def safe_in(lane: float) -> float:
         ahead = [o for o in others if occupies(o, lane) and o.x >= ego.x]
@@ -542,9 +550,7 @@ def reference_legal_actions(s: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, 
     for idx in range(9):
         a, d = float(P.ACTION_ACC[idx]), int(P.ACTION_LAT[idx])
         acc[idx], lat[idx] = a, d
-        if ongoing != KEEP:
-            mask[idx] = d == ongoing and a < safe_now
-        elif d == KEEP:
+        if between or d == KEEP:  # between lanes: continue, pause or go back, only the leader check applies
             mask[idx] = a < safe_now
         else:
             entered = ego.y + d
@@ -556,11 +562,11 @@ def reference_legal_actions(s: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, 
             for o in others:
                 if o.x < ego.x + world.l_car and (occupies(o, ego.y) or occupies(o, entered)):
                     gap = ego.x - o.x - world.l_car
-                    if gap <= 0.0 or max_safe_acc(gap, o.v, ego.v, world.dt, world.b_max) < follow_acc:
+                    if gap <= 0.0 or max_safe_acc(gap, o.v, ego.v, world.dt, world.b_max) < world.lc_follow_acc:
                         blocked = True
             mask[idx] = not blocked
     acc[P.BRAKE] = min(safe_now, -world.b_hard / 2.0)
-    lat[P.BRAKE] = ongoing
+    lat[P.BRAKE] = KEEP  # the paper's brake (min{a_max, -b_hard/2}, 0): between lanes it pauses
     mask[P.BRAKE] = True
     return mask, acc, lat
 
@@ -569,9 +575,8 @@ def reference_heuristic(s: np.ndarray, pv: np.ndarray) -> int:
     """The heuristic rollout policy of SPEC §7 on top of reference_legal_actions."""
     mask, _, _ = reference_legal_actions(s, pv)
     y, x_e = float(s[P.Y, 0]), float(s[P.X, 0])
-    ongoing = KEEP if at_lane_centre(y) else (LEFT if s[P.YD, 0] > 0 else RIGHT)
-    towards_target = 3 * 1 + (LEFT + 1)  # (acc 0, left)
-    if y < pv[P.P_TARGET_LANE] and ongoing in (KEEP, LEFT) and mask[towards_target]:
+    towards_target = 3 * 1 + (LEFT + 1)  # (acc 0, left): a start at a centre, a continuation between lanes
+    if y < pv[P.P_TARGET_LANE] and mask[towards_target]:
         return towards_target
     lanes = {math.floor(y), math.ceil(y)}
     ahead, behind = math.inf, math.inf
@@ -587,7 +592,7 @@ def reference_heuristic(s: np.ndarray, pv: np.ndarray) -> int:
         wanted = 0.0
     else:
         wanted = -1.0 if ahead <= behind else 1.0
-    col = ongoing + 1
+    col = KEEP + 1  # lateral part 0: between lanes the ego pauses
     # "capped at max_safe_acc": the largest legal acceleration not above the wanted one, else the brake.
     for a in (1.0, 0.0, -1.0):
         idx = 3 * (int(a) + 1) + col

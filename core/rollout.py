@@ -22,12 +22,11 @@ N_REC = 10
 
 
 @kernel
-def keep_lane_choice(mask: np.ndarray, ongoing: int) -> int:
-    """Keep the lane (or finish a started change) at acceleration 0, or the largest legal lower acceleration."""
-    j = ongoing + 1
+def keep_lane_choice(mask: np.ndarray) -> int:
+    """Keep the lane (lateral part 0) at acceleration 0, or the largest legal lower acceleration, else brake."""
     for i in range(1, -1, -1):
-        if mask[3 * i + j]:
-            return 3 * i + j
+        if mask[3 * i + 1]:
+            return 3 * i + 1
     return P.BRAKE
 
 
@@ -36,7 +35,7 @@ def choose(s: np.ndarray, pv: np.ndarray, policy: int, mask: np.ndarray, acc: np
     """Action index of a fixed ego policy; fills the legal mask and action accelerations."""
     legal_actions(s, pv, mask, acc, lat)
     if policy == POLICY_KEEP_LANE:
-        return keep_lane_choice(mask, int(lat[P.BRAKE]))
+        return keep_lane_choice(mask)
     return heuristic_choice(s, pv, mask)
 
 
@@ -58,7 +57,8 @@ def count_overlaps(s: np.ndarray, l_car: float) -> int:
 
 @kernel
 def count_reversals(s: np.ndarray, s2: np.ndarray) -> int:
-    """Cars that were mid-change in s and moved laterally against their direction, or jumped a lane, in s2."""
+    """Cars that jumped more than half a lane or left the road in s2, and human cars that were mid-change in s and
+    paused or moved against their direction (the ego may pause or go back between lanes, SPEC §5)."""
     n = 0
     for i in range(s.shape[1]):
         if s[P.PRES, i] < 0.5 or s2[P.PRES, i] < 0.5 or s[P.ID, i] != s2[P.ID, i]:
@@ -66,7 +66,7 @@ def count_reversals(s: np.ndarray, s2: np.ndarray) -> int:
         dy = s2[P.Y, i] - s[P.Y, i]
         if abs(dy) > 0.5 + 1e-6 or s2[P.Y, i] < 1.0 or s2[P.Y, i] > 4.0:
             n += 1
-        elif not at_centre(s[P.Y, i]) and dy * s[P.YD, i] <= 0.0:
+        elif i > 0 and not at_centre(s[P.Y, i]) and dy * s[P.YD, i] <= 0.0:
             n += 1
     return n
 

@@ -9,6 +9,10 @@ import numpy as np
 from core import params as P
 
 
+LC_FOLLOW_FACTOR = 1.5
+"""SPEC §5: a lane-change start must leave each follower able to stop at 1.5 x the largest IDM a of Θ."""
+
+
 @dataclass(frozen=True)
 class ModelSettings:
     """The freeway world (SPEC §1–5) and the behaviour distribution Θ (SPEC §3)."""
@@ -36,6 +40,13 @@ class ModelSettings:
     gate_x: float = 20.0  # filter likelihood gate on x (SPEC §6)
     warmup_steps: int = 200
     ego_start_speed: float = 31.0
+    # 1.5 x the largest IDM a of the nominal Θ (3.0): the follower a lane-change start must leave able to stop
+    # (SPEC §5).  The ego's action space is part of the world, so it does not follow the expansion factor (world and
+    # planner would prune differently); only Assume normal's single-driver model uses 1.5 x 1.4 = 2.1 (SPEC §7).
+    lc_follow_acc: float = LC_FOLLOW_FACTOR * float(P.AGGRESSIVE[P.A_MAX])
+    # False: a planning model that never terminates, tree and rollouts running to the depth limit (the original's
+    # OutcomeMDP, which the Naive MDP plans with, SPEC §7).  The world always has terminal states.
+    terminal_states: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.rho <= 1.0:
@@ -87,9 +98,8 @@ class ModelSettings:
         v[P.P_SQRT_RHO] = np.sqrt(self.rho)
         v[P.P_SQRT_1MRHO] = np.sqrt(1.0 - self.rho)
         v[P.P_ENTRY] = 1.0
-        # 1.5 x the largest IDM a of the nominal Θ (3.0): the ego's action space is part of the world, so it must
-        # not depend on the expansion factor a planner assumes (world and planner would prune differently).
-        v[P.P_LC_FOLLOW_ACC] = 1.5 * float(P.AGGRESSIVE[P.A_MAX])
+        v[P.P_LC_FOLLOW_ACC] = self.lc_follow_acc
+        v[P.P_TERMINALS] = 1.0 if self.terminal_states else 0.0
         v[P.P_GAMMA] = self.gamma
         v[P.P_SCENE_LEN] = self.scene_length
         v[P.P_EGO_X] = self.ego_x

@@ -49,6 +49,7 @@ from core.params import (
     P_SCENE_LEN,
     P_TARGET_LANE,
     P_TERM_UNSAFE,
+    P_TERMINALS,
     P_VSLOW,
     P_YDOT_LC,
     POLITE,
@@ -131,11 +132,11 @@ def step_physics(
             a_idm = idm_acc(vi, vi, free, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, th[tb + B_COMF, i])
             safe = math.inf
         acc[i] = noisy_acc(min(a_idm, safe), safe, am, b_max, rnd[i])
-        if hi != lo:
-            dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0  # a lane change never reverses
-            continue
         if i == 0:
-            continue  # the ego's lateral move is its action
+            continue  # the ego's lateral move is its action, between lanes too (SPEC §5)
+        if hi != lo:
+            dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0  # a human's lane change never reverses or pauses
+            continue
         # MOBIL (SPEC §2) for a human car at a lane centre, written out with scalar IDM calls: numba charges
         # reference counting for array arguments of calls, and this is the simulator's innermost loop.
         own = lo
@@ -216,10 +217,7 @@ def step_physics(
             dirs[i] = float(best_d)
     if not ego_idm:
         acc[0] = max(ego_acc, -b_max)
-        if tab[T_LO, 0] == tab[T_HI, 0]:
-            dirs[0] = float(ego_lat)
-        else:
-            dirs[0] = 1.0 if s[YD, 0] > 0.0 else -1.0
+        dirs[0] = float(ego_lat)  # continue, pause or go back between lanes (SPEC §5)
     # Coordination: consecutive front-to-back pairs of starters within two lanes; the rear one yields.
     front = -1
     for p in range(n):
@@ -302,7 +300,11 @@ def finish_step(
     entered: int,
     info: np.ndarray,
 ) -> None:
-    """Too-slow check, reward and termination of a transition into s2 (SPEC §5), written into info."""
+    """Too-slow check, reward and termination of a transition into s2 (SPEC §5), written into info.
+
+    Termination order: distance, lane, (λ = 0 studies) brake then speed, the step cap; none at all when the
+    settings vector says the model has no terminal states.
+    """
     min_v = math.inf
     for i in range(s2.shape[1]):
         if s2[PRES, i] > 0.5 and s2[V, i] < min_v:
@@ -317,14 +319,16 @@ def finish_step(
     if unsafe:
         reward -= pv[P_LAM]
     term = TERM_NONE
-    if meta2[M_DIST] > pv[P_L]:
+    if pv[P_TERMINALS] < 0.5:
+        pass  # a planning model without terminal states (the Naive MDP, SPEC §7)
+    elif meta2[M_DIST] > pv[P_L]:
         term = TERM_DISTANCE
+    elif s2[Y, 0] == target_lane:
+        term = TERM_LANE  # the lane label wins over brake / speed on the same transition
     elif pv[P_TERM_UNSAFE] > 0.5 and n_hard > 0:
         term = TERM_BRAKE
     elif pv[P_TERM_UNSAFE] > 0.5 and slow:
         term = TERM_SPEED
-    elif s2[Y, 0] == target_lane:
-        term = TERM_LANE
     elif meta2[M_STEPS] >= pv[P_MAX_STEPS]:
         term = TERM_STEPS
     info[I_REWARD] = reward

@@ -17,12 +17,14 @@ from core.planners.dpw import MODE_MDP, dpw_search
 from core.planners.mdp import root_decision
 from core.planners.models import MODEL_CHAIN, MODEL_TIGER
 from core.planners.pomcpow_kernel import pomcpow_search
+from core.planners.registry import planning_settings
 from core.planners.search import A_ACTION, A_N, A_Q, N_ACOUNT, N_ASTART
 from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
+from core.state import State
 
-SEARCH = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
+SEARCH = ("omniscient", "assume-normal", "naive-mdp", "naive-mdp-terminal", "mean-state-mdp", "qmdp", "pomcpow")
 SMALL = dict(iterations=60, depth=12)
 
 
@@ -166,7 +168,9 @@ def test_naive_mdp_redraws_behaviour_every_step() -> None:
 def test_assume_normal_and_mean_state_roots() -> None:
     d, s, _, model = plan_tree("assume-normal")
     t = d.tree
-    normal = aggressiveness(P.NORMAL, model.settings)
+    normal = aggressiveness(P.ASSUMED_NORMAL, model.settings)  # the original's normal driver, p = 0.6 (SPEC §7)
+    assert P.ASSUMED_NORMAL[P.POLITE] == 0.6
+    np.testing.assert_array_equal(np.delete(P.ASSUMED_NORMAL, P.POLITE), np.delete(P.NORMAL, P.POLITE))
     vals = t["agg"][t["kind"] == KIND_STATE][:, 1:]
     assert np.allclose(vals[np.isfinite(vals)], normal)
     d, s, belief, _ = plan_tree("mean-state-mdp")
@@ -174,6 +178,39 @@ def test_assume_normal_and_mean_state_roots() -> None:
     mu = belief.mean_u()
     for c in s.others():
         assert d.tree["agg"][0, c] == pytest.approx(mu[c], abs=1e-9)
+
+
+def one_step_from_the_lane() -> tuple[LaneChangeModel, State]:
+    """The ego half-way into the target lane on an empty road: continuing ends the episode on `lane`."""
+    settings = ModelSettings(rho=1.0)
+    st = State.empty(settings)
+    st.y[0] = 3.5
+    st.ydot[0] = settings.ydot_lc
+    st.v[0] = 30.0
+    return LaneChangeModel(settings), st
+
+
+@pytest.mark.parametrize("name", ["naive-mdp", "naive-mdp-terminal"])
+def test_naive_mdp_plans_past_the_lane_only_without_terminal_states(name: str) -> None:
+    """SPEC §7: the Naive MDP's tree and rollouts run on through lane entry; its terminal variant stops there."""
+    model, st = one_step_from_the_lane()
+    planner = make_planner(name, model, PlannerSettings(iterations=200, depth=10))
+    t = planner.plan(st, None, np.random.default_rng(0)).tree
+    states = np.flatnonzero(t["kind"] == KIND_STATE)
+    in_lane = states[t["y"][states, 0] == 4.0]
+    assert len(in_lane) > 0
+    below = np.isin(t["parent"][t["parent"]], in_lane)  # grandchildren: states after a state in the lane
+    assert below.any() == (name == "naive-mdp")
+
+
+def test_assume_normal_prunes_for_its_single_driver_and_the_world_follows() -> None:
+    """SPEC §7: Assume normal prunes lane-change starts with 1.5 x 1.4 = 2.1; its episodes' world uses the same."""
+    assert planning_settings("assume-normal", ModelSettings()).lc_follow_acc == pytest.approx(2.1)
+    assert planning_settings("qmdp", ModelSettings()).lc_follow_acc == pytest.approx(3.0)
+    ep = Episode(EpisodeConfig(planner="assume-normal", seed=3, **SMALL))
+    assert ep.world.settings.lc_follow_acc == pytest.approx(2.1)
+    rec = ep.run()
+    assert rec["terminal"] in ("lane", "distance", "steps")
 
 
 def follow_filter(kind: str, rho: float, seed: int, steps: int = 20):

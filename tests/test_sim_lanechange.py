@@ -1,4 +1,4 @@
-"""Lane-change timing (SPEC §1): exactly two steps, never reversing, ending on a lane centre; humans and the ego."""
+"""Lane-change timing (SPEC §1, §5): two steps a change, human changes never reverse or pause, the ego may."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from sim_helpers import kernel_step, make_state, no_entry
 
 from core import params as P
 from core.model import LaneChangeModel
+from core.reference import reference_heuristic, reference_legal_actions
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 
@@ -32,20 +33,48 @@ def test_human_lane_change_takes_exactly_two_steps():
     assert st.ydot[1] == 0.0 and ys[3] in (3.0, 3.5)  # a new change may start only from the centre
 
 
-def test_ego_lane_change_takes_two_steps_and_cannot_reverse():
+def test_ego_between_lanes_may_continue_pause_or_go_back():
+    """SPEC §5: between lanes the ego's lateral part is its action, half a lane a step, ending on a centre."""
     model = LaneChangeModel(SETTINGS)
     st = make_state(SETTINGS, [], ego=dict(y=1.0, v=30.0))
     mask, acc, lat = model.actions(st)
-    assert mask[5] and lat[5] == 1
+    assert mask[5] and lat[5] == 1 and not mask[[0, 3, 6]].any()  # right from lane 1 leaves the road
     st, _ = kernel_step(st, PV, ego_acc=0.0, ego_lat=1)
     assert (st.y[0], st.ydot[0]) == (1.5, YDOT)
     mask, acc, lat = model.actions(st)
-    # mid-change only the accelerations differ: right and keep are gone, the brake continues the change
-    assert not mask[[0, 1, 3, 4, 6, 7]].any() and mask[[2, 5, 8, 9]].all()
-    assert lat[P.BRAKE] == 1
-    # asking the kernel for the opposite direction does not reverse the change
-    st, info = kernel_step(st, PV, ego_acc=0.0, ego_lat=-1)
-    assert (st.y[0], st.ydot[0]) == (2.0, 0.0) and info[P.I_EGO_LAT] == 1.0
+    # between lanes every lateral part is legal (only the leader check applies); the brake's lateral part is 0
+    assert mask.all() and list(lat[:9]) == [-1, 0, 1] * 3 and lat[P.BRAKE] == 0
+    paused, info = kernel_step(st, PV, ego_acc=0.0, ego_lat=0)
+    assert (paused.y[0], paused.ydot[0]) == (1.5, 0.0) and info[P.I_EGO_LAT] == 0.0
+    braked, _ = kernel_step(st, PV, ego_acc=float(acc[P.BRAKE]), ego_lat=int(lat[P.BRAKE]))
+    assert braked.y[0] == 1.5  # braking mid-change pauses instead of completing the cut-in
+    back, _ = kernel_step(paused, PV, ego_acc=0.0, ego_lat=-1)
+    assert (back.y[0], back.ydot[0]) == (1.0, 0.0)  # went back, snapped onto the lane it left
+    on, _ = kernel_step(paused, PV, ego_acc=0.0, ego_lat=1)
+    assert (on.y[0], on.ydot[0]) == (2.0, 0.0)
+
+
+def test_ego_between_lanes_keeps_the_leader_check():
+    """A slow car ahead in the lane being entered prunes the accelerations it could not stop behind, any lateral."""
+    model = LaneChangeModel(SETTINGS)
+    st = make_state(SETTINGS, [dict(x=62.0, y=2.0, v=20.0)], ego=dict(y=1.5, v=30.0, ydot=0.0))
+    mask, _, lat = model.actions(st)
+    ref_mask, _, ref_lat = reference_legal_actions(st.data, PV)
+    np.testing.assert_array_equal(mask, ref_mask)
+    np.testing.assert_array_equal(lat, ref_lat)
+    assert not mask[6:9].any() and mask[P.BRAKE]
+
+
+def test_heuristic_pauses_between_lanes_when_it_cannot_continue():
+    """SPEC §7: mid-change towards the target at acc 0 when legal, else lateral 0 (a pause)."""
+    model = LaneChangeModel(SETTINGS)
+    free = make_state(SETTINGS, [], ego=dict(y=1.5, v=30.0, ydot=0.0))
+    assert model.heuristic(free) == 5 == reference_heuristic(free.data, PV)
+    blocked = make_state(SETTINGS, [dict(x=58.0, y=2.0, v=18.0)], ego=dict(y=1.5, v=30.0, ydot=YDOT))
+    a = model.heuristic(blocked)
+    assert a == reference_heuristic(blocked.data, PV) and a in (1, 4, 7, P.BRAKE)
+    _, _, lat = model.actions(blocked)
+    assert lat[a] == 0
 
 
 @pytest.mark.parametrize("rho", [0.0, 1.0])
@@ -65,8 +94,11 @@ def test_every_lane_change_in_episodes_lasts_two_steps(rho):
                     continue
                 y0, y1 = st.y[i], nxt.y[i]
                 assert abs(y1 - y0) in (0.0, 0.5) and 1.0 <= y1 <= 4.0
-                if y0 != round(y0):  # mid-change: must land on the centre it was heading for
+                if y0 != round(y0) and i > 0:  # a human mid-change lands on the centre it was heading for
                     assert y1 == y0 + 0.5 * np.sign(st.ydot[i]) and nxt.ydot[i] == 0.0
+                    changes += 1
+                elif y0 != round(y0):  # the ego continues, pauses or goes back (SPEC §5)
+                    assert y1 in (y0 - 0.5, y0, y0 + 0.5)
                     changes += 1
                 elif y1 != y0:
                     assert nxt.ydot[i] == pytest.approx(np.sign(y1 - y0) * YDOT)

@@ -65,6 +65,7 @@ def test_no_overlap_stepping_warm_up_and_random_ego_from_python(rho):
     model = LaneChangeModel(settings)
     pv = settings.vector()
     steps = 0
+    ego_moves: set[float] = set()
     for seed in range(20):
         streams = EpisodeStreams.from_seed(seed)
         st = State.empty(settings)
@@ -81,10 +82,13 @@ def test_no_overlap_stepping_warm_up_and_random_ego_from_python(rho):
             res = model.step(st, int(streams.planner.choice(np.nonzero(mask)[0])), streams.world)
             assert not overlapping_pairs(res.state), (seed, overlapping_pairs(res.state))
             for i in np.nonzero(st.present & res.state.present)[0]:
-                if st.ids[i] == res.state.ids[i] and st.y[i] != round(st.y[i]):
-                    assert np.sign(res.state.y[i] - st.y[i]) == np.sign(st.ydot[i])  # never reverses
+                if i > 0 and st.ids[i] == res.state.ids[i] and st.y[i] != round(st.y[i]):
+                    assert np.sign(res.state.y[i] - st.y[i]) == np.sign(st.ydot[i])  # humans never reverse
+                if i == 0 and st.y[0] != round(st.y[0]):
+                    ego_moves.add(float(res.state.y[0] - st.y[0]))  # the ego continues, pauses or goes back
             st = res.state
             steps += 1
             if res.terminal:
                 break
     assert steps > 200
+    assert ego_moves == {-0.5, 0.0, 0.5}  # random legal actions used all three freedoms between lanes

@@ -8,6 +8,7 @@ from sim_helpers import kernel_step, make_state, no_entry, theta_with
 
 from core import params as P
 from core.model import LaneChangeModel
+from core.reference import reference_step
 from core.settings import ModelSettings
 
 SETTINGS = ModelSettings()
@@ -65,7 +66,7 @@ def test_too_slow_is_unsafe():
 def test_reaching_the_target_lane_rewards_and_terminates():
     pv = no_entry(SETTINGS)
     st = make_state(SETTINGS, [], ego=dict(y=3.5, v=30.0, ydot=SETTINGS.ydot_lc))
-    nxt, info = kernel_step(st, pv, rnd=MID)
+    nxt, info = kernel_step(st, pv, ego_lat=1, rnd=MID)
     assert nxt.y[0] == 4.0 and info[P.I_REWARD] == 1.0 and info[P.I_TERM] == P.TERM_LANE
     assert info[P.I_LANE_REACHED] == 1.0
 
@@ -74,8 +75,46 @@ def test_distance_is_checked_before_the_lane():
     pv = no_entry(SETTINGS)
     st = make_state(SETTINGS, [], ego=dict(y=3.5, v=30.0, ydot=SETTINGS.ydot_lc))
     st.meta[P.M_DIST] = 990.0
-    _, info = kernel_step(st, pv, rnd=MID)
+    _, info = kernel_step(st, pv, ego_lat=1, rnd=MID)
     assert info[P.I_TERM] == P.TERM_DISTANCE and info[P.I_REWARD] == 1.0  # reached, yet a failure
+    _, meta2, ref = reference_step(st.data, st.meta, 0.0, 1, False, MID, pv)
+    assert ref[P.I_TERM] == P.TERM_DISTANCE and ref[P.I_REWARD] == 1.0
+
+
+def test_lane_wins_over_a_hard_brake_in_the_lambda0_studies():
+    """SPEC §5: distance, lane, then brake / speed; the +1 for entering the lane and the `lane` label agree."""
+    strict = no_entry(ModelSettings(terminate_unsafe=True, lam=0.0))
+    st = make_state(SETTINGS, [], ego=dict(y=3.5, v=30.0, ydot=SETTINGS.ydot_lc))
+    for info in (
+        kernel_step(st, strict, ego_acc=-6.0, ego_lat=1, rnd=MID)[1],
+        reference_step(st.data, st.meta, -6.0, 1, False, MID, strict)[2],
+    ):
+        assert info[P.I_NHARD] == 1 and info[P.I_TERM] == P.TERM_LANE and info[P.I_REWARD] == 1.0
+    slow = make_state(SETTINGS, [dict(x=90.0, y=2.0, v=12.0)], ego=dict(y=3.5, v=30.0, ydot=SETTINGS.ydot_lc))
+    for info in (
+        kernel_step(slow, strict, ego_lat=1, rnd=MID)[1],
+        reference_step(slow.data, slow.meta, 0.0, 1, False, MID, strict)[2],
+    ):
+        assert info[P.I_SLOW] == 1.0 and info[P.I_TERM] == P.TERM_LANE
+    # Not reaching the lane, the hard brake ends the λ = 0 episode.
+    for info in (
+        kernel_step(st, strict, ego_acc=-6.0, ego_lat=0, rnd=MID)[1],
+        reference_step(st.data, st.meta, -6.0, 0, False, MID, strict)[2],
+    ):
+        assert info[P.I_TERM] == P.TERM_BRAKE
+
+
+def test_a_model_without_terminal_states_never_ends():
+    """The Naive MDP's planning model (SPEC §7): no distance, lane, brake or step-cap terminal; rewards accrue."""
+    pv = no_entry(ModelSettings(terminal_states=False, terminate_unsafe=True, lam=0.0))
+    st = make_state(SETTINGS, [], ego=dict(y=3.5, v=30.0, ydot=SETTINGS.ydot_lc))
+    st.meta[P.M_DIST] = 990.0
+    st.meta[P.M_STEPS] = 99
+    for info in (
+        kernel_step(st, pv, ego_acc=-6.0, ego_lat=1, rnd=MID)[1],
+        reference_step(st.data, st.meta, -6.0, 1, False, MID, pv)[2],
+    ):
+        assert info[P.I_TERM] == P.TERM_NONE and info[P.I_REWARD] == 1.0 and info[P.I_NHARD] == 1
 
 
 def test_step_cap_and_optional_unsafe_terminations():

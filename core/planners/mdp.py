@@ -13,6 +13,7 @@ from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.dpw import MODE_MDP, MODE_NAIVE, MODE_QMDP, dpw_search
 from core.planners.models import MODEL_LANECHANGE
+from core.planners.registry import NAIVE_PLANNERS, planning_settings
 from core.planners.search import (
     A_ACTION,
     A_N,
@@ -96,12 +97,12 @@ class DPWPlanner:
         self.name = name
         self.model = model
         self.settings = settings
-        self.pv = model.pv.copy()
-        self.mode = {"naive-mdp": MODE_NAIVE, "qmdp": MODE_QMDP}.get(name, MODE_MDP)
+        self.pv = planning_settings(name, model.settings).vector()
+        self.mode = MODE_NAIVE if name in NAIVE_PLANNERS else MODE_QMDP if name == "qmdp" else MODE_MDP
         self.needs_true_state = name == "omniscient"
-        if name == "assume-normal":
-            self.pv[P.P_TH_LO : P.P_TH_LO + 8] = P.NORMAL
-            self.pv[P.P_TH_HI : P.P_TH_HI + 8] = P.NORMAL
+        if name == "assume-normal":  # entering cars are the single normal driver too
+            self.pv[P.P_TH_LO : P.P_TH_LO + 8] = P.ASSUMED_NORMAL
+            self.pv[P.P_TH_HI : P.P_TH_HI + 8] = P.ASSUMED_NORMAL
         if name == "mean-state-mdp":
             self.belief_kind: str | None = AGGRESSIVENESS
         elif name == "qmdp":
@@ -114,7 +115,7 @@ class DPWPlanner:
         root = obs.copy()
         others = root.others()
         if self.name == "assume-normal":
-            root.theta[others] = P.NORMAL
+            root.theta[others] = P.ASSUMED_NORMAL
         elif self.name == "mean-state-mdp" and belief is not None:
             mu = belief.mean_u()
             root.theta[others] = aggressiveness_to_theta(mu[others], self.model.settings)
