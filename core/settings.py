@@ -8,7 +8,6 @@ import numpy as np
 
 from core import params as P
 
-
 LC_FOLLOW_FACTOR = 1.5
 """SPEC §5: a lane-change start must leave each follower able to stop at 1.5 x the largest IDM a of Θ."""
 
