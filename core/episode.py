@@ -173,6 +173,7 @@ class Episode:
             "mean_plan_ms": float(pm.mean()),
             "max_plan_ms": float(pm.max()),
             "iterations": int(np.mean(self.iterations)) if self.iterations else 0,
+            "depth": c.depth,
         }
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from jobs.spec import JobSpec
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
 UNFINISHED = ("queued", "running", "failed", "cancelled")
 STALE_HEARTBEAT_S = 120.0
@@ -49,6 +49,7 @@ EPISODE_FIELDS: tuple[tuple[str, str], ...] = (
     ("mean_plan_ms", "REAL NOT NULL"),
     ("max_plan_ms", "REAL NOT NULL"),
     ("iterations", "INTEGER NOT NULL"),
+    ("depth", "INTEGER NOT NULL"),
 )
 RECORD_KEYS: tuple[str, ...] = tuple(name for name, _ in EPISODE_FIELDS)
 _BOOL_KEYS = ("success", "unsafe")
@@ -227,6 +228,12 @@ class Store:
                 conn.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION,))
             elif row[0] > SCHEMA_VERSION:
                 raise StoreError(f"{self.path}: schema version {row[0]} is newer than this code's ({SCHEMA_VERSION})")
+            elif row[0] == 1:  # version 2 records the search depth; version 1 rows take their job's
+                conn.execute("ALTER TABLE episodes ADD COLUMN depth INTEGER NOT NULL DEFAULT 0")
+                conn.execute(
+                    "UPDATE episodes SET depth = (SELECT json_extract(spec, '$.depth') FROM jobs WHERE id = job_id)"
+                )
+                conn.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION,))
 
     def schema_version(self) -> int:
         """The schema version recorded in the file."""

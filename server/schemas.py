@@ -198,6 +198,7 @@ class EpisodeRecordOut(Out):
     mean_plan_ms: float
     max_plan_ms: float
     iterations: int
+    depth: int
 
 
 class EpisodeOut(Out):
