@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install serve test lint format bench reproduce-small clean
+.PHONY: install serve test lint format bench fidelity reproduce-small clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -32,6 +32,12 @@ test: $(STAMP) lint
 
 bench: $(STAMP)
 	$(BIN)/lanechange bench sim --json
+
+# `make fidelity`: the six planners against the paper's Scenario 2 curve (30 points at 300 episodes, 1000
+# iterations: about 90 minutes on 2 cores; resumable).  FIDELITY_FLAGS="--points quick" for λ in {1, 4} only.
+FIDELITY_FLAGS ?=
+fidelity: $(STAMP)
+	$(BIN)/lanechange fidelity $(FIDELITY_FLAGS)
 
 # `make reproduce-small`: the four SPEC §8 studies at a small episode count (about 35 minutes on 2 cores), then the
 # report (plots, cells.csv, summary.md) in $(SMALL_OUT). Re-running it resumes an interrupted sweep.

@@ -13,6 +13,7 @@ SUBCOMMANDS = {
     "simulate": "cli.simulate",
     "episode": "cli.episode",
     "sweep": "cli.sweep",
+    "fidelity": "cli.fidelity",
     "jobs": "cli.jobs",
     "report": "cli.report",
     "serve": "cli.serve",

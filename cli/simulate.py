@@ -102,12 +102,16 @@ def simulate(settings: ModelSettings, policy: str, episodes: int, seed: int, pro
         run_policy_episode(st.data, st.meta, pv, streams.world, code, recs[k])
     seconds = time.perf_counter() - t0
     km = recs[:, R_DIST].sum() / 1000.0
+    # The paper's hard brakes per km: the mean of the episodes' rates 1000 * brakes / distance (0 for no distance).
+    dist = recs[:, R_DIST]
+    rates = np.where(dist > 0, 1000.0 * recs[:, R_NHARD] / np.where(dist > 0, dist, 1.0), 0.0)
     terms = {name: int(np.sum(recs[:, R_TERM] == code_)) for code_, name in enumerate(P.TERMINAL_NAMES) if name}
     return {
         "episodes": episodes,
         "success_fraction": float(recs[:, R_SUCCESS].mean()),
         "unsafe_fraction": float(recs[:, R_UNSAFE].mean()),
-        "hard_brakes_per_km": float(recs[:, R_NHARD].sum() / km) if km > 0 else 0.0,
+        "hard_brakes_per_km": float(rates.mean()),
+        "hard_brakes_per_km_total": float(recs[:, R_NHARD].sum() / km) if km > 0 else 0.0,
         "mean_steps": float(recs[:, R_STEPS].mean()),
         "crashes": int(recs[:, R_CRASH].sum()),
         "lane_change_reversals": int(recs[:, R_REVERSAL].sum()),
@@ -136,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
         f"{res['episodes']} episodes, policy {res['policy']}, rho {res['rho']:g}, expansion {res['expansion']:g}, "
         f"seeds {args.seed}..{args.seed + args.episodes - 1}\n"
         f"  success {res['success_fraction']:.3f}, unsafe {res['unsafe_fraction']:.3f}, "
-        f"hard brakes/km {res['hard_brakes_per_km']:.3f}, mean steps {res['mean_steps']:.1f}\n"
+        f"hard brakes/km {res['hard_brakes_per_km']:.3f} (mean of episodes; total ratio "
+        f"{res['hard_brakes_per_km_total']:.3f}), mean steps {res['mean_steps']:.1f}\n"
         f"  terminals {res['terminals']}\n"
         f"  crashes {res['crashes']}, lane-change reversals {res['lane_change_reversals']}, "
         f"{res['seconds']:.2f} s"

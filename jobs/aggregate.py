@@ -4,8 +4,12 @@ For n episodes of a cell:
 
 - a fraction p = k / n (success, unsafe, safe-and-successful) has standard error ``sqrt(p (1 - p) / (n - 1))``
   (the sample standard deviation, ddof = 1, over sqrt(n));
-- hard brakes per km is the ratio estimator R = Σ brakes / Σ km driven, with the delta-method standard error
-  ``sqrt(Σ (b_i - R d_i)² / (n (n - 1))) / mean(d)``;
+- hard brakes per km (``hard_brakes_per_km``) is the paper's: the mean over the cell's episodes of each episode's
+  rate r_i = 1000 b_i / d_i (b_i hard brakes, d_i metres driven; the original pipeline's ``mean(nb_brakes ./
+  distance)``), with the standard error of that mean, ``std(r, ddof=1) / sqrt(n)``.  An episode with d_i <= 0
+  contributes the rate 0;
+- the ratio of totals R = Σ b_i / Σ km driven is kept as ``hard_brakes_per_km_total``, with the delta-method
+  standard error ``sqrt(Σ (b_i - R d_i)² / (n (n - 1))) / mean(d)`` (d_i in km);
 - the 68 % Hoeffding radius of a mean of [0, 1] variables is ``sqrt(ln(2 / 0.32) / (2 n))``.
 
 Standard errors are None below two episodes; everything is None for an empty cell.
@@ -40,6 +44,20 @@ def fraction_se(k: float, n: int) -> float | None:
     return math.sqrt(max(p * (1.0 - p), 0.0) / (n - 1))
 
 
+def mean_se(n: int, s: float, ss: float) -> float | None:
+    """Standard error of a mean from n, Σx and Σx²: sqrt(var / n) with the sample variance (ddof = 1)
+    ``(Σx² - (Σx)² / n) / (n - 1)``, clamped at 0 against rounding; None below two values."""
+    if n < 2:
+        return None
+    var = max((ss - s * s / n) / (n - 1), 0.0)
+    return math.sqrt(var / n)
+
+
+def episode_rate(hard_brakes: float, distance: float) -> float:
+    """One episode's hard brakes per km, 1000 * hard_brakes / distance (distance in metres); 0 when distance <= 0."""
+    return 1000.0 * hard_brakes / distance if distance > 0 else 0.0
+
+
 def ratio_se(n: int, sx: float, sy: float, sxx: float, syy: float, sxy: float) -> float | None:
     """Delta-method standard error of R = Σx / Σy from the sums of x, y, x², y², xy."""
     if n < 2 or sy <= 0:
@@ -51,7 +69,12 @@ def ratio_se(n: int, sx: float, sy: float, sxx: float, syy: float, sxy: float) -
 
 @dataclass
 class CellStats:
-    """Aggregates of one cell (planner, λ, ρ_sim, ρ_plan, f)."""
+    """Aggregates of one cell (planner, λ, ρ_sim, ρ_plan, f).
+
+    ``hard_brakes_per_km`` is the mean of the episodes' rates 1000 * hard_brakes / distance (an episode with
+    distance <= 0 counts as 0), ``hard_brakes_per_km_se`` its standard error; ``hard_brakes_per_km_total`` is the
+    ratio of totals (all hard brakes / all km), ``hard_brakes_per_km_total_se`` its delta-method standard error.
+    """
 
     job_id: int | None
     cell: int
@@ -69,6 +92,8 @@ class CellStats:
     unsafe_fraction_se: float | None
     hard_brakes_per_km: float | None
     hard_brakes_per_km_se: float | None
+    hard_brakes_per_km_total: float | None
+    hard_brakes_per_km_total_se: float | None
     safe_success_fraction: float | None
     safe_success_fraction_se: float | None
     hoeffding_68: float | None
@@ -92,7 +117,8 @@ CELL_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(CellStats))
 
 
 def stats_from_sums(s: dict[str, Any], job_id: int | None = None, study: str = "") -> CellStats:
-    """CellStats from the per-cell sums of Store.cell_sums() (n, success, unsafe, safe_success, hb, hb2, km, ...)."""
+    """CellStats from the per-cell sums of Store.cell_sums() (n, success, unsafe, safe_success, hb, hb2, km, ...,
+    hbr = Σ per-episode rate, hbr2 = Σ rate²)."""
     n = int(s["n"])
 
     def frac(k: float) -> float | None:
@@ -114,8 +140,10 @@ def stats_from_sums(s: dict[str, Any], job_id: int | None = None, study: str = "
         success_fraction_se=fraction_se(s["success"], n),
         unsafe_fraction=frac(s["unsafe"]),
         unsafe_fraction_se=fraction_se(s["unsafe"], n),
-        hard_brakes_per_km=(s["hb"] / km) if km > 0 else None,
-        hard_brakes_per_km_se=ratio_se(n, s["hb"], km, s["hb2"], s["km2"], s["hb_km"]),
+        hard_brakes_per_km=(s["hbr"] / n) if n else None,
+        hard_brakes_per_km_se=mean_se(n, s["hbr"], s["hbr2"]),
+        hard_brakes_per_km_total=(s["hb"] / km) if km > 0 else None,
+        hard_brakes_per_km_total_se=ratio_se(n, s["hb"], km, s["hb2"], s["km2"], s["hb_km"]),
         safe_success_fraction=frac(s["safe_success"]),
         safe_success_fraction_se=fraction_se(s["safe_success"], n),
         hoeffding_68=hoeffding_radius(n),
@@ -156,13 +184,16 @@ def aggregate_records(records: Iterable[dict[str, Any]], *, job_id: int | None =
                 "km": 0.0,
                 "km2": 0.0,
                 "hb_km": 0.0,
+                "hbr": 0.0,
+                "hbr2": 0.0,
                 "steps": 0,
                 "plan_ms_total": 0.0,
                 "max_plan_ms": None,
                 "errors": 0,
             }
         ok, bad = bool(rec["success"]), bool(rec["unsafe"])
-        hb, km = int(rec["hard_brakes"]), float(rec["distance"]) / 1000.0
+        hb, dist = int(rec["hard_brakes"]), float(rec["distance"])
+        km, rate = dist / 1000.0, episode_rate(hb, dist)
         s["n"] += 1
         s["success"] += ok
         s["unsafe"] += bad
@@ -172,6 +203,8 @@ def aggregate_records(records: Iterable[dict[str, Any]], *, job_id: int | None =
         s["km"] += km
         s["km2"] += km * km
         s["hb_km"] += hb * km
+        s["hbr"] += rate
+        s["hbr2"] += rate * rate
         s["steps"] += int(rec["steps"])
         s["plan_ms_total"] += float(rec["mean_plan_ms"]) * int(rec["steps"])
         mx = float(rec["max_plan_ms"])
@@ -230,6 +263,8 @@ SUMMARY_KEYS = (
     "unsafe_fraction_se",
     "hard_brakes_per_km",
     "hard_brakes_per_km_se",
+    "hard_brakes_per_km_total",
+    "hard_brakes_per_km_total_se",
     "safe_success_fraction",
     "safe_success_fraction_se",
 )

@@ -71,7 +71,8 @@ def scenario_title(rho: float) -> str:
 
 
 def load_reference() -> dict[str, Any]:
-    """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners."""
+    """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners (hard brakes per km
+    as the paper defines it: the mean over episodes of each episode's rate, like CellStats.hard_brakes_per_km)."""
     text = resources.files("jobs").joinpath("paper_scenario2_brakes_per_km.json").read_text()
     return json.loads(text)
 
@@ -129,9 +130,10 @@ def _by_planner(cells: Sequence[CellStats]) -> dict[str, list[CellStats]]:
 
 
 def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe", *, reference: bool = True) -> Figure:
-    """Success fraction against unsafe fraction (metric='unsafe') or hard brakes per km ('brakes') at scenario ρ:
-    one curve per planner through its λ values, standard-error bars on both axes.  On the ρ = 1 brakes plot the
-    paper's curves are overlaid, faint and dashed."""
+    """Success fraction against unsafe fraction (metric='unsafe') or hard brakes per km ('brakes', the mean of the
+    episodes' rates, as in the paper) at scenario ρ: one curve per planner through its λ values, standard-error bars
+    on both axes.  On the ρ = 1 brakes plot the paper's curves (its per-episode means, so like with like) are
+    overlaid, faint and dashed."""
     xkey = {"unsafe": "unsafe_fraction", "brakes": "hard_brakes_per_km"}[metric]
     fig, ax = _axes(5.2, 4.6)
     for planner, pc in _by_planner([c for c in cells if c.rho_sim == rho]).items():
@@ -166,7 +168,12 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
             line.set_gid(f"reference-{planner}")
         n_ref = ref.get("episodes_per_point", 5000)
         ax.plot([], [], linestyle="--", color="gray", alpha=0.5, label=f"paper, ρ = 1 ({n_ref} ep./point, faint)")
-    ax.set_xlabel({"unsafe": "Fraction of episodes with a safety violation", "brakes": "Hard brakes per km"}[metric])
+    ax.set_xlabel(
+        {
+            "unsafe": "Fraction of episodes with a safety violation",
+            "brakes": "Hard brakes per km (mean of per-episode rates)",
+        }[metric]
+    )
     ax.set_ylabel("Fraction successful")
     ax.set_ylim(0.0, 1.02)
     ax.set_xlim(left=0.0)

@@ -18,9 +18,11 @@ def _pm(v: float | None, e: float | None, digits: int = 3) -> str:
 
 
 def summary_table(cells: Sequence[CellStats]) -> str:
-    """A Markdown table of cells: success, unsafe, hard brakes/km (± s.e.) and safe-and-successful (± Hoeffding)."""
+    """A Markdown table of cells: success, unsafe, hard brakes/km (the per-episode mean, ± s.e.) and
+    safe-and-successful (± Hoeffding)."""
     lines = [
-        "| planner | λ | ρ_sim | ρ_plan | f | n | success | unsafe | hard brakes/km | safe & successful | errors |",
+        "| planner | λ | ρ_sim | ρ_plan | f | n | success | unsafe | hard brakes/km (per-episode mean) "
+        "| safe & successful | errors |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cells:
@@ -72,7 +74,9 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
             md += [f"### {fs.title}", "", f"![{fs.title}]({stem}.png)", ""]
     md += [
         "Success, unsafe and hard brakes per km are given ± one standard error; safe & successful ± the 68 % "
-        "Hoeffding radius sqrt(ln(2/0.32)/(2n)). Hard brakes per km = total hard brakes / total km driven.",
+        "Hoeffding radius sqrt(ln(2/0.32)/(2n)). Hard brakes per km is the paper's: the mean over a cell's "
+        "episodes of each episode's 1000 × hard brakes / distance (m) (0 for an episode that drove no distance); "
+        "the ratio of totals (all hard brakes / all km driven) is in cells.csv as hard_brakes_per_km_total.",
         "",
     ]
     md_path = out / "summary.md"

@@ -525,7 +525,10 @@ class Store:
         return [dict(r) for r in self._conn().execute(sql, params)]
 
     def cell_sums(self, job_id: int) -> list[dict[str, Any]]:
-        """Per-cell sums that the aggregates are computed from (one SQL pass; memory does not grow with rows)."""
+        """Per-cell sums that the aggregates are computed from (one SQL pass; memory does not grow with rows).
+
+        ``hbr`` / ``hbr2`` are the sums of the episodes' rates 1000 * hard_brakes / distance and of their squares
+        (0 for an episode with distance <= 0): the paper's per-episode-mean hard brakes per km."""
         rows = self._conn().execute(
             """
             SELECT c.cell, c.planner, c.lam, c.rho_sim, c.rho_plan, c.expansion, c.terminate_unsafe,
@@ -538,6 +541,11 @@ class Store:
                    COALESCE(SUM(e.distance / 1000.0), 0) AS km,
                    COALESCE(SUM((e.distance / 1000.0) * (e.distance / 1000.0)), 0) AS km2,
                    COALESCE(SUM(e.hard_brakes * e.distance / 1000.0), 0) AS hb_km,
+                   COALESCE(SUM(CASE WHEN e.distance > 0 THEN 1000.0 * e.hard_brakes / e.distance ELSE 0 END), 0)
+                       AS hbr,
+                   COALESCE(SUM(CASE WHEN e.distance > 0
+                                     THEN (1000.0 * e.hard_brakes / e.distance) * (1000.0 * e.hard_brakes / e.distance)
+                                     ELSE 0 END), 0) AS hbr2,
                    COALESCE(SUM(e.steps), 0) AS steps,
                    COALESCE(SUM(e.mean_plan_ms * e.steps), 0) AS plan_ms_total,
                    MAX(e.max_plan_ms) AS max_plan_ms,

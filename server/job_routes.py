@@ -252,7 +252,10 @@ async def cancel_job(job_id: str, request: Request) -> dict:
 
 @router.get("/{job_id}/cells", response_model=CellsOut, responses=CSV_RESPONSE, operation_id="getCells")
 async def get_cells(job_id: str, request: Request, format: Literal["json", "csv"] = Query("json")) -> Any:
-    """Per-cell aggregates (success, unsafe, hard brakes per km, safe-and-successful, standard errors, Hoeffding)."""
+    """Per-cell aggregates (success, unsafe, hard brakes per km, safe-and-successful, standard errors, Hoeffding).
+
+    `hard_brakes_per_km` is the paper's mean of the episodes' rates 1000 * hard_brakes / distance (m);
+    `hard_brakes_per_km_total` is the ratio of totals (all hard brakes / all km driven)."""
     from jobs.aggregate import aggregate_job, cells_to_csv
 
     job = await _get_job(request, job_id)

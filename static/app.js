@@ -561,10 +561,18 @@ const Jobs = {
 const CELL_COLUMNS = [
   ["cell", 0], ["planner", null], ["lam", 2], ["rho_sim", 2], ["rho_plan", 2], ["expansion", 2], ["n", 0],
   ["errors", 0], ["success_fraction", 3], ["success_fraction_se", 3], ["unsafe_fraction", 3],
-  ["unsafe_fraction_se", 3], ["hard_brakes_per_km", 3], ["hard_brakes_per_km_se", 3], ["safe_success_fraction", 3],
+  ["unsafe_fraction_se", 3], ["hard_brakes_per_km", 3], ["hard_brakes_per_km_se", 3], ["hard_brakes_per_km_total", 3],
+  ["hard_brakes_per_km_total_se", 3], ["safe_success_fraction", 3],
   ["safe_success_fraction_se", 3], ["hoeffding_68", 3], ["mean_steps", 1], ["mean_plan_ms", 1], ["max_plan_ms", 1],
 ];
 const CELL_SKIP = ["job_id", "study"];
+// Header tooltips (the header text is the cells.csv column name).
+const CELL_TITLES = {
+  hard_brakes_per_km: "hard brakes/km (mean of episodes)",
+  hard_brakes_per_km_se: "standard error of hard brakes/km (mean of episodes)",
+  hard_brakes_per_km_total: "hard brakes/km (total ratio)",
+  hard_brakes_per_km_total_se: "standard error of hard brakes/km (total ratio, delta method)",
+};
 
 const JobPage = {
   id: null,
@@ -655,7 +663,7 @@ const JobPage = {
     for (const k of keys) {
       if (!cols.find(([c]) => c === k) && !CELL_SKIP.includes(k) && typeof cells[0][k] !== "object") cols.push([k, 3]);
     }
-    let html = "<tr>" + cols.map(([k]) => `<th>${k}</th>`).join("") + "</tr>";
+    let html = "<tr>" + cols.map(([k]) => (CELL_TITLES[k] ? `<th title="${CELL_TITLES[k]}">${k}</th>` : `<th>${k}</th>`)).join("") + "</tr>";
     for (const c of cells) {
       html += "<tr>" + cols.map(([k, d]) => {
         const v = c[k];

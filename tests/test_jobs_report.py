@@ -18,6 +18,7 @@ from jobs.aggregate import (
     cells_to_csv,
     cells_to_json,
     hoeffding_radius,
+    mean_se,
 )
 from jobs.plots import (
     correlation_figure,
@@ -28,6 +29,7 @@ from jobs.plots import (
     pareto_figure,
     save_figure,
 )
+from jobs.spec import parse_spec
 from jobs.store import Store
 
 
@@ -53,11 +55,17 @@ def test_aggregates_match_hand_computed_values():
     assert c.success_fraction == 0.75 and c.success_fraction_se == pytest.approx(math.sqrt(0.75 * 0.25 / 3))
     assert c.unsafe_fraction == 0.5 and c.unsafe_fraction_se == pytest.approx(math.sqrt(0.25 / 3))
     assert c.safe_success_fraction == 0.5 and c.safe_success_fraction_se == pytest.approx(math.sqrt(0.25 / 3))
-    # Hard brakes per km = 3 brakes / 4 km; delta-method s.e. of the ratio of means.
+    # Hard brakes per km (the paper's): the mean of the rates 0, 4, 1, 0 per km, s.e. std(ddof=1) / sqrt(n).
+    rates = [0.0, 2 / 0.5, 1 / 1.0, 0.0]
+    m = sum(rates) / n
+    assert c.hard_brakes_per_km == pytest.approx(1.25)
+    sd = math.sqrt(sum((x - m) ** 2 for x in rates) / (n - 1))
+    assert c.hard_brakes_per_km_se == pytest.approx(sd / math.sqrt(n))
+    # The ratio of totals = 3 brakes / 4 km; delta-method s.e. of the ratio of means.
     r = 3 / 4.0
     b, d = [0, 2, 1, 0], [1.0, 0.5, 1.0, 1.5]
     se = math.sqrt(sum((bi - r * di) ** 2 for bi, di in zip(b, d, strict=True)) / (n * (n - 1))) / (sum(d) / n)
-    assert c.hard_brakes_per_km == pytest.approx(0.75) and c.hard_brakes_per_km_se == pytest.approx(se)
+    assert c.hard_brakes_per_km_total == pytest.approx(0.75) and c.hard_brakes_per_km_total_se == pytest.approx(se)
     assert c.hard_brakes == 3 and c.km == pytest.approx(4.0)
     # The 68 % Hoeffding radius sqrt(ln(2/0.32)/(2n)).
     assert c.hoeffding_68 == pytest.approx(math.sqrt(math.log(2 / 0.32) / 8)) == hoeffding_radius(4)
@@ -70,13 +78,60 @@ def test_small_and_split_cells():
     assert [c.planner for c in cells] == ["qmdp", "pomcpow"]
     one = cells[0]
     assert one.n == 1 and one.success_fraction == 1.0 and one.success_fraction_se is None
-    assert one.hard_brakes_per_km is None  # no distance driven
+    # No distance driven: the episode's rate counts as 0; the ratio of totals is undefined.
+    assert one.hard_brakes_per_km == 0.0 and one.hard_brakes_per_km_se is None
+    assert one.hard_brakes_per_km_total is None and one.hard_brakes_per_km_total_se is None
     text = cells_to_json(cells)
-    assert json.loads(text)[0]["hard_brakes_per_km"] is None
+    assert json.loads(text)[0]["hard_brakes_per_km"] == 0.0 and json.loads(text)[0]["hard_brakes_per_km_total"] is None
     rows = list(csv.DictReader(cells_to_csv(cells).splitlines()))
     assert (
         list(rows[0]) == list(CELL_COLUMNS) and rows[1]["planner"] == "pomcpow" and rows[0]["success_fraction_se"] == ""
     )
+
+
+# (hard brakes, distance in m) of three episodes: rates 1000 * 1 / 500 = 2, 0, 1000 * 2 / 2500 = 0.8 per km.
+BRAKE_EPISODES = [(1, 500.0), (0, 1000.0), (2, 2500.0)]
+
+
+def check_brake_definitions(c: CellStats) -> None:
+    """The paper's per-episode mean and the ratio of totals of BRAKE_EPISODES, by hand."""
+    n = 3
+    mean = (2.0 + 0.0 + 0.8) / 3  # 0.9333...
+    sd = math.sqrt(((2.0 - mean) ** 2 + (0.0 - mean) ** 2 + (0.8 - mean) ** 2) / (n - 1))
+    assert c.n == n
+    assert c.hard_brakes_per_km == pytest.approx(0.9333333333333333)
+    assert c.hard_brakes_per_km == pytest.approx(mean)
+    assert c.hard_brakes_per_km_se == pytest.approx(sd / math.sqrt(3))
+    assert c.hard_brakes_per_km_se == pytest.approx(0.5811865258054231)
+    # Ratio of totals: 3 brakes / 4 km, with the delta-method s.e. (km: 0.5, 1, 2.5).
+    r = 3 / 4.0
+    se = math.sqrt(((1 - r * 0.5) ** 2 + (0 - r * 1.0) ** 2 + (2 - r * 2.5) ** 2) / (n * (n - 1))) / (4.0 / n)
+    assert c.hard_brakes_per_km_total == pytest.approx(0.75)
+    assert c.hard_brakes_per_km_total_se == pytest.approx(se)
+    assert c.hard_brakes == 3 and c.km == pytest.approx(4.0)
+
+
+def test_hard_brakes_per_km_is_the_mean_of_episode_rates_in_memory_and_in_sql(tmp_path):
+    records = [rec(True, False, hb, dist, seed=k, depth=40) for k, (hb, dist) in enumerate(BRAKE_EPISODES)]
+    (mem,) = aggregate_records(records)
+    check_brake_definitions(mem)
+    # The SQL path: the same episodes stored in a real job store and aggregated from Store.cell_sums().
+    store = Store(tmp_path / "jobs.sqlite")
+    spec = {"planners": ["qmdp"], "lams": [1.0], "rhos": [0.0], "episodes": 3, "seed": 0}
+    job_id = store.create_job(parse_spec(spec))
+    assert store.write_results(job_id, [(0, k, r, 0.01) for k, r in enumerate(records)]) == (3, 0)
+    (sql,) = aggregate_job(store, job_id)
+    check_brake_definitions(sql)
+    keys = ("hard_brakes_per_km", "hard_brakes_per_km_se", "hard_brakes_per_km_total", "hard_brakes_per_km_total_se")
+    for k in keys:
+        assert getattr(sql, k) == pytest.approx(getattr(mem, k), rel=1e-12)
+    store.close()
+
+
+def test_mean_se():
+    assert mean_se(0, 0.0, 0.0) is None and mean_se(1, 2.0, 4.0) is None
+    assert mean_se(2, 1.0 + 3.0, 1.0 + 9.0) == pytest.approx(math.sqrt(2.0 / 2))  # var (ddof=1) of 1, 3 is 2
+    assert mean_se(3, 3.0, 3.0 * (1.0 + 1e-16)) == 0.0  # a constant (rounding may go negative: clamped)
 
 
 def fake_cells(planners: list[str], **grid) -> list[CellStats]:
@@ -166,7 +221,8 @@ def test_sweep_json_and_report_end_to_end(tmp_path, capsys):
     assert res["job_id"] == 1 and res["status"] == "done" and res["episodes"] == 24 and len(res["cells"]) == 4
     keys = {"planner", "lam", "rho_sim", "rho_plan", "expansion", "n", "success_fraction", "unsafe_fraction",
             "hard_brakes_per_km", "safe_success_fraction", "success_fraction_se", "unsafe_fraction_se",
-            "hard_brakes_per_km_se", "safe_success_fraction_se"}  # fmt: skip
+            "hard_brakes_per_km_se", "hard_brakes_per_km_total", "hard_brakes_per_km_total_se",
+            "safe_success_fraction_se"}  # fmt: skip
     assert all(keys <= set(c) and c["n"] == 6 for c in res["cells"])
     (c,) = [c for c in aggregate_job(Store(db), 1) if (c.lam, c.rho_sim) == (2.0, 1.0)]
     assert res["cells"][3]["success_fraction"] == c.success_fraction

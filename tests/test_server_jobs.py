@@ -73,6 +73,7 @@ def test_submit_follow_and_fetch(client):
     cells = client.get(f"/api/jobs/{job['id']}/cells").json()["cells"]
     assert [c["lam"] for c in cells] == [1.0, 2.0] and all(c["n"] == 3 for c in cells)
     assert {"success_fraction", "success_fraction_se", "hard_brakes_per_km", "hoeffding_68"} <= set(cells[0])
+    assert {"hard_brakes_per_km_se", "hard_brakes_per_km_total", "hard_brakes_per_km_total_se"} <= set(cells[0])
     r = client.get(f"/api/jobs/{job['id']}/cells", params={"format": "csv"})
     assert r.headers["content-type"].startswith("text/csv")
     rows = list(csv.DictReader(io.StringIO(r.text)))

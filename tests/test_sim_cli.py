@@ -16,6 +16,7 @@ SIM_KEYS = {
     "success_fraction",
     "unsafe_fraction",
     "hard_brakes_per_km",
+    "hard_brakes_per_km_total",
     "mean_steps",
     "crashes",
     "lane_change_reversals",
