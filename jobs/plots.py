@@ -6,11 +6,9 @@ reference curves from the paper use ``reference-<planner>``, so tests and tools 
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +16,7 @@ import matplotlib
 from matplotlib.figure import Figure
 
 from jobs.aggregate import CellStats
+from jobs.fidelity import PAPER_SERIES, load_reference
 
 # Figures are built with the object-oriented API (no pyplot state), so threads may build them concurrently;
 # they are drawn by whatever backend savefig picks (Agg for PNG, the SVG backend for SVG).
@@ -30,6 +29,7 @@ PLANNER_STYLES: dict[str, dict[str, Any]] = {
     "assume-normal": {"color": "royalblue", "marker": "D", "linestyle": "-"},
     "omniscient": {"color": "tab:red", "marker": "o", "linestyle": "--"},
     "naive-mdp": {"color": "tab:red", "marker": "s", "linestyle": "-"},
+    "naive-mdp-terminal": {"color": "tab:pink", "marker": "s", "linestyle": ":"},
     "heuristic": {"color": "tab:gray", "marker": "^", "linestyle": ":"},
 }
 PLANNER_LABELS = {
@@ -39,10 +39,11 @@ PLANNER_LABELS = {
     "assume-normal": "Assume normal",
     "omniscient": "Omniscient",
     "naive-mdp": "Naive MDP",
+    "naive-mdp-terminal": "Naive MDP (terminal states)",
     "heuristic": "Heuristic",
 }
 # Series names in the paper's reference file -> planner names.
-REFERENCE_NAMES = {label: name for name, label in PLANNER_LABELS.items()}
+REFERENCE_NAMES = {series: name for name, series in PAPER_SERIES.items()}
 SCENARIOS = {
     0.0: "Scenario 1: Uncorrelated",
     1.0: "Scenario 2: Fully Correlated",
@@ -68,13 +69,6 @@ def scenario_title(rho: float) -> str:
     """'Scenario 2: Fully Correlated (ρ = 1)' for the paper's scenarios, else 'ρ = r'."""
     name = SCENARIOS.get(round(rho, 6))
     return f"{name} (ρ = {rho:g})" if name else f"ρ = {rho:g}"
-
-
-def load_reference() -> dict[str, Any]:
-    """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners (hard brakes per km
-    as the paper defines it: the mean over episodes of each episode's rate, like CellStats.hard_brakes_per_km)."""
-    text = resources.files("jobs").joinpath("paper_scenario2_brakes_per_km.json").read_text()
-    return json.loads(text)
 
 
 def _axes(width: float, height: float) -> tuple[Figure, Any]:
