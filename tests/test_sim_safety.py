@@ -92,3 +92,25 @@ def test_no_overlap_stepping_warm_up_and_random_ego_from_python(rho):
                 break
     assert steps > 200
     assert ego_moves == {-0.5, 0.0, 0.5}  # random legal actions used all three freedoms between lanes
+
+
+@pytest.mark.parametrize("expansion", [1.0, 2.0])
+def test_no_crash_when_lane_changes_are_pruned_for_assume_normals_single_driver(expansion):
+    """Assume normal's world executes lane-change starts pruned with 2.1 instead of 3.0 (SPEC §7): the humans'
+    crash-free cap still keeps every step free of overlaps, with random legal ego actions under that pruning."""
+    settings = ModelSettings(rho=0.0, expansion=expansion, lc_follow_acc=2.1)
+    model = LaneChangeModel(settings)
+    strict = LaneChangeModel(settings.with_(lc_follow_acc=3.0))
+    looser = 0
+    for seed in range(40):
+        streams = EpisodeStreams.from_seed(7000 + seed)
+        st = model.initial_state(streams.scene)
+        for _ in range(settings.max_steps):
+            mask, _, _ = model.actions(st)
+            looser += int(mask.sum() - strict.actions(st)[0].sum())
+            res = model.step(st, int(streams.planner.choice(np.nonzero(mask)[0])), streams.world)
+            assert not overlapping_pairs(res.state), (seed, overlapping_pairs(res.state))
+            st = res.state
+            if res.terminal:
+                break
+    assert looser > 0  # the 2.1 pruning did allow lane-change starts that 3.0 forbids
