@@ -34,7 +34,7 @@ bench: $(STAMP)
 	$(BIN)/lanechange bench sim --json
 
 # `make fidelity`: the six planners against the paper's Scenario 2 curve (30 points at 300 episodes, 1000
-# iterations: about 90 minutes on 2 cores; resumable).  FIDELITY_FLAGS="--points quick" for λ in {1, 4} only.
+# iterations: 9,000 episodes, about 2 hours on 2 cores; resumable).  FIDELITY_FLAGS="--points quick": λ in {1, 4}.
 FIDELITY_FLAGS ?=
 fidelity: $(STAMP)
 	$(BIN)/lanechange fidelity $(FIDELITY_FLAGS)
