@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     for spec in specs:
         runner = make_runner(args, store)
         job_id = runner.submit(spec)
-        jobs.append(run_to_end(args, store, runner, job_id))
+        jobs.append(run_to_end(args, store, runner, job_id, f"λ = {spec.lams[0]:g}"))
     rows = [row for job in jobs for cell in aggregate_job(store, job["id"]) for row in compare_cell(cell)]
     overall = verdict(rows)
     incomplete = [job["id"] for job in jobs if job["status"] != "done"]

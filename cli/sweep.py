@@ -124,12 +124,15 @@ class ProgressBar:
         self.bar.close()
 
 
-def run_to_end(args: argparse.Namespace, store: Any, runner: Any, job_id: int) -> dict[str, Any]:
-    """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar."""
+def run_to_end(
+    args: argparse.Namespace, store: Any, runner: Any, job_id: int, label: str | None = None
+) -> dict[str, Any]:
+    """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar (`label` names it)."""
     from jobs.runner import TERMINAL, JobBusyError
 
     job = store.get_job(job_id)
-    bar = ProgressBar(job["total"], job["episodes_done"] + job["episodes_failed"], f"job {job_id}", args.quiet)
+    desc = f"job {job_id}" if label is None else f"job {job_id} ({label})"
+    bar = ProgressBar(job["total"], job["episodes_done"] + job["episodes_failed"], desc, args.quiet)
     try:
         try:
             job = runner.run_job(job_id, on_progress=lambda p: bar.update(p.done, p.failed))
