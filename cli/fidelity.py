@@ -56,6 +56,10 @@ def run(args: argparse.Namespace) -> int:
     store = open_store(args)
     jobs = []
     for spec in specs:
+        done = store.find_done(spec.spec_hash())  # a point already measured is read back, never run again
+        if done is not None:
+            jobs.append(done)
+            continue
         runner = make_runner(args, store)
         job_id = runner.submit(spec)
         jobs.append(run_to_end(args, store, runner, job_id, f"λ = {spec.lams[0]:g}"))

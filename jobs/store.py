@@ -288,6 +288,18 @@ class Store:
             params.append(int(limit))
         return [_job_row(r) for r in self._conn().execute(sql, params)]
 
+    def find_done(self, spec_hash: str) -> dict[str, Any] | None:
+        """The newest finished (done) job with this spec hash, or None."""
+        row = (
+            self._conn()
+            .execute(
+                f"SELECT {_JOB_COLUMNS} FROM jobs WHERE spec_hash = ? AND status = 'done' ORDER BY id DESC LIMIT 1",
+                (spec_hash,),
+            )
+            .fetchone()
+        )
+        return _job_row(row) if row is not None else None
+
     def find_unfinished(self, spec_hash: str) -> dict[str, Any] | None:
         """The newest job with this spec hash that is not done, or None."""
         row = (

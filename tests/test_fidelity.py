@@ -22,6 +22,7 @@ from jobs.fidelity import (
     z_score,
 )
 from jobs.spec import PAPER_PLANNERS
+from jobs.store import Store
 
 
 def cell(planner: str = "qmdp", lam: float = 1.0, n: int = 300, **values: float | None) -> CellStats:
@@ -121,6 +122,8 @@ def test_fidelity_command_runs_end_to_end(tmp_path):
     # Re-running resumes: nothing left to run, the same numbers, and the table names every point.
     again = lanechange("fidelity", *flags, "--quiet")
     assert again.returncode == res.returncode
+    assert json.loads(lanechange("fidelity", *flags, "--json", "--quiet").stdout)["jobs"] == out["jobs"]
+    assert Store(db).count_episodes(out["jobs"][0]) == 4 * len(PAPER_PLANNERS)  # nothing ran twice
     assert again.stdout.count("FAIL") + again.stdout.count("pass") >= len(out["rows"])
     assert "fidelity quick:" in again.stdout
 
