@@ -290,26 +290,15 @@ class Store:
 
     def find_done(self, spec_hash: str) -> dict[str, Any] | None:
         """The newest finished (done) job with this spec hash, or None."""
-        row = (
-            self._conn()
-            .execute(
-                f"SELECT {_JOB_COLUMNS} FROM jobs WHERE spec_hash = ? AND status = 'done' ORDER BY id DESC LIMIT 1",
-                (spec_hash,),
-            )
-            .fetchone()
-        )
-        return _job_row(row) if row is not None else None
+        return self._newest_job(spec_hash, "status = 'done'")
 
     def find_unfinished(self, spec_hash: str) -> dict[str, Any] | None:
         """The newest job with this spec hash that is not done, or None."""
-        row = (
-            self._conn()
-            .execute(
-                f"SELECT {_JOB_COLUMNS} FROM jobs WHERE spec_hash = ? AND status != 'done' ORDER BY id DESC LIMIT 1",
-                (spec_hash,),
-            )
-            .fetchone()
-        )
+        return self._newest_job(spec_hash, "status != 'done'")
+
+    def _newest_job(self, spec_hash: str, status_clause: str) -> dict[str, Any] | None:
+        sql = f"SELECT {_JOB_COLUMNS} FROM jobs WHERE spec_hash = ? AND {status_clause} ORDER BY id DESC LIMIT 1"
+        row = self._conn().execute(sql, (spec_hash,)).fetchone()
         return _job_row(row) if row is not None else None
 
     def set_status(
