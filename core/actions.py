@@ -11,7 +11,10 @@ from core.jit import kernel
 from core.lanes import at_centre, occupies
 from core.params import (
     BRAKE,
+    COAST_LEFT,
+    LAT_KEEP,
     N_ACTIONS,
+    N_LAT,
     P_BHARD,
     P_BMAX,
     P_DT,
@@ -100,27 +103,27 @@ def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarr
     mid = between_lanes(s)
     ms_now = ego_safe_acc_now(s, pv)
     y = s[Y, 0]
-    ms_side = np.empty(3)
-    ok_side = np.empty(3, dtype=np.bool_)
-    ms_side[1] = ms_now
-    ok_side[1] = True
+    ms_side = np.empty(N_LAT)
+    ok_side = np.empty(N_LAT, dtype=np.bool_)
+    ms_side[LAT_KEEP] = ms_now
+    ok_side[LAT_KEEP] = True
     for d in (-1, 1):
         entered = y + d
         if mid:
-            ok_side[d + 1] = True
-            ms_side[d + 1] = ms_now
+            ok_side[d + LAT_KEEP] = True
+            ms_side[d + LAT_KEEP] = ms_now
         elif entered < 1.0 or entered > pv[P_N_LANES]:
-            ok_side[d + 1] = False
-            ms_side[d + 1] = -INF
+            ok_side[d + LAT_KEEP] = False
+            ms_side[d + LAT_KEEP] = -INF
         else:
-            ms_side[d + 1] = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
-            ok_side[d + 1] = not lane_change_blocked(s, entered, pv)
+            ms_side[d + LAT_KEEP] = min(ms_now, ego_safe_acc_in_lane(s, entered, pv))
+            ok_side[d + LAT_KEEP] = not lane_change_blocked(s, entered, pv)
     for idx in range(N_ACTIONS - 1):
-        a = float(idx // 3 - 1)
-        d = idx % 3 - 1
+        a = float(idx // N_LAT - 1)
+        d = idx % N_LAT - LAT_KEEP
         acc[idx] = a
         lat[idx] = d
-        mask[idx] = ok_side[d + 1] and a < ms_side[d + 1]
+        mask[idx] = ok_side[d + LAT_KEEP] and a < ms_side[d + LAT_KEEP]
     acc[BRAKE] = min(ms_now, -pv[P_BHARD] / 2.0)
     lat[BRAKE] = 0
     mask[BRAKE] = True
@@ -165,11 +168,11 @@ def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
     A move towards the target lane at acceleration 0 when it is legal (a start at a lane centre, a continuation
     between lanes); otherwise lateral part 0 (between lanes: a pause) with the wanted acceleration capped.
     """
-    if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and mask[5]:
-        return 5
+    if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and mask[COAST_LEFT]:
+        return COAST_LEFT
     for i in range(heuristic_start(s), -1, -1):
-        if mask[3 * i + 1]:
-            return 3 * i + 1
+        if mask[N_LAT * i + LAT_KEEP]:
+            return N_LAT * i + LAT_KEEP
     return BRAKE
 
 
@@ -183,15 +186,15 @@ def heuristic_pick(s: np.ndarray, pv: np.ndarray) -> tuple[int, float, int]:
     y = s[Y, 0]
     if y < pv[P_TARGET_LANE] - 1e-9 and 0.0 < ms_now:
         if between_lanes(s):
-            return 5, 0.0, 1
+            return COAST_LEFT, 0.0, 1
         if y + 1.0 <= pv[P_N_LANES]:
             ms_left = min(ms_now, ego_safe_acc_in_lane(s, y + 1.0, pv))
             if 0.0 < ms_left and not lane_change_blocked(s, y + 1.0, pv):
-                return 5, 0.0, 1
+                return COAST_LEFT, 0.0, 1
     for i in range(heuristic_start(s), -1, -1):
         a = float(i - 1)
         if a < ms_now:
-            return 3 * i + 1, a, 0
+            return N_LAT * i + LAT_KEEP, a, 0
     return BRAKE, min(ms_now, -pv[P_BHARD] / 2.0), 0
 
 

@@ -50,9 +50,9 @@ class IndependentBatch(NamedTuple):
 def draw_batch_randoms(rng: np.random.Generator, k: int, capacity: int, out: np.ndarray | None = None) -> np.ndarray:
     """Randoms for K scene steps, shape (K, C + 10): uniforms (K, C), then standard normals (K, 10) (issue 2 item 5)."""
     if out is None:
-        out = np.empty((k, capacity + 10))
+        out = np.empty((k, P.n_rand(capacity)))
     out[:, :capacity] = rng.random((k, capacity))
-    out[:, capacity:] = rng.standard_normal((k, 10))
+    out[:, capacity:] = rng.standard_normal((k, P.N_STEP_NORMALS))
     return out
 
 
@@ -287,8 +287,8 @@ def _run_parallel(kernel_fn: Callable[..., None], *args: object) -> None:
 
 def _check_rnd(rnd: np.ndarray, k: int, capacity: int) -> np.ndarray:
     rnd = np.ascontiguousarray(rnd, dtype=np.float64)
-    if rnd.shape != (k, capacity + 10):
-        raise ValueError(f"rnd must have shape {(k, capacity + 10)}, got {rnd.shape}")
+    if rnd.shape != (k, P.n_rand(capacity)):
+        raise ValueError(f"rnd must have shape {(k, P.n_rand(capacity))}, got {rnd.shape}")
     return rnd
 
 

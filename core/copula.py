@@ -27,7 +27,7 @@ def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
     """
     sr = pv[P.P_SQRT_RHO]
     s1 = pv[P.P_SQRT_1MRHO]
-    for k in range(8):
+    for k in range(P.N_THETA):
         u = phi(sr * z[0] + s1 * z[1 + k])
         lo = pv[P.P_TH_LO + k]
         out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
@@ -36,7 +36,7 @@ def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
 @kernel
 def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
     """Parameters of aggressiveness u (u = 1 is the aggressive end of every parameter)."""
-    for k in range(8):
+    for k in range(P.N_THETA):
         lo = pv[P.P_TH_LO + k]
         out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
 
@@ -45,15 +45,15 @@ def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
 def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> None:
     """One draw from Θ with the generator; ρ = 0 and ρ = 1 draw their uniforms directly (same law, no erf)."""
     if pv[P.P_SQRT_RHO] == 0.0:
-        for k in range(8):
+        for k in range(P.N_THETA):
             lo = pv[P.P_TH_LO + k]
             out[k] = lo + rng.random() * (pv[P.P_TH_HI + k] - lo)
         return
     if pv[P.P_SQRT_1MRHO] == 0.0:
         theta_from_u(rng.random(), pv, out)
         return
-    z = np.empty(9)
-    for k in range(9):
+    z = np.empty(P.N_THETA + 1)
+    for k in range(P.N_THETA + 1):
         z[k] = rng.standard_normal()
     theta_from_normals(z, pv, out)
 
@@ -61,7 +61,7 @@ def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> Non
 def sample_u(settings: ModelSettings, n: int, rng: np.random.Generator) -> np.ndarray:
     """n draws of u in [0,1]^8 from the copula of SPEC §3 (vectorised, for filters and tests)."""
     w = rng.standard_normal((n, 1))
-    e = rng.standard_normal((n, 8))
+    e = rng.standard_normal((n, P.N_THETA))
     return ndtr(math.sqrt(settings.rho) * w + math.sqrt(1.0 - settings.rho) * e)
 
 

@@ -15,6 +15,7 @@ from core.params import (
     B_COMF,
     ID,
     M_NEXT_ID,
+    N_THETA,
     P_LCAR,
     P_N_LANES,
     P_NMAX,
@@ -136,6 +137,6 @@ def try_entry(s: np.ndarray, meta: np.ndarray, z: np.ndarray, pv: np.ndarray, th
     s[PRES, free] = 1.0
     s[ID, free] = meta[M_NEXT_ID]
     meta[M_NEXT_ID] += 1.0
-    for k in range(8):
+    for k in range(N_THETA):
         s[TH0 + k, free] = th[k]
     return free

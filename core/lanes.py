@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 
-from core.idm import idm_acc
 from core.jit import kernel
-from core.params import A_MAX, B_COMF, PRES, S0, T_GAP, TH0, V0, V, X, Y
+from core.params import PRES, X, Y
 
 
 @kernel
@@ -18,106 +17,13 @@ def at_centre(y: float) -> bool:
 
 
 @kernel
-def share_lane(yi: float, yj: float) -> bool:
-    """Two cars share a lane when |yi - yj| < 1 or one's ceiling equals the other's floor."""
-    return (
-        abs(yi - yj) < 1.0 - 1e-9
-        or math.ceil(yi - 1e-9) == math.floor(yj + 1e-9)
-        or math.ceil(yj - 1e-9) == math.floor(yi + 1e-9)
-    )
-
-
-@kernel
 def occupies(y: float, lane: float) -> bool:
     """A car occupies every lane whose centre is less than one lane away (both lanes while mid-change)."""
     return abs(y - lane) < 1.0 - 1e-9
 
 
-@kernel
-def is_ahead(s: np.ndarray, j: int, i: int) -> bool:
-    """Car j is ahead of car i (ties broken by slot so the order is strict)."""
-    return s[X, j] > s[X, i] or (s[X, j] == s[X, i] and j < i)
-
-
-@kernel
-def leader_in_lane(s: np.ndarray, i: int, lane: float, skip: int) -> int:
-    """Nearest car ahead of i occupying `lane`, ignoring slot `skip`; -1 if none."""
-    best = -1
-    for j in range(s.shape[1]):
-        if j == i or j == skip or s[PRES, j] < 0.5 or not occupies(s[Y, j], lane):
-            continue
-        if is_ahead(s, j, i) and (best < 0 or s[X, j] < s[X, best]):
-            best = j
-    return best
-
-
-@kernel
-def follower_in_lane(s: np.ndarray, i: int, lane: float, skip: int) -> int:
-    """Nearest car behind i occupying `lane`, ignoring slot `skip`; -1 if none."""
-    best = -1
-    for j in range(s.shape[1]):
-        if j == i or j == skip or s[PRES, j] < 0.5 or not occupies(s[Y, j], lane):
-            continue
-        if is_ahead(s, i, j) and (best < 0 or s[X, j] > s[X, best]):
-            best = j
-    return best
-
-
-@kernel
-def leader_shared(s: np.ndarray, i: int) -> int:
-    """Nearest car ahead of i that shares a lane with it; -1 if none."""
-    xs = s[X]
-    ys = s[Y]
-    ps = s[PRES]
-    xi = xs[i]
-    yi = ys[i]
-    best = -1
-    bx = 0.0
-    for j in range(s.shape[1]):
-        if j == i or ps[j] < 0.5 or not share_lane(yi, ys[j]):
-            continue
-        xj = xs[j]
-        if (xj > xi or (xj == xi and j < i)) and (best < 0 or xj < bx):
-            best = j
-            bx = xj
-    return best
-
-
-@kernel
-def follower_shared(s: np.ndarray, i: int) -> int:
-    """Nearest car behind i that shares a lane with it; -1 if none."""
-    xs = s[X]
-    ys = s[Y]
-    ps = s[PRES]
-    xi = xs[i]
-    yi = ys[i]
-    best = -1
-    bx = 0.0
-    for j in range(s.shape[1]):
-        if j == i or ps[j] < 0.5 or not share_lane(yi, ys[j]):
-            continue
-        xj = xs[j]
-        if (xi > xj or (xi == xj and i < j)) and (best < 0 or xj > bx):
-            best = j
-            bx = xj
-    return best
-
-
-@kernel
-def idm_behind(s: np.ndarray, i: int, lead: int, l_car: float, free_gap: float) -> float:
-    """IDM acceleration of car i behind car `lead` (-1: free road), with i's own parameters."""
-    v = s[V, i]
-    if lead < 0:
-        gap = free_gap
-        vl = v
-    else:
-        gap = s[X, lead] - s[X, i] - l_car
-        vl = s[V, lead]
-    return idm_acc(v, vl, gap, s[TH0 + V0, i], s[TH0 + T_GAP, i], s[TH0 + S0, i], s[TH0 + A_MAX, i], s[TH0 + B_COMF, i])
-
-
 # Neighbour tables (int64, rows x max(C, n_lanes + 2)) built once per step by build_tables and read by the step:
-# T_ORDER[p] the slot of the p-th present car from the front (x descending, ties: lower slot first, as is_ahead);
+# T_ORDER[p] the slot of the p-th present car from the front (x descending, ties: lower slot first);
 # T_POS[i] its position in that order (-1: absent); T_LO / T_HI the lowest / highest lane car i occupies (equal at a
 # centre); T_LAST scratch; rows T_LEAD + lane and T_LEAD + (n_lanes + 2) + lane, lane = 0..n_lanes+1, the nearest car
 # ahead / behind car i occupying `lane` (-1: none), filled for the lanes from T_LO - 1 to T_HI + 1 of car i only.

@@ -41,7 +41,7 @@ class LaneChangeModel:
         self._rnd_u = self._rnd[:c]  # views the numpy draws fill (same stream as core.step.draw_step_randoms)
         self._rnd_z = self._rnd[c:]
         self._info = np.empty(P.N_INFO)
-        self._scratch = np.empty((4, max(c, 8)))  # step_core's work rows (3, C) and its theta scratch
+        self._scratch = np.empty((4, max(c, P.N_THETA)))  # step_core's work rows (3, C) and its theta scratch
 
     @property
     def gamma(self) -> float:
@@ -92,7 +92,7 @@ class LaneChangeModel:
 
     def _refuse(self, state: State, action: int, rnd: np.ndarray) -> None:
         """Raise the reason why _transition refused the step."""
-        if rnd.shape != (state.capacity + 10,) or state.capacity != self.settings.capacity:
+        if rnd.shape != (P.n_rand(state.capacity),) or state.capacity != self.settings.capacity:
             raise ValueError(f"state capacity {state.capacity} does not match the model's {self.settings.capacity}")
         raise ValueError(f"action {action} is not legal in this state")
 
@@ -115,7 +115,7 @@ def _transition(
     the action is not legal (or the random vector / scratch do not fit the state).
     """
     C = s.shape[1]
-    if action < 0 or action >= P.N_ACTIONS or rnd.shape[0] != C + 10 or scratch.shape[1] < C:
+    if action < 0 or action >= P.N_ACTIONS or rnd.shape[0] != P.n_rand(C) or scratch.shape[1] < C:
         return False, 0.0, 0, 0, False, 0.0, -1
     mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
     acc = np.empty(P.N_ACTIONS)
@@ -123,7 +123,9 @@ def _transition(
     legal_actions(s, pv, mask, acc, lat)
     if not mask[action]:
         return False, 0.0, 0, 0, False, 0.0, -1
-    step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, scratch[:3, :C], scratch[3, :8])
+    step_core(
+        s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, scratch[:3, :C], scratch[3, : P.N_THETA]
+    )
     return (
         True,
         info[P.I_REWARD],

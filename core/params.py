@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.jit import kernel
+
 # Behaviour parameter indices (SPEC §2 table order).
 V0, T_GAP, S0, A_MAX, B_COMF, POLITE, B_SAFE, A_THR = range(8)
 N_THETA = 8
@@ -64,9 +66,12 @@ P_TH_HI = 33  # 8 values: the aggressive end
 P_TH_NORMAL = 41  # 8 values: the normal driver
 N_P = 49
 
-# Ego actions (SPEC §5): index 3*i + j with acc in {-1, 0, 1}[i] and lateral in {-1, 0, +1}[j]; 9 is the brake.
+# Ego actions (SPEC §5): index N_LAT*i + j with acc in {-1, 0, 1}[i] and lateral in {-1, 0, +1}[j]; 9 is the brake.
 N_ACTIONS = 10
+N_LAT = 3  # lateral choices per acceleration: right, keep, left
+LAT_KEEP = 1  # j of "keep the lane"
 BRAKE = 9
+COAST_LEFT = N_LAT * 1 + 2  # acceleration 0, move left (towards the target lane): the heuristic's lane change
 ACTION_ACC = np.array([-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.nan])
 ACTION_LAT = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1, 0], dtype=np.int64)
 ACTION_NAMES = tuple(
@@ -83,6 +88,11 @@ I_REWARD, I_TERM, I_NHARD, I_UNSAFE, I_SLOW, I_MINV, I_LANE_REACHED, I_EGO_LAT, 
 N_INFO = 9
 
 
+N_STEP_NORMALS = 10
+"""Standard normals one step draws after its C noise uniforms: 9 copula normals and one entry-speed normal."""
+
+
+@kernel
 def n_rand(capacity: int) -> int:
     """Random numbers one step consumes: one noise uniform per slot, 9 copula normals and one speed normal."""
-    return capacity + 10
+    return capacity + N_STEP_NORMALS

@@ -15,12 +15,12 @@ from core.step import draw_step_randoms, step_core
 def warm_up(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, steps: int) -> None:
     """Run `steps` world steps in place with the ego as an IDM car, then reset distance, time and step count."""
     C = s.shape[1]
-    rnd = np.empty(C + 10)
+    rnd = np.empty(P.n_rand(C))
     s2 = np.empty_like(s)
     meta2 = np.empty_like(meta)
     info = np.empty(P.N_INFO)
     work = np.empty((3, C))
-    th = np.empty(8)
+    th = np.empty(P.N_THETA)
     for _ in range(steps):
         draw_step_randoms(rng, rnd, C)
         step_core(s, meta, 0.0, 0, True, rnd, pv, s2, meta2, info, work, th)

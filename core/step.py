@@ -68,6 +68,7 @@ from core.params import (
     V,
     X,
     Y,
+    n_rand,
 )
 
 W_ACC, W_DIR, W_ORDER = range(3)
@@ -384,5 +385,5 @@ def draw_step_randoms(rng: np.random.Generator, rnd: np.ndarray, capacity: int) 
     """Fill one step's random numbers: `capacity` uniforms, then 10 standard normals (fixed count for CRN)."""
     for i in range(capacity):
         rnd[i] = rng.random()
-    for i in range(capacity, capacity + 10):
+    for i in range(capacity, n_rand(capacity)):
         rnd[i] = rng.standard_normal()

@@ -152,13 +152,11 @@ class JobSpec(BaseModel):
             return data
         data = {k: v for k, v in data.items() if v is not None}
         study = data.get("study", "custom")
-        preset = PRESETS.get(study) if isinstance(study, str) else None
-        if preset is None:  # an unknown study is reported on its own, not with every grid field missing
-            preset = PRESETS["custom"]
-        if preset is not None:
-            for key, value in preset.items():
-                if key not in data:
-                    data[key] = value
+        # An unknown study takes the custom grid, so it is reported on its own, not with every grid field missing.
+        preset = PRESETS.get(study, PRESETS["custom"]) if isinstance(study, str) else PRESETS["custom"]
+        for key, value in preset.items():
+            if key not in data:
+                data[key] = value
         planners = data.get("planners")
         if planners == "all" or planners == ["all"]:
             data["planners"] = list(PAPER_PLANNERS)

@@ -43,7 +43,7 @@ class Belief:
         self.m = m
         self.pv = settings.vector()
         self.pv[P.P_ENTRY] = 0.0
-        self.theta = np.zeros((capacity, m, 8))
+        self.theta = np.zeros((capacity, m, P.N_THETA))
         self.weights = np.zeros((capacity, m))
         self.u = np.zeros((capacity, m))
         self.ids = np.full(capacity, -1, dtype=np.int64)

@@ -69,14 +69,14 @@ def propagate_and_weigh(
     a = s.copy()
     b = np.empty_like(s)
     mb = np.empty_like(meta)
-    rnd = np.empty(C + 10)
+    rnd = np.empty(P.n_rand(C))
     info = np.empty(P.N_INFO)
     work = np.empty((3, C))
-    th = np.empty(8)
+    th = np.empty(P.N_THETA)
     for m in range(M):
         for c in range(1, C):
             if tracked[c]:
-                for k in range(8):
+                for k in range(P.N_THETA):
                     a[P.TH0 + k, c] = thetas[c, m, k]
         for i in range(C):
             rnd[i] = rng.random()

@@ -7,6 +7,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from core import params as P
 from core.state import State
 
 
@@ -36,8 +37,8 @@ class Decision:
     action: int
     plan_ms: float
     iterations: int
-    q: np.ndarray = field(default_factory=lambda: np.full(10, np.nan))  # root action values (NaN: not legal)
-    n: np.ndarray = field(default_factory=lambda: np.zeros(10, dtype=np.int64))  # root action visit counts
+    q: np.ndarray = field(default_factory=lambda: np.full(P.N_ACTIONS, np.nan))  # root action values (NaN: not legal)
+    n: np.ndarray = field(default_factory=lambda: np.zeros(P.N_ACTIONS, dtype=np.int64))  # root action visit counts
     tree: dict[str, Any] | None = None  # flat arrays, see core.planners.tree
 
 

@@ -52,7 +52,7 @@ def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.n
     for c in range(1, s.shape[1]):
         if s[P.PRES, c] > 0.5:
             draw_theta(rng, pv, th)
-            for k in range(8):
+            for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = th[k]
 
 
@@ -72,11 +72,11 @@ def draw_from_belief(
             continue
         if tracked[c]:
             i = sample_index(bel_cdf[c], rng.random())
-            for k in range(8):
+            for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = bel_theta[c, i, k]
         else:
             draw_theta(rng, pv, th)
-            for k in range(8):
+            for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = th[k]
 
 
@@ -101,10 +101,10 @@ def rollout(
     b = np.empty_like(s)
     ma = meta.copy()
     mb = np.empty_like(meta)
-    rnd = np.empty(C + 10)
+    rnd = np.empty(P.n_rand(C))
     info = np.empty(P.N_INFO)
     work = np.empty((3, C))
-    th = np.empty(8)
+    th = np.empty(P.N_THETA)
     gamma = pv[P.P_GAMMA]
     disc = 1.0
     total = 0.0

@@ -55,10 +55,10 @@ def dpw_search(
     gamma = pv[P.P_GAMMA]
     cur = np.empty((NF, C))
     curm = np.empty(P.N_META)
-    rnd = np.empty(C + 10)
+    rnd = np.empty(P.n_rand(C))
     info = np.zeros(P.N_INFO)
     work = np.empty((3, C))
-    th = np.empty(8)
+    th = np.empty(P.N_THETA)
     path_a = np.empty(depth + 1, dtype=np.int64)
     path_r = np.empty(depth + 1)
     redraw = mode == MODE_NAIVE

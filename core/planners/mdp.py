@@ -36,7 +36,7 @@ from core.state import State
 def belief_arrays(belief: Belief | None, capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(particles (C, M, 8), cumulative weights (C, M), tracked (C,)) for the compiled searches."""
     if belief is None:
-        return np.zeros((capacity, 1, 8)), np.ones((capacity, 1)), np.zeros(capacity, dtype=np.bool_)
+        return np.zeros((capacity, 1, P.N_THETA)), np.ones((capacity, 1)), np.zeros(capacity, dtype=np.bool_)
     return belief.theta, belief.cdf(), belief.ids >= 0
 
 
@@ -101,8 +101,8 @@ class DPWPlanner:
         self.mode = MODE_NAIVE if name in NAIVE_PLANNERS else MODE_QMDP if name == "qmdp" else MODE_MDP
         self.needs_true_state = name == "omniscient"
         if name == "assume-normal":  # entering cars are the single normal driver too
-            self.pv[P.P_TH_LO : P.P_TH_LO + 8] = P.ASSUMED_NORMAL
-            self.pv[P.P_TH_HI : P.P_TH_HI + 8] = P.ASSUMED_NORMAL
+            self.pv[P.P_TH_LO : P.P_TH_LO + P.N_THETA] = P.ASSUMED_NORMAL
+            self.pv[P.P_TH_HI : P.P_TH_HI + P.N_THETA] = P.ASSUMED_NORMAL
         if name == "mean-state-mdp":
             self.belief_kind: str | None = AGGRESSIVENESS
         elif name == "qmdp":
@@ -121,7 +121,7 @@ class DPWPlanner:
             root.theta[others] = aggressiveness_to_theta(mu[others], self.model.settings)
         elif self.name != "omniscient":
             lo, hi = self.model.settings.theta_bounds()
-            root.theta[others] = lo + rng.random((len(others), 8)) * (hi - lo)
+            root.theta[others] = lo + rng.random((len(others), P.N_THETA)) * (hi - lo)
         return root
 
     def plan(self, obs: State, belief: Belief | None, rng: np.random.Generator) -> Decision:

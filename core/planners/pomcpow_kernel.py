@@ -37,7 +37,7 @@ def draw_from_node(
             p = p_next[p]
         if total <= 0.0:
             draw_theta(rng, pv, th)
-            for k in range(8):
+            for k in range(P.N_THETA):
                 cur[P.TH0 + k, c] = th[k]
             continue
         u = rng.random() * total
@@ -50,7 +50,7 @@ def draw_from_node(
                 if u <= 0.0:
                     break
             p = p_next[p]
-        for k in range(8):
+        for k in range(P.N_THETA):
             cur[P.TH0 + k, c] = p_theta[last, k, c]
 
 
@@ -103,10 +103,10 @@ def pomcpow_search(
     curm = np.empty(P.N_META)
     nxt = np.empty((NF, C))
     nxtm = np.empty(P.N_META)
-    rnd = np.empty(C + 10)
+    rnd = np.empty(P.n_rand(C))
     info = np.zeros(P.N_INFO)
     work = np.empty((3, C))
-    th = np.empty(8)
+    th = np.empty(P.N_THETA)
     path_a = np.empty(depth + 1, dtype=np.int64)
     path_r = np.empty(depth + 1)
     for _ in range(iterations):

@@ -55,7 +55,7 @@ class HeuristicPlanner:
     belief_kind = None
     needs_true_state = False
 
-    def __init__(self, model: LaneChangeModel, settings: PlannerSettings) -> None:
+    def __init__(self, model: LaneChangeModel) -> None:
         self.model = model
 
     def plan(self, obs: State, belief: object, rng: np.random.Generator) -> Decision:
@@ -67,7 +67,7 @@ class HeuristicPlanner:
 def make_planner(name: str, model: LaneChangeModel, settings: PlannerSettings) -> Planner:
     """Build the planner `name` for the planning model."""
     if name == "heuristic":
-        return HeuristicPlanner(model, settings)
+        return HeuristicPlanner(model)
     if name == "pomcpow":
         from core.planners.pomcpow import POMCPOWPlanner
 

@@ -459,8 +459,3 @@ class ViserView:
         if self.error:
             lines.append(f"error: {self.error}")
         g["status"].content = "  \n".join(lines)
-
-
-def start_viser_view(host: str, port: int, **kwargs: Any) -> ViserView:
-    """Start a view (raises PortInUseError when the port is taken)."""
-    return ViserView(host, port, **kwargs).start()
