@@ -66,10 +66,9 @@ def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
     for _ in range(repeats):
         b = make_belief(kind, st, s, rng)
         a = model.heuristic(s)
-        _, acc, lat = model.actions(s)
         r = model.step(s, a, rng)
         t0 = time.perf_counter()
-        b.update(s.observation(), acc[a], lat[a], r.state.observation(), rng)
+        b.update(s.observation(), a, r.state.observation(), rng)
         times.append((time.perf_counter() - t0) * 1e3)
     return float(np.median(times)), len(s.others())
 

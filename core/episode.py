@@ -113,17 +113,10 @@ class Episode:
         view = prev if getattr(self.planner, "needs_true_state", False) else obs
         decision = self.planner.plan(view, self.belief, self.streams.planner)
         self.last_decision = decision
-        _, acc, lat = self.world.actions(prev)
         res: StepResult = self.world.step(prev, decision.action, self.streams.world)
         self.state = res.state
         if self.belief is not None and not res.terminal:
-            self.belief.update(
-                obs,
-                float(acc[decision.action]),
-                int(lat[decision.action]),
-                res.state.observation(),
-                self.streams.filter,
-            )
+            self.belief.update(obs, decision.action, res.state.observation(), self.streams.filter)
         self.steps += 1
         self.hard_brakes += res.hard_brakes
         self.unsafe = self.unsafe or res.unsafe

@@ -11,6 +11,7 @@ import numpy as np
 from core import params as P
 from core.copula import aggressiveness
 from core.episode import Episode, EpisodeConfig, StepRecord
+from core.filters import Belief
 from core.planners.tree import tree_to_json
 from core.settings import ModelSettings
 from core.state import State
@@ -85,7 +86,7 @@ def belief_out(ep: Episode, bins: int, particles: int, rng: np.random.Generator)
     state = ep.state
     world = ep.world.settings
     belief = ep.belief
-    kind = "none" if belief is None else str(getattr(belief, "kind", type(belief).__name__))
+    kind = "none" if belief is None else str(belief.kind)
     true_agg = aggressiveness(state.theta, world)
     cars = []
     for c in state.others():
@@ -96,44 +97,26 @@ def belief_out(ep: Episode, bins: int, particles: int, rng: np.random.Generator)
             "true_theta": {n: float(v) for n, v in zip(P.THETA_NAMES, state.theta[c], strict=True)},
             "true_aggressiveness": float(true_agg[c]),
         }
-        if belief is not None:
-            car.update(_car_belief(belief, c, int(state.ids[c]), bins, particles, rng))
+        if belief is not None and belief.tracks(c, int(state.ids[c])):
+            car.update(_car_belief(belief, c, bins, particles, rng))
         cars.append(car)
     return {"id": "", "steps": ep.steps, "kind": kind, "parameters": list(P.THETA_NAMES), "cars": cars}
 
 
-def _car_belief(belief: Any, c: int, car_id: int, bins: int, n_sample: int, rng: np.random.Generator) -> dict:
-    """Histogram, means and a particle sample of slot c of a core.filters Belief (empty if it does not track c)."""
-    ids = getattr(belief, "ids", None)
-    weights = getattr(belief, "weights", None)
-    theta = getattr(belief, "theta", None)
-    if ids is None or weights is None or theta is None or c >= len(ids) or int(ids[c]) != car_id:
+def _car_belief(belief: Belief, c: int, bins: int, n_sample: int, rng: np.random.Generator) -> dict:
+    """Histogram, means and a particle sample of tracked slot c (empty when it has no usable weights)."""
+    stats = belief.car_stats(c)
+    if stats is None:
         return {}
-    w = np.asarray(weights[c], dtype=float)
-    total = w.sum()
-    if not np.isfinite(total) or total <= 0:
-        return {}
-    w = w / total
-    th = np.asarray(theta[c], dtype=float)
-    settings = getattr(belief, "settings", None)
-    u = getattr(belief, "u", None)
-    if getattr(belief, "kind", "") == "aggressiveness" and u is not None:
-        agg = np.asarray(u[c], dtype=float)
-    else:
-        agg = aggressiveness(th, settings) if settings is not None else np.full(len(w), np.nan)
-    agg = np.clip(np.nan_to_num(agg, nan=0.5), 0.0, 1.0)
-    hist, edges = np.histogram(agg, bins=bins, range=(0.0, 1.0), weights=w)
-    mean_theta = w @ th
-    mean_agg = float(w @ agg)
-    std_agg = float(np.sqrt(max(float(w @ (agg - mean_agg) ** 2), 0.0)))
+    hist, edges = belief.histogram(c, "aggressiveness", bins)
     out: dict[str, Any] = {
-        "n_particles": len(w),
-        "mean_theta": {n: float(v) for n, v in zip(P.THETA_NAMES, mean_theta, strict=True)},
-        "mean_aggressiveness": mean_agg,
-        "std_aggressiveness": std_agg,
+        "n_particles": stats.n_particles,
+        "mean_theta": {n: float(v) for n, v in zip(P.THETA_NAMES, stats.mean_theta, strict=True)},
+        "mean_aggressiveness": stats.mean_aggressiveness,
+        "std_aggressiveness": stats.std_aggressiveness,
         "histogram": {"edges": edges.tolist(), "weights": hist.tolist()},
     }
     if n_sample > 0:
-        pick = rng.choice(len(w), size=min(n_sample, len(w)), replace=True, p=w)
-        out["particles"] = agg[pick].tolist()
+        agg = np.clip(np.nan_to_num(belief.car_aggressiveness(c), nan=0.5), 0.0, 1.0)
+        out["particles"] = agg[belief.sample(c, n_sample, rng)].tolist()
     return out

@@ -213,69 +213,6 @@ def test_assume_normal_prunes_for_its_single_driver_and_the_world_follows() -> N
     assert rec["terminal"] in ("lane", "distance", "steps")
 
 
-def follow_filter(kind: str, rho: float, seed: int, steps: int = 20):
-    model = LaneChangeModel(ModelSettings(rho=rho))
-    streams = EpisodeStreams.from_seed(seed)
-    s = model.initial_state(streams.scene)
-    b = make_belief(kind, model.settings, s, streams.filter)
-    c = int(s.others()[0])
-    cid = s.ids[c]
-    for _ in range(steps):
-        a = model.heuristic(s)
-        _, acc, lat = model.actions(s)
-        r = model.step(s, a, streams.world)
-        b.update(s.observation(), acc[a], lat[a], r.state.observation(), streams.filter)
-        assert np.isfinite(b.weights).all()
-        s = r.state
-        if r.terminal or not s.present[c] or s.ids[c] != cid:
-            break
-    return b, s, c, model
-
-
-def test_aggressiveness_filter_concentrates_near_truth() -> None:
-    errs = []
-    for seed in range(4):
-        b, s, c, model = follow_filter(AGGRESSIVENESS, 1.0, seed)
-        if b.ids[c] != s.ids[c]:
-            continue
-        truth = aggressiveness(s.theta[c], model.settings)
-        sd = np.sqrt(b.weights[c] @ (b.u[c] - b.mean_u()[c]) ** 2)
-        assert sd < 0.2, "narrower than the uniform prior (0.29)"
-        errs.append(abs(b.mean_u()[c] - truth))
-    assert errs and np.mean(errs) < 0.12
-
-
-def test_joint_filter_v0_near_truth() -> None:
-    errs = []
-    for seed in range(4):
-        b, s, c, _ = follow_filter(JOINT, 0.0, seed)
-        if b.ids[c] != s.ids[c]:
-            continue
-        assert b.std_theta()[c, P.V0] < 2.5, "narrower than the prior's 3.25 m/s"
-        errs.append(abs(b.mean_theta()[c, P.V0] - s.theta[c, P.V0]))
-    assert errs and np.mean(errs) < 1.5
-
-
-def test_new_car_gets_prior_belief() -> None:
-    model, s, streams = busy_state(seed=2)
-    b = make_belief(JOINT, model.settings, s, streams.filter)
-    for _ in range(40):
-        a = model.heuristic(s)
-        _, acc, lat = model.actions(s)
-        r = model.step(s, a, streams.world)
-        b.update(s.observation(), acc[a], lat[a], r.state.observation(), streams.filter)
-        if r.entered_slot >= 0:
-            c = r.entered_slot
-            assert b.ids[c] == r.state.ids[c]
-            assert np.allclose(b.weights[c], 1.0 / b.m)
-            assert abs(b.mean_theta()[c, P.V0] - 33.3) < 0.5
-            return
-        s = r.state
-        if r.terminal:
-            break
-    pytest.skip("no car entered in this scene")
-
-
 @pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
 @pytest.mark.parametrize("name", SEARCH)
 def test_every_planner_completes_episodes(name: str, rho: float) -> None:

@@ -1,5 +1,21 @@
 """Per-car particle filters over the hidden behaviour parameters (SPEC §6)."""
 
-from core.filters.belief import Belief, FilterSettings, make_belief
+from core.filters.belief import (
+    AggressivenessBelief,
+    Belief,
+    BeliefKind,
+    CarStats,
+    FilterSettings,
+    JointBelief,
+    make_belief,
+)
 
-__all__ = ["Belief", "FilterSettings", "make_belief"]
+__all__ = [
+    "AggressivenessBelief",
+    "Belief",
+    "BeliefKind",
+    "CarStats",
+    "FilterSettings",
+    "JointBelief",
+    "make_belief",
+]

@@ -1,24 +1,40 @@
-"""Beliefs over each car's behaviour: the joint 8-parameter filter and the aggressiveness filter (SPEC §6).
+"""Beliefs over each car's behaviour (SPEC §6): the joint 8-parameter filter and the aggressiveness filter, two types
+behind one protocol (`Belief`), updated with the ego's action like a POMDPs.jl updater's ``update(up, b, a, o)``.
 
-A Belief keeps, per state slot c, ``theta[c]`` (M, 8) particles, ``weights[c]`` (M,) and, for the aggressiveness
-filter, ``u[c]`` (M,); ``ids[c]`` is the car id the slot's filter tracks (-1: none).  Slots follow the state's slots,
-which a car keeps from entry to exit.
+Both keep, per state slot c, ``theta[c]`` (M, 8) particles and normalised ``weights[c]`` (M,); ``ids[c]`` is the
+car id the slot's filter tracks (-1: none).  Slots follow the state's slots, which a car keeps from entry to exit.
+The aggressiveness filter also keeps each particle's aggressiveness ``u[c]`` (M,), from which its theta follows.
+Consumers (planners, server converters, views) call the protocol's methods rather than reading the arrays' meaning
+from a kind string.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
+from typing import Protocol
 
 import numpy as np
 
 from core import params as P
-from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, theta_to_u, u_to_theta
+from core.actions import legal_actions
+from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
 from core.filters.kernels import low_variance_indices, propagate_and_weigh
 from core.settings import ModelSettings
 from core.state import State
 
-JOINT = "joint"
-AGGRESSIVENESS = "aggressiveness"
+
+class BeliefKind(StrEnum):
+    """The two filters of SPEC §6, by the name the API and the planners' table use."""
+
+    JOINT = "joint"
+    AGGRESSIVENESS = "aggressiveness"
+
+
+JOINT = BeliefKind.JOINT
+AGGRESSIVENESS = BeliefKind.AGGRESSIVENESS
+HISTOGRAM_PARAMS: tuple[str, ...] = (*P.THETA_NAMES, "aggressiveness")
+"""What `Belief.histogram` bins: one of the 8 behaviour parameters or the aggressiveness."""
 
 
 @dataclass(frozen=True)
@@ -31,13 +47,54 @@ class FilterSettings:
     jitter_min_std: float = 0.01
 
 
-class Belief:
-    """Weighted behaviour particles for every car in the scene, updated after each observed step."""
+@dataclass(frozen=True)
+class CarStats:
+    """One tracked car's posterior summary: weighted means and standard deviations."""
 
-    def __init__(self, kind: str, settings: ModelSettings, capacity: int, m: int, fs: FilterSettings) -> None:
-        if kind not in (JOINT, AGGRESSIVENESS):
-            raise ValueError(f"unknown filter kind {kind!r}")
-        self.kind = kind
+    car_id: int
+    n_particles: int
+    mean_theta: np.ndarray  # (8,)
+    std_theta: np.ndarray  # (8,)
+    mean_aggressiveness: float
+    std_aggressiveness: float
+
+
+class Belief(Protocol):
+    """What planners, the episode loop and the views use of a belief (SPEC §6)."""
+
+    kind: BeliefKind
+    settings: ModelSettings
+    ids: np.ndarray  # (C,) tracked car id per slot, -1: none
+    theta: np.ndarray  # (C, M, 8) particles
+    weights: np.ndarray  # (C, M) normalised weights
+
+    def update(self, obs: State, action: int, next_obs: State, rng: np.random.Generator) -> None: ...
+
+    def tracks(self, c: int, car_id: int | None = None) -> bool: ...
+
+    def car_aggressiveness(self, c: int) -> np.ndarray: ...
+
+    def car_stats(self, c: int) -> CarStats | None: ...
+
+    def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray: ...
+
+    def cdf(self) -> np.ndarray: ...
+
+    def mean_u(self) -> np.ndarray: ...
+
+
+class ParticleBelief:
+    """Weighted behaviour particles for every car in the scene, updated after each observed step (SPEC §6).
+
+    The two filters differ in their prior draw, in what they do after resampling (the aggressiveness filter
+    jitters) and in how a particle's aggressiveness is read; subclasses supply those three.
+    """
+
+    kind: BeliefKind
+
+    def __init__(self, settings: ModelSettings, capacity: int, m: int, fs: FilterSettings) -> None:
         self.settings = settings
         self.fs = fs
         self.m = m
@@ -45,16 +102,23 @@ class Belief:
         self.pv[P.P_ENTRY] = 0.0
         self.theta = np.zeros((capacity, m, P.N_THETA))
         self.weights = np.zeros((capacity, m))
-        self.u = np.zeros((capacity, m))
         self.ids = np.full(capacity, -1, dtype=np.int64)
 
+    # -- what the two filters do differently
+    def _draw_prior(self, c: int, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def _after_resample(self, c: int, pick: np.ndarray, rng: np.random.Generator) -> None:
+        """Hook after slot c's particles were resampled to `pick` (theta already permuted)."""
+
+    def car_aggressiveness(self, c: int) -> np.ndarray:
+        """Aggressiveness in [0, 1] of each of slot c's particles (M,)."""
+        return aggressiveness(self.theta[c], self.settings)
+
+    # -- shared
     def init_car(self, c: int, car_id: int, rng: np.random.Generator) -> None:
         """(Re-)initialise slot c from the prior Θ."""
-        if self.kind == JOINT:
-            self.theta[c] = u_to_theta(sample_u(self.settings, self.m, rng), self.settings)
-        else:
-            self.u[c] = rng.random(self.m)
-            self.theta[c] = aggressiveness_to_theta(self.u[c], self.settings)
+        self._draw_prior(c, rng)
         self.weights[c] = 1.0 / self.m
         self.ids[c] = car_id
 
@@ -67,18 +131,28 @@ class Belief:
             elif self.ids[c] != ids[c]:
                 self.init_car(c, int(ids[c]), rng)
 
-    def update(self, prev: State, action_acc: float, action_lat: int, obs: State, rng: np.random.Generator) -> None:
+    def action_inputs(self, obs: State, action: int) -> tuple[float, int]:
+        """The ego's acceleration and lateral direction of `action` in `obs` (SPEC §5), as the world executes it."""
+        mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
+        acc = np.empty(P.N_ACTIONS)
+        lat = np.empty(P.N_ACTIONS, dtype=np.int64)
+        legal_actions(obs.data, self.pv, mask, acc, lat)
+        return float(acc[action]), int(lat[action])
+
+    def update(self, obs: State, action: int, next_obs: State, rng: np.random.Generator) -> None:
         """Resample, propagate jointly through the simulator, weigh by the observed step (SPEC §6).
 
-        Every car of `prev` with a filter moves with its particles; a car without one (none in normal use) moves as
-        the normal driver.  Cars still in `obs` are weighed; departed cars are dropped and new ones get the prior.
+        Every car of `obs` with a filter moves with its particles; a car without one (none in normal use) moves as
+        the normal driver.  Cars still in `next_obs` are weighed; departed cars are dropped and new ones get the
+        prior.
         """
-        C = prev.capacity
-        present = prev.present
+        ego_acc, ego_lat = self.action_inputs(obs, action)
+        C = obs.capacity
+        present = obs.present
         tracked = np.zeros(C, dtype=np.bool_)
-        tracked[1:] = present[1:] & (self.ids[1:] == prev.ids[1:])
-        weigh = tracked & obs.present & (obs.ids == prev.ids)
-        base = prev.copy()
+        tracked[1:] = present[1:] & (self.ids[1:] == obs.ids[1:])
+        weigh = tracked & next_obs.present & (next_obs.ids == obs.ids)
+        base = obs.copy()
         loose = np.flatnonzero(present & ~tracked)
         base.theta[loose[loose > 0]] = P.NORMAL
         idx = np.empty(self.m, dtype=np.int64)
@@ -86,44 +160,28 @@ class Belief:
             low_variance_indices(self.weights[c], self.m, rng.random(), idx)
             pick = idx[rng.permutation(self.m)]
             self.theta[c] = self.theta[c][pick]
-            if self.kind == AGGRESSIVENESS:
-                self.u[c] = self.u[c][pick]
-                self._jitter(c, rng)
+            self._after_resample(c, pick, rng)
         w = np.zeros((C, self.m))
         propagate_and_weigh(
-            base.data,
-            base.meta,
-            self.theta,
-            tracked,
-            weigh,
-            float(action_acc),
-            int(action_lat),
-            obs.data,
-            self.pv,
-            rng,
-            w,
+            base.data, base.meta, self.theta, tracked, weigh, ego_acc, ego_lat, next_obs.data, self.pv, rng, w
         )
         for c in np.flatnonzero(weigh):
             total = w[c].sum()
             if not np.isfinite(total) or total <= 0.0:
-                self.init_car(c, int(obs.ids[c]), rng)
+                self.init_car(c, int(next_obs.ids[c]), rng)
             else:
                 self.weights[c] = w[c] / total
-        self.sync(obs, rng)
-
-    def _jitter(self, c: int, rng: np.random.Generator) -> None:
-        """Aggressiveness filter: jitter 5% of the resampled particles by the particles' standard deviation."""
-        u = self.u[c]
-        std = max(float(u.std()), self.fs.jitter_min_std)
-        hit = rng.random(self.m) < self.fs.jitter_prob
-        n = int(hit.sum())
-        if n:
-            u[hit] = np.clip(u[hit] + std * rng.standard_normal(n), 0.0, 1.0)
-            self.theta[c][hit] = aggressiveness_to_theta(u[hit], self.settings)
+        self.sync(next_obs, rng)
 
     def cdf(self) -> np.ndarray:
         """Per-slot cumulative weights (C, M), for drawing particles in the planners."""
         return np.cumsum(self.weights, axis=1)
+
+    def tracks(self, c: int, car_id: int | None = None) -> bool:
+        """Whether slot c has a filter (tracking car `car_id`, when given)."""
+        if not 0 <= c < len(self.ids) or self.ids[c] < 0:
+            return False
+        return car_id is None or int(self.ids[c]) == int(car_id)
 
     def tracked_slots(self) -> np.ndarray:
         return np.nonzero(self.ids >= 0)[0]
@@ -132,10 +190,7 @@ class Belief:
         """Per-slot posterior mean aggressiveness (C,); NaN for untracked slots."""
         out = np.full(len(self.ids), np.nan)
         for c in self.tracked_slots():
-            if self.kind == AGGRESSIVENESS:
-                out[c] = float(self.weights[c] @ self.u[c])
-            else:
-                out[c] = float(self.weights[c] @ aggressiveness(self.theta[c], self.settings))
+            out[c] = float(self.weights[c] @ self.car_aggressiveness(c))
         return out
 
     def mean_theta(self) -> np.ndarray:
@@ -148,27 +203,99 @@ class Belief:
         var = np.einsum("cm,cmk->ck", self.weights, (self.theta - mu[:, None, :]) ** 2)
         return np.sqrt(np.maximum(var, 0.0))
 
-    def summary(self, bins: int = 20) -> list[dict]:
-        """Per-car histograms of aggressiveness and per-parameter means and standard deviations."""
-        out = []
-        mu = self.mean_theta()
-        sd = self.std_theta()
-        mean_u = self.mean_u()
-        for c in self.tracked_slots():
-            agg = self.u[c] if self.kind == AGGRESSIVENESS else theta_to_u(self.theta[c], self.settings).mean(axis=1)
-            hist, edges = np.histogram(np.clip(agg, 0, 1), bins=bins, range=(0.0, 1.0), weights=self.weights[c])
-            out.append(
-                {
-                    "slot": int(c),
-                    "id": int(self.ids[c]),
-                    "mean_aggressiveness": float(mean_u[c]),
-                    "hist": hist.tolist(),
-                    "edges": edges.tolist(),
-                    "mean": dict(zip(P.THETA_NAMES, mu[c].tolist(), strict=True)),
-                    "std": dict(zip(P.THETA_NAMES, sd[c].tolist(), strict=True)),
-                }
-            )
-        return out
+    def _normalised(self, c: int) -> np.ndarray | None:
+        """Slot c's weights summing to one, or None when it has no usable weights."""
+        if not self.tracks(c):
+            return None
+        w = self.weights[c]
+        total = w.sum()
+        if not np.isfinite(total) or total <= 0:
+            return None
+        return w / total
+
+    def car_stats(self, c: int) -> CarStats | None:
+        """Slot c's weighted means and standard deviations (None when the slot is not tracked)."""
+        w = self._normalised(c)
+        if w is None:
+            return None
+        th = self.theta[c]
+        mean = w @ th
+        std = np.sqrt(np.maximum(w @ (th - mean) ** 2, 0.0))
+        agg = self._agg01(c)
+        mean_agg = float(w @ agg)
+        std_agg = float(np.sqrt(max(float(w @ (agg - mean_agg) ** 2), 0.0)))
+        return CarStats(int(self.ids[c]), len(w), mean, std, mean_agg, std_agg)
+
+    def _agg01(self, c: int) -> np.ndarray:
+        """Slot c's particle aggressiveness clipped to [0, 1] (NaN read as 0.5): what summaries and views show."""
+        return np.clip(np.nan_to_num(self.car_aggressiveness(c), nan=0.5), 0.0, 1.0)
+
+    def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted histogram (counts summing to 1, edges) of slot c's particles for `param`.
+
+        `param` is one of core.params.THETA_NAMES (binned over its range of Θ) or "aggressiveness" (over [0, 1]).
+        An untracked slot gives all-zero counts.
+        """
+        if param not in HISTOGRAM_PARAMS:
+            raise ValueError(f"unknown parameter {param!r}; choose from {', '.join(HISTOGRAM_PARAMS)}")
+        if param == "aggressiveness":
+            values, lo, hi = (self._agg01(c) if self.tracks(c) else np.zeros(0)), 0.0, 1.0
+        else:
+            k = P.THETA_NAMES.index(param)
+            a, b = (float(v[k]) for v in self.settings.theta_bounds())
+            lo, hi = min(a, b), max(a, b)
+            values = self.theta[c, :, k] if self.tracks(c) else np.zeros(0)
+        w = self._normalised(c)
+        if w is None:
+            return np.zeros(bins), np.linspace(lo, hi, bins + 1)
+        return np.histogram(values, bins=bins, range=(lo, hi), weights=w)
+
+    def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n particle indices of slot c drawn by weight, with replacement (empty when the slot is not tracked)."""
+        w = self._normalised(c)
+        if w is None or n <= 0:
+            return np.zeros(0, dtype=np.int64)
+        return rng.choice(len(w), size=min(n, len(w)), replace=True, p=w)
+
+
+class JointBelief(ParticleBelief):
+    """The joint filter: particles over all 8 behaviour parameters, drawn from the copula prior Θ (SPEC §6)."""
+
+    kind = BeliefKind.JOINT
+
+    def _draw_prior(self, c: int, rng: np.random.Generator) -> None:
+        self.theta[c] = u_to_theta(sample_u(self.settings, self.m, rng), self.settings)
+
+
+class AggressivenessBelief(ParticleBelief):
+    """The aggressiveness filter: one scalar u per particle (theta follows from it), jittered after resampling."""
+
+    kind = BeliefKind.AGGRESSIVENESS
+
+    def __init__(self, settings: ModelSettings, capacity: int, m: int, fs: FilterSettings) -> None:
+        super().__init__(settings, capacity, m, fs)
+        self.u = np.zeros((capacity, m))
+
+    def _draw_prior(self, c: int, rng: np.random.Generator) -> None:
+        self.u[c] = rng.random(self.m)
+        self.theta[c] = aggressiveness_to_theta(self.u[c], self.settings)
+
+    def _after_resample(self, c: int, pick: np.ndarray, rng: np.random.Generator) -> None:
+        """Carry u along, then jitter 5% of the resampled particles by the particles' standard deviation."""
+        self.u[c] = self.u[c][pick]
+        u = self.u[c]
+        std = max(float(u.std()), self.fs.jitter_min_std)
+        hit = rng.random(self.m) < self.fs.jitter_prob
+        n = int(hit.sum())
+        if n:
+            u[hit] = np.clip(u[hit] + std * rng.standard_normal(n), 0.0, 1.0)
+            self.theta[c][hit] = aggressiveness_to_theta(u[hit], self.settings)
+
+    def car_aggressiveness(self, c: int) -> np.ndarray:
+        return self.u[c]
+
+
+BELIEF_TYPES: dict[BeliefKind, type[ParticleBelief]] = {JOINT: JointBelief, AGGRESSIVENESS: AggressivenessBelief}
 
 
 def make_belief(
@@ -176,7 +303,11 @@ def make_belief(
 ) -> Belief:
     """A belief of the given kind over the cars of `state`, initialised from the prior."""
     fs = fs or FilterSettings()
-    m = fs.m_joint if kind == JOINT else fs.m_aggressiveness
-    b = Belief(kind, settings, state.capacity, m, fs)
+    try:
+        bk = BeliefKind(kind)
+    except ValueError:
+        raise ValueError(f"unknown filter kind {kind!r}") from None
+    m = fs.m_joint if bk == JOINT else fs.m_aggressiveness
+    b = BELIEF_TYPES[bk](settings, state.capacity, m, fs)
     b.sync(state, rng)
     return b

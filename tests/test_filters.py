@@ -1,0 +1,122 @@
+"""The particle filters (SPEC §6): the two belief types behind one protocol, their accuracy and their bookkeeping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import params as P
+from core.copula import aggressiveness
+from core.filters import AggressivenessBelief, JointBelief, make_belief
+from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
+from core.model import LaneChangeModel
+from core.rng import EpisodeStreams
+from core.settings import ModelSettings
+
+
+def busy_state(seed: int = 5, rho: float = 0.0):
+    model = LaneChangeModel(ModelSettings(rho=rho))
+    streams = EpisodeStreams.from_seed(seed)
+    return model, model.initial_state(streams.scene), streams
+
+
+def follow_filter(kind: str, rho: float, seed: int, steps: int = 20):
+    model = LaneChangeModel(ModelSettings(rho=rho))
+    streams = EpisodeStreams.from_seed(seed)
+    s = model.initial_state(streams.scene)
+    b = make_belief(kind, model.settings, s, streams.filter)
+    c = int(s.others()[0])
+    cid = s.ids[c]
+    for _ in range(steps):
+        a = model.heuristic(s)
+        r = model.step(s, a, streams.world)
+        b.update(s.observation(), a, r.state.observation(), streams.filter)
+        assert np.isfinite(b.weights).all()
+        s = r.state
+        if r.terminal or not s.present[c] or s.ids[c] != cid:
+            break
+    return b, s, c, model
+
+
+def test_aggressiveness_filter_concentrates_near_truth() -> None:
+    errs = []
+    for seed in range(4):
+        b, s, c, model = follow_filter(AGGRESSIVENESS, 1.0, seed)
+        if b.ids[c] != s.ids[c]:
+            continue
+        truth = aggressiveness(s.theta[c], model.settings)
+        sd = np.sqrt(b.weights[c] @ (b.u[c] - b.mean_u()[c]) ** 2)
+        assert sd < 0.2, "narrower than the uniform prior (0.29)"
+        errs.append(abs(b.mean_u()[c] - truth))
+    assert errs and np.mean(errs) < 0.12
+
+
+def test_joint_filter_v0_near_truth() -> None:
+    errs = []
+    for seed in range(4):
+        b, s, c, _ = follow_filter(JOINT, 0.0, seed)
+        if b.ids[c] != s.ids[c]:
+            continue
+        assert b.std_theta()[c, P.V0] < 2.5, "narrower than the prior's 3.25 m/s"
+        errs.append(abs(b.mean_theta()[c, P.V0] - s.theta[c, P.V0]))
+    assert errs and np.mean(errs) < 1.5
+
+
+def test_new_car_gets_prior_belief() -> None:
+    model, s, streams = busy_state(seed=2)
+    b = make_belief(JOINT, model.settings, s, streams.filter)
+    for _ in range(40):
+        a = model.heuristic(s)
+        r = model.step(s, a, streams.world)
+        b.update(s.observation(), a, r.state.observation(), streams.filter)
+        if r.entered_slot >= 0:
+            c = r.entered_slot
+            assert b.ids[c] == r.state.ids[c]
+            assert np.allclose(b.weights[c], 1.0 / b.m)
+            assert abs(b.mean_theta()[c, P.V0] - 33.3) < 0.5
+            return
+        s = r.state
+        if r.terminal:
+            break
+    pytest.skip("no car entered in this scene")
+
+
+@pytest.mark.parametrize(("kind", "cls"), [(JOINT, JointBelief), (AGGRESSIVENESS, AggressivenessBelief)])
+def test_belief_protocol_summaries_agree_with_the_particles(kind: str, cls: type) -> None:
+    """car_stats, histogram and sample read the same weighted particles; untracked slots give nothing."""
+    b, s, c, model = follow_filter(kind, 0.5, seed=1, steps=8)
+    assert isinstance(b, cls) and b.kind == kind
+    c = int(b.tracked_slots()[0])
+    st = b.car_stats(c)
+    assert st is not None and st.car_id == b.ids[c] and st.n_particles == b.m
+    np.testing.assert_allclose(st.mean_theta, b.mean_theta()[c])
+    np.testing.assert_allclose(st.std_theta, b.std_theta()[c], atol=1e-9)
+    assert st.mean_aggressiveness == pytest.approx(b.mean_u()[c])
+    agg = b.car_aggressiveness(c)
+    assert agg.shape == (b.m,)
+    if kind == JOINT:
+        np.testing.assert_allclose(agg, aggressiveness(b.theta[c], model.settings))
+    else:
+        np.testing.assert_array_equal(agg, b.u[c])
+    for param in HISTOGRAM_PARAMS:
+        counts, edges = b.histogram(c, param, 10)
+        assert counts.shape == (10,) and edges.shape == (11,)
+        assert counts.sum() == pytest.approx(1.0), f"{param}: every particle falls in the parameter's range"
+    counts, edges = b.histogram(c, "v0", 5)
+    lo, hi = model.settings.theta_bounds()
+    assert edges[0] == pytest.approx(min(lo[P.V0], hi[P.V0])) and edges[-1] == pytest.approx(max(lo[P.V0], hi[P.V0]))
+    with pytest.raises(ValueError, match="unknown parameter"):
+        b.histogram(c, "colour", 5)
+    pick = b.sample(c, 50, np.random.default_rng(0))
+    assert pick.shape == (50,) and (b.weights[c][pick] > 0).all()
+    free = int(np.flatnonzero(b.ids < 0)[-1]) if (b.ids < 0).any() else None
+    if free is not None:
+        assert b.car_stats(free) is None and not b.tracks(free)
+        assert b.histogram(free, "aggressiveness", 4)[0].sum() == 0
+        assert len(b.sample(free, 5, np.random.default_rng(0))) == 0
+
+
+def test_unknown_filter_kind_is_refused() -> None:
+    model, s, streams = busy_state()
+    with pytest.raises(ValueError, match="unknown filter kind"):
+        make_belief("bogus", model.settings, s, streams.filter)
