@@ -87,9 +87,10 @@ class Episode:
         self.planner = make_planner(config.planner, self.plan_model, config.planner_settings())
         self.state: State = self.world.initial_state(self.streams.scene)
         self.belief: Belief | None = None
-        kind = getattr(self.planner, "belief_kind", None)
-        if kind is not None:
-            self.belief = make_belief(kind, self.plan_model.settings, self.state, self.streams.filter)
+        if self.planner.belief_kind is not None:
+            self.belief = make_belief(
+                self.planner.belief_kind, self.plan_model.settings, self.state, self.streams.filter
+            )
         self.last_decision: Decision | None = None
         self.terminal = ""
         self.steps = 0
@@ -110,7 +111,7 @@ class Episode:
             raise RuntimeError("episode is over")
         prev = self.state
         obs = prev.observation()
-        view = prev if getattr(self.planner, "needs_true_state", False) else obs
+        view = prev if self.planner.needs_true_state else obs
         decision = self.planner.plan(view, self.belief, self.streams.planner)
         self.last_decision = decision
         res: StepResult = self.world.step(prev, decision.action, self.streams.world)

@@ -13,11 +13,11 @@ from core.filters import make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
 from core.planners import PLANNER_NAMES, PlannerSettings, make_planner
-from core.planners.dpw import MODE_MDP, dpw_search
+from core.planners.dpw import dpw_search
 from core.planners.mdp import root_decision
-from core.planners.models import MODEL_CHAIN, MODEL_TIGER
+from core.planners.models import MODEL_CHAIN, MODEL_LANECHANGE_REDRAW, MODEL_TIGER
 from core.planners.pomcpow_kernel import pomcpow_search
-from core.planners.registry import planning_settings
+from core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
 from core.planners.search import A_ACTION, A_N, A_Q, N_ACOUNT, N_ASTART
 from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
 from core.rng import EpisodeStreams
@@ -46,7 +46,7 @@ def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
     s, m = toy.chain_state()
     for seed in range(3):
         out = dpw_search(
-            MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, MODE_MDP, *no_belief(), False
+            MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, False, *no_belief(), False
         )
         action, q, _ = root_of(out)
         assert action == 1
@@ -249,6 +249,21 @@ def test_registry_and_belief_kinds() -> None:
         make_planner("nope", m0, st)
     with pytest.raises(ValueError, match="iterations"):
         PlannerSettings(iterations=0)
+
+
+@pytest.mark.parametrize("rho", [0.0, 1.0])
+def test_planners_are_built_from_their_table_rows(rho: float) -> None:
+    """make_planner reads the table: belief kind, true-state access and the planning model come from the row."""
+    model = LaneChangeModel(ModelSettings(rho=rho))
+    for spec in VARIANTS:
+        p = make_planner(spec.name, model, PlannerSettings(iterations=10))
+        assert p.name == spec.name and p.needs_true_state == spec.needs_true_state
+        assert p.belief_kind == spec.belief.kind(model.settings)
+        assert (p.belief_kind is None) == (spec.belief is BeliefRule.NONE)
+        if spec.search is Search.DPW:
+            assert (p.model_id == MODEL_LANECHANGE_REDRAW) == spec.model.redraw
+    assert [v.name for v in VARIANTS if v.needs_true_state] == ["omniscient"]
+    assert {v.name for v in VARIANTS if v.model.redraw} == {"naive-mdp", "naive-mdp-terminal"}
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.5, 1.0])

@@ -43,6 +43,11 @@ class Decision:
 
 
 class Planner(Protocol):
+    """What the episode loop uses of a planner (SPEC §7): its belief kind, whether it plans on the true state, and
+    `plan` on a (true or observed) state and the belief."""
+
     name: str
+    belief_kind: str | None  # core.filters.BeliefKind the episode keeps for it, None: no belief
+    needs_true_state: bool  # plan() gets the true state (behaviours included) instead of the observation
 
     def plan(self, obs: State, belief: Any, rng: np.random.Generator) -> Decision: ...

@@ -7,12 +7,8 @@ import numpy as np
 from core import params as P
 from core.jit import kernel
 from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
-from core.planners.models import expand, m_redraw, m_rollout, m_transition
+from core.planners.models import expand, m_rollout, m_transition
 from core.planners.search import alloc_actions, alloc_nodes, backup, link_child, pick_child
-
-MODE_MDP = 0  # plan on the given root state (omniscient, assume-normal, mean-state)
-MODE_NAIVE = 1  # every car's behaviour drawn afresh from Θ at every simulated step
-MODE_QMDP = 2  # each iteration draws the root behaviours from the belief; fully observable below the root
 
 
 @kernel
@@ -27,7 +23,7 @@ def dpw_search(
     c_ucb: float,
     k_pw: float,
     alpha: float,
-    mode: int,
+    root_from_belief: bool,
     bel_theta: np.ndarray,
     bel_cdf: np.ndarray,
     tracked: np.ndarray,
@@ -37,6 +33,8 @@ def dpw_search(
 
     At an action node a new child state is sampled while #children <= k N^alpha, otherwise an existing child is
     picked uniformly at random; every legal action is expanded at once and new leaves are valued by a rollout.
+    With root_from_belief each iteration starts from the root with every car's behaviour drawn from the belief
+    (QMDP: fully observable below the root); the model id decides the transition (the Naive MDP's redraws).
     """
     NF, C = root.shape
     ns_cap = iterations + 1
@@ -61,12 +59,11 @@ def dpw_search(
     th = np.empty(P.N_THETA)
     path_a = np.empty(depth + 1, dtype=np.int64)
     path_r = np.empty(depth + 1)
-    redraw = mode == MODE_NAIVE
     for _ in range(iterations):
         node = 0
         cur[:, :] = S[0]
         curm[:] = SM[0]
-        if mode == MODE_QMDP:
+        if root_from_belief:
             draw_from_belief(cur, bel_theta, bel_cdf, tracked, pv, rng, th)
         d = 0
         plen = 0
@@ -80,8 +77,6 @@ def dpw_search(
             if a_nchild[a] <= k_pw * a_N[a] ** alpha:
                 if ns >= ns_cap:
                     break
-                if redraw:
-                    m_redraw(model, cur, pv, rng, th)
                 j = ns
                 ns += 1
                 m_transition(
@@ -103,7 +98,6 @@ def dpw_search(
                         pv,
                         rng,
                         depth - d - 1,
-                        redraw,
                         collect,
                         ro_x[k],
                         ro_y[k],

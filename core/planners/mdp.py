@@ -1,4 +1,5 @@
-"""The five DPW-based planners of SPEC §7: omniscient, assume-normal, naive-mdp, mean-state-mdp and qmdp."""
+"""The DPW-based planners of SPEC §7 (omniscient, assume-normal, naive-mdp, mean-state-mdp, qmdp) and the helpers
+the two searches share to turn their arrays into a Decision."""
 
 from __future__ import annotations
 
@@ -8,12 +9,12 @@ import numpy as np
 
 from core import params as P
 from core.copula import aggressiveness_to_theta, theta_to_u
-from core.filters.belief import AGGRESSIVENESS, JOINT, Belief
+from core.filters.belief import Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
-from core.planners.dpw import MODE_MDP, MODE_NAIVE, MODE_QMDP, dpw_search
-from core.planners.models import MODEL_LANECHANGE
-from core.planners.registry import NAIVE_PLANNERS, planning_settings
+from core.planners.dpw import dpw_search
+from core.planners.models import MODEL_LANECHANGE, MODEL_LANECHANGE_REDRAW
+from core.planners.registry import PlannerVariant, Root
 from core.planners.search import (
     A_ACTION,
     A_N,
@@ -89,37 +90,30 @@ def root_decision(
 
 
 class DPWPlanner:
-    """MCTS-DPW on a fully observable planning state built from the observation and (maybe) the belief."""
+    """MCTS-DPW on a fully observable planning state built from the observation and (maybe) the belief, as the
+    planner's table row (core.planners.registry) says."""
 
-    needs_true_state = False
-
-    def __init__(self, name: str, model: LaneChangeModel, settings: PlannerSettings) -> None:
-        self.name = name
+    def __init__(self, spec: PlannerVariant, model: LaneChangeModel, settings: PlannerSettings) -> None:
+        self.spec = spec
+        self.name = spec.name
         self.model = model
         self.settings = settings
-        self.pv = planning_settings(name, model.settings).vector()
-        self.mode = MODE_NAIVE if name in NAIVE_PLANNERS else MODE_QMDP if name == "qmdp" else MODE_MDP
-        self.needs_true_state = name == "omniscient"
-        if name == "assume-normal":  # entering cars are the single normal driver too
-            self.pv[P.P_TH_LO : P.P_TH_LO + P.N_THETA] = P.ASSUMED_NORMAL
-            self.pv[P.P_TH_HI : P.P_TH_HI + P.N_THETA] = P.ASSUMED_NORMAL
-        if name == "mean-state-mdp":
-            self.belief_kind: str | None = AGGRESSIVENESS
-        elif name == "qmdp":
-            self.belief_kind = AGGRESSIVENESS if model.settings.rho >= 1.0 else JOINT
-        else:
-            self.belief_kind = None
+        self.pv = spec.planning_vector(model.settings)
+        self.model_id = MODEL_LANECHANGE_REDRAW if spec.model.redraw else MODEL_LANECHANGE
+        self.needs_true_state = spec.needs_true_state
+        self.belief_kind = spec.belief.kind(model.settings)
 
     def root_state(self, obs: State, belief: Belief | None, rng: np.random.Generator) -> State:
         """The planning root: true behaviours, normal drivers, belief means, or prior draws."""
         root = obs.copy()
         others = root.others()
-        if self.name == "assume-normal":
+        how = self.spec.root
+        if how is Root.ASSUMED_NORMAL:
             root.theta[others] = P.ASSUMED_NORMAL
-        elif self.name == "mean-state-mdp" and belief is not None:
+        elif how is Root.BELIEF_MEAN and belief is not None:
             mu = belief.mean_u()
             root.theta[others] = aggressiveness_to_theta(mu[others], self.model.settings)
-        elif self.name != "omniscient":
+        elif how is not Root.TRUTH:
             lo, hi = self.model.settings.theta_bounds()
             root.theta[others] = lo + rng.random((len(others), P.N_THETA)) * (hi - lo)
         return root
@@ -128,9 +122,10 @@ class DPWPlanner:
         t0 = time.perf_counter()
         st = self.settings
         root = self.root_state(obs, belief, rng)
-        bt, bc, tr = belief_arrays(belief if self.mode == MODE_QMDP else None, root.capacity)
+        from_belief = self.spec.root is Root.BELIEF_DRAW
+        bt, bc, tr = belief_arrays(belief if from_belief else None, root.capacity)
         counts, nodes, acts, ro = dpw_search(
-            MODEL_LANECHANGE,
+            self.model_id,
             root.data,
             root.meta,
             self.pv,
@@ -140,7 +135,7 @@ class DPWPlanner:
             st.c,
             st.k,
             st.alpha,
-            self.mode,
+            from_belief,
             bt,
             bc,
             tr,

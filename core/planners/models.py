@@ -7,6 +7,8 @@ generic over every model registered here: the freeway world and the two referenc
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 import numpy as np
 
 from core import params as P
@@ -17,15 +19,32 @@ from core.jit import kernel
 from core.planners.common import redraw_all, rollout
 from core.step import draw_step_randoms, step_core
 
-MODEL_LANECHANGE = 0
-MODEL_CHAIN = 1
-MODEL_TIGER = 2
+
+class ModelId(IntEnum):
+    """The models the compiled searches can plan in (passed to the kernels as ints)."""
+
+    LANECHANGE = 0  # the freeway world (SPEC §1-5)
+    LANECHANGE_REDRAW = 1  # the freeway with every car's behaviour redrawn from Θ before each step (OutcomeMDP)
+    CHAIN = 2  # core.toy's chain MDP
+    TIGER = 3  # core.toy's tiger POMDP
+
+
+MODEL_LANECHANGE = int(ModelId.LANECHANGE)
+MODEL_LANECHANGE_REDRAW = int(ModelId.LANECHANGE_REDRAW)
+MODEL_CHAIN = int(ModelId.CHAIN)
+MODEL_TIGER = int(ModelId.TIGER)
+
+
+@kernel
+def is_freeway(model: int) -> bool:
+    """The freeway world, with or without the behaviour redraw."""
+    return model == MODEL_LANECHANGE or model == MODEL_LANECHANGE_REDRAW
 
 
 @kernel
 def m_legal(model: int, s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> None:
     """Legal-action mask plus each action's acceleration and lateral direction (the freeway's only)."""
-    if model == MODEL_LANECHANGE:
+    if is_freeway(model):
         legal_actions(s, pv, mask, acc, lat)
         return
     for k in range(P.N_ACTIONS):
@@ -54,8 +73,13 @@ def m_transition(
     th: np.ndarray,
     rnd: np.ndarray,
 ) -> None:
-    """Sample (s2, meta2) ~ G(s, a); info holds the reward and the terminal code."""
-    if model == MODEL_LANECHANGE:
+    """Sample (s2, meta2) ~ G(s, a); info holds the reward and the terminal code.
+
+    The redraw model first gives every car of s (in place) a fresh behaviour from Θ: the Naive MDP's transition.
+    """
+    if model == MODEL_LANECHANGE_REDRAW:
+        redraw_all(s, pv, rng, th)
+    if is_freeway(model):
         draw_step_randoms(rng, rnd, s.shape[1])
         step_core(s, meta, acc, lat, False, rnd, pv, s2, meta2, info, work, th)
         return
@@ -75,7 +99,6 @@ def m_rollout(
     pv: np.ndarray,
     rng: np.random.Generator,
     depth: int,
-    redraw: bool,
     record: bool,
     rx: np.ndarray,
     ry: np.ndarray,
@@ -83,17 +106,12 @@ def m_rollout(
     rdist: np.ndarray,
     rtime: np.ndarray,
 ) -> float:
-    """Value of a new leaf: the heuristic rollout on the freeway, 0 for the reference problems."""
-    if model == MODEL_LANECHANGE:
+    """Value of a new leaf: the heuristic rollout on the freeway (redrawing behaviours in the redraw model), 0 for
+    the reference problems."""
+    if is_freeway(model):
+        redraw = model == MODEL_LANECHANGE_REDRAW
         return rollout(s, meta, pv, rng, depth, redraw, record, rx, ry, rid, rdist, rtime)
     return 0.0
-
-
-@kernel
-def m_redraw(model: int, s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.ndarray) -> None:
-    """The Naive MDP's fresh behaviours before a simulated step (freeway only)."""
-    if model == MODEL_LANECHANGE:
-        redraw_all(s, pv, rng, th)
 
 
 @kernel

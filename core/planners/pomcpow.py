@@ -7,26 +7,30 @@ import time
 import numpy as np
 
 from core.copula import theta_to_u
-from core.filters.belief import AGGRESSIVENESS, JOINT, Belief
+from core.filters.belief import Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.mdp import belief_arrays, make_decision, tree_record
 from core.planners.models import MODEL_LANECHANGE
 from core.planners.pomcpow_kernel import pomcpow_search
+from core.planners.registry import PlannerVariant
 from core.state import State
+
+PARTICLES_PER_ITERATION = 8
+"""Particle storage of a search per iteration: a walk appends one particle at each observation node it passes
+(few on average); appends stop when the storage is full."""
 
 
 class POMCPOWPlanner:
     """Partially observable Monte Carlo planning with observation widening over the particle-filter belief."""
 
-    name = "pomcpow"
-    needs_true_state = False
-
-    def __init__(self, model: LaneChangeModel, settings: PlannerSettings) -> None:
+    def __init__(self, spec: PlannerVariant, model: LaneChangeModel, settings: PlannerSettings) -> None:
+        self.name = spec.name
         self.model = model
         self.settings = settings
-        self.pv = model.pv
-        self.belief_kind = AGGRESSIVENESS if model.settings.rho >= 1.0 else JOINT
+        self.pv = spec.planning_vector(model.settings)
+        self.needs_true_state = spec.needs_true_state
+        self.belief_kind = spec.belief.kind(model.settings)
 
     def plan(self, obs: State, belief: Belief | None, rng: np.random.Generator) -> Decision:
         t0 = time.perf_counter()
@@ -47,7 +51,7 @@ class POMCPOWPlanner:
             bc,
             tr,
             st.collect_rollouts,
-            st.iterations * 8,
+            st.iterations * PARTICLES_PER_ITERATION,
         )
         tree = None
         if st.collect_tree:

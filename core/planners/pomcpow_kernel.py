@@ -155,7 +155,6 @@ def pomcpow_search(
                         pv,
                         rng,
                         depth - d - 1,
-                        False,
                         collect,
                         ro_x[k],
                         ro_y[k],
