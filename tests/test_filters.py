@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sim_helpers import kernel_step
 
 from core import params as P
+from core.batch import step_shared
 from core.copula import aggressiveness
 from core.filters import AggressivenessBelief, JointBelief, make_belief
 from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
+from core.filters.kernels import car_likelihood, weigh_particles
 from core.model import LaneChangeModel
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
@@ -120,3 +123,34 @@ def test_unknown_filter_kind_is_refused() -> None:
     model, s, streams = busy_state()
     with pytest.raises(ValueError, match="unknown filter kind"):
         make_belief("bogus", model.settings, s, streams.filter)
+
+
+@pytest.mark.parametrize("kind", [JOINT, AGGRESSIVENESS])
+def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
+    """The update's one core.batch.step_shared call gives each particle scene what step_core gives it alone, on the
+    same random numbers, and so the same SPEC §6 weights."""
+    model, s, streams = busy_state(seed=3, rho=0.5)
+    b = make_belief(kind, model.settings, s, streams.filter)
+    a = model.heuristic(s)
+    nxt = model.step(s, a, streams.world).state.observation()
+    obs = s.observation()
+    tracked = b.ids >= 0
+    weigh = tracked & nxt.present & (nxt.ids == obs.ids)
+    thetas = b.scene_thetas(obs, tracked)
+    rnd = b.scene_randoms(s.capacity, np.random.default_rng(9))
+    assert np.isfinite(rnd).all(), "the random vectors are fully initialised"
+    acc, lat = b.action_inputs(obs, a)
+    batch = step_shared(obs.data, obs.meta, thetas, acc, lat, rnd, b.pv, parallel=False)
+    w = np.zeros((s.capacity, b.m))
+    weigh_particles(batch.phys, thetas, weigh, nxt.data, b.pv, w)
+    for m in range(0, b.m, 97):
+        scene = obs.copy()
+        scene.data[P.TH0 :, 1:] = thetas[m, 1:].T
+        one, _ = kernel_step(scene, b.pv, acc, lat, False, rnd[m])
+        np.testing.assert_allclose(batch.phys[m], one.data[: P.TH0], atol=1e-12, rtol=0)
+        for c in np.flatnonzero(weigh):
+            want = car_likelihood(
+                one.x[c], one.y[c], one.v[c], thetas[m, c, P.A_MAX], nxt.x[c], nxt.y[c], nxt.v[c], b.pv
+            )
+            assert w[c, m] == pytest.approx(want, rel=1e-9, abs=1e-12)
+    assert (w[weigh] > 0).any(), "some particles explain the observed step"

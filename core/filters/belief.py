@@ -14,12 +14,14 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
 
+import numba
 import numpy as np
 
 from core import params as P
 from core.actions import legal_actions
+from core.batch import SharedBatch, step_shared
 from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
-from core.filters.kernels import low_variance_indices, propagate_and_weigh
+from core.filters.kernels import low_variance_indices, weigh_particles
 from core.settings import ModelSettings
 from core.state import State
 
@@ -80,6 +82,37 @@ class Belief(Protocol):
 
     def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray: ...
 
+    def scene_thetas(self, base: State, tracked: np.ndarray) -> np.ndarray:
+        """Behaviour matrices (M, C, 8) of the M particle scenes: scene m gives tracked car c its particle m, every
+        other car the behaviour it has in `base`."""
+        thetas = self._buffer("thetas", (self.m, base.capacity, P.N_THETA))
+        thetas[:] = base.theta
+        for c in np.flatnonzero(tracked):
+            thetas[:, c] = self.theta[c]
+        return thetas
+
+    def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
+        """The M scenes' random vectors (M, n_rand(C)): C noise uniforms each (drawn scene by scene), then the entry
+        normals, zero since the filter's scenes have no entries (pv's P_ENTRY is off)."""
+        rnd = self._buffer("rnd", (self.m, P.n_rand(capacity)))
+        rnd[:, capacity:] = 0.0
+        rnd[:, :capacity] = rng.random((self.m, capacity))
+        return rnd
+
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """A scratch array kept between updates (the M-scene arrays are megabytes: fresh pages cost each time)."""
+        buf = self._scratch.get(name)
+        if buf is None or buf.shape != shape:
+            buf = self._scratch[name] = np.empty(shape)
+        return buf
+
+    def _batch_out(self, capacity: int) -> SharedBatch:
+        return SharedBatch(
+            self._buffer("phys", (self.m, P.TH0, capacity)),
+            self._buffer("meta", (self.m, P.N_META)),
+            self._buffer("info", (self.m, P.N_INFO)),
+        )
+
     def cdf(self) -> np.ndarray: ...
 
     def mean_u(self) -> np.ndarray: ...
@@ -103,6 +136,7 @@ class ParticleBelief:
         self.theta = np.zeros((capacity, m, P.N_THETA))
         self.weights = np.zeros((capacity, m))
         self.ids = np.full(capacity, -1, dtype=np.int64)
+        self._scratch: dict[str, np.ndarray] = {}
 
     # -- what the two filters do differently
     def _draw_prior(self, c: int, rng: np.random.Generator) -> None:
@@ -142,6 +176,9 @@ class ParticleBelief:
     def update(self, obs: State, action: int, next_obs: State, rng: np.random.Generator) -> None:
         """Resample, propagate jointly through the simulator, weigh by the observed step (SPEC §6).
 
+        The M particle scenes step in one core.batch.step_shared call (on numba's threads when there are several;
+        the result does not depend on their number).
+
         Every car of `obs` with a filter moves with its particles; a car without one (none in normal use) moves as
         the normal driver.  Cars still in `next_obs` are weighed; departed cars are dropped and new ones get the
         prior.
@@ -161,10 +198,20 @@ class ParticleBelief:
             pick = idx[rng.permutation(self.m)]
             self.theta[c] = self.theta[c][pick]
             self._after_resample(c, pick, rng)
-        w = np.zeros((C, self.m))
-        propagate_and_weigh(
-            base.data, base.meta, self.theta, tracked, weigh, ego_acc, ego_lat, next_obs.data, self.pv, rng, w
+        thetas = self.scene_thetas(base, tracked)
+        batch = step_shared(
+            base.data,
+            base.meta,
+            thetas,
+            ego_acc,
+            ego_lat,
+            self.scene_randoms(C, rng),
+            self.pv,
+            parallel=numba.get_num_threads() > 1,
+            out=self._batch_out(C),
         )
+        w = np.zeros((C, self.m))
+        weigh_particles(batch.phys, thetas, weigh, next_obs.data, self.pv, w)
         for c in np.flatnonzero(weigh):
             total = w[c].sum()
             if not np.isfinite(total) or total <= 0.0:
@@ -172,6 +219,37 @@ class ParticleBelief:
             else:
                 self.weights[c] = w[c] / total
         self.sync(next_obs, rng)
+
+    def scene_thetas(self, base: State, tracked: np.ndarray) -> np.ndarray:
+        """Behaviour matrices (M, C, 8) of the M particle scenes: scene m gives tracked car c its particle m, every
+        other car the behaviour it has in `base`."""
+        thetas = self._buffer("thetas", (self.m, base.capacity, P.N_THETA))
+        thetas[:] = base.theta
+        for c in np.flatnonzero(tracked):
+            thetas[:, c] = self.theta[c]
+        return thetas
+
+    def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
+        """The M scenes' random vectors (M, n_rand(C)): C noise uniforms each (drawn scene by scene), then the entry
+        normals, zero since the filter's scenes have no entries (pv's P_ENTRY is off)."""
+        rnd = self._buffer("rnd", (self.m, P.n_rand(capacity)))
+        rnd[:, capacity:] = 0.0
+        rnd[:, :capacity] = rng.random((self.m, capacity))
+        return rnd
+
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """A scratch array kept between updates (the M-scene arrays are megabytes: fresh pages cost each time)."""
+        buf = self._scratch.get(name)
+        if buf is None or buf.shape != shape:
+            buf = self._scratch[name] = np.empty(shape)
+        return buf
+
+    def _batch_out(self, capacity: int) -> SharedBatch:
+        return SharedBatch(
+            self._buffer("phys", (self.m, P.TH0, capacity)),
+            self._buffer("meta", (self.m, P.N_META)),
+            self._buffer("info", (self.m, P.N_INFO)),
+        )
 
     def cdf(self) -> np.ndarray:
         """Per-slot cumulative weights (C, M), for drawing particles in the planners."""

@@ -1,4 +1,5 @@
-"""Compiled pieces of the filter update: resampling, propagation of M joint scenes, and the SPEC §6 likelihood."""
+"""Compiled pieces of the filter update: resampling, the SPEC §6 likelihood of propagated particle scenes, and
+particle draws for the planners (the propagation itself is core.batch.step_shared)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,6 @@ import numpy as np
 
 from core import params as P
 from core.jit import kernel
-from core.step import step_core
 
 
 @kernel
@@ -45,46 +45,28 @@ def low_variance_indices(w: np.ndarray, m: int, u0: float, out: np.ndarray) -> N
 
 
 @kernel
-def propagate_and_weigh(
-    s: np.ndarray,
-    meta: np.ndarray,
-    thetas: np.ndarray,
-    tracked: np.ndarray,
-    weigh: np.ndarray,
-    ego_acc: float,
-    ego_lat: int,
-    obs: np.ndarray,
-    pv: np.ndarray,
-    rng: np.random.Generator,
-    w_out: np.ndarray,
+def weigh_particles(
+    phys: np.ndarray, thetas: np.ndarray, weigh: np.ndarray, obs: np.ndarray, pv: np.ndarray, w_out: np.ndarray
 ) -> None:
-    """Propagate M scenes (scene m: car c has behaviour thetas[c, m]) one step; weigh each car's particle.
+    """SPEC §6 likelihood of every particle scene: w_out[c, m] for the cars with weigh[c].
 
-    thetas: (C, M, 8); tracked[c]: car c's particles drive it (every other present car keeps its behaviour in s);
-    weigh[c]: car c is also in obs with the same id and gets weights in w_out (C, M).  Entries are off in pv, so
-    every scene keeps its slots.
+    phys: (M, TH0, C) next physical rows of the propagated scenes (core.batch.step_shared); thetas: (M, C, 8) their
+    behaviours (the speed density's width uses the particle's a); obs: (NF, C) the observed next state.
     """
-    C = s.shape[1]
-    M = thetas.shape[1]
-    a = s.copy()
-    b = np.empty_like(s)
-    mb = np.empty_like(meta)
-    rnd = np.empty(P.n_rand(C))
-    info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(P.N_THETA)
+    M = phys.shape[0]
+    C = phys.shape[2]
     for m in range(M):
-        for c in range(1, C):
-            if tracked[c]:
-                for k in range(P.N_THETA):
-                    a[P.TH0 + k, c] = thetas[c, m, k]
-        for i in range(C):
-            rnd[i] = rng.random()
-        step_core(a, meta, ego_acc, ego_lat, False, rnd, pv, b, mb, info, work, th)
         for c in range(1, C):
             if weigh[c]:
                 w_out[c, m] = car_likelihood(
-                    b[P.X, c], b[P.Y, c], b[P.V, c], thetas[c, m, P.A_MAX], obs[P.X, c], obs[P.Y, c], obs[P.V, c], pv
+                    phys[m, P.X, c],
+                    phys[m, P.Y, c],
+                    phys[m, P.V, c],
+                    thetas[m, c, P.A_MAX],
+                    obs[P.X, c],
+                    obs[P.Y, c],
+                    obs[P.V, c],
+                    pv,
                 )
 
 
