@@ -12,6 +12,7 @@ from core.filters import Belief, make_belief
 from core.model import LaneChangeModel, StepResult
 from core.planners import Decision, PlannerSettings, make_planner
 from core.planners.registry import planning_settings
+from core.record import RECORD_KEYS
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State
@@ -146,10 +147,10 @@ class Episode:
         return self.record()
 
     def record(self) -> dict[str, Any]:
-        """The SPEC §8 per-episode record."""
+        """The SPEC §8 per-episode record, its fields in core.record.EPISODE_RECORD's order."""
         c = self.config
         pm = np.array(self.plan_ms) if self.plan_ms else np.zeros(1)
-        return {
+        values = {
             "planner": c.planner,
             "lam": c.lam,
             "rho": c.rho,
@@ -169,6 +170,7 @@ class Episode:
             "iterations": int(np.mean(self.iterations)) if self.iterations else 0,
             "depth": c.depth,
         }
+        return {k: values[k] for k in RECORD_KEYS}
 
 
 def run_episode(config: EpisodeConfig) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from core.record import EPISODE_RECORD, RECORD_KEYS
 from jobs.spec import JobSpec
 
 SCHEMA_VERSION = 2
@@ -30,29 +31,10 @@ UNFINISHED = ("queued", "running", "failed", "cancelled")
 STALE_HEARTBEAT_S = 120.0
 """A running job whose owner has not written for this long is considered interrupted."""
 
-# The SPEC §8 per-episode record, in storage order, with SQLite types.
-EPISODE_FIELDS: tuple[tuple[str, str], ...] = (
-    ("planner", "TEXT NOT NULL"),
-    ("lam", "REAL NOT NULL"),
-    ("rho", "REAL NOT NULL"),
-    ("plan_rho", "REAL NOT NULL"),
-    ("expansion", "REAL NOT NULL"),
-    ("plan_expansion", "REAL NOT NULL"),
-    ("seed", "INTEGER NOT NULL"),
-    ("terminal", "TEXT NOT NULL"),
-    ("success", "INTEGER NOT NULL"),
-    ("steps", "INTEGER NOT NULL"),
-    ("distance", "REAL NOT NULL"),
-    ("hard_brakes", "INTEGER NOT NULL"),
-    ("unsafe", "INTEGER NOT NULL"),
-    ("min_speed", "REAL NOT NULL"),
-    ("mean_plan_ms", "REAL NOT NULL"),
-    ("max_plan_ms", "REAL NOT NULL"),
-    ("iterations", "INTEGER NOT NULL"),
-    ("depth", "INTEGER NOT NULL"),
-)
-RECORD_KEYS: tuple[str, ...] = tuple(name for name, _ in EPISODE_FIELDS)
-_BOOL_KEYS = ("success", "unsafe")
+_SQL_TYPES = {str: "TEXT NOT NULL", float: "REAL NOT NULL", int: "INTEGER NOT NULL", bool: "INTEGER NOT NULL"}
+# The SPEC §8 per-episode record (core.record, its one definition), in storage order, with SQLite types.
+EPISODE_FIELDS: tuple[tuple[str, str], ...] = tuple((f.name, _SQL_TYPES[f.type]) for f in EPISODE_RECORD)
+_BOOL_KEYS = tuple(f.name for f in EPISODE_RECORD if f.type is bool)
 
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);

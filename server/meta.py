@@ -1,4 +1,4 @@
-"""GET /health, /api/planners and /api/scenarios."""
+"""GET /health, /api/planners, /api/scenarios and /api/presets."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from importlib import metadata
 from fastapi import APIRouter, Request
 
 from core import params as P
-from server.schemas import HealthOut, PlannersOut, ScenariosOut
+from server.schemas import HealthOut, PlannersOut, PresetsOut, ScenariosOut
 
 router = APIRouter()
 
@@ -101,3 +101,12 @@ async def scenarios() -> dict:
         "lams": [0.5, 1.0, 2.0, 4.0, 8.0],
         "expansions": [round(0.2 * i, 1) for i in range(1, 11)],
     }
+
+
+@router.get("/api/presets", response_model=PresetsOut, tags=["meta"], operation_id="listPresets")
+async def presets() -> dict:
+    """The study presets (jobs.spec.PRESETS, their one home) and the defaults of a job's other fields."""
+    from jobs.spec import PRESETS, JobSpec
+
+    defaults = {k: int(JobSpec.model_fields[k].default) for k in ("episodes", "seed", "iterations", "depth")}
+    return {"presets": [{"study": k, **v} for k, v in PRESETS.items()], "defaults": defaults}

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from core.record import EPISODE_RECORD
 
 # Static schema bounds; the configurable (usually tighter) limits of ServerSettings are checked per request.
 SEED_MAX = 2**63 - 1
@@ -77,6 +79,24 @@ class PlannersOut(Out):
     planners: list[PlannerOut]
     defaults: dict[str, float | int | bool | str | None]
     limits: PlannerLimitsOut
+
+
+class PresetOut(Out):
+    """One study preset (jobs.spec.PRESETS): the grid a job of that study gets for every field left out."""
+
+    study: str
+    planners: list[str]
+    lams: list[float]
+    rhos: list[float]
+    plan_rhos: list[float] | None = Field(description="null: plan with the world's ρ (ρ_plan = ρ_sim)")
+    expansions: list[float]
+
+
+class PresetsOut(Out):
+    """The study presets of SPEC §8 and the job defaults (episodes, seed, iterations, depth)."""
+
+    presets: list[PresetOut]
+    defaults: dict[str, int]
 
 
 class ParameterOut(Out):
@@ -176,29 +196,16 @@ class EpisodeConfigOut(Out):
     collect_rollouts: bool
 
 
-class EpisodeRecordOut(Out):
-    """The SPEC §8 per-episode record so far."""
-
+class _RecordBase(Out):
     model_config = ConfigDict(extra="allow")
 
-    planner: str
-    lam: float
-    rho: float
-    plan_rho: float
-    expansion: float
-    plan_expansion: float
-    seed: int
-    terminal: str
-    success: bool
-    steps: int
-    distance: float
-    hard_brakes: int
-    unsafe: bool
-    min_speed: float
-    mean_plan_ms: float
-    max_plan_ms: float
-    iterations: int
-    depth: int
+
+EpisodeRecordOut = create_model(
+    "EpisodeRecordOut",
+    __base__=_RecordBase,
+    __doc__="The SPEC §8 per-episode record so far (fields: core.record.EPISODE_RECORD).",
+    **{f.name: (f.type, Field(description=f.description)) for f in EPISODE_RECORD},
+)
 
 
 class EpisodeOut(Out):

@@ -67,12 +67,26 @@ def test_scenarios_table(client):
     assert body["parameters"][0]["normal"] == pytest.approx(120 / 3.6)
 
 
+def test_presets_are_the_job_specs(client):
+    """GET /api/presets serves jobs.spec.PRESETS; a job created from a preset gets exactly that grid."""
+    from jobs.spec import PRESETS, JobSpec
+
+    body = client.get("/api/presets").json()
+    assert [p["study"] for p in body["presets"]] == list(PRESETS)
+    for p in body["presets"]:
+        assert {k: v for k, v in p.items() if k != "study"} == PRESETS[p["study"]]
+        spec = JobSpec.model_validate({"study": p["study"]})
+        assert spec.planners == p["planners"] and spec.lams == p["lams"] and spec.plan_rhos == p["plan_rhos"]
+    assert body["defaults"] == {"episodes": 100, "seed": 0, "iterations": 1000, "depth": 40}
+
+
 def test_openapi_and_docs(client):
     paths = client.get("/openapi.json").json()["paths"]
     for p in [
         "/health",
         "/api/planners",
         "/api/scenarios",
+        "/api/presets",
         "/api/episodes",
         "/api/episodes/{episode_id}",
         "/api/episodes/{episode_id}/step",
