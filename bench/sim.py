@@ -13,7 +13,7 @@ several repetitions (the least disturbed by other processes):
 - heuristic_episode_ms: ms per whole heuristic-policy episode: seeding, the 200-step warm-up and the episode;
 - peer_vehicle_steps_ratio (with --peer): our vehicle-steps per second over highway-env's, both per 0.75 s of
   simulated time (highway-env's pure traffic simulation, `road.act(); road.step(dt)`, from
-  ../shared/bench/peer_highway_env.py --quick run by the given interpreter).
+  bench/peer_highway_env.py --quick run by the given interpreter).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from core.settings import ModelSettings
 from core.state import State
 from core.step import draw_step_randoms, step_core
 
-PEER_SCRIPT = Path(__file__).resolve().parents[1] / ".." / "shared" / "bench" / "peer_highway_env.py"
+PEER_SCRIPT = Path(__file__).resolve().with_name("peer_highway_env.py")
 TARGETS = {
     "rollout_step_us": 2.0,
     "python_step_us": 5.0,

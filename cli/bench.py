@@ -20,7 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="run a benchmark: sim, plan or jobs", description=__doc__)
     p.add_argument("which", metavar="{sim,plan,jobs}", help="which benchmark")
     p.add_argument("--json", action="store_true", help="print only the JSON object")
-    p.add_argument("--peer", metavar="PYTHON", help="sim: also run ../shared/bench/peer_highway_env.py with PYTHON")
+    p.add_argument("--peer", metavar="PYTHON", help="sim: also run bench/peer_highway_env.py with PYTHON")
     p.add_argument("--quick", action="store_true", help="sim: short measurement (a smoke test, noisy numbers)")
     p.add_argument("--seeds", type=int, default=None, help="plan: initial scenes to time over")
     p.add_argument("--episodes", type=int, default=None, help="jobs: episodes per throughput run")

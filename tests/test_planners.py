@@ -317,34 +317,3 @@ def test_world_and_planner_prune_alike_under_expansion() -> None:
         rec = Episode(EpisodeConfig(planner="heuristic", expansion=f, terminate_unsafe=True, seed=0)).run()
         assert rec["steps"] >= 1
     assert ModelSettings(expansion=2.0).vector()[P.P_LC_FOLLOW_ACC] == ModelSettings().vector()[P.P_LC_FOLLOW_ACC]
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["--planner", "nope"], "--planner: unknown planner 'nope'"),
-        (["--rho", "1.5"], "--rho must be in [0, 1]"),
-        (["--plan-rho", "-0.1"], "--plan-rho must be in [0, 1]"),
-        (["--expansion", "0"], "--expansion must be > 0"),
-        (["--seed", "-1"], "--seed must be >= 0"),
-        (["--iterations", "0"], "--iterations must be >= 1"),
-    ],
-)
-def test_episode_cli_rejects_bad_values(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
-    from cli.main import main
-
-    assert main(["episode", *argv]) == 2
-    err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
-
-
-def test_episode_cli_json(capsys: pytest.CaptureFixture) -> None:
-    import json
-
-    from cli.main import main
-
-    assert main(["episode", "--planner", "qmdp", "--iterations", "30", "--depth", "8", "--seed", "2", "--json"]) == 0
-    rec = json.loads(capsys.readouterr().out)
-    keys = {"planner", "terminal", "success", "steps", "distance", "hard_brakes", "unsafe", "min_speed"}
-    assert keys | {"mean_plan_ms", "max_plan_ms", "iterations"} <= set(rec)
-    assert rec["planner"] == "qmdp" and rec["iterations"] == 30

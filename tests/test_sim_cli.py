@@ -1,4 +1,4 @@
-"""`lanechange simulate` and `lanechange bench` (issue 2 items 7, 8): output keys, safety counters, bad arguments."""
+"""`lanechange simulate`, `episode` and `bench` (issue 2 items 7, 8): output keys, safety counters, bad arguments."""
 
 from __future__ import annotations
 
@@ -140,3 +140,28 @@ def test_bench_sim_peer_that_fails_is_skipped(capsys):
 def test_bench_bad_arguments(capsys, argv, message):
     code, out, err = run_cli(capsys, *argv)
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--planner", "nope"], "--planner: unknown planner 'nope'"),
+        (["--rho", "1.5"], "--rho must be in [0, 1]"),
+        (["--plan-rho", "-0.1"], "--plan-rho must be in [0, 1]"),
+        (["--expansion", "0"], "--expansion must be > 0"),
+        (["--seed", "-1"], "--seed must be >= 0"),
+        (["--iterations", "0"], "--iterations must be >= 1"),
+    ],
+)
+def test_episode_cli_rejects_bad_values(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
+    assert main(["episode", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_episode_cli_json(capsys: pytest.CaptureFixture) -> None:
+    assert main(["episode", "--planner", "qmdp", "--iterations", "30", "--depth", "8", "--seed", "2", "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    keys = {"planner", "terminal", "success", "steps", "distance", "hard_brakes", "unsafe", "min_speed"}
+    assert keys | {"mean_plan_ms", "max_plan_ms", "iterations"} <= set(rec)
+    assert rec["planner"] == "qmdp" and rec["iterations"] == 30
