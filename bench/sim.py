@@ -8,7 +8,7 @@ several repetitions (the least disturbed by other processes):
 - python_step_us: µs per `LaneChangeModel.step` called from Python on such a scene;
 - batch5000_ms_1thread / batch5000_ms_all_threads: ms per particle-filter batch step (core.batch.step_shared,
   K = 5000 behaviour matrices on one 10-car scene), single-threaded and on all of numba's threads;
-- oracle_step_us: µs per step of the pure-Python oracle (core.reference) on the same scene;
+- oracle_step_us: µs per step of the pure-Python oracle (core.testing.reference) on the same scene;
 - speedup_vs_oracle: oracle_step_us / python_step_us (both a single step called from Python);
 - heuristic_episode_ms: ms per whole heuristic-policy episode: seeding, the 200-step warm-up and the episode;
 - peer_vehicle_steps_ratio (with --peer): our vehicle-steps per second over highway-env's, both per 0.75 s of
@@ -34,13 +34,13 @@ from core.batch import draw_batch_randoms, step_shared
 from core.copula import sample_theta
 from core.jit import kernel
 from core.model import LaneChangeModel
-from core.reference import reference_step
 from core.rng import EpisodeStreams
 from core.rollout import POLICY_HEURISTIC, run_policy_episode
 from core.scene import initial_state
 from core.settings import ModelSettings
 from core.state import State
 from core.step import draw_step_randoms, step_core
+from core.testing.reference import reference_step
 
 PEER_SCRIPT = Path(__file__).resolve().with_name("peer_highway_env.py")
 TARGETS = {

@@ -2,7 +2,8 @@
 math (the service plans in worker threads while the event loop keeps answering).
 
 Numba's on-disk cache only notices edits to a kernel's own file, not to the kernels it inlines from other files, so
-the cache lives in a folder keyed by a hash of all of core/'s sources: any edit starts a fresh cache.
+the cache lives in a folder keyed by a hash of core/'s sources: any edit starts a fresh cache.  core/testing/ (the
+pure-Python oracles, no kernels) is left out of the key.
 """
 
 from __future__ import annotations
@@ -17,10 +18,16 @@ from numba import njit
 _CORE = Path(__file__).resolve().parent
 
 
+_NOT_KEYED = ("testing",)
+"""Sub-packages of core/ whose sources no kernel depends on."""
+
+
 def _source_hash() -> str:
-    """Hash of every Python source under core/."""
+    """Hash of every Python source under core/ except the oracles of core/testing/."""
     h = hashlib.sha256()
     for p in sorted(_CORE.rglob("*.py")):
+        if p.relative_to(_CORE).parts[0] in _NOT_KEYED:
+            continue
         h.update(p.relative_to(_CORE).as_posix().encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]

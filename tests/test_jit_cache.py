@@ -25,3 +25,17 @@ def test_prune_stale_keeps_current_and_recent(tmp_path: Path) -> None:
     os.utime(current, (past, past))
     jit.prune_stale(current)
     assert current.exists() and recent.exists() and not old.exists()
+
+
+def test_cache_key_leaves_out_the_oracles(monkeypatch, tmp_path: Path) -> None:
+    """Editing a test-only source (core/testing/) keeps the kernels' cache; editing a kernel source does not."""
+    core = tmp_path / "core"
+    (core / "testing").mkdir(parents=True)
+    (core / "step.py").write_text("x = 1\n")
+    (core / "testing" / "reference.py").write_text("y = 1\n")
+    monkeypatch.setattr(jit, "_CORE", core)
+    before = jit._source_hash()
+    (core / "testing" / "reference.py").write_text("y = 2\n")
+    assert jit._source_hash() == before
+    (core / "step.py").write_text("x = 2\n")
+    assert jit._source_hash() != before

@@ -11,8 +11,8 @@ from bench.sim import dense_scene
 from core import params as P
 from core.batch import draw_batch_randoms, step_independent, step_shared
 from core.copula import sample_theta
-from core.reference import reference_step
 from core.settings import ModelSettings
+from core.testing.reference import reference_step
 
 SETTINGS = ModelSettings(rho=0.75)
 PV = SETTINGS.vector()

@@ -8,9 +8,9 @@ from sim_helpers import kernel_step, make_state, no_entry
 
 from core import params as P
 from core.model import LaneChangeModel
-from core.reference import reference_heuristic, reference_legal_actions
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
+from core.testing.reference import reference_heuristic, reference_legal_actions
 
 SETTINGS = ModelSettings()
 PV = no_entry(SETTINGS)

@@ -7,8 +7,8 @@ import pytest
 from sim_helpers import kernel_step, make_state, no_entry, theta_with
 
 from core import params as P
-from core import reference as R
 from core.settings import ModelSettings
+from core.testing import reference as R
 
 SETTINGS = ModelSettings()
 PV = no_entry(SETTINGS)

@@ -1,4 +1,4 @@
-"""The compiled step against the pure-Python oracle core.reference (issue 2 item 4): every field within 1e-9."""
+"""The compiled step against the pure-Python oracle core.testing.reference (issue 2 item 4): every field within 1e-9."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from sim_helpers import kernel_step, random_scene, step_randoms
 
 from core import params as P
 from core.model import LaneChangeModel
-from core.reference import reference_heuristic, reference_legal_actions, reference_step
 from core.scene import initial_state
 from core.settings import ModelSettings
+from core.testing.reference import reference_heuristic, reference_legal_actions, reference_step
 
 TOL = dict(atol=1e-9, rtol=0.0)
 

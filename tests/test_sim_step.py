@@ -8,8 +8,8 @@ from sim_helpers import kernel_step, make_state, no_entry, theta_with
 
 from core import params as P
 from core.model import LaneChangeModel
-from core.reference import reference_step
 from core.settings import ModelSettings
+from core.testing.reference import reference_step
 
 SETTINGS = ModelSettings()
 DT = SETTINGS.dt
