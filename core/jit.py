@@ -1,5 +1,5 @@
-"""The one compilation setting of every simulation kernel: cached, GIL released, numpy error model, IEEE-safe fast
-math (the service plans in worker threads while the event loop keeps answering).
+"""The one compilation setting of every simulation kernel: cached, GIL released (the service plans in worker threads
+while the event loop keeps answering), numpy error model, strict IEEE arithmetic (no fast math: see FASTMATH).
 
 Numba's on-disk cache only notices edits to a kernel's own file, not to the kernels it inlines from other files, so
 the cache lives in a folder keyed by a hash of all of core/'s sources: any edit starts a fresh cache.
@@ -54,7 +54,10 @@ _DIR = cache_dir()
 prune_stale(_DIR)
 numba.config.CACHE_DIR = str(_DIR)
 
-# No 'nnan'/'ninf': the kernels use +-inf for "no leader" and "unsafe side".
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# No fast math at all: with 'reassoc'/'contract'/'afn' a kernel loaded from numba's on-disk cache computed other bits
+# than the same kernel compiled in the running process (measured: the same QMDP episode, seed 40002, took 34 steps
+# compiled and 24 loaded), so an episode's outcome depended on which worker compiled first. An episode must be a
+# function of its seed alone (SPEC §8, common random numbers).
+FASTMATH = False
 
 kernel = njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH)

@@ -25,3 +25,35 @@ def test_prune_stale_keeps_current_and_recent(tmp_path: Path) -> None:
     os.utime(current, (past, past))
     jit.prune_stale(current)
     assert current.exists() and recent.exists() and not old.exists()
+
+
+_EPISODES = """
+import json, sys
+from core.episode import EpisodeConfig, run_episode
+TIMING = {"mean_plan_ms", "max_plan_ms", "elapsed_s"}
+out = []
+for planner in ("qmdp", "pomcpow"):
+    for seed in (40001, 40002):
+        rec = run_episode(EpisodeConfig(planner=planner, lam=1.0, rho=1.0, seed=seed, iterations=1000, depth=40))
+        out.append({k: v for k, v in rec.items() if k not in TIMING})
+print(json.dumps(out))
+"""
+
+
+def test_compiled_and_cached_kernels_give_the_same_episodes(tmp_path: Path) -> None:
+    """An episode is a function of its seed alone: the process that compiles the kernels and the one that loads them
+    from the on-disk cache must play it identically.  With fast math on, QMDP at seed 40002 took 34 steps compiled
+    and 24 loaded."""
+    import json
+    import subprocess
+    import sys
+
+    env = {**os.environ, "LANECHANGE_NUMBA_CACHE": str(tmp_path)}
+    runs = []
+    for _ in range(2):  # the first compiles into the empty cache, the second loads from it
+        done = subprocess.run(
+            [sys.executable, "-c", _EPISODES], env=env, capture_output=True, text=True, timeout=600, check=True
+        )
+        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    assert any(p.suffix == ".nbi" for p in tmp_path.rglob("*")), "the first run wrote no cache"
+    assert runs[0] == runs[1]
