@@ -31,11 +31,8 @@ PLANNERS = (
     "pomcpow",
     "heuristic",
 )
-# (planner, world rho).  Mean-state MDP covers the aggressiveness filter.  QMDP and POMCPOW at rho = 1 are left out:
-# their episodes at seed 7 differ between a process that compiled the kernels and one that loaded them from numba's
-# cache (the 'afn' / 'reassoc' fast-math flags of core.jit give the two code paths different rounding), so no value
-# captured once would hold for both.
-CASES = tuple((p, 0.0) for p in PLANNERS)
+# (planner, world rho): rho = 1 switches QMDP and POMCPOW to the aggressiveness filter.
+CASES = tuple((p, 0.0) for p in PLANNERS) + (("qmdp", 1.0), ("pomcpow", 1.0))
 
 
 def _digest(*arrays: np.ndarray) -> str:
