@@ -14,11 +14,10 @@ from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
 from core.planners import PLANNER_NAMES, PlannerSettings, make_planner
 from core.planners.dpw import dpw_search
-from core.planners.mdp import root_decision
 from core.planners.models import MODEL_CHAIN, MODEL_LANECHANGE_REDRAW, MODEL_TIGER
 from core.planners.pomcpow_kernel import pomcpow_search
 from core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
-from core.planners.search import A_ACTION, A_N, A_Q, N_ACOUNT, N_ASTART
+from core.planners.search import root_of as search_root
 from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
@@ -34,10 +33,7 @@ def no_belief(c: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def root_of(out: tuple) -> tuple[int, np.ndarray, np.ndarray]:
     """The root decision of a compiled search's output (counts, nodes, actions, ...)."""
-    nodes, acts = out[1], out[2]
-    a0, cnt = nodes[N_ASTART][0], nodes[N_ACOUNT][0]
-    sl = slice(a0, a0 + cnt)
-    return root_decision(acts[A_N][sl], acts[A_Q][sl], acts[A_ACTION][sl])
+    return search_root(out[1], out[2])
 
 
 def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:

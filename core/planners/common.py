@@ -1,8 +1,6 @@
-"""Compiled pieces shared by MCTS-DPW and POMCPOW: UCB selection, expansion, theta draws and rollouts (SPEC §7)."""
+"""Compiled behaviour draws and the heuristic rollout the searches use (SPEC §7)."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -12,38 +10,6 @@ from core.copula import draw_theta
 from core.filters.kernels import sample_index
 from core.jit import kernel
 from core.step import draw_step_randoms, step_core
-
-
-@kernel
-def alloc_rollouts(n: int, d: int, C: int):
-    """Rollout record arrays for n rollouts of d rows: leaf node, x, y, ids (C per row), distance and time."""
-    return (
-        np.full(n, -1, dtype=np.int64),
-        np.full((n, d, C), np.nan),
-        np.full((n, d, C), np.nan),
-        np.full((n, d, C), -1, dtype=np.int64),
-        np.full((n, d), np.nan),
-        np.full((n, d), np.nan),
-    )
-
-
-@kernel
-def ucb_select(
-    node: int, s_N: np.ndarray, s_astart: np.ndarray, s_acount: np.ndarray, a_N: np.ndarray, a_Q: np.ndarray, c: float
-) -> int:
-    """UCB1 over the node's action children; an unvisited action has UCB +inf (the first one is taken)."""
-    start = s_astart[node]
-    best = start
-    best_v = -math.inf
-    logn = math.log(max(s_N[node], 1))
-    for a in range(start, start + s_acount[node]):
-        if a_N[a] == 0:
-            return a
-        v = a_Q[a] + c * math.sqrt(logn / a_N[a])
-        if v > best_v:
-            best_v = v
-            best = a
-    return best
 
 
 @kernel

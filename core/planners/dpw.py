@@ -1,4 +1,5 @@
-"""MCTS with double progressive widening on states (SPEC §7), compiled; the tree lives in flat arrays."""
+"""MCTS with double progressive widening on states (SPEC §7), compiled; the tree lives in core.planners.search's
+named arrays."""
 
 from __future__ import annotations
 
@@ -6,9 +7,20 @@ import numpy as np
 
 from core import params as P
 from core.jit import kernel
-from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
-from core.planners.models import expand, m_rollout, m_transition
-from core.planners.search import alloc_actions, alloc_nodes, backup, link_child, pick_child
+from core.planners.common import draw_from_belief
+from core.planners.models import m_transition
+from core.planners.search import (
+    alloc_actions,
+    alloc_nodes,
+    alloc_rollouts,
+    backup,
+    expand,
+    leaf_value,
+    link_child,
+    pick_child,
+    ucb_select,
+    widen,
+)
 
 
 @kernel
@@ -29,7 +41,7 @@ def dpw_search(
     tracked: np.ndarray,
     collect: bool,
 ):
-    """Run MCTS-DPW from the root; returns ((states, actions, rollouts) counts, node, action and rollout tuples).
+    """Run MCTS-DPW from the root; returns ((states, actions, rollouts) counts, Nodes, Actions, Rollouts).
 
     At an action node a new child state is sampled while #children <= k N^alpha, otherwise an existing child is
     picked uniformly at random; every legal action is expanded at once and new leaves are valued by a rollout.
@@ -39,12 +51,10 @@ def dpw_search(
     NF, C = root.shape
     ns_cap = iterations + 1
     nodes = alloc_nodes(ns_cap, NF, C)
-    S, SM, s_N, s_V, s_reward, s_term, s_depth, s_parent, s_next, s_astart, s_acount = nodes
     acts = alloc_actions(P.N_ACTIONS * ns_cap)
-    a_action, a_acc, a_lat, a_parent, a_N, a_Q, a_nchild, a_head = acts
     ro = alloc_rollouts(ns_cap if collect else 1, depth + 1 if collect else 1, C)
-    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = ro
-
+    S = nodes.state
+    SM = nodes.meta
     S[0] = root
     SM[0] = root_meta
     ns = 1
@@ -69,57 +79,51 @@ def dpw_search(
         plen = 0
         leaf = 0.0
         created = False
-        while not s_term[node] and d < depth:
-            if s_acount[node] < 0:
-                na = expand(model, S[node], pv, node, na, s_astart, s_acount, a_action, a_acc, a_lat, a_parent)
-            a = ucb_select(node, s_N, s_astart, s_acount, a_N, a_Q, c_ucb)
+        while not nodes.terminal[node] and d < depth:
+            if nodes.n_actions[node] < 0:
+                na = expand(model, S[node], pv, node, na, nodes, acts)
+            a = ucb_select(node, nodes, acts, c_ucb)
             path_a[plen] = a
-            if a_nchild[a] <= k_pw * a_N[a] ** alpha:
+            if widen(a, acts, k_pw, alpha):
                 if ns >= ns_cap:
                     break
                 j = ns
                 ns += 1
                 m_transition(
-                    model, cur, curm, a_action[a], a_acc[a], a_lat[a], pv, rng, S[j], SM[j], info, work, th, rnd
+                    model,
+                    cur,
+                    curm,
+                    acts.action[a],
+                    acts.acc[a],
+                    acts.lat[a],
+                    pv,
+                    rng,
+                    S[j],
+                    SM[j],
+                    info,
+                    work,
+                    th,
+                    rnd,
                 )
                 r = info[P.I_REWARD]
                 term = info[P.I_TERM] != P.TERM_NONE
-                link_child(j, a, d + 1, r, term, s_reward, s_term, s_depth, s_parent, s_next, a_head, a_nchild)
-                v = 0.0
-                if not term and depth - d - 1 > 0:
-                    k = nr if collect else 0
-                    if collect:
-                        ro_node[nr] = j
-                        nr += 1
-                    v = m_rollout(
-                        model,
-                        S[j],
-                        SM[j],
-                        pv,
-                        rng,
-                        depth - d - 1,
-                        collect,
-                        ro_x[k],
-                        ro_y[k],
-                        ro_id[k],
-                        ro_dist[k],
-                        ro_time[k],
-                    )
-                s_N[j] += 1
-                s_V[j] += v
+                link_child(j, a, d + 1, r, term, nodes, acts)
+                v, nr = leaf_value(model, S[j], SM[j], pv, rng, depth - d - 1, term, j, collect, ro, nr)
+                nodes.visits[j] += 1
+                nodes.value_sum[j] += v
                 path_r[plen] = r
                 plen += 1
                 leaf = v
                 created = True
                 break
-            child = pick_child(a, a_nchild, a_head, s_next, rng)
-            path_r[plen] = s_reward[child]
+            child = pick_child(a, nodes, acts, rng)
+            path_r[plen] = nodes.reward[child]
             plen += 1
             node = child
             cur[:, :] = S[child]
             curm[:] = SM[child]
             d += 1
         if not created:
-            s_N[node] += 1
-        backup(plen, leaf, gamma, path_a, path_r, a_N, a_Q, a_parent, s_N, s_V)
+            nodes.visits[node] += 1
+        backup(plen, leaf, gamma, path_a, path_r, nodes, acts)
     return (ns, na, nr), nodes, acts, ro

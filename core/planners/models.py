@@ -126,36 +126,3 @@ def m_weight(model: int, nxt: np.ndarray, obs: np.ndarray, c: int, pv: np.ndarra
     return car_likelihood(
         nxt[P.X, c], nxt[P.Y, c], nxt[P.V, c], nxt[P.TH0 + P.A_MAX, c], obs[P.X, c], obs[P.Y, c], obs[P.V, c], pv
     )
-
-
-@kernel
-def expand(
-    model: int,
-    s: np.ndarray,
-    pv: np.ndarray,
-    node: int,
-    na: int,
-    s_astart: np.ndarray,
-    s_acount: np.ndarray,
-    a_action: np.ndarray,
-    a_acc: np.ndarray,
-    a_lat: np.ndarray,
-    a_parent: np.ndarray,
-) -> int:
-    """Create one action node per legal action of state s under `node` (no action widening); returns new count."""
-    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
-    acc = np.empty(P.N_ACTIONS)
-    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
-    m_legal(model, s, pv, mask, acc, lat)
-    s_astart[node] = na
-    cnt = 0
-    for k in range(P.N_ACTIONS):
-        if mask[k]:
-            a_action[na] = k
-            a_acc[na] = acc[k]
-            a_lat[na] = lat[k]
-            a_parent[na] = node
-            na += 1
-            cnt += 1
-    s_acount[node] = cnt
-    return na

@@ -10,10 +10,10 @@ from core.copula import theta_to_u
 from core.filters.belief import Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
-from core.planners.mdp import belief_arrays, make_decision, tree_record
 from core.planners.models import MODEL_LANECHANGE
 from core.planners.pomcpow_kernel import pomcpow_search
 from core.planners.registry import PlannerVariant
+from core.planners.search import belief_arrays, make_decision, tree_record
 from core.state import State
 
 PARTICLES_PER_ITERATION = 8

@@ -1,29 +1,69 @@
-"""Compiled POMCPOW (SPEC §7): belief-space tree whose observation nodes hold per-car weighted behaviour particles."""
+"""Compiled POMCPOW (SPEC §7): belief-space tree whose observation nodes hold per-car weighted behaviour particles;
+the tree lives in core.planners.search's named arrays, the particles in `Particles`."""
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from core import params as P
 from core.copula import draw_theta
 from core.jit import kernel
-from core.planners.common import alloc_rollouts, draw_from_belief, ucb_select
-from core.planners.models import expand, m_rollout, m_transition, m_weight
-from core.planners.search import alloc_actions, alloc_nodes, backup, link_child, pick_child
+from core.planners.common import draw_from_belief
+from core.planners.models import m_transition, m_weight
+from core.planners.search import (
+    alloc_actions,
+    alloc_nodes,
+    alloc_rollouts,
+    backup,
+    expand,
+    leaf_value,
+    link_child,
+    pick_child,
+    ucb_select,
+    widen,
+)
+
+
+class Particles(NamedTuple):
+    """Behaviour particles of the observation nodes, one linked list per node."""
+
+    theta: np.ndarray  # (cap, 8, C) the simulated state's behaviour rows
+    weight: np.ndarray  # (cap, C) each car's weight given the node's observation
+    node: np.ndarray  # (cap,) int64, the node a particle belongs to
+    next: np.ndarray  # (cap,) int64, the node's next particle (-1: none)
+    head: np.ndarray  # (nodes,) int64, a node's first particle (-1: none)
+
+
+@kernel
+def alloc_particles(cap: int, n_nodes: int, C: int) -> Particles:
+    """Storage for cap particles over n_nodes observation nodes."""
+    return Particles(
+        np.empty((cap, P.N_THETA, C)),
+        np.zeros((cap, C)),
+        np.full(cap, -1, dtype=np.int64),
+        np.full(cap, -1, dtype=np.int64),
+        np.full(n_nodes, -1, dtype=np.int64),
+    )
+
+
+@kernel
+def append_particle(parts: Particles, npart: int, nxt: np.ndarray, o: int) -> int:
+    """Add the behaviours of simulated state nxt as particle npart of node o; -1 when the storage is full (the
+    caller then writes the particle's weights)."""
+    if npart >= parts.node.shape[0]:
+        return -1
+    parts.theta[npart] = nxt[P.TH0 :]
+    parts.node[npart] = o
+    parts.next[npart] = parts.head[o]
+    parts.head[o] = npart
+    return npart
 
 
 @kernel
 def draw_from_node(
-    o: int,
-    O: np.ndarray,
-    p_head: np.ndarray,
-    p_next: np.ndarray,
-    p_theta: np.ndarray,
-    p_w: np.ndarray,
-    pv: np.ndarray,
-    rng: np.random.Generator,
-    cur: np.ndarray,
-    th: np.ndarray,
+    o: int, O: np.ndarray, parts: Particles, pv: np.ndarray, rng: np.random.Generator, cur: np.ndarray, th: np.ndarray
 ) -> None:
     """State at observation node o: its physical state, each car's behaviour drawn from the node's particles."""
     cur[:, :] = O[o]
@@ -31,27 +71,27 @@ def draw_from_node(
         if cur[P.PRES, c] < 0.5:
             continue
         total = 0.0
-        p = p_head[o]
+        p = parts.head[o]
         while p >= 0:
-            total += p_w[p, c]
-            p = p_next[p]
+            total += parts.weight[p, c]
+            p = parts.next[p]
         if total <= 0.0:
             draw_theta(rng, pv, th)
             for k in range(P.N_THETA):
                 cur[P.TH0 + k, c] = th[k]
             continue
         u = rng.random() * total
-        p = p_head[o]
+        p = parts.head[o]
         last = p
         while p >= 0:
-            if p_w[p, c] > 0.0:
+            if parts.weight[p, c] > 0.0:
                 last = p
-                u -= p_w[p, c]
+                u -= parts.weight[p, c]
                 if u <= 0.0:
                     break
-            p = p_next[p]
+            p = parts.next[p]
         for k in range(P.N_THETA):
-            cur[P.TH0 + k, c] = p_theta[last, k, c]
+            cur[P.TH0 + k, c] = parts.theta[last, k, c]
 
 
 @kernel
@@ -72,7 +112,8 @@ def pomcpow_search(
     collect: bool,
     particle_cap: int,
 ):
-    """Run POMCPOW from the filter belief at the root; returns counts, node, action, rollout and particle tuples.
+    """Run POMCPOW from the filter belief at the root; returns counts, Nodes, Actions, Rollouts and the particles
+    (count, theta, weights, node).
 
     A new observation child is made while #children <= k N(ha)^alpha; otherwise a uniformly chosen child gets the
     fresh simulation appended to its per-car particles with the observation weight, and the search goes on from a
@@ -81,17 +122,11 @@ def pomcpow_search(
     NF, C = obs.shape
     no_cap = iterations + 1
     nodes = alloc_nodes(no_cap, NF, C)
-    O, OM, o_N, o_V, o_reward, o_term, o_depth, o_parent, o_next, o_astart, o_acount = nodes
     acts = alloc_actions(P.N_ACTIONS * no_cap)
-    a_action, a_acc, a_lat, a_parent, a_N, a_Q, a_nchild, a_head = acts
-    p_head = np.full(no_cap, -1, dtype=np.int64)
-    p_theta = np.empty((particle_cap, 8, C))
-    p_w = np.zeros((particle_cap, C))
-    p_node = np.full(particle_cap, -1, dtype=np.int64)
-    p_next = np.full(particle_cap, -1, dtype=np.int64)
+    parts = alloc_particles(particle_cap, no_cap, C)
     ro = alloc_rollouts(no_cap if collect else 1, depth + 1 if collect else 1, C)
-    ro_node, ro_x, ro_y, ro_id, ro_dist, ro_time = ro
-
+    O = nodes.state
+    OM = nodes.meta
     O[0] = obs
     OM[0] = obs_meta
     no = 1
@@ -118,13 +153,15 @@ def pomcpow_search(
         plen = 0
         leaf = 0.0
         created = False
-        while not o_term[node] and d < depth:
-            if o_acount[node] < 0:
-                na = expand(model, O[node], pv, node, na, o_astart, o_acount, a_action, a_acc, a_lat, a_parent)
-            a = ucb_select(node, o_N, o_astart, o_acount, a_N, a_Q, c_ucb)
+        while not nodes.terminal[node] and d < depth:
+            if nodes.n_actions[node] < 0:
+                na = expand(model, O[node], pv, node, na, nodes, acts)
+            a = ucb_select(node, nodes, acts, c_ucb)
             path_a[plen] = a
-            m_transition(model, cur, curm, a_action[a], a_acc[a], a_lat[a], pv, rng, nxt, nxtm, info, work, th, rnd)
-            if a_nchild[a] <= k_pw * a_N[a] ** alpha:
+            m_transition(
+                model, cur, curm, acts.action[a], acts.acc[a], acts.lat[a], pv, rng, nxt, nxtm, info, work, th, rnd
+            )
+            if widen(a, acts, k_pw, alpha):
                 if no >= no_cap:
                     break
                 j = no
@@ -133,58 +170,33 @@ def pomcpow_search(
                 OM[j] = nxtm
                 r = info[P.I_REWARD]
                 term = info[P.I_TERM] != P.TERM_NONE
-                link_child(j, a, d + 1, r, term, o_reward, o_term, o_depth, o_parent, o_next, a_head, a_nchild)
-                if npart < particle_cap:
-                    p_theta[npart] = nxt[P.TH0 :]
+                link_child(j, a, d + 1, r, term, nodes, acts)
+                p = append_particle(parts, npart, nxt, j)
+                if p >= 0:
                     for c in range(C):
-                        p_w[npart, c] = 1.0 if nxt[P.PRES, c] > 0.5 else 0.0
-                    p_node[npart] = j
-                    p_next[npart] = p_head[j]
-                    p_head[j] = npart
+                        parts.weight[p, c] = 1.0 if nxt[P.PRES, c] > 0.5 else 0.0
                     npart += 1
-                v = 0.0
-                if not term and depth - d - 1 > 0:
-                    k = nr if collect else 0
-                    if collect:
-                        ro_node[nr] = j
-                        nr += 1
-                    v = m_rollout(
-                        model,
-                        nxt,
-                        nxtm,
-                        pv,
-                        rng,
-                        depth - d - 1,
-                        collect,
-                        ro_x[k],
-                        ro_y[k],
-                        ro_id[k],
-                        ro_dist[k],
-                        ro_time[k],
-                    )
-                o_N[j] += 1
-                o_V[j] += v
+                v, nr = leaf_value(model, nxt, nxtm, pv, rng, depth - d - 1, term, j, collect, ro, nr)
+                nodes.visits[j] += 1
+                nodes.value_sum[j] += v
                 path_r[plen] = r
                 plen += 1
                 leaf = v
                 created = True
                 break
-            child = pick_child(a, a_nchild, a_head, o_next, rng)
-            if npart < particle_cap:
-                p_theta[npart] = nxt[P.TH0 :]
+            child = pick_child(a, nodes, acts, rng)
+            p = append_particle(parts, npart, nxt, child)
+            if p >= 0:
                 for c in range(C):
-                    p_w[npart, c] = m_weight(model, nxt, O[child], c, pv)
-                p_node[npart] = child
-                p_next[npart] = p_head[child]
-                p_head[child] = npart
+                    parts.weight[p, c] = m_weight(model, nxt, O[child], c, pv)
                 npart += 1
-            path_r[plen] = o_reward[child]
+            path_r[plen] = nodes.reward[child]
             plen += 1
             node = child
-            draw_from_node(child, O, p_head, p_next, p_theta, p_w, pv, rng, cur, th)
+            draw_from_node(child, O, parts, pv, rng, cur, th)
             curm[:] = OM[child]
             d += 1
         if not created:
-            o_N[node] += 1
-        backup(plen, leaf, gamma, path_a, path_r, a_N, a_Q, a_parent, o_N, o_V)
-    return (no, na, nr), nodes, acts, ro, (npart, p_theta, p_w, p_node)
+            nodes.visits[node] += 1
+        backup(plen, leaf, gamma, path_a, path_r, nodes, acts)
+    return (no, na, nr), nodes, acts, ro, (npart, parts.theta, parts.weight, parts.node)

@@ -1,24 +1,68 @@
-"""Tree storage and bookkeeping shared by MCTS-DPW and POMCPOW: flat node and action arrays, linking a new child,
-picking an existing one, backing up a walk (SPEC §7)."""
+"""Tree storage and everything MCTS-DPW and POMCPOW share (SPEC §7), once: named node, action and rollout arrays
+(NamedTuples numba accepts, read as ``nodes.visits[j]``, the layout of mctx's frozen ``Tree``), expansion, UCB
+selection, linking a new child, picking an existing one, valuing a new leaf, backing up a walk, and turning a
+finished search into a Decision and a tree record.
+"""
 
 from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
 
 import numpy as np
 
 from core import params as P
 from core.jit import kernel
+from core.planners.base import Decision
+from core.planners.models import m_legal, m_rollout
+from core.planners.tree import assemble_tree, rollout_fields
 
-# Node tuple: states (cap, NF, C), metas, visits, value sums, edge rewards, terminal flags, depths, parent action,
-# next sibling, first action, action count.
-N_S, N_M, N_N, N_V, N_R, N_TERM, N_DEPTH, N_PARENT, N_NEXT, N_ASTART, N_ACOUNT = range(11)
-# Action tuple: action index, acceleration, lateral, parent node, visits, mean value, child count, first child.
-A_ACTION, A_ACC, A_LAT, A_PARENT, A_N, A_Q, A_NCHILD, A_HEAD = range(8)
+
+class Nodes(NamedTuple):
+    """State nodes (MCTS-DPW) or observation nodes (POMCPOW), node 0 the root."""
+
+    state: np.ndarray  # (cap, NF, C) the node's state (observation)
+    meta: np.ndarray  # (cap, N_META)
+    visits: np.ndarray  # int64
+    value_sum: np.ndarray  # sum of the returns backed up through the node
+    reward: np.ndarray  # reward of the transition into the node
+    terminal: np.ndarray  # bool
+    depth: np.ndarray  # int64, steps below the root
+    parent: np.ndarray  # int64, parent action node (-1: the root)
+    next_sibling: np.ndarray  # int64, next child of the same action node (-1: none)
+    first_action: np.ndarray  # int64, the node's first action node
+    n_actions: np.ndarray  # int64, its action count (-1: not expanded yet)
+
+
+class Actions(NamedTuple):
+    """Action nodes: one per legal action of an expanded node (no action widening)."""
+
+    action: np.ndarray  # int64, action index (core.params.ACTION_NAMES)
+    acc: np.ndarray  # the ego's acceleration of that action in the parent's state
+    lat: np.ndarray  # int64, its lateral direction
+    parent: np.ndarray  # int64, parent node
+    visits: np.ndarray  # int64
+    q: np.ndarray  # mean return
+    n_children: np.ndarray  # int64
+    first_child: np.ndarray  # int64, first child node (-1: none)
+
+
+class Rollouts(NamedTuple):
+    """Recorded rollouts (collect_rollouts): the leaf each valued and the cars' positions per rollout step."""
+
+    node: np.ndarray  # (n,) int64
+    x: np.ndarray  # (n, D, C)
+    y: np.ndarray  # (n, D, C)
+    ids: np.ndarray  # (n, D, C) int64
+    dist: np.ndarray  # (n, D)
+    time: np.ndarray  # (n, D)
 
 
 @kernel
-def alloc_nodes(cap: int, NF: int, C: int):
+def alloc_nodes(cap: int, NF: int, C: int) -> Nodes:
     """Storage for cap state (or observation) nodes; an unexpanded node has action count -1."""
-    return (
+    return Nodes(
         np.empty((cap, NF, C)),
         np.empty((cap, P.N_META)),
         np.zeros(cap, dtype=np.int64),
@@ -34,9 +78,9 @@ def alloc_nodes(cap: int, NF: int, C: int):
 
 
 @kernel
-def alloc_actions(cap: int):
+def alloc_actions(cap: int) -> Actions:
     """Storage for cap action nodes."""
-    return (
+    return Actions(
         np.zeros(cap, dtype=np.int64),
         np.zeros(cap),
         np.zeros(cap, dtype=np.int64),
@@ -49,60 +93,182 @@ def alloc_actions(cap: int):
 
 
 @kernel
-def link_child(
-    j: int,
-    a: int,
-    depth: int,
-    reward: float,
-    term: bool,
-    s_reward: np.ndarray,
-    s_term: np.ndarray,
-    s_depth: np.ndarray,
-    s_parent: np.ndarray,
-    s_next: np.ndarray,
-    a_head: np.ndarray,
-    a_nchild: np.ndarray,
-) -> None:
-    """Make node j a new child of action node a with its transition's reward and terminal flag."""
-    s_reward[j] = reward
-    s_term[j] = term
-    s_depth[j] = depth
-    s_parent[j] = a
-    s_next[j] = a_head[a]
-    a_head[a] = j
-    a_nchild[a] += 1
+def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
+    """Rollout records for n rollouts of d rows (NaN / -1 padding)."""
+    return Rollouts(
+        np.full(n, -1, dtype=np.int64),
+        np.full((n, d, C), np.nan),
+        np.full((n, d, C), np.nan),
+        np.full((n, d, C), -1, dtype=np.int64),
+        np.full((n, d), np.nan),
+        np.full((n, d), np.nan),
+    )
 
 
 @kernel
-def pick_child(a: int, a_nchild: np.ndarray, a_head: np.ndarray, s_next: np.ndarray, rng: np.random.Generator) -> int:
+def expand(model: int, s: np.ndarray, pv: np.ndarray, node: int, na: int, nodes: Nodes, acts: Actions) -> int:
+    """Create one action node per legal action of state s under `node` (no action widening); returns new count."""
+    mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
+    acc = np.empty(P.N_ACTIONS)
+    lat = np.empty(P.N_ACTIONS, dtype=np.int64)
+    m_legal(model, s, pv, mask, acc, lat)
+    nodes.first_action[node] = na
+    cnt = 0
+    for k in range(P.N_ACTIONS):
+        if mask[k]:
+            acts.action[na] = k
+            acts.acc[na] = acc[k]
+            acts.lat[na] = lat[k]
+            acts.parent[na] = node
+            na += 1
+            cnt += 1
+    nodes.n_actions[node] = cnt
+    return na
+
+
+@kernel
+def ucb_select(node: int, nodes: Nodes, acts: Actions, c: float) -> int:
+    """UCB1 over the node's action children; an unvisited action has UCB +inf (the first one is taken)."""
+    start = nodes.first_action[node]
+    best = start
+    best_v = -math.inf
+    logn = math.log(max(nodes.visits[node], 1))
+    for a in range(start, start + nodes.n_actions[node]):
+        if acts.visits[a] == 0:
+            return a
+        v = acts.q[a] + c * math.sqrt(logn / acts.visits[a])
+        if v > best_v:
+            best_v = v
+            best = a
+    return best
+
+
+@kernel
+def widen(a: int, acts: Actions, k_pw: float, alpha: float) -> bool:
+    """Progressive widening: a new child of action node a while #children <= k N(a)^alpha."""
+    return acts.n_children[a] <= k_pw * acts.visits[a] ** alpha
+
+
+@kernel
+def link_child(j: int, a: int, depth: int, reward: float, term: bool, nodes: Nodes, acts: Actions) -> None:
+    """Make node j a new child of action node a with its transition's reward and terminal flag."""
+    nodes.reward[j] = reward
+    nodes.terminal[j] = term
+    nodes.depth[j] = depth
+    nodes.parent[j] = a
+    nodes.next_sibling[j] = acts.first_child[a]
+    acts.first_child[a] = j
+    acts.n_children[a] += 1
+
+
+@kernel
+def pick_child(a: int, nodes: Nodes, acts: Actions, rng: np.random.Generator) -> int:
     """A child of action node a chosen uniformly at random."""
-    pick = rng.integers(0, a_nchild[a])
-    child = a_head[a]
+    pick = rng.integers(0, acts.n_children[a])
+    child = acts.first_child[a]
     for _ in range(pick):
-        child = s_next[child]
+        child = nodes.next_sibling[child]
     return child
 
 
 @kernel
+def leaf_value(
+    model: int,
+    s: np.ndarray,
+    meta: np.ndarray,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    remaining: int,
+    term: bool,
+    j: int,
+    collect: bool,
+    ro: Rollouts,
+    nr: int,
+) -> tuple[float, int]:
+    """Value of new leaf j with state (s, meta): 0 when terminal or at the depth limit, else a rollout of the
+    remaining depth (recorded as rollout nr when collecting); returns (value, rollouts recorded)."""
+    if term or remaining <= 0:
+        return 0.0, nr
+    k = nr if collect else 0
+    if collect:
+        ro.node[nr] = j
+        nr += 1
+    v = m_rollout(model, s, meta, pv, rng, remaining, collect, ro.x[k], ro.y[k], ro.ids[k], ro.dist[k], ro.time[k])
+    return v, nr
+
+
+@kernel
 def backup(
-    plen: int,
-    leaf: float,
-    gamma: float,
-    path_a: np.ndarray,
-    path_r: np.ndarray,
-    a_N: np.ndarray,
-    a_Q: np.ndarray,
-    a_parent: np.ndarray,
-    s_N: np.ndarray,
-    s_V: np.ndarray,
+    plen: int, leaf: float, gamma: float, path_a: np.ndarray, path_r: np.ndarray, nodes: Nodes, acts: Actions
 ) -> None:
     """Back the discounted return of one walk up its actions and their parent nodes."""
     q = leaf
     for i in range(plen - 1, -1, -1):
         q = path_r[i] + gamma * q
         a = path_a[i]
-        a_N[a] += 1
-        a_Q[a] += (q - a_Q[a]) / a_N[a]
-        sn = a_parent[a]
-        s_N[sn] += 1
-        s_V[sn] += q
+        acts.visits[a] += 1
+        acts.q[a] += (q - acts.q[a]) / acts.visits[a]
+        sn = acts.parent[a]
+        nodes.visits[sn] += 1
+        nodes.value_sum[sn] += q
+
+
+def belief_arrays(belief: object | None, capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(particles (C, M, 8), cumulative weights (C, M), tracked (C,)) of a core.filters Belief for the searches."""
+    if belief is None:
+        return np.zeros((capacity, 1, P.N_THETA)), np.ones((capacity, 1)), np.zeros(capacity, dtype=np.bool_)
+    return belief.theta, belief.cdf(), belief.ids >= 0
+
+
+def root_decision(
+    root_n: np.ndarray, root_q: np.ndarray, root_actions: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """The root child with the highest mean value, plus the 10-action Q and visit vectors."""
+    q = np.full(P.N_ACTIONS, np.nan)
+    n = np.zeros(P.N_ACTIONS, dtype=np.int64)
+    q[root_actions] = root_q
+    n[root_actions] = root_n
+    visited = root_n > 0
+    if not visited.any():
+        return int(root_actions[0]), q, n
+    best = np.flatnonzero(visited)[np.argmax(root_q[visited])]
+    return int(root_actions[best]), q, n
+
+
+def root_of(nodes: Nodes, acts: Actions) -> tuple[int, np.ndarray, np.ndarray]:
+    """root_decision of a finished search's arrays."""
+    sl = slice(nodes.first_action[0], nodes.first_action[0] + nodes.n_actions[0])
+    return root_decision(acts.visits[sl], acts.q[sl], acts.action[sl])
+
+
+def make_decision(nodes: Nodes, acts: Actions, iterations: int, t0: float, tree: dict | None) -> Decision:
+    """The Decision of a finished search: the root's best child, its action values and visits, and the tree."""
+    action, q, n = root_of(nodes, acts)
+    plan_ms = (time.perf_counter() - t0) * 1e3
+    return Decision(action=action, plan_ms=plan_ms, iterations=iterations, q=q, n=n, tree=tree)
+
+
+def tree_record(
+    counts: tuple, nodes: Nodes, acts: Actions, ro: Rollouts, agg: np.ndarray, rollouts: bool
+) -> dict[str, np.ndarray]:
+    """The flat tree record (core.planners.tree) of a search's node and action arrays."""
+    ns, na, nr = counts
+    tree = assemble_tree(
+        ns,
+        na,
+        nodes.state,
+        nodes.meta,
+        nodes.visits,
+        nodes.value_sum,
+        nodes.reward,
+        nodes.depth,
+        nodes.parent,
+        acts.action,
+        acts.parent,
+        acts.visits,
+        acts.q,
+        agg,
+    )
+    if rollouts:
+        tree.update(rollout_fields(nr, *ro))
+    return tree
