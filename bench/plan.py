@@ -6,6 +6,7 @@ import json
 import time
 from typing import Any
 
+import numba
 import numpy as np
 
 from core.episode import Episode, EpisodeConfig
@@ -73,6 +74,25 @@ def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
     return float(np.median(times)), len(s.others())
 
 
+FILTER_REPEATS = 15
+
+
+def filter_bench(repeats: int) -> dict[str, Any]:
+    """Both filters' update on one of numba's threads and on all of them, in the same run (`filter_*_ms` is the
+    single-threaded figure; the update's batch propagation uses the threads when there are several)."""
+    all_threads = numba.get_num_threads()
+    out: dict[str, Any] = {"filter_threads": all_threads}
+    try:
+        for threads, suffix in ((1, ""), (all_threads, "_all_threads")):
+            numba.set_num_threads(threads)
+            filter_ms(JOINT, 1)  # compile / load before timing
+            out[f"filter_joint_ms{suffix}"], out["filter_cars"] = filter_ms(JOINT, repeats)
+            out[f"filter_aggressiveness_ms{suffix}"], _ = filter_ms(AGGRESSIVENESS, repeats)
+    finally:
+        numba.set_num_threads(all_threads)
+    return out
+
+
 def run_bench(seeds: int = 20, iterations: int = 1000, depth: int = 40) -> dict[str, Any]:
     """All measurements in one run, on one core."""
     for name in SEARCH_PLANNERS:  # compile / load caches before timing
@@ -82,9 +102,7 @@ def run_bench(seeds: int = 20, iterations: int = 1000, depth: int = 40) -> dict[
         ms = decision_times(name, seeds, iterations, depth, 0.0)
         out["planners"][name] = {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90))}
     out["planners_dense10"] = dense_decisions(max(5, seeds // 2), iterations, depth)
-    out["filter_joint_ms"], n1 = filter_ms(JOINT, 5)
-    out["filter_aggressiveness_ms"], _ = filter_ms(AGGRESSIVENESS, 5)
-    out["filter_cars"] = n1
+    out.update(filter_bench(FILTER_REPEATS))
     ms10k = decision_times("pomcpow", max(3, seeds // 4), 10 * iterations, depth, 0.0)
     out["pomcpow_10k_median_ms"] = float(np.median(ms10k))
     t0 = time.perf_counter()
@@ -105,7 +123,14 @@ def run(args: Any) -> int:
     else:
         for name, v in res["planners"].items():
             print(f"{name:>15}: median {v['median_ms']:.1f} ms, p90 {v['p90_ms']:.1f} ms")
-        for k in ("filter_joint_ms", "filter_aggressiveness_ms", "pomcpow_10k_median_ms", "pomcpow_episode_s"):
+        for k in (
+            "filter_joint_ms",
+            "filter_joint_ms_all_threads",
+            "filter_aggressiveness_ms",
+            "filter_aggressiveness_ms_all_threads",
+            "pomcpow_10k_median_ms",
+            "pomcpow_episode_s",
+        ):
             print(f"{k}: {res[k]:.2f}")
     return 0
 
