@@ -10,7 +10,7 @@ import numba
 import numpy as np
 
 from core.episode import Episode, EpisodeConfig
-from core.filters import make_belief
+from core.filters import FilterSettings, make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
 from core.planners import PlannerSettings, make_planner
@@ -55,7 +55,7 @@ def dense_decisions(scenes: int, iterations: int, depth: int) -> dict[str, dict[
     return out
 
 
-def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
+def filter_ms(kind: str, repeats: int, parallel: bool = False) -> tuple[float, int]:
     """Median ms of one belief update in a scene with 10 other cars (bench.sim's dense scene)."""
     from bench.sim import dense_scene
 
@@ -65,7 +65,7 @@ def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
     s = dense_scene(st, rng, n_cars=10)
     times = []
     for _ in range(repeats):
-        b = make_belief(kind, st, s, rng)
+        b = make_belief(kind, st, s, rng, FilterSettings(parallel=parallel))
         a = model.heuristic(s)
         r = model.step(s, a, rng)
         t0 = time.perf_counter()
@@ -78,18 +78,14 @@ FILTER_REPEATS = 15
 
 
 def filter_bench(repeats: int) -> dict[str, Any]:
-    """Both filters' update on one of numba's threads and on all of them, in the same run (`filter_*_ms` is the
-    single-threaded figure; the update's batch propagation uses the threads when there are several)."""
+    """Both filters' update on one thread (the default) and with the propagation on all of numba's threads
+    (FilterSettings.parallel), in the same run."""
     all_threads = numba.get_num_threads()
     out: dict[str, Any] = {"filter_threads": all_threads}
-    try:
-        for threads, suffix in ((1, ""), (all_threads, "_all_threads")):
-            numba.set_num_threads(threads)
-            filter_ms(JOINT, 1)  # compile / load before timing
-            out[f"filter_joint_ms{suffix}"], out["filter_cars"] = filter_ms(JOINT, repeats)
-            out[f"filter_aggressiveness_ms{suffix}"], _ = filter_ms(AGGRESSIVENESS, repeats)
-    finally:
-        numba.set_num_threads(all_threads)
+    for parallel, suffix in ((False, ""), (True, "_all_threads")):
+        filter_ms(JOINT, 1, parallel)  # compile / load before timing
+        out[f"filter_joint_ms{suffix}"], out["filter_cars"] = filter_ms(JOINT, repeats, parallel)
+        out[f"filter_aggressiveness_ms{suffix}"], _ = filter_ms(AGGRESSIVENESS, repeats, parallel)
     return out
 
 

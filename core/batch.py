@@ -63,6 +63,8 @@ def _shared_range(
     tab_in: np.ndarray,
     n: int,
     thetas: np.ndarray,
+    car_major: bool,
+    tracked: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
@@ -74,6 +76,9 @@ def _shared_range(
     hi: int,
 ) -> None:
     """Scenes lo..hi-1 of a shared-state batch (the ego keeps its own behaviour row of s).
+
+    thetas is (K, C, 8), every other car's behaviour per scene; or, car_major, (C, K, 8) read only for the cars with
+    tracked[i] (a filter's particles), the others keeping their rows of s.
 
     Each range works on private copies and writes results element by element: numba reference-counts arrays
     passed to calls, and counters shared between threads would serialise them.
@@ -94,11 +99,16 @@ def _shared_range(
     om = np.empty(P.N_META)
     oi = np.empty(P.N_INFO)
     for q in range(P.N_THETA):
-        th[q, 0] = s[P.TH0 + q, 0]
+        for i in range(C):
+            th[q, i] = s[P.TH0 + q, i]
     for k in range(lo, hi):
         for i in range(1, C):
-            for q in range(P.N_THETA):
-                th[q, i] = thetas[k, i, q]
+            if not car_major:
+                for q in range(P.N_THETA):
+                    th[q, i] = thetas[k, i, q]
+            elif tracked[i]:
+                for q in range(P.N_THETA):
+                    th[q, i] = thetas[i, k, q]
         for j in range(rk.shape[0]):
             rk[j] = rnd[k, j]
         n_hard = step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs)
@@ -124,6 +134,8 @@ def _shared_serial(
     s: np.ndarray,
     meta: np.ndarray,
     thetas: np.ndarray,
+    car_major: bool,
+    tracked: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
@@ -137,7 +149,8 @@ def _shared_serial(
     rows, cols = table_shape(n_lanes, s.shape[1])
     tab = np.empty((rows, cols), dtype=np.int64)
     n = build_tables(s, n_lanes, tab)
-    _shared_range(s, meta, tab, n, thetas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, thetas.shape[0])
+    K = thetas.shape[1] if car_major else thetas.shape[0]
+    _shared_range(s, meta, tab, n, thetas, car_major, tracked, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, K)
 
 
 @_parallel_kernel
@@ -145,6 +158,8 @@ def _shared_parallel(
     s: np.ndarray,
     meta: np.ndarray,
     thetas: np.ndarray,
+    car_major: bool,
+    tracked: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
@@ -159,7 +174,7 @@ def _shared_parallel(
     rows, cols = table_shape(n_lanes, s.shape[1])
     tab = np.empty((rows, cols), dtype=np.int64)
     n = build_tables(s, n_lanes, tab)
-    K = thetas.shape[0]
+    K = thetas.shape[1] if car_major else thetas.shape[0]
     for c in prange(n_chunks):
         _shared_range(
             s,
@@ -167,6 +182,8 @@ def _shared_parallel(
             tab,
             n,
             thetas,
+            car_major,
+            tracked,
             ego_acc,
             ego_lat,
             rnd,
@@ -326,10 +343,63 @@ def step_shared(
     elif out.phys.shape != (K, rows, C):
         raise ValueError(f"out.phys must have shape {(K, rows, C)}, got {out.phys.shape}")
     meta = np.ascontiguousarray(meta, dtype=np.float64)
+    _shared_call(s, meta, thetas, False, np.zeros(C, dtype=np.bool_), ego_acc, ego_lat, rnd, pv, out, parallel)
+    return out
+
+
+def _shared_call(
+    s: np.ndarray,
+    meta: np.ndarray,
+    thetas: np.ndarray,
+    car_major: bool,
+    tracked: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    out: SharedBatch,
+    parallel: bool,
+) -> None:
+    K = out.phys.shape[0]
+    args = (s, meta, thetas, car_major, tracked, float(ego_acc), int(ego_lat), rnd, pv, *out)
     if parallel:
-        _run_parallel(_shared_parallel, s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out, _chunks(K))
+        _run_parallel(_shared_parallel, *args, _chunks(K))
     else:
-        _shared_serial(s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out)
+        _shared_serial(*args)
+
+
+def step_particles(
+    s: np.ndarray,
+    meta: np.ndarray,
+    car_thetas: np.ndarray,
+    tracked: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    *,
+    parallel: bool = True,
+    out: SharedBatch | None = None,
+) -> SharedBatch:
+    """step_shared for a particle filter (SPEC §6), read in the filter's own layout: scene k gives each car i with
+    tracked[i] its particle car_thetas[i, k] (C, K, 8), every other car its row of s.  Entries are off; the output
+    holds the next physical rows (K, TH0, C)."""
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    C = s.shape[1]
+    car_thetas = np.ascontiguousarray(car_thetas, dtype=np.float64)
+    if car_thetas.ndim != 3 or car_thetas.shape[0] != C or car_thetas.shape[2] != P.N_THETA:
+        raise ValueError(f"car_thetas must have shape ({C}, K, {P.N_THETA}), got {car_thetas.shape}")
+    K = car_thetas.shape[1]
+    rnd = _check_rnd(rnd, K, C)
+    pv = np.array(pv, dtype=np.float64)
+    pv[P.P_ENTRY] = 0.0
+    if out is None:
+        out = SharedBatch(np.empty((K, P.TH0, C)), np.empty((K, P.N_META)), np.empty((K, P.N_INFO)))
+    elif out.phys.shape != (K, P.TH0, C):
+        raise ValueError(f"out.phys must have shape {(K, P.TH0, C)}, got {out.phys.shape}")
+    meta = np.ascontiguousarray(meta, dtype=np.float64)
+    tracked = np.ascontiguousarray(tracked, dtype=np.bool_)
+    _shared_call(s, meta, car_thetas, True, tracked, ego_acc, ego_lat, rnd, pv, out, parallel)
     return out
 
 

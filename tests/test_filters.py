@@ -7,9 +7,9 @@ import pytest
 from sim_helpers import kernel_step
 
 from core import params as P
-from core.batch import step_shared
+from core.batch import step_particles, step_shared
 from core.copula import aggressiveness
-from core.filters import AggressivenessBelief, JointBelief, make_belief
+from core.filters import AggressivenessBelief, FilterSettings, JointBelief, make_belief
 from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
 from core.filters.kernels import car_likelihood, weigh_particles
 from core.model import LaneChangeModel
@@ -127,8 +127,8 @@ def test_unknown_filter_kind_is_refused() -> None:
 
 @pytest.mark.parametrize("kind", [JOINT, AGGRESSIVENESS])
 def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
-    """The update's one core.batch.step_shared call gives each particle scene what step_core gives it alone, on the
-    same random numbers, and so the same SPEC §6 weights."""
+    """The update's one core.batch.step_particles call gives each particle scene what step_shared and step_core give
+    it alone, on the same random numbers, and so the same SPEC §6 weights."""
     model, s, streams = busy_state(seed=3, rho=0.5)
     b = make_belief(kind, model.settings, s, streams.filter)
     a = model.heuristic(s)
@@ -136,13 +136,17 @@ def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
     obs = s.observation()
     tracked = b.ids >= 0
     weigh = tracked & nxt.present & (nxt.ids == obs.ids)
-    thetas = b.scene_thetas(obs, tracked)
     rnd = b.scene_randoms(s.capacity, np.random.default_rng(9))
     assert np.isfinite(rnd).all(), "the random vectors are fully initialised"
     acc, lat = b.action_inputs(obs, a)
-    batch = step_shared(obs.data, obs.meta, thetas, acc, lat, rnd, b.pv, parallel=False)
+    batch = step_particles(obs.data, obs.meta, b.theta, tracked, acc, lat, rnd, b.pv, parallel=False)
     w = np.zeros((s.capacity, b.m))
-    weigh_particles(batch.phys, thetas, weigh, nxt.data, b.pv, w)
+    weigh_particles(batch.phys, b.theta, weigh, nxt.data, b.pv, w)
+    thetas = np.broadcast_to(obs.theta, (b.m, s.capacity, P.N_THETA)).copy()  # scene m's behaviour matrix
+    for c in np.flatnonzero(tracked):
+        thetas[:, c] = b.theta[c]
+    shared = step_shared(obs.data, obs.meta, thetas, acc, lat, rnd, b.pv, parallel=True)
+    np.testing.assert_array_equal(shared.phys, batch.phys)
     for m in range(0, b.m, 97):
         scene = obs.copy()
         scene.data[P.TH0 :, 1:] = thetas[m, 1:].T
@@ -154,3 +158,19 @@ def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
             )
             assert w[c, m] == pytest.approx(want, rel=1e-9, abs=1e-12)
     assert (w[weigh] > 0).any(), "some particles explain the observed step"
+
+
+def test_parallel_propagation_gives_the_same_belief() -> None:
+    """FilterSettings.parallel only moves the propagation onto numba's threads: same particles, same weights."""
+    out = []
+    for parallel in (False, True):
+        model, s, streams = busy_state(seed=4)
+        b = make_belief(JOINT, model.settings, s, streams.filter, FilterSettings(parallel=parallel))
+        for _ in range(3):
+            a = model.heuristic(s)
+            r = model.step(s, a, streams.world)
+            b.update(s.observation(), a, r.state.observation(), streams.filter)
+            s = r.state
+        out.append((b.theta.copy(), b.weights.copy()))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

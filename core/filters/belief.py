@@ -19,7 +19,7 @@ import numpy as np
 
 from core import params as P
 from core.actions import legal_actions
-from core.batch import SharedBatch, step_shared
+from core.batch import SharedBatch, step_particles
 from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
 from core.filters.kernels import low_variance_indices, weigh_particles
 from core.settings import ModelSettings
@@ -41,12 +41,16 @@ HISTOGRAM_PARAMS: tuple[str, ...] = (*P.THETA_NAMES, "aggressiveness")
 
 @dataclass(frozen=True)
 class FilterSettings:
-    """Particle counts and the aggressiveness filter's jitter (SPEC §6)."""
+    """Particle counts and the aggressiveness filter's jitter (SPEC §6), and where the propagation runs."""
 
     m_joint: int = 5000
     m_aggressiveness: int = 2000
     jitter_prob: float = 0.05
     jitter_min_std: float = 0.01
+    # Propagate on numba's threads (the same numbers either way).  Off by default: on the 2-core development machine
+    # the hand-off cost more than it saved (joint update 12.3 ms on one thread, 15.8 ms on two; `lanechange bench
+    # plan` measures both), and sweeps already run one episode per core.
+    parallel: bool = False
 
 
 @dataclass(frozen=True)
@@ -81,15 +85,6 @@ class Belief(Protocol):
     def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]: ...
 
     def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray: ...
-
-    def scene_thetas(self, base: State, tracked: np.ndarray) -> np.ndarray:
-        """Behaviour matrices (M, C, 8) of the M particle scenes: scene m gives tracked car c its particle m, every
-        other car the behaviour it has in `base`."""
-        thetas = self._buffer("thetas", (self.m, base.capacity, P.N_THETA))
-        thetas[:] = base.theta
-        for c in np.flatnonzero(tracked):
-            thetas[:, c] = self.theta[c]
-        return thetas
 
     def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
         """The M scenes' random vectors (M, n_rand(C)): C noise uniforms each (drawn scene by scene), then the entry
@@ -176,8 +171,8 @@ class ParticleBelief:
     def update(self, obs: State, action: int, next_obs: State, rng: np.random.Generator) -> None:
         """Resample, propagate jointly through the simulator, weigh by the observed step (SPEC §6).
 
-        The M particle scenes step in one core.batch.step_shared call (on numba's threads when there are several;
-        the result does not depend on their number).
+        The M particle scenes step in one core.batch.step_particles call (step_shared in the filter's layout), on
+        numba's threads with FilterSettings.parallel (the result does not depend on their number).
 
         Every car of `obs` with a filter moves with its particles; a car without one (none in normal use) moves as
         the normal driver.  Cars still in `next_obs` are weighed; departed cars are dropped and new ones get the
@@ -198,20 +193,20 @@ class ParticleBelief:
             pick = idx[rng.permutation(self.m)]
             self.theta[c] = self.theta[c][pick]
             self._after_resample(c, pick, rng)
-        thetas = self.scene_thetas(base, tracked)
-        batch = step_shared(
+        batch = step_particles(
             base.data,
             base.meta,
-            thetas,
+            self.theta,
+            tracked,
             ego_acc,
             ego_lat,
             self.scene_randoms(C, rng),
             self.pv,
-            parallel=numba.get_num_threads() > 1,
+            parallel=self.fs.parallel and numba.get_num_threads() > 1,
             out=self._batch_out(C),
         )
         w = np.zeros((C, self.m))
-        weigh_particles(batch.phys, thetas, weigh, next_obs.data, self.pv, w)
+        weigh_particles(batch.phys, self.theta, weigh, next_obs.data, self.pv, w)
         for c in np.flatnonzero(weigh):
             total = w[c].sum()
             if not np.isfinite(total) or total <= 0.0:

@@ -1,5 +1,5 @@
 """Compiled pieces of the filter update: resampling, the SPEC §6 likelihood of propagated particle scenes, and
-particle draws for the planners (the propagation itself is core.batch.step_shared)."""
+particle draws for the planners (the propagation itself is core.batch.step_particles)."""
 
 from __future__ import annotations
 
@@ -50,8 +50,8 @@ def weigh_particles(
 ) -> None:
     """SPEC §6 likelihood of every particle scene: w_out[c, m] for the cars with weigh[c].
 
-    phys: (M, TH0, C) next physical rows of the propagated scenes (core.batch.step_shared); thetas: (M, C, 8) their
-    behaviours (the speed density's width uses the particle's a); obs: (NF, C) the observed next state.
+    phys: (M, TH0, C) next physical rows of the propagated scenes (core.batch.step_particles); thetas: (C, M, 8) the
+    cars' particles (the speed density's width uses the particle's a); obs: (NF, C) the observed next state.
     """
     M = phys.shape[0]
     C = phys.shape[2]
@@ -62,7 +62,7 @@ def weigh_particles(
                     phys[m, P.X, c],
                     phys[m, P.Y, c],
                     phys[m, P.V, c],
-                    thetas[m, c, P.A_MAX],
+                    thetas[c, m, P.A_MAX],
                     obs[P.X, c],
                     obs[P.Y, c],
                     obs[P.V, c],
