@@ -62,13 +62,21 @@ async def health(request: Request) -> dict:
 async def planners(request: Request) -> dict:
     """Planner names, descriptions, default search settings and the service's limits."""
     from core import planners as core_planners
+    from core.planners.registry import VARIANTS
 
     s = request.app.state.settings
     defaults = asdict(core_planners.PlannerSettings())
     return {
         "planners": [
-            {"name": n, "description": core_planners.PLANNER_DESCRIPTIONS.get(n, "")}
-            for n in core_planners.PLANNER_NAMES
+            {
+                "name": v.name,
+                "description": v.description,
+                "search": v.search.value,
+                "belief": v.belief.value,
+                "needs_true_state": v.needs_true_state,
+                "root": v.root.value,
+            }
+            for v in VARIANTS
         ],
         "defaults": defaults,
         "limits": {

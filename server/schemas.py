@@ -56,10 +56,16 @@ class HealthOut(Out):
 
 
 class PlannerOut(Out):
-    """One planner."""
+    """One planner: its row of the planner table (core.planners.registry)."""
 
     name: str
     description: str
+    search: str | None = Field(None, description="dpw, pomcpow or none")
+    belief: str | None = Field(
+        None, description="none, aggressiveness, or by-rho (aggressiveness at ρ = 1, else joint)"
+    )
+    needs_true_state: bool | None = Field(None, description="plans on the true state, behaviours included")
+    root: str | None = Field(None, description="how the other cars' behaviours at the root are made")
 
 
 class PlannerLimitsOut(Out):

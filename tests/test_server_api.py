@@ -53,6 +53,9 @@ def test_planners_lists_registry_and_defaults(client):
     body = client.get("/api/planners").json()
     assert [p["name"] for p in body["planners"]] == list(PLANNER_NAMES)
     assert all(p["description"] for p in body["planners"])
+    by = {p["name"]: p for p in body["planners"]}
+    assert by["omniscient"]["needs_true_state"] and not by["qmdp"]["needs_true_state"]
+    assert by["pomcpow"]["search"] == "pomcpow" and by["qmdp"]["belief"] == "by-rho"
     assert body["defaults"]["iterations"] == 1000 and body["defaults"]["depth"] == 40
     assert body["limits"]["max_iterations"] == 5000
 
