@@ -18,7 +18,8 @@ runs when this module is imported; ``gymnasium.make("core.gym_env:lanechange/Fre
 - **Reward, termination**: SPEC §5's, unchanged: ``+1`` on entering the target lane, ``-λ`` on a transition with a
   hard brake or a too-slow car; ``terminated`` for ``lane``, ``distance``, ``brake``, ``speed``; ``truncated`` for
   the step cap (``steps``).  ``info`` carries ``terminal`` (the reason, ``""`` while running), ``hard_brakes`` and
-  ``unsafe`` of the transition, ``min_speed``, ``distance``, ``time``, ``steps`` and ``action`` (the one applied).
+  ``unsafe`` of the transition, ``min_speed``, ``distance``, ``time``, ``steps``, ``seed`` (the episode's) and
+  ``action`` (the one applied); the reset info adds ``settings`` (the world's ``ModelSettings``).
 - **Seeds**: ``reset(seed=k)`` builds episode k exactly as ``lanechange episode --seed k`` and ``lanechange
   simulate`` do (``core.rng.EpisodeStreams``: the scene stream builds the initial scene, the world stream drives
   every step, one fixed draw count per step whatever the action), so an agent meets the same scenes and world
@@ -115,7 +116,6 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
         self._done = False
         self._mask = self.world.actions(self.state)[0]
         info = self._info(-1, 0.0, 0, False, "", False)
-        info["seed"] = episode_seed
         info["settings"] = self.settings
         return self._observe(), info
 
@@ -184,6 +184,7 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
             "distance": s.distance,
             "time": s.time,
             "steps": s.steps,
+            "seed": self.seed_used,
             "core": {"physical": s.data[: P.TH0].copy(), "ego_theta": s.theta[0].copy(), "meta": s.meta.copy()},
         }
         if self.info_hidden:
