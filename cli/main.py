@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "report": "cli.report",
     "serve": "cli.serve",
     "record": "cli.record",
+    "evaluate": "cli.evaluate",
     "bench": "cli.bench",
 }
 

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from jobs.executors import Executor, make_executor
+from jobs.policy import is_policy
 from jobs.spec import Cell, JobSpec, known_planners, parse_spec
 from jobs.store import Store, new_owner
 from jobs.worker import EpisodeOutcome, EpisodeTask
@@ -266,7 +267,7 @@ class JobRunner:
         try:
             spec = self.store.job_spec(job_id)
             names = known_planners()
-            unknown = [p for p in spec.planners if p not in names]
+            unknown = [p for p in spec.planners if p not in names and not is_policy(p)]  # jobs.policy cells
             if unknown:
                 raise ValueError(f"unknown planner {unknown[0]!r}; this build has {', '.join(names)}")
             executor.start()

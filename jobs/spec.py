@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from jobs.policy import is_policy
+
 if TYPE_CHECKING:
     from core.episode import EpisodeConfig
 
@@ -175,7 +177,8 @@ class JobSpec(BaseModel):
         if not value:
             raise ValueError("planners must not be empty")
         names = known_planners(info.context)
-        unknown = [p for p in value if p not in names]
+        allow_policies = bool(info.context and info.context.get("allow_policies"))  # jobs.policy: CLI only
+        unknown = [p for p in value if p not in names and not (allow_policies and is_policy(p))]
         if unknown:
             raise ValueError(f"unknown planner {unknown[0]!r}; choose from {', '.join(names)} (or 'all')")
         if len(set(value)) != len(value):

@@ -82,13 +82,17 @@ def _fault_seeds() -> set[int]:
 def run_task(task: EpisodeTask) -> EpisodeOutcome:
     """Run one episode; an exception becomes an outcome with its traceback."""
     from core.episode import EpisodeConfig, run_episode
+    from jobs.policy import is_policy, run_policy_config
 
     seed = int(task.config.get("seed", 0))
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         if seed in _fault_seeds():
             raise RuntimeError(f"injected fault for seed {seed} ({FAULT_SEEDS_ENV})")
-        record = run_episode(EpisodeConfig(**task.config))
+        if is_policy(str(task.config.get("planner", ""))):  # a Gymnasium policy cell
+            record = run_policy_config(task.config)
+        else:
+            record = run_episode(EpisodeConfig(**task.config))
         out = EpisodeOutcome(task.job_id, task.cell, task.episode, seed, 0.0, record=record)
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the job goes on
         out = EpisodeOutcome(
