@@ -1,37 +1,55 @@
-# lanechange HTTP service: `docker build -t lanechange .` then
+# lanechange HTTP service.  `make docker-check` builds this image with docker or podman and checks it (README
+# "Docker").  By hand:
+#   docker build -t lanechange .
+#   podman build --format docker -t lanechange .   # podman's default OCI format drops the HEALTHCHECK below
 #   docker run --rm -p 127.0.0.1:8000:8000 -p 127.0.0.1:8080:8080 -e LANECHANGE_API_KEY=change-me \
 #       -v lanechange-data:/app/data lanechange
-# Set-up is the tested Makefile path (`make install`: a venv in .venv and `pip install -e '.[dev]'`), so the
-# image runs exactly what `make serve` runs on a fresh machine.
-FROM python:3.11-slim
+#
+# Base: Python 3.11 on Debian 12 (what the project is tested with), pinned by tag.  Digest: not recorded here, as
+# no container registry was reachable where this file was written; `make docker-check` prints the digest of the
+# base it built on (`base_digest`), to be written here as `# digest: sha256:...` by whoever builds against the
+# registry's image (`docker buildx imagetools inspect python:3.11-slim-bookworm`).
+FROM python:3.11-slim-bookworm
 
+# NUMBA_CPU_NAME=generic (for the warm-up below and for the service): numba keys its on-disk cache by the CPU it
+# compiles for, so kernels cached for the build host's CPU would be recompiled (~30 s) on any other CPU; the generic
+# x86-64 target is valid on every one, at a measured cost in kernel speed (README "Docker").
 ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    NUMBA_NUM_THREADS=1
+    NUMBA_NUM_THREADS=1 \
+    NUMBA_CPU_NAME=generic
 
-RUN apt-get update \
-    && apt-get install -y --no-install-recommends make \
-    && rm -rf /var/lib/apt/lists/* \
-    && useradd --create-home --uid 1000 --shell /usr/sbin/nologin lanechange \
-    && mkdir -p /app \
-    && chown lanechange:lanechange /app
+RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin lanechange \
+    && mkdir -p /app/data \
+    && chown -R lanechange:lanechange /app
 
 WORKDIR /app
 USER lanechange
 
-# Dependencies first (cached while only the sources change), then the sources.
-COPY --chown=lanechange:lanechange pyproject.toml README.md Makefile ./
+# 1. Dependencies: the pinned runtime dependencies of pyproject.toml plus its `ray` extra (the service advertises
+#    the Ray backend) and the build backend; no dev tools.  This layer is rebuilt only when pyproject.toml changes.
+COPY --chown=lanechange:lanechange pyproject.toml ./
+RUN python3 -m venv .venv \
+    && .venv/bin/python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); \
+print('\n'.join(p['build-system']['requires'] + p['project']['dependencies'] + p['project']['optional-dependencies']['ray']))" \
+       > /tmp/requirements.txt \
+    && .venv/bin/pip install --quiet -r /tmp/requirements.txt \
+    && rm /tmp/requirements.txt
+
+# 2. The sources, installed without resolving dependencies again (editable, so static/ and the numba cache live in
+#    /app, as in a checkout).  An edit to the sources rebuilds only from here.
+COPY --chown=lanechange:lanechange README.md ./
 COPY --chown=lanechange:lanechange core ./core
 COPY --chown=lanechange:lanechange jobs ./jobs
 COPY --chown=lanechange:lanechange server ./server
 COPY --chown=lanechange:lanechange cli ./cli
 COPY --chown=lanechange:lanechange bench ./bench
 COPY --chown=lanechange:lanechange static ./static
-RUN make install PY=python3 && mkdir -p /app/data
+RUN .venv/bin/pip install --quiet --no-deps --no-build-isolation -e .
 
-# Warm the numba cache (.numba-cache/, keyed by core's source hash) so the first request does not compile:
-# the simulator kernels, then one short episode of each search planner (MDP, QMDP, POMCPOW, aggressiveness filter).
+# 3. Warm the numba cache (.numba-cache/, keyed by core's source hash) so the first request does not compile:
+#    the simulator kernels, then one short episode of each search planner (MDP, QMDP, POMCPOW, aggressiveness filter).
 RUN .venv/bin/lanechange simulate --policy heuristic --rho 0 --episodes 1 --seed 0 --json \
     && for planner in omniscient qmdp pomcpow; do \
          .venv/bin/lanechange episode --planner "$planner" --rho 0.75 --iterations 20 --depth 5 --json > /dev/null; \

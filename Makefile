@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install serve test lint format bench fidelity reproduce-small clean
+.PHONY: install serve test lint format bench fidelity reproduce-small clean docker-check
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -56,3 +56,8 @@ reproduce-small: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# `make docker-check`: build the image with docker or podman and check it end to end (scripts/docker_check.py; one
+# JSON summary). Not part of `make test`: it needs a container engine and the base image.
+docker-check:
+	$(PY) scripts/docker_check.py
