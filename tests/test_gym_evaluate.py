@@ -170,3 +170,14 @@ def test_only_the_cli_accepts_policy_references() -> None:
     with pytest.raises(ValidationError, match="unknown planner 'policy:os:system'"):
         parse_spec(spec)
     assert parse_spec(spec, context={"allow_policies": True}).planners == ["policy:os:system"]
+
+
+def test_the_service_answers_422_for_a_policy_name(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+    from server_helpers import make_settings
+
+    from server.app import create_app
+
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        r = client.post("/api/jobs", json={"planners": [f"policy:{MODULE}:keep_or_brake"], "episodes": 1})
+    assert r.status_code == 422 and "planners" in r.text and "unknown planner" in r.text
