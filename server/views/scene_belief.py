@@ -1,0 +1,133 @@
+"""Belief particles a scene draws: each tracked car's weighted particles subsampled, placed over and along the car."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from core.copula import aggressiveness, theta_to_u
+from core.settings import ModelSettings
+from core.state import State
+from server.views.scene_colors import agg_colors
+from server.views.scene_road import CAR_WIDTH, lane_to_m
+
+PARTICLE_BASE_Z = 2.5  # particle columns start this high above a car (metres) ...
+PARTICLE_HEIGHT = 6.0  # ... and aggressiveness 1 sits this much higher
+PARTICLE_STRIP_OFFSET = 0.75  # the 2-D strip runs this many car widths beside the car's centre line
+DEFAULT_PARTICLES_PER_CAR = 64
+
+
+@dataclass
+class ParticleSet:
+    """Per-car belief particles, subsampled for drawing: aggressiveness samples and the true value per car."""
+
+    slot: np.ndarray  # (P,) int: state slot of each particle
+    agg: np.ndarray  # (P,) aggressiveness of the particle in [0, 1]
+    weight: np.ndarray  # (P,) weight within its car (each car's weights sum to 1)
+    car_slot: np.ndarray  # (K,) slots with a belief
+    car_mean: np.ndarray  # (K,) posterior mean aggressiveness
+    car_std: np.ndarray  # (K,) posterior standard deviation
+    car_true: np.ndarray  # (K,) true aggressiveness (NaN when unknown)
+    kind: str = ""
+
+    @classmethod
+    def empty(cls) -> ParticleSet:
+        z = np.zeros(0)
+        zi = np.zeros(0, dtype=np.int64)
+        return cls(zi, z, z, zi, z, z, z)
+
+    def __len__(self) -> int:
+        return len(self.slot)
+
+
+def belief_particles(
+    belief: Any, state: State, settings: ModelSettings, per_car: int = DEFAULT_PARTICLES_PER_CAR
+) -> ParticleSet:
+    """Subsample each tracked car's weighted particles (systematic resampling with a fixed offset: deterministic).
+
+    `belief` is a core.filters.Belief (``ids``, ``weights`` (C, M), ``theta`` (C, M, 8), ``u`` (C, M) for the
+    aggressiveness filter, ``kind``) or None.  Cars whose filter tracks another id than the state's are skipped.
+    """
+    if belief is None or not hasattr(belief, "weights") or not hasattr(belief, "ids"):
+        return ParticleSet.empty()
+    ids = np.asarray(belief.ids)
+    weights = np.asarray(belief.weights)
+    kind = str(getattr(belief, "kind", ""))
+    b_settings = getattr(belief, "settings", settings)
+    slots, aggs, ws = [], [], []
+    car_slot, car_mean, car_std, car_true = [], [], [], []
+    state_ids = state.ids
+    present = state.present
+    true_agg = aggressiveness(state.theta, settings)
+    for c in range(1, min(len(ids), state.capacity)):
+        if ids[c] < 0 or not present[c] or ids[c] != state_ids[c]:
+            continue
+        w = weights[c]
+        total = float(w.sum())
+        if not np.isfinite(total) or total <= 0.0:
+            continue
+        w = w / total
+        if kind == "aggressiveness" and hasattr(belief, "u"):
+            a = np.asarray(belief.u[c], dtype=np.float64)
+        else:
+            a = theta_to_u(np.asarray(belief.theta[c]), b_settings).mean(axis=-1)
+        a = np.clip(a, 0.0, 1.0)
+        mean = float(w @ a)
+        std = float(np.sqrt(max(float(w @ (a - mean) ** 2), 0.0)))
+        cdf = np.cumsum(w)
+        cdf[-1] = 1.0
+        pick = np.searchsorted(cdf, (np.arange(per_car) + 0.5) / per_car)
+        slots.append(np.full(per_car, c, dtype=np.int64))
+        aggs.append(a[pick])
+        ws.append(np.full(per_car, 1.0 / per_car))
+        car_slot.append(c)
+        car_mean.append(mean)
+        car_std.append(std)
+        t = float(true_agg[c])
+        car_true.append(t if np.isfinite(t) else np.nan)
+    if not slots:
+        return ParticleSet.empty()
+    return ParticleSet(
+        np.concatenate(slots),
+        np.concatenate(aggs),
+        np.concatenate(ws),
+        np.array(car_slot, dtype=np.int64),
+        np.array(car_mean),
+        np.array(car_std),
+        np.array(car_true),
+        kind,
+    )
+
+
+@dataclass
+class ParticleDrawing:
+    """Where the particles of a :class:`ParticleSet` are drawn: 3-D columns above the cars and a 2-D strip along
+    each car (x = aggressiveness over the car's length), with the true value of each car beside them."""
+
+    points3: np.ndarray  # (P, 3)
+    points2: np.ndarray  # (P, 2)
+    color: np.ndarray  # (P, 3) uint8
+    true_points3: np.ndarray  # (K, 3)
+    true_points2: np.ndarray  # (K, 2)
+    true_color: np.ndarray  # (K, 3) uint8
+
+
+def place_particles(ps: ParticleSet, state: State, settings: ModelSettings) -> ParticleDrawing:
+    """Positions and colours of the particles of `ps` over the present cars of `state`."""
+    if not len(ps):
+        e2, e3, c = np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint8)
+        return ParticleDrawing(e3, e2, c, e3, e2, c)
+    idx = np.nonzero(state.present)[0]
+    slot_pos = {int(s): (float(state.x[s]), float(lane_to_m(state.y[s]))) for s in idx}
+    base = np.array([slot_pos.get(int(s), (np.nan, np.nan)) for s in ps.slot]).reshape(-1, 2)
+    side = PARTICLE_STRIP_OFFSET * CAR_WIDTH
+    p3 = np.column_stack([base, PARTICLE_BASE_Z + PARTICLE_HEIGHT * ps.agg])
+    p2 = np.column_stack([base[:, 0] + settings.l_car * (ps.agg - 0.5), base[:, 1] + side])
+    cbase = np.array([slot_pos.get(int(s), (np.nan, np.nan)) for s in ps.car_slot]).reshape(-1, 2)
+    true = np.nan_to_num(ps.car_true, nan=0.5)
+    t3 = np.column_stack([cbase, PARTICLE_BASE_Z + PARTICLE_HEIGHT * true])
+    t2 = np.column_stack([cbase[:, 0] + settings.l_car * (true - 0.5), cbase[:, 1] + side])
+    tcol = np.full((len(ps.car_slot), 3), 255, dtype=np.uint8)
+    return ParticleDrawing(p3, p2, agg_colors(ps.agg), t3, t2, tcol)

@@ -1,0 +1,55 @@
+import { $, $$ } from "./dom.js";
+
+// Shared API client and form helpers of the browser UI (every page talks to server/ through these).
+export class ApiError extends Error {
+  constructor(status, body) {
+    super((body && body.detail) || `HTTP ${status}`);
+    this.status = status;
+    this.body = body || {};
+    this.errors = (body && body.errors) || [];
+  }
+}
+
+export async function api(method, path, body) {
+  const opts = { method, headers: {} };
+  if (body !== undefined) {
+    opts.headers["Content-Type"] = "application/json";
+    opts.body = JSON.stringify(body);
+  }
+  const res = await fetch(path, opts);
+  const text = await res.text();
+  let data = null;
+  try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }
+  if (!res.ok) throw new ApiError(res.status, data);
+  return data;
+}
+
+export function clearErrors(form) {
+  $$("[data-error-for]", form).forEach((el) => { el.textContent = ""; });
+  $$(".invalid", form).forEach((el) => el.classList.remove("invalid"));
+}
+
+// Show the API's messages next to the fields they name; anything else under the form.
+export function showErrors(form, err) {
+  clearErrors(form);
+  const items = err.errors && err.errors.length ? err.errors : [{ field: "body", message: err.message }];
+  for (const item of items) {
+    let field = item.field || "body";
+    let slot = $(`[data-error-for="${CSS.escape(field)}"]`, form);
+    // "lams.2" or "settings.iterations.x": fall back to the longest known prefix.
+    while (!slot && field.includes(".")) {
+      field = field.slice(0, field.lastIndexOf("."));
+      slot = $(`[data-error-for="${CSS.escape(field)}"]`, form);
+    }
+    if (!slot) slot = $('[data-error-for="body"]', form);
+    slot.textContent = (slot.textContent ? slot.textContent + "; " : "") + item.message;
+    const input = $(`[data-field="${CSS.escape(field)}"]`, form);
+    if (input) input.classList.add("invalid");
+  }
+}
+
+export function numOrNull(v) {
+  if (v === "" || v === null || v === undefined) return null;
+  const x = Number(v);
+  return Number.isFinite(x) ? x : v;
+}

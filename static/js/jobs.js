@@ -1,0 +1,118 @@
+// The jobs page (#/jobs): submit a sweep, list the jobs.
+import { $ } from "./dom.js";
+import { api, ApiError, clearErrors, showErrors, numOrNull } from "./api.js";
+
+const PRESETS = {
+  custom: { planners: "heuristic", lams: "1, 2", rhos: "0", plan_rhos: "", expansions: "1", episodes: 20 },
+  pareto: {
+    planners: "omniscient, assume-normal, naive-mdp, mean-state-mdp, qmdp, pomcpow",
+    lams: "0.5, 1, 2, 4, 8", rhos: "0, 1, 0.75", plan_rhos: "", expansions: "1", episodes: 50,
+  },
+  correlation: {
+    planners: "qmdp, pomcpow, mean-state-mdp, assume-normal, omniscient",
+    lams: "0", rhos: "0, 0.2, 0.4, 0.6, 0.8, 1", plan_rhos: "", expansions: "1", episodes: 50,
+  },
+  "correlation-robustness": {
+    planners: "pomcpow, qmdp", lams: "0", rhos: "0, 0.2, 0.4, 0.6, 0.8, 1", plan_rhos: "0, 1", expansions: "1",
+    episodes: 50,
+  },
+  "domain-robustness": {
+    planners: "omniscient, assume-normal, naive-mdp, mean-state-mdp, qmdp, pomcpow", lams: "0", rhos: "0.75",
+    plan_rhos: "", expansions: "0.2, 0.4, 0.6, 0.8, 1, 1.2, 1.4, 1.6, 1.8, 2", episodes: 50,
+  },
+};
+
+function parseList(text, numeric) {
+  const t = String(text || "").trim();
+  if (!t) return null;
+  if (!numeric && t === "all") return "all";
+  return t.split(/[\s,;]+/).filter(Boolean).map((x) => (numeric ? numOrNull(x) : x));
+}
+
+export function fmtEta(s) {
+  if (s === null || s === undefined) return "–";
+  if (s < 90) return `${Math.round(s)} s`;
+  if (s < 5400) return `${Math.round(s / 60)} min`;
+  return `${(s / 3600).toFixed(1)} h`;
+}
+
+export const Jobs = {
+  timer: null,
+
+  init() {
+    const form = $("#job-form");
+    form.elements.study.addEventListener("change", () => this.applyPreset());
+    form.addEventListener("input", () => this.estimate());
+    form.addEventListener("submit", (e) => { e.preventDefault(); this.submit(); });
+    this.applyPreset();
+  },
+
+  applyPreset() {
+    const f = $("#job-form").elements;
+    const p = PRESETS[f.study.value] || PRESETS.custom;
+    for (const k of ["planners", "lams", "rhos", "plan_rhos", "expansions", "episodes"]) f[k].value = p[k];
+    this.estimate();
+  },
+
+  body() {
+    const f = $("#job-form").elements;
+    const body = {
+      study: f.study.value,
+      planners: parseList(f.planners.value, false),
+      lams: parseList(f.lams.value, true),
+      rhos: parseList(f.rhos.value, true),
+      plan_rhos: parseList(f.plan_rhos.value, true),
+      expansions: parseList(f.expansions.value, true),
+      episodes: numOrNull(f.episodes.value),
+      iterations: numOrNull(f.iterations.value),
+      seed: numOrNull(f.seed.value),
+    };
+    for (const k of Object.keys(body)) if (body[k] === null) delete body[k];
+    return body;
+  },
+
+  estimate() {
+    const b = this.body();
+    const n = (v) => (Array.isArray(v) ? v.length : v === "all" ? 6 : 1);
+    const cells = n(b.planners) * n(b.lams) * n(b.rhos) * n(b.plan_rhos) * n(b.expansions);
+    $("#job-estimate").textContent = `${cells} cells × ${b.episodes ?? "?"} episodes = ` +
+      `${cells * (Number(b.episodes) || 0)} episodes`;
+  },
+
+  async submit() {
+    const form = $("#job-form");
+    clearErrors(form);
+    $("#submit-job").disabled = true;
+    try {
+      const job = await api("POST", "/api/jobs", this.body());
+      location.hash = `#/jobs/${job.id}`;
+    } catch (err) {
+      if (err instanceof ApiError) showErrors(form, err);
+      else $('[data-error-for="body"]', form).textContent = String(err);
+    } finally {
+      $("#submit-job").disabled = false;
+    }
+  },
+
+  start() { this.refresh(); this.stop(); this.timer = setInterval(() => this.refresh(), 1500); },
+  stop() { if (this.timer) clearInterval(this.timer); this.timer = null; },
+
+  async refresh() {
+    try {
+      const out = await api("GET", "/api/jobs?limit=50");
+      const rows = out.jobs.map((j) => {
+        const pct = Math.round(100 * j.progress);
+        return `<tr data-job="${j.id}"><td><a href="#/jobs/${j.id}">${j.id}</a></td><td>${j.study}</td>` +
+          `<td class="status-${j.status}">${j.status}</td>` +
+          `<td><span class="mini-progress"><div style="width:${pct}%"></div></span>${j.done}/${j.total}` +
+          (j.failed ? ` (${j.failed} failed)` : "") + `</td><td>${j.cells}</td><td>${fmtEta(j.eta_s)}</td>` +
+          `<td><a href="#/jobs/${j.id}">results</a></td></tr>`;
+      });
+      $("#jobs-table tbody").innerHTML = rows.join("") ||
+        '<tr><td colspan="7" class="muted">no jobs yet</td></tr>';
+      $("#jobs-error").textContent = "";
+    } catch (err) {
+      $("#jobs-error").textContent = err.message;
+    }
+  },
+};
