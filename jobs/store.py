@@ -497,14 +497,30 @@ class Store:
             out.append(d)
         return out
 
-    def episodes(self, job_id: int, cell: int | None = None) -> Iterator[dict[str, Any]]:
-        """Stored episode records (SPEC §8 fields plus job_id, cell, episode, elapsed_s, run), in key order."""
-        sql = f"SELECT job_id, cell, episode, {', '.join(RECORD_KEYS)}, elapsed_s, run FROM episodes WHERE job_id = ?"
-        params: list[Any] = [job_id]
-        if cell is not None:
-            sql += " AND cell = ?"
-            params.append(cell)
-        cur = self._conn().execute(sql + " ORDER BY cell, episode", params)
+    def episodes(
+        self,
+        job_id: int,
+        cell: int | None = None,
+        *,
+        where: dict[str, Any] | None = None,
+        sort: str | None = None,
+        descending: bool = False,
+        offset: int = 0,
+        limit: int | None = None,
+    ) -> Iterator[dict[str, Any]]:
+        """Stored episode records (SPEC §8 fields plus job_id, cell, episode, elapsed_s, run), in key order.
+
+        `where` keeps rows whose record fields equal the given values (e.g. ``{"unsafe": True, "terminal": "lane"}``);
+        `sort` orders by one record field (ties in key order); `offset` / `limit` page the result in SQL."""
+        clause, params = self._episode_where(job_id, cell, where)
+        order = "cell, episode"
+        if sort is not None:
+            if sort not in (*RECORD_KEYS, "cell", "episode", "elapsed_s"):
+                raise ValueError(f"sort: unknown episode field {sort!r}")
+            order = f"{sort} {'DESC' if descending else 'ASC'}, cell, episode"
+        sql = f"SELECT job_id, cell, episode, {', '.join(RECORD_KEYS)}, elapsed_s, run FROM episodes WHERE {clause}"
+        sql += f" ORDER BY {order} LIMIT ? OFFSET ?"
+        cur = self._conn().execute(sql, [*params, -1 if limit is None else int(limit), int(offset)])
         while chunk := cur.fetchmany(1000):
             for r in chunk:
                 d = dict(r)
@@ -512,9 +528,24 @@ class Store:
                     d[k] = bool(d[k])
                 yield d
 
-    def count_episodes(self, job_id: int) -> int:
-        """Number of stored episode rows of a job."""
-        return int(self._conn().execute("SELECT COUNT(*) FROM episodes WHERE job_id = ?", (job_id,)).fetchone()[0])
+    def count_episodes(self, job_id: int, cell: int | None = None, *, where: dict[str, Any] | None = None) -> int:
+        """Number of stored episode rows of a job (of one cell, matching `where` as in :meth:`episodes`)."""
+        clause, params = self._episode_where(job_id, cell, where)
+        return int(self._conn().execute(f"SELECT COUNT(*) FROM episodes WHERE {clause}", params).fetchone()[0])
+
+    @staticmethod
+    def _episode_where(job_id: int, cell: int | None, where: dict[str, Any] | None) -> tuple[str, list[Any]]:
+        """The WHERE clause and parameters of an episode query (field names checked against the record)."""
+        parts, params = ["job_id = ?"], [job_id]
+        if cell is not None:
+            parts.append("cell = ?")
+            params.append(cell)
+        for key, value in (where or {}).items():
+            if key not in (*RECORD_KEYS, "episode"):
+                raise ValueError(f"{key}: unknown episode field")
+            parts.append(f"{key} = ?")
+            params.append(int(value) if key in _BOOL_KEYS else value)
+        return " AND ".join(parts), params
 
     def errors(self, job_id: int, limit: int | None = None) -> list[dict[str, Any]]:
         """Episodes that raised: cell, episode, seed, error, traceback."""

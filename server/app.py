@@ -19,7 +19,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from server import errors, hooks, job_routes
+from server import errors, history_routes, hooks, job_episode_routes, job_routes
 from server.episodes import router as episodes_router
 from server.meta import _version
 from server.meta import router as meta_router
@@ -127,8 +127,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             allow_headers=["Content-Type", "X-API-Key"],
         )
     app.include_router(meta_router)
+    app.include_router(history_routes.router)
     app.include_router(episodes_router)
     app.include_router(job_routes.router)
+    app.include_router(job_episode_routes.router)
     router = getattr(views, "router", None)
     if router is not None:
         app.include_router(router, responses={k: errors.ERROR_RESPONSES[k] for k in (404, 422)})

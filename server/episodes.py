@@ -15,6 +15,7 @@ from core import params as P
 from core.episode import Episode, EpisodeConfig
 from server import convert
 from server.errors import ERROR_RESPONSES, ApiError, bad_field
+from server.history import EpisodeHistory
 from server.registry import EpisodeRegistry, LiveEpisode
 from server.schemas import (
     DEPTH_MAX,
@@ -103,7 +104,10 @@ class StepFailed(Exception):
 def _step(live: LiveEpisode) -> Any:
     """One core step; an exception marks the episode broken and becomes StepFailed."""
     try:
-        return live.episode.step()
+        rec = live.episode.step()
+        if live.history is not None:
+            live.history.record(live.episode, rec)
+        return rec
     except Exception as exc:
         log.exception("episode %s (%s) failed at step %d", live.id, live.episode.config, live.episode.steps + 1)
         live.error = f"the simulator failed at step {live.episode.steps + 1}: {type(exc).__name__}: {exc}"
@@ -151,7 +155,10 @@ async def create_episode(body: EpisodeCreate, request: Request) -> dict:
         episode = await run_in_threadpool(Episode, config)
     except ValueError as exc:  # a planner or model setting the core rejects
         raise bad_field("planner" if "planner" in str(exc) else "body", str(exc)) from exc
+    history = EpisodeHistory(_settings(request).history_full_steps)
+    await run_in_threadpool(history.record, episode)
     live, evicted = _registry(request).add(episode)
+    live.history = history
     return episode_out(live, evicted)
 
 

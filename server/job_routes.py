@@ -9,7 +9,6 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
-import itertools
 import json
 import logging
 import math
@@ -40,6 +39,21 @@ JOB_LINKS = {
     op: {"operationId": op, "parameters": {"job_id": "$response.body#/id"}}
     for op in ("getJob", "cancelJob", "getCells", "getJobEpisodes", "getJobErrors", "listPlots")
 }
+# The fields the episode table sorts by (the SPEC §8 record's, jobs.store.EPISODE_FIELDS, plus the row keys).
+EPISODE_SORT_KEYS = (
+    "cell",
+    "episode",
+    "seed",
+    "terminal",
+    "steps",
+    "distance",
+    "hard_brakes",
+    "unsafe",
+    "min_speed",
+    "mean_plan_ms",
+    "max_plan_ms",
+    "elapsed_s",
+)
 CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"application/json": {}, "text/csv": {}}}}
 
 
@@ -271,27 +285,39 @@ async def get_episodes(
     request: Request,
     format: Literal["json", "csv"] = Query("json"),
     cell: int | None = Query(None, ge=0, le=10**9, description="only this cell"),
+    unsafe: bool | None = Query(
+        None, description="only episodes with (true) or without (false) a hard brake or a too-slow car"
+    ),
+    success: bool | None = Query(None, description="only successful (true) or failed (false) episodes"),
+    terminal: Literal["lane", "distance", "steps", "brake", "speed"] | None = Query(
+        None, description="only this terminal reason"
+    ),
+    sort: Literal[EPISODE_SORT_KEYS] | None = Query(None, description="order by this field (then cell, episode)"),
+    order: Literal["asc", "desc"] = Query("asc", description="sort direction"),
     offset: int = Query(0, ge=0, le=10**9, description="JSON only: skip this many rows"),
     limit: int = Query(1000, ge=1, le=100_000, description="JSON only: at most this many rows"),
 ) -> Any:
-    """Stored episode rows with every SPEC §8 field (JSON pages, or the whole table as CSV)."""
+    """Stored episode rows with every SPEC §8 field (JSON pages, or the whole table as CSV), filtered and sorted;
+    `total` counts the rows that match the filters."""
     from jobs.store import RECORD_KEYS
 
     job = await _get_job(request, job_id)
     store = _store(request)
     jid = int(job["id"])
     columns = ["job_id", "cell", "episode", *RECORD_KEYS, "elapsed_s", "run"]
+    where = {k: v for k, v in (("unsafe", unsafe), ("success", success), ("terminal", terminal)) if v is not None}
+    query = {"where": where, "sort": sort, "descending": order == "desc"}
     if format == "csv":
 
         def table() -> str:
-            return _csv(list(store.episodes(jid, cell)), columns)
+            return _csv(list(store.episodes(jid, cell, **query)), columns)
 
         text = await run_in_threadpool(table)
         return Response(text, media_type="text/csv", headers=_attachment(f"job{jid}-episodes.csv"))
 
     def page() -> tuple[int, list[dict[str, Any]]]:
-        rows = list(itertools.islice(store.episodes(jid, cell), offset, offset + limit))
-        return store.count_episodes(jid), [{k: _clean(v) for k, v in r.items()} for r in rows]
+        rows = list(store.episodes(jid, cell, **query, offset=offset, limit=limit))
+        return store.count_episodes(jid, cell, where=where), [{k: _clean(v) for k, v in r.items()} for r in rows]
 
     total, rows = await run_in_threadpool(page)
     return {"id": jid, "total": total, "offset": offset, "rows": rows}

@@ -8,6 +8,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 from core.episode import Episode
 from server.errors import not_found
@@ -23,6 +24,7 @@ class LiveEpisode:
     last_used: float = field(default_factory=time.time)
     lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     error: str | None = None  # set when the simulator or planner raised on a step: the episode cannot go on
+    history: Any = None  # server.history.EpisodeHistory: the steps taken, for the inspector's time travel
 
 
 class EpisodeRegistry:

@@ -37,6 +37,7 @@ class ServerSettings:
     max_job_episodes: int = 200_000  # episodes in one job (cells × episodes per cell)
     max_request_bytes: int = 64 * 1024
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
+    history_full_steps: int = 10  # a live episode keeps the full scene (tree) of this many latest steps
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
     status_cache_s: float = 0.25  # GET /api/jobs/{id} answers from a cache at most this old

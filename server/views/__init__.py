@@ -23,6 +23,8 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 
+from server.views.scene_belief import DEFAULT_PARTICLES_PER_CAR
+
 log = logging.getLogger("lanechange.views")
 
 router = APIRouter(tags=["views"])
@@ -67,7 +69,7 @@ async def episode_scene(
     episode_id: str,
     request: Request,
     max_segments: int = Query(8000, ge=0, le=200_000, description="tree and rollout line segments at most"),
-    particles: int = Query(48, ge=0, le=2000, description="belief particles drawn per car"),
+    particles: int = Query(DEFAULT_PARTICLES_PER_CAR, ge=0, le=2000, description="belief particles drawn per car"),
 ) -> JSONResponse:
     """The scene description of the episode now: cars, road, the last decision's tree in the ego-speed frame (with the
     cars where it was planned, ``ghost_center``), value circles and belief particles, as plain arrays in metres."""

@@ -144,10 +144,21 @@ class Scene:
     def n_cars(self) -> int:
         return len(self.car_slot)
 
-    def to_json(self) -> dict[str, Any]:
-        """JSON-ready copy (lists; NaN becomes None)."""
+    def to_json(self, max_segments: int | None = None) -> dict[str, Any]:
+        """JSON-ready copy (lists; NaN becomes None), with at most `max_segments` segments (tree segments first,
+        then evenly spaced rollout segments)."""
         out: dict[str, Any] = {}
-        for key, val in self.__dict__.items():
+        fields = dict(self.__dict__)
+        if max_segments is not None and len(self.seg_kind) > max_segments:
+            tree = np.nonzero(self.seg_kind < SEG_ROLLOUT_EGO)[0][:max_segments]
+            roll = np.nonzero(self.seg_kind >= SEG_ROLLOUT_EGO)[0]
+            room = max_segments - len(tree)
+            if room > 0 and len(roll):
+                roll = roll[np.unique(np.linspace(0, len(roll) - 1, room).astype(np.int64))]
+            keep = np.concatenate([tree, roll[: max(room, 0)]])
+            for key in ("seg_points", "seg_color", "seg_kind"):
+                fields[key] = fields[key][keep]
+        for key, val in fields.items():
             if isinstance(val, ParticleSet):
                 out[key] = {k: _jsonable(v) for k, v in val.__dict__.items()}
             else:

@@ -1,0 +1,101 @@
+"""Contract tests (TestClient, inline job runner) for a job's episode table: filters, sorting, paging, and opening one
+stored episode again with the job's exact configuration (same trajectory: SPEC §8 common random numbers)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+from server_helpers import make_settings
+
+from server.app import create_app
+
+# At λ = 0 (no termination on unsafe: terminate_unsafe follows the study, custom here) the omniscient planner's
+# episodes are mostly unsafe and successful, the heuristic's mostly safe and failed: two cells of 8 with both sides.
+JOB = {"planners": ["omniscient", "heuristic"], "lams": [0.0], "episodes": 8, "seed": 11, "iterations": 20, "depth": 10}
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory):
+    settings = make_settings(tmp_path_factory.mktemp("je"), start_jobs=True, job_backend="inline")
+    with TestClient(create_app(settings)) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def job(client):
+    job = client.post("/api/jobs", json=JOB).json()
+    deadline = time.time() + 120
+    while client.get(f"/api/jobs/{job['id']}").json()["status"] != "done":
+        assert time.time() < deadline, "the job did not finish"
+        time.sleep(0.05)
+    return job
+
+
+def rows(client, job, **params) -> dict:
+    r = client.get(f"/api/jobs/{job['id']}/episodes", params=params)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def test_filters_keep_exactly_the_matching_rows(client, job):
+    every = rows(client, job)["rows"]
+    assert len(every) == 16
+    for key, value in (("unsafe", True), ("unsafe", False), ("success", False), ("success", True)):
+        out = rows(client, job, **{key: str(value).lower()})
+        want = [(r["cell"], r["episode"]) for r in every if r[key] is value]
+        assert [(r["cell"], r["episode"]) for r in out["rows"]] == want
+        assert out["total"] == len(want)
+    assert 0 < sum(r["unsafe"] for r in every) < 16  # the filters had something to drop on both sides
+    assert 0 < sum(r["success"] for r in every) < 16
+    terminal = every[0]["terminal"]
+    out = rows(client, job, terminal=terminal, cell=1)
+    assert out["rows"] and all(r["terminal"] == terminal and r["cell"] == 1 for r in out["rows"])
+    assert out["total"] == sum(r["terminal"] == terminal and r["cell"] == 1 for r in every)
+
+
+def test_sort_and_page(client, job):
+    out = rows(client, job, sort="steps", order="desc")["rows"]
+    assert [r["steps"] for r in out] == sorted((r["steps"] for r in out), reverse=True)
+    page = rows(client, job, sort="steps", order="desc", offset=3, limit=4)
+    assert [(r["cell"], r["episode"]) for r in page["rows"]] == [(r["cell"], r["episode"]) for r in out[3:7]]
+    assert page["total"] == 16 and page["offset"] == 3
+    csv = client.get(f"/api/jobs/{job['id']}/episodes", params={"format": "csv", "unsafe": "true"}).text
+    assert csv.count("\n") == 1 + rows(client, job, unsafe="true")["total"]
+
+
+@pytest.mark.parametrize(("param", "value"), [("terminal", "crash"), ("sort", "nope"), ("unsafe", "maybe")])
+def test_bad_filters_name_the_parameter(client, job, param, value):
+    r = client.get(f"/api/jobs/{job['id']}/episodes", params={param: value})
+    assert r.status_code == 422 and param in r.json()["detail"], r.text
+
+
+def test_openapi_lists_the_filters(client):
+    op = client.get("/openapi.json").json()["paths"]["/api/jobs/{job_id}/episodes"]["get"]
+    names = {p["name"] for p in op["parameters"]}
+    assert {"unsafe", "success", "terminal", "sort", "order", "cell", "offset", "limit"} <= names
+
+
+def test_a_stored_episode_replays_exactly_in_the_inspector(client, job):
+    row = rows(client, job, unsafe="true", limit=1)["rows"][0]
+    r = client.get(f"/api/jobs/{job['id']}/episodes/{row['cell']}/{row['episode']}")
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["row"]["seed"] == row["seed"] == JOB["seed"] + row["episode"]
+    body = out["create"]
+    assert body["planner"] == row["planner"] and body["lam"] == row["lam"] and body["seed"] == row["seed"]
+    assert body["settings"]["iterations"] == row["iterations"] == 20 and body["settings"]["depth"] == row["depth"]
+    ep = client.post("/api/episodes", json=body).json()
+    done = False
+    while not done:
+        done = client.post(f"/api/episodes/{ep['id']}/step", json={"n": 50}).json()["done"]
+    rec = client.get(f"/api/episodes/{ep['id']}").json()["record"]
+    for key in ("steps", "terminal", "hard_brakes", "unsafe", "distance", "min_speed"):
+        assert rec[key] == pytest.approx(row[key]), key
+
+
+def test_episode_outside_the_grid_is_404(client, job):
+    assert client.get(f"/api/jobs/{job['id']}/episodes/2/0").status_code == 404
+    assert client.get(f"/api/jobs/{job['id']}/episodes/0/8").status_code == 404
+    assert client.get(f"/api/jobs/{job['id']}/episodes/0/8/recording.rrd").status_code == 404
