@@ -19,12 +19,13 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from server import errors, history_routes, hooks, job_episode_routes, job_routes
+from server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
 from server.episodes import router as episodes_router
 from server.meta import _version
 from server.meta import router as meta_router
 from server.registry import EpisodeRegistry
 from server.settings import ServerSettings
+from server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
 
@@ -87,6 +88,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.started_at = time.time()
+        # 0. The numba kernels warm in the background; /health says "warming" and steps wait until it is done.
+        if settings.warm_up:
+            app.state.warmup = WarmUp().start()
         # 1. The durable store, interrupted jobs re-queued, and the job runner (server.job_routes).
         if settings.start_jobs:
             await run_in_threadpool(job_routes.start_jobs, app, settings)
@@ -109,7 +113,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         description="Freeway lane-change POMDP: interactive episodes, planners' search trees and beliefs, sweeps.",
         lifespan=lifespan,
         max_body_size=settings.max_request_bytes,
-        docs_url="/docs",
+        docs_url=None,  # served offline by server.docs_routes
         redoc_url=None,
     )
     app.state.settings = settings
@@ -118,6 +122,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.store = None
     app.state.runner = None
     app.state.job_cache = {}
+    app.state.warmup = WarmUp.finished()
     errors.install(app)
     if settings.cors_origins:
         app.add_middleware(
@@ -126,6 +131,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
             allow_headers=["Content-Type", "X-API-Key"],
         )
+    docs_routes.install(app)
     app.include_router(meta_router)
     app.include_router(history_routes.router)
     app.include_router(episodes_router)

@@ -151,6 +151,7 @@ def _ensure_steppable(live: LiveEpisode) -> None:
 async def create_episode(body: EpisodeCreate, request: Request) -> dict:
     """Start an episode (its initial scene is simulated off the event loop); evicts the LRU episode when full."""
     config = build_config(body, _settings(request))
+    await run_in_threadpool(request.app.state.warmup.wait)  # compile once, outside any planning time
     try:
         episode = await run_in_threadpool(Episode, config)
     except ValueError as exc:  # a planner or model setting the core rejects
@@ -199,6 +200,7 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
     if n > limit:
         raise bad_field("n", f"at most {limit} steps per request on this server")
     live = _registry(request).get(episode_id)
+    await run_in_threadpool(request.app.state.warmup.wait)  # compile once, outside any planning time
     async with live.lock:
         ep = live.episode
         _ensure_steppable(live)

@@ -12,6 +12,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from pydantic import Field
 
+from core import params as P
 from server.errors import ERROR_RESPONSES, ApiError
 from server.registry import LiveEpisode
 from server.schemas import BeliefOut, DecisionSummaryOut, Out
@@ -44,6 +45,7 @@ class HistoryOut(Out):
     steps: list[HistoryStepOut]
     full_steps: int = Field(description="how many latest steps keep their search tree (a server setting)")
     first_hard_brake: int | None = Field(description="the first step with a hard brake (null: none yet)")
+    action_names: list[str] = Field(description="action names by index (the decisions' q and n)")
 
 
 def _live(request: Request, episode_id: str) -> LiveEpisode:
@@ -65,7 +67,13 @@ async def get_history(episode_id: str, request: Request) -> dict[str, Any]:
     async with live.lock:
         steps = live.history.summaries()
     first = next((s["step"] for s in steps if s["hard_brakes"] > 0), None)
-    return {"id": live.id, "steps": steps, "full_steps": live.history.full_steps, "first_hard_brake": first}
+    return {
+        "id": live.id,
+        "steps": steps,
+        "full_steps": live.history.full_steps,
+        "first_hard_brake": first,
+        "action_names": list(P.ACTION_NAMES),
+    }
 
 
 @router.get("/{episode_id}/history/{step}/scene", operation_id="getHistoryScene")

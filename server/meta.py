@@ -55,6 +55,7 @@ async def health(request: Request) -> dict:
         "live_episodes": len(st.episodes),
         "jobs_runner": st.runner is not None,
         "auth": bool(st.settings.api_key),
+        "warming": st.warmup.warming,
     }
 
 

@@ -51,6 +51,7 @@ class HealthOut(Out):
     live_episodes: int
     jobs_runner: bool = Field(description="whether the job runner is running in this process")
     auth: bool = Field(description="whether mutating endpoints require X-API-Key")
+    warming: bool = Field(False, description="whether the planners' numba kernels are still compiling (start-up)")
 
 
 class PlannerOut(Out):

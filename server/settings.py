@@ -28,6 +28,7 @@ class ServerSettings:
     static_dir: str = str(DEFAULT_STATIC)
     start_jobs: bool = True  # start the job runner in the lifespan
     start_views: bool = True  # start the optional viser / recording views in the lifespan
+    warm_up: bool = True  # compile / load the numba kernels in the background at start-up (server.warmup)
     views_module: str = "server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
     # Limits.
     max_live_episodes: int = 64  # least recently used episodes are evicted beyond this

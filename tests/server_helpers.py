@@ -30,6 +30,7 @@ def make_settings(tmp_path: Path, **changes: object) -> ServerSettings:
         workers=1,
         start_views=False,
         start_jobs=False,
+        warm_up=False,
     )
     return base.with_(**changes)
 

@@ -115,6 +115,7 @@ class Scene:
     value_visits: np.ndarray  # (K,)
     value_action: np.ndarray  # (K,) action index
     value_node: np.ndarray  # (K,) tree node index of each value circle
+    value_depth: np.ndarray  # (K,) depth of that node in the tree
     # Belief particles: 3-D columns above the cars and a 2-D strip along each car (x = agg over the car's length).
     particles: ParticleSet
     part_points3: np.ndarray  # (P, 3)
@@ -257,6 +258,7 @@ def build_scene(
         value_visits=td.value_visits,
         value_action=td.value_action,
         value_node=td.value_node,
+        value_depth=td.value_depth,
         particles=ps,
         part_points3=pd.points3,
         part_points2=pd.points2,

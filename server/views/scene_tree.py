@@ -30,6 +30,7 @@ class TreeDrawing:
     value_action: np.ndarray  # (K,) action index
     n_rollouts: int
     value_node: np.ndarray  # (K,) the tree node index of each value circle
+    value_depth: np.ndarray  # (K,) its depth (root children: 0, in action steps from the root state)
 
     @classmethod
     def empty(cls) -> TreeDrawing:
@@ -44,6 +45,7 @@ class TreeDrawing:
             zi,
             zi,
             0,
+            zi,
             zi,
         )
 
@@ -163,7 +165,17 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
     vcol = value_colors(t)
     act = np.asarray(tree["action"]).astype(np.int64)[a_nodes]
     return TreeDrawing(
-        seg_points, seg_color, seg_kind, vp, vcol, vals, visits[a_nodes].astype(np.int64), act, n_roll, a_nodes
+        seg_points,
+        seg_color,
+        seg_kind,
+        vp,
+        vcol,
+        vals,
+        visits[a_nodes].astype(np.int64),
+        act,
+        n_roll,
+        a_nodes,
+        np.asarray(tree["depth"]).astype(np.int64)[a_nodes],
     )
 
 

@@ -53,3 +53,30 @@ export function numOrNull(v) {
   const x = Number(v);
   return Number.isFinite(x) ? x : v;
 }
+
+// The server's OpenAPI document, fetched once: the one source of the inputs' limits.
+let openapi = null;
+export async function openApi() {
+  if (!openapi) openapi = api("GET", "/openapi.json");
+  return openapi;
+}
+
+// Set min / max / step of a form's number inputs from the server's request models (their `data-field` names a
+// property, "settings.x" a property of the nested model), so the browser says the server's limits before a request.
+export async function applyLimits(form, models) {
+  let doc;
+  try { doc = await openApi(); } catch (e) { return; }
+  const schemas = (doc.components && doc.components.schemas) || {};
+  for (const input of $$("input[type=number][data-field]", form)) {
+    const path = input.dataset.field.split(".");
+    const model = path.length > 1 ? models[1] : models[0];
+    const prop = ((schemas[model] || {}).properties || {})[path[path.length - 1]];
+    if (!prop) continue;
+    const branch = (prop.anyOf || [prop]).find((b) => b.type === "number" || b.type === "integer") || prop;
+    if (branch.minimum !== undefined) input.min = String(branch.minimum);
+    if (branch.maximum !== undefined) input.max = String(branch.maximum);
+    if (branch.type === "integer") input.step = "1";
+    const range = [input.min && `≥ ${input.min}`, input.max && `≤ ${input.max}`].filter(Boolean).join(", ");
+    if (range) input.title = `server limits: ${range}`;
+  }
+}

@@ -1,90 +1,230 @@
-// The episode inspector page (#/inspector): create an episode, step it, draw its scene, tree, values and belief.
+// The episode inspector page (#/inspector, #/episode/<id>): create or reopen an episode, step it, travel back over
+// the steps taken (the server keeps each step: server/history.py), draw its scene, tree, values and belief.
 import { $, fmt, rgb, aggColor } from "./dom.js";
-import { api, ApiError, clearErrors, showErrors, numOrNull } from "./api.js";
+import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits } from "./api.js";
+
+const STEP_CHUNK = 25; // steps per request when running to the end
+const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
 
 export const Inspector = {
   id: null,
   episode: null,
+  actionNames: [],
+  history: [], // HistoryStepOut per step taken (0: the initial scene)
+  firstHardBrake: null,
+  view: null, // the step on screen
   scene: null,
-  decision: null,
   belief: null,
-  lastStep: null,
   playing: false,
   busy: false,
+  loadSeq: 0,
 
   init() {
     $("#episode-form").addEventListener("submit", (e) => { e.preventDefault(); this.create(); });
-    $("#step-btn").addEventListener("click", () => this.step(1));
+    $("#step-btn").addEventListener("click", () => this.forward());
+    $("#back-btn").addEventListener("click", () => this.show(this.view - 1));
     $("#step10-btn").addEventListener("click", () => this.step(10));
     $("#play-btn").addEventListener("click", () => this.togglePlay());
+    $("#jump-brake").addEventListener("click", () => this.jumpFirstHardBrake());
+    $("#jump-end").addEventListener("click", () => this.runToEnd());
+    $("#timeline").addEventListener("input", (e) => this.show(Number(e.target.value)));
     for (const id of ["range", "show-rollouts", "show-tree", "show-particles"]) {
       $("#" + id).addEventListener("change", () => this.draw());
     }
+    document.addEventListener("keydown", (e) => this.onKey(e));
+    $("#scene").addEventListener("click", (e) => this.pickNode(e));
     window.addEventListener("resize", () => this.draw());
+    applyLimits($("#episode-form"), ["EpisodeCreate", "PlannerSettingsIn"]);
     this.draw();
   },
 
-  setControls() {
-    const live = this.id !== null && this.episode && !this.episode.done;
-    $("#step-btn").disabled = !live || this.busy || this.playing;
-    $("#step10-btn").disabled = !live || this.busy || this.playing;
-    $("#play-btn").disabled = !live;
-    $("#play-btn").textContent = this.playing ? "Pause" : "Play";
+  // Space play/pause, → next step (plans a new one at the end), ← back, Home / End: first / last step taken.
+  onKey(e) {
+    if ($("#page-inspector").hidden || this.id === null) return;
+    const tag = (e.target && e.target.tagName) || "";
+    if (["INPUT", "SELECT", "TEXTAREA", "BUTTON"].includes(tag) && e.target.type !== "range") return;
+    const last = this.history.length - 1;
+    const keys = {
+      " ": () => this.togglePlay(),
+      ArrowRight: () => this.forward(),
+      ArrowLeft: () => this.show(this.view - 1),
+      Home: () => this.show(0),
+      End: () => this.show(last),
+    };
+    const act = keys[e.key];
+    if (!act) return;
+    e.preventDefault();
+    act();
   },
 
-  async create() {
-    const form = $("#episode-form");
-    clearErrors(form);
-    const f = form.elements;
-    const body = {
+  setControls() {
+    const has = this.id !== null && this.episode;
+    const live = has && !this.episode.done;
+    const last = this.history.length - 1;
+    $("#step-btn").disabled = !has || this.busy || this.playing || (!live && this.view >= last);
+    $("#back-btn").disabled = !has || this.busy || this.playing || this.view <= 0;
+    $("#step10-btn").disabled = !live || this.busy || this.playing;
+    $("#jump-end").disabled = !live || this.busy || this.playing;
+    $("#jump-brake").disabled = !has || this.busy || this.playing || (this.episode.done && this.firstHardBrake === null);
+    $("#play-btn").disabled = !has || (!live && this.view >= last);
+    $("#play-btn").textContent = this.playing ? "Pause" : "Play";
+    const tl = $("#timeline");
+    tl.max = String(Math.max(last, 0));
+    tl.value = String(this.view ?? 0);
+    tl.disabled = !has || last < 1;
+    $("#timeline-label").textContent = has ? `step ${this.view} / ${last}` + (this.episode.done ? " (end)" : "") : "";
+  },
+
+  formBody() {
+    const f = $("#episode-form").elements;
+    return {
       planner: f.planner.value,
       lam: numOrNull(f.lam.value),
       rho: numOrNull(f.rho.value),
-      seed: numOrNull(f.seed.value),
+      plan_rho: numOrNull(f.plan_rho.value),
+      expansion: numOrNull(f.expansion.value),
+      plan_expansion: numOrNull(f.plan_expansion.value),
+      terminate_unsafe: f.terminate_unsafe.checked,
+      seed: numOrNull(f.seed.value) ?? "",
       settings: {
-        iterations: numOrNull(f.iterations.value),
+        iterations: numOrNull(f.iterations.value) ?? "",
+        depth: numOrNull(f.depth.value) ?? "",
         collect_tree: true,
         collect_rollouts: f.rollouts.checked,
       },
     };
+  },
+
+  // Show an episode's configuration in the form (an episode opened from a job shows the job's exact settings).
+  fillForm(cfg) {
+    const f = $("#episode-form").elements;
+    f.planner.value = cfg.planner;
+    for (const k of ["lam", "rho", "expansion", "plan_expansion", "seed", "iterations", "depth"]) f[k].value = cfg[k];
+    f.plan_rho.value = cfg.plan_rho ?? "";
+    f.terminate_unsafe.checked = !!cfg.terminate_unsafe;
+    f.rollouts.checked = !!cfg.collect_rollouts;
+  },
+
+  async create(body) {
+    const form = $("#episode-form");
+    clearErrors(form);
     this.playing = false;
     $("#create-episode").disabled = true;
     try {
-      const ep = await api("POST", "/api/episodes", body);
-      this.id = ep.id;
-      this.episode = ep;
-      this.lastStep = null;
-      this.decision = null;
-      $("#episode-id").textContent = `episode ${ep.id}`;
-      const rrd = `/api/episodes/${ep.id}/recording.rrd`;
-      $("#rrd-link").href = rrd;
-      $("#rrd-link").hidden = false;
-      $("#rerun-link").href = "/rerun/?url=" + encodeURIComponent(location.origin + rrd);
-      $("#rerun-link").hidden = false;
-      $("#inspector-error").textContent = "";
-      await this.refresh();
+      const ep = await api("POST", "/api/episodes", body || this.formBody());
+      location.hash = `#/episode/${ep.id}`; // the router opens it
+      return ep;
     } catch (err) {
       if (err instanceof ApiError) showErrors(form, err);
       else $('[data-error-for="body"]', form).textContent = String(err);
+      return null;
     } finally {
       $("#create-episode").disabled = false;
       this.setControls();
     }
   },
 
+  // Open a live episode by id (#/episode/<id>): its configuration, the steps taken, and the latest step.
+  async open(id) {
+    if (id === this.id && this.episode) { this.setControls(); this.draw(); return; }
+    this.playing = false;
+    this.id = id;
+    this.episode = null;
+    this.history = [];
+    this.scene = null;
+    $("#episode-id").textContent = `episode ${id}`;
+    const rrd = `/api/episodes/${id}/recording.rrd`;
+    $("#rrd-link").href = rrd;
+    $("#rerun-link").href = "/rerun/?url=" + encodeURIComponent(location.origin + rrd);
+    $("#rrd-link").hidden = $("#rerun-link").hidden = false;
+    try {
+      this.episode = await api("GET", `/api/episodes/${id}`);
+      this.fillForm(this.episode.config);
+      await this.loadHistory();
+      await this.show(this.history.length - 1);
+      $("#inspector-error").textContent = "";
+    } catch (err) {
+      this.id = null;
+      $("#episode-id").textContent = "";
+      $("#rrd-link").hidden = $("#rerun-link").hidden = true;
+      $("#inspector-error").textContent = err.status === 404
+        ? `episode ${id} is gone (deleted, evicted or the server restarted): create a new one`
+        : err.message;
+      this.draw();
+    }
+    this.setControls();
+    LiveList.refresh();
+  },
+
+  async loadHistory() {
+    const h = await api("GET", `/api/episodes/${this.id}/history`);
+    this.history = h.steps;
+    this.firstHardBrake = h.first_hard_brake;
+    this.actionNames = h.action_names;
+  },
+
+  // Show step k of the steps taken: its scene (with the tree while the server keeps it) and belief; no planning.
+  async show(k) {
+    if (this.id === null || !this.history.length) return;
+    k = Math.max(0, Math.min(this.history.length - 1, k));
+    const seq = ++this.loadSeq;
+    const id = this.id;
+    const t0 = performance.now();
+    const [scene, belief] = await Promise.all([
+      api("GET", `/api/episodes/${id}/history/${k}/scene?max_segments=12000`),
+      api("GET", `/api/episodes/${id}/history/${k}/belief`),
+    ]);
+    if (seq !== this.loadSeq || id !== this.id) return;
+    if (k !== this.view) { this.picked = null; $("#node-detail").textContent = "click a value circle to see its tree node"; }
+    this.view = k;
+    this.scene = scene;
+    this.belief = belief;
+    this.draw();
+    this.drawMetrics();
+    this.drawBeliefs();
+    this.setControls();
+    if (k === this.history.length - 1) LiveList.refresh();
+    $("#scene").dataset.redrawMs = String(Math.round(performance.now() - t0));
+  },
+
+  // A click near a value circle shows that action node: depth, action, visits, mean value.
+  pickNode(e) {
+    const s = this.scene;
+    if (!s || !this.hits || !this.hits.length) return;
+    const r = e.target.getBoundingClientRect();
+    const x = e.clientX - r.left, y = e.clientY - r.top;
+    let best = null, bestD = PICK_RADIUS_PX ** 2;
+    for (const [hx, hy, i] of this.hits) {
+      const d = (hx - x) ** 2 + (hy - y) ** 2;
+      if (d <= bestD) { best = i; bestD = d; }
+    }
+    this.picked = best;
+    const box = $("#node-detail");
+    if (best === null) { box.textContent = "click a value circle to see its tree node"; box.dataset.node = ""; }
+    else {
+      const names = this.actionNames;
+      box.innerHTML = `<b>node ${s.value_node[best]}</b> · depth ${s.value_depth[best]} · action ` +
+        `${names[s.value_action[best]] ?? s.value_action[best]} · visits ${s.value_visits[best]} · ` +
+        `mean value ${fmt(s.value[best], 3)}`;
+      box.dataset.node = String(s.value_node[best]);
+    }
+    this.draw();
+  },
+
+  forward() {
+    if (this.view < this.history.length - 1) return this.show(this.view + 1);
+    return this.step(1);
+  },
+
   async step(n) {
-    if (this.busy || this.id === null) return;
+    if (this.busy || this.id === null || !this.episode || this.episode.done) return;
     this.busy = true;
     this.setControls();
     try {
       const out = await api("POST", `/api/episodes/${this.id}/step`, { n });
-      if (out.steps.length) this.lastStep = out.steps[out.steps.length - 1];
-      this.episode.done = out.done;
-      this.episode.terminal = out.terminal;
-      this.episode.record = out.record;
-      this.episode.steps = out.record.steps;
-      if (this.lastStep) this.episode.state = this.lastStep.state;
-      await this.refresh();
+      this.applySteps(out);
+      await this.loadHistory();
+      await this.show(this.history.length - 1);
       $("#inspector-error").textContent = "";
     } catch (err) {
       this.playing = false;
@@ -96,37 +236,61 @@ export const Inspector = {
     }
   },
 
+  applySteps(out) {
+    this.episode.done = out.done;
+    this.episode.terminal = out.terminal;
+    this.episode.record = out.record;
+    this.episode.steps = out.record.steps;
+  },
+
+  // Play (without drawing each step) until `stop(step)` holds or the episode ends; then show the step it names.
+  async runUntil(stop) {
+    if (this.busy) return;
+    this.busy = true;
+    this.setControls();
+    try {
+      while (!this.episode.done) {
+        const out = await api("POST", `/api/episodes/${this.id}/step`, { n: stop ? 1 : STEP_CHUNK });
+        this.applySteps(out);
+        $("#timeline-label").textContent = `playing… step ${out.record.steps}`;
+        if (stop && out.steps.some(stop)) break;
+      }
+      await this.loadHistory();
+    } catch (err) {
+      $("#inspector-error").textContent = err.message;
+    } finally {
+      this.busy = false;
+    }
+  },
+
+  async runToEnd() {
+    await this.runUntil(null);
+    await this.show(this.history.length - 1);
+  },
+
+  async jumpFirstHardBrake() {
+    if (this.firstHardBrake === null && !this.episode.done) await this.runUntil((s) => s.hard_brakes > 0);
+    if (this.firstHardBrake !== null) await this.show(this.firstHardBrake);
+    else $("#inspector-error").textContent = "no hard brake in this episode";
+    this.setControls();
+  },
+
   togglePlay() {
     this.playing = !this.playing;
     this.setControls();
     if (this.playing) this.playLoop();
   },
 
+  // Play forward: through the steps already taken, then planning new ones until the end.
   async playLoop() {
-    while (this.playing && this.episode && !this.episode.done) {
+    while (this.playing && this.episode && (!this.episode.done || this.view < this.history.length - 1)) {
       const t0 = performance.now();
-      await this.step(1);
+      await this.forward();
       const wait = Number($("#speed").value) - (performance.now() - t0);
       if (wait > 0) await new Promise((r) => setTimeout(r, wait));
     }
     this.playing = false;
     this.setControls();
-  },
-
-  async refresh() {
-    const id = this.id;
-    const [scene, decision, belief] = await Promise.all([
-      api("GET", `/api/episodes/${id}/scene?max_segments=12000`),
-      api("GET", `/api/episodes/${id}/decision?max_nodes=1`),
-      api("GET", `/api/episodes/${id}/belief?bins=20`),
-    ]);
-    if (id !== this.id) return;
-    this.scene = scene;
-    this.decision = decision;
-    this.belief = belief;
-    this.draw();
-    this.drawMetrics();
-    this.drawBeliefs();
   },
 
   // ---- scene canvas ----
@@ -186,12 +350,13 @@ export const Inspector = {
     const showTree = $("#show-tree").checked;
     const showRoll = $("#show-rollouts").checked;
     let drawn = 0;
-    if (showTree) {
+    if (showTree || showRoll) {
+      // The two toggles are independent: "tree" draws the tree's lines and value circles, "rollouts" the rollouts.
       const batches = new Map();
       for (let i = 0; i < s.seg_points.length; i++) {
         const kind = s.seg_kind[i];
         const rollout = kind >= 2;
-        if (rollout && !showRoll) continue;
+        if (rollout ? !showRoll : !showTree) continue;
         const key = (rollout ? "r" : "t") + s.seg_color[i].join(",");
         let b = batches.get(key);
         if (!b) { b = { color: s.seg_color[i], rollout, segs: [] }; batches.set(key, b); }
@@ -217,7 +382,25 @@ export const Inspector = {
         g.setLineDash([]);
       }
     }
-    // Cars.
+    // Value circles at ego action nodes, under the cars so they never cover a car or its label.
+    this.hits = [];
+    if (showTree) {
+      for (let i = 0; i < s.value_points.length; i++) {
+        const [vx, vy] = s.value_points[i];
+        this.hits.push([X(vx), Y(vy), i]);
+        if (this.picked === i) {
+          g.beginPath(); g.arc(X(vx), Y(vy), 7, 0, 2 * Math.PI); g.strokeStyle = "#ffffff"; g.lineWidth = 2; g.stroke();
+        }
+        g.beginPath();
+        g.arc(X(vx), Y(vy), 3.5, 0, 2 * Math.PI);
+        g.fillStyle = rgb(s.value_color[i]);
+        g.fill();
+        g.strokeStyle = "rgba(0,0,0,0.7)";
+        g.lineWidth = 1;
+        g.stroke();
+      }
+    }
+    // Cars, each labelled on a dark plate so the text reads over lane marks and tree lines.
     g.font = "11px sans-serif";
     for (let i = 0; i < s.car_slot.length; i++) {
       const [cx, cy] = s.car_center[i];
@@ -227,42 +410,41 @@ export const Inspector = {
       g.strokeStyle = "rgba(0,0,0,0.6)";
       g.lineWidth = 1;
       g.strokeRect(X(cx - l / 2), Y(cy + w / 2), l * sx, w * sy);
-      g.fillStyle = "#f0f0f0";
-      g.fillText(`${s.car_label[i]} ${fmt(s.car_speed[i], 1)}`, X(cx - l / 2), Y(cy - w / 2) + 12);
     }
-    // Value circles at ego action nodes.
-    if (showTree) {
-      for (let i = 0; i < s.value_points.length; i++) {
-        const [vx, vy] = s.value_points[i];
-        g.beginPath();
-        g.arc(X(vx), Y(vy), 4, 0, 2 * Math.PI);
-        g.fillStyle = rgb(s.value_color[i]);
-        g.fill();
-        g.strokeStyle = "rgba(0,0,0,0.7)";
-        g.stroke();
-      }
+    for (let i = 0; i < s.car_slot.length; i++) {
+      const [cx, cy] = s.car_center[i];
+      const [l, w] = s.car_size[i];
+      const text = `${s.car_label[i]} ${fmt(s.car_speed[i], 1)}`;
+      const tx = X(cx - l / 2), ty = Y(cy - w / 2) + 12;
+      g.fillStyle = "rgba(16,18,21,0.85)";
+      g.fillRect(tx - 2, ty - 10, g.measureText(text).width + 4, 13);
+      g.fillStyle = "#f4f4f4";
+      g.fillText(text, tx, ty);
     }
-    // Belief particles along each car, the true value as a white tick.
+    // Belief particles along each car (visible at the default zoom), the true value as a white tick.
     if ($("#show-particles").checked) {
       for (let i = 0; i < s.part_points2.length; i++) {
         const [px, py] = s.part_points2[i];
-        g.fillStyle = rgb(s.part_color[i], 0.8);
-        g.fillRect(X(px) - 1, Y(py) - 1, 2, 2);
+        g.fillStyle = rgb(s.part_color[i], 0.85);
+        g.fillRect(X(px) - 1.5, Y(py) - 1.5, 3, 3);
       }
       g.strokeStyle = "#ffffff";
       g.lineWidth = 1.5;
       for (const [tx, ty] of s.true_points2) {
-        g.beginPath(); g.moveTo(X(tx), Y(ty) - 4); g.lineTo(X(tx), Y(ty) + 4); g.stroke();
+        g.beginPath(); g.moveTo(X(tx), Y(ty) - 5); g.lineTo(X(tx), Y(ty) + 5); g.stroke();
       }
     }
-    // Caption.
+    // Caption: two lines when one does not fit the canvas (e.g. at 800 px).
     g.fillStyle = "#c8ccd2";
     g.font = "12px sans-serif";
     const what = s.n_nodes
       ? `tree of the decision at step ${s.tree_from_previous ? s.step - 1 : s.step}: ${s.n_nodes} nodes, ` +
         `${s.n_rollouts} rollouts drawn, ${drawn} segments`
-      : "no tree (the heuristic does not search, or no step yet)";
-    g.fillText(`step ${s.step} · t = ${fmt(s.time, 2)} s · distance ${fmt(s.distance, 0)} m · ${what}`, 8, 16);
+      : (s.has_tree === false && s.step > 0 ? "tree not kept for this step (only the latest are)"
+        : "no tree (the heuristic does not search, or no step yet)");
+    const where = `step ${s.step} · t = ${fmt(s.time, 2)} s · distance ${fmt(s.distance, 0)} m`;
+    if (g.measureText(`${where} · ${what}`).width < cssW - 16) g.fillText(`${where} · ${what}`, 8, 16);
+    else { g.fillText(where, 8, 14); g.fillText(what, 8, 28); }
     canvas.dataset.segments = String(drawn);
     canvas.dataset.values = String(showTree ? s.value_points.length : 0);
     canvas.dataset.step = String(s.step);
@@ -271,29 +453,37 @@ export const Inspector = {
   drawMetrics() {
     const ep = this.episode;
     const r = ep.record || {};
-    const st = this.lastStep;
-    const d = this.decision && this.decision.decision;
-    const ego = (ep.state && ep.state.cars || []).find((c) => c.ego) || {};
+    const h = this.history[this.view] || {};
+    const d = h.decision;
+    const last = this.history.length - 1;
     const rows = [
-      ["planner", ep.config ? ep.config.planner : r.planner],
-      ["step", ep.steps],
-      ["distance", `${fmt(r.distance, 1)} m`],
-      ["ego speed", `${fmt(ego.v, 2)} m/s`],
-      ["ego lane", fmt(ego.y, 2)],
-      ["last action", st ? st.action_name : "–"],
-      ["last reward", st ? fmt(st.reward, 2) : "–"],
+      ["planner", ep.config.planner],
+      ["step", this.view === last ? `${this.view}` : `${this.view} of ${last} (going back)`],
+      ["distance", `${fmt(h.distance, 1)} m`],
+      ["ego speed", `${fmt(h.ego_speed, 2)} m/s`],
+      ["ego lane", fmt(h.ego_lane, 2)],
+      ["action to here", h.action_name ?? "–"],
+      ["reward", h.action_name ? fmt(h.reward, 2) : "–"],
+      ["hard brakes on this step", h.hard_brakes],
       ["plan time", d ? `${fmt(d.plan_ms, 1)} ms (${d.iterations} it, ${d.n_nodes} nodes)` : "–"],
       ["mean plan time", `${fmt(r.mean_plan_ms, 1)} ms`],
-      ["hard brakes", r.hard_brakes],
-      ["unsafe so far", r.unsafe ? "yes" : "no"],
+      ["hard brakes (episode)", r.hard_brakes],
+      ["unsafe (episode)", r.unsafe ? "yes" : "no"],
       ["min speed", `${fmt(r.min_speed, 2)} m/s`],
+      ["steps taken", ep.steps],
       ["terminal", ep.done ? `${ep.terminal} (${r.success ? "success" : "failure"})` : "running"],
     ];
     $("#metrics").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${v ?? "–"}</td></tr>`).join("");
     $("#metrics").dataset.steps = String(ep.steps);
+    $("#metrics").dataset.terminal = ep.terminal || "";
+    $("#metrics").dataset.view = String(this.view);
     const q = $("#qtable");
-    if (!d) { q.innerHTML = '<tr><td class="muted">no decision yet</td></tr>'; return; }
-    const names = this.decision.action_names;
+    // The heuristic does not search: no root values to show.
+    const searched = d && d.n.some((x) => x > 0);
+    $("#qcard").hidden = !!d && !searched;
+    if (!d) { q.innerHTML = '<tr><td class="muted">no decision yet (step 0)</td></tr>'; return; }
+    if (!searched) return;
+    const names = this.actionNames;
     const vals = d.q.filter((v) => v !== null);
     const lo = Math.min(...vals, 0);
     const hi = Math.max(...vals, 1e-9);
@@ -350,5 +540,22 @@ export const Inspector = {
       g.beginPath(); g.moveTo(X(car.true_aggressiveness), 4); g.lineTo(X(car.true_aggressiveness), Hh - 14); g.stroke();
     }
     if (!b.cars.length) box.innerHTML = '<p class="muted">no other cars in the scene</p>';
+  },
+};
+
+// The live episodes on the server (GET /api/episodes), newest use first: a link back to each.
+export const LiveList = {
+  async refresh() {
+    const box = $("#live-episodes");
+    try {
+      const out = await api("GET", "/api/episodes");
+      const items = out.episodes.slice().reverse().map((e) =>
+        `<li data-episode="${e.id}" class="${e.id === Inspector.id ? "current" : ""}">` +
+        `<a href="#/episode/${e.id}">${e.planner} · seed ${e.seed} · ${e.steps} steps` +
+        `${e.done ? ` · ${e.terminal}` : ""}</a> <span class="muted small">${e.id}</span></li>`);
+      box.innerHTML = items.join("") || '<li class="muted">none yet</li>';
+    } catch (err) {
+      box.innerHTML = `<li class="form-error">${err.message}</li>`;
+    }
   },
 };

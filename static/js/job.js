@@ -2,6 +2,7 @@
 import { $, fmt } from "./dom.js";
 import { api } from "./api.js";
 import { fmtEta } from "./jobs.js";
+import { EpisodeTable } from "./episode_table.js";
 
 const CELL_COLUMNS = [
   ["cell", 0], ["planner", null], ["lam", 2], ["rho_sim", 2], ["rho_plan", 2], ["expansion", 2], ["n", 0],
@@ -36,6 +37,8 @@ export const JobPage = {
     $("#plots").innerHTML = '<p class="muted">Plots appear when episodes are stored.</p>';
     $("#cells-table").innerHTML = "";
     $("#job-cancel").onclick = () => this.cancel();
+    this.plotKey = "";
+    EpisodeTable.start(id);
     api("GET", `/api/jobs/${id}`).then((j) => this.show(j)).catch((e) => { $("#job-error").textContent = e.message; });
     if (window.EventSource) {
       this.source = new EventSource(`/api/jobs/${id}/events`);
@@ -85,19 +88,34 @@ export const JobPage = {
     } catch (e) {
       $("#job-error").textContent = e.message;
     }
+    EpisodeTable.refresh();
     try {
       const out = await api("GET", `/api/jobs/${id}/plots`);
-      const plots = Array.isArray(out) ? out : out.plots || [];
-      const stamp = finished ? "" : `?t=${Date.now()}`;
-      $("#plots").innerHTML = plots.map((p) => {
-        const name = typeof p === "string" ? p : p.name;
-        const url = (p && (p.svg || p.url)) || `/api/jobs/${id}/plots/${encodeURIComponent(name)}.svg`;
-        const title = (p && p.title) || name;
-        return `<figure data-plot="${name}"><a href="${url}" target="_blank" rel="noopener">` +
-          `<img src="${url}${stamp}" alt="${title}"></a><figcaption>${title}</figcaption></figure>`;
-      }).join("") || '<p class="muted">no plots for this grid yet</p>';
+      this.drawPlots(out.plots || [], finished);
     } catch (e) {
       if (e.status !== 404) $("#plots").innerHTML = `<p class="form-error">${e.message}</p>`;
+    }
+  },
+
+  // Plots re-render only when the set of plots changes; a refreshed image replaces the old one once it has loaded,
+  // so nothing flickers or vanishes while a job runs.
+  drawPlots(plots, finished) {
+    const box = $("#plots");
+    const key = plots.map((p) => p.name).join(",");
+    if (key !== this.plotKey) {
+      this.plotKey = key;
+      box.innerHTML = plots.map((p) =>
+        `<figure data-plot="${p.name}"><a href="${p.svg}" target="_blank" rel="noopener">` +
+        `<img src="${p.svg}" alt="${p.title}"></a><figcaption>${p.title}</figcaption></figure>`).join("") ||
+        '<p class="muted">no plots for this grid yet</p>';
+      return;
+    }
+    for (const p of plots) {
+      const img = box.querySelector(`figure[data-plot="${CSS.escape(p.name)}"] img`);
+      if (!img) continue;
+      const next = new Image();
+      next.onload = () => { img.src = next.src; };
+      next.src = `${p.svg}?t=${finished ? "final" : Date.now()}`;
     }
   },
 

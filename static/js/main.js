@@ -2,7 +2,8 @@
 // Pages (hash routes): #/inspector, #/jobs, #/jobs/<id>.  Everything goes through the HTTP API of server/.
 import { $, $$ } from "./dom.js";
 import { api } from "./api.js";
-import { Inspector } from "./inspector.js";
+import { Inspector, LiveList } from "./inspector.js";
+import { EpisodeTable } from "./episode_table.js";
 import { Jobs } from "./jobs.js";
 import { JobPage } from "./job.js";
 
@@ -12,6 +13,7 @@ let currentPage = null;
 function route() {
   const h = location.hash || "#/inspector";
   const m = h.match(/^#\/jobs\/(\d+)/);
+  const e = h.match(/^#\/episode\/([0-9a-f]+)/);
   let name = "inspector";
   if (m) name = "job";
   else if (h.startsWith("#/jobs")) name = "jobs";
@@ -22,12 +24,40 @@ function route() {
   currentPage = name;
   if (name === "jobs") Jobs.start();
   if (name === "job") JobPage.start(Number(m[1]));
-  if (name === "inspector") Inspector.draw();
+  if (name === "inspector") {
+    // The address names the episode on screen (#/episode/<id>), so a reload or a shared link finds it again.
+    if (e) Inspector.open(e[1]);
+    else if (Inspector.id) history.replaceState(null, "", `#/episode/${Inspector.id}`);
+    else Inspector.draw();
+    LiveList.refresh();
+    $("#nav-inspector").href = Inspector.id ? `#/episode/${Inspector.id}` : "#/inspector";
+  }
 }
 window.addEventListener("hashchange", route);
 
+// The header's server line, refreshed: version, live episodes, job runner, and "warming up" while the numba kernels
+// compile (GET /health's `warming`).
+const HEALTH_POLL_MS = 3000;
+const Health = {
+  start() { this.poll(); setInterval(() => this.poll(), HEALTH_POLL_MS); },
+  async poll() {
+    const el = $("#health");
+    try {
+      const h = await api("GET", "/health");
+      const warm = h.warming ? " · warming up the planners (first use compiles them)…" : "";
+      el.textContent = `v${h.version} · ${h.live_episodes} live episodes · job runner ` +
+        (h.jobs_runner ? "on" : "off") + warm;
+      el.classList.toggle("warming", !!h.warming);
+      el.dataset.warming = String(!!h.warming);
+    } catch (e) {
+      el.textContent = "server not answering";
+    }
+  },
+};
+
 async function init() {
   Inspector.init();
+  EpisodeTable.init();
   Jobs.init();
   try {
     const p = await api("GET", "/api/planners");
@@ -38,9 +68,7 @@ async function init() {
   } catch (e) {
     $("#inspector-error").textContent = `cannot list planners: ${e.message}`;
   }
-  api("GET", "/health").then((h) => {
-    $("#health").textContent = `v${h.version} · ${h.live_episodes} live episodes` + (h.jobs_runner ? " · job runner on" : "");
-  }).catch(() => {});
+  Health.start();
   api("GET", "/api/views").then((v) => {
     if (v.viser_url) { $("#viser-link").href = v.viser_url; $("#viser-link").hidden = false; }
   }).catch(() => {});

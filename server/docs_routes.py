@@ -1,0 +1,42 @@
+"""Offline API docs: ``/docs`` is FastAPI's Swagger UI page with its script and stylesheet served from the
+``swagger-ui-bundle`` package on this server (FastAPI's default loads them from a CDN, a blank page offline).
+ReDoc (which needs a CDN too) is not served and not linked.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
+
+ASSETS = "/docs-assets"
+_FILES = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css", "favicon-32x32.png": "image/png"}
+
+
+def _assets_dir() -> Path:
+    from swagger_ui_bundle import swagger_ui_path
+
+    return Path(swagger_ui_path)
+
+
+def install(app: FastAPI) -> None:
+    """Serve ``/docs`` from local assets (call with ``docs_url=None`` on the app)."""
+
+    @app.get("/docs", include_in_schema=False)
+    async def docs() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url=app.openapi_url or "/openapi.json",
+            title=f"{app.title} API",
+            swagger_js_url=f"{ASSETS}/swagger-ui-bundle.js",
+            swagger_css_url=f"{ASSETS}/swagger-ui.css",
+            swagger_favicon_url=f"{ASSETS}/favicon-32x32.png",
+        )
+
+    @app.get(ASSETS + "/{name}", include_in_schema=False)
+    async def docs_asset(name: str) -> Response:
+        media = _FILES.get(name)
+        if media is None:
+            return JSONResponse({"detail": f"no such docs asset: {name!r}", "errors": []}, status_code=404)
+        return FileResponse(_assets_dir() / name, media_type=media, headers={"Cache-Control": "max-age=86400"})
