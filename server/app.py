@@ -15,6 +15,7 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
@@ -28,6 +29,7 @@ from server.settings import ServerSettings
 from server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
+GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
 
 PLACEHOLDER_INDEX = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>
@@ -124,6 +126,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.job_cache = {}
     app.state.warmup = WarmUp.finished()
     errors.install(app)
+    # Large JSON (scenes with trees, episode tables) goes gzipped to clients that accept it; event streams do not.
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

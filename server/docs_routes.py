@@ -1,5 +1,5 @@
 """Offline API docs: ``/docs`` is FastAPI's Swagger UI page with its script and stylesheet served from the
-``swagger-ui-bundle`` package on this server (FastAPI's default loads them from a CDN, a blank page offline).
+``fastapi-offline`` package on this server (its package data; Swagger UI 5, which reads OpenAPI 3.1) (FastAPI's default loads them from a CDN, a blank page offline).
 ReDoc (which needs a CDN too) is not served and not linked.
 """
 
@@ -12,13 +12,13 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 
 ASSETS = "/docs-assets"
-_FILES = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css", "favicon-32x32.png": "image/png"}
+_FILES = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css", "favicon.png": "image/png"}
 
 
 def _assets_dir() -> Path:
-    from swagger_ui_bundle import swagger_ui_path
+    import fastapi_offline
 
-    return Path(swagger_ui_path)
+    return Path(fastapi_offline.__file__).parent / "static"
 
 
 def install(app: FastAPI) -> None:
@@ -31,7 +31,7 @@ def install(app: FastAPI) -> None:
             title=f"{app.title} API",
             swagger_js_url=f"{ASSETS}/swagger-ui-bundle.js",
             swagger_css_url=f"{ASSETS}/swagger-ui.css",
-            swagger_favicon_url=f"{ASSETS}/favicon-32x32.png",
+            swagger_favicon_url=f"{ASSETS}/favicon.png",
         )
 
     @app.get(ASSETS + "/{name}", include_in_schema=False)

@@ -6,6 +6,7 @@ installs it).
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -134,3 +135,139 @@ def test_job_form_errors_by_field(server, page):
     page.click("#submit-job")
     page.wait_for_function("document.querySelector('[data-error-for=episodes]').textContent.length > 0")
     assert "greater than or equal to 1" in page.text_content("[data-error-for=episodes]")
+
+
+def _local_only(ctx, outside: list[str]) -> None:
+    """Block (and note) every request to anything but the test server's loopback address."""
+
+    def handle(route):
+        url = route.request.url
+        if url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
+            route.continue_()
+        else:
+            outside.append(url)
+            route.abort()
+
+    ctx.route("**/*", handle)
+
+
+def test_sweep_to_episode_to_time_travel(server, browser):
+    """The researcher's loop: a tiny job, its unsafe episodes, one opened in the inspector with the job's exact
+    configuration (same steps and terminal), scrubbed back and forth, a tree node picked, and found after a reload."""
+    ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
+    outside: list[str] = []
+    _local_only(ctx, outside)
+    page = ctx.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(server.url + "/#/jobs")
+    page.select_option("select[name=study]", "custom")
+    # λ = 0: the omniscient planner drives unsafe episodes often (SPEC §8), so the unsafe filter has rows.
+    page.fill("#job-form input[name=planners]", "omniscient")
+    page.fill("#job-form input[name=lams]", "0")
+    page.fill("#job-form input[name=episodes]", "4")
+    page.fill("#job-form input[name=iterations]", "20")
+    page.click("#submit-job")
+    page.wait_for_function("/^#\\/jobs\\/\\d+$/.test(location.hash)")
+    page.wait_for_function("document.querySelector('#job-status').dataset.status === 'done'", timeout=120_000)
+    page.wait_for_selector("#episodes-table tr[data-episode]")
+    page.select_option("#ep-unsafe", "true")
+    page.wait_for_function(
+        "(() => { const r = document.querySelectorAll('#episodes-table tr[data-episode]');"
+        " return r.length > 0 && Array.from(r).every(x => x.dataset.unsafe === 'true'); })()"
+    )
+    shot(page, "job-episodes-unsafe.png")
+    row = page.locator("#episodes-table tr[data-episode]").first
+    steps, terminal = row.get_attribute("data-steps"), row.get_attribute("data-terminal")
+    row.locator("button.inspect").click()
+    page.wait_for_function("/^#\\/episode\\/[0-9a-f]+$/.test(location.hash)")
+    episode_hash = page.evaluate("location.hash")
+    page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=60_000)
+    assert (
+        page.input_value("#episode-form input[name=iterations]") == "20"
+        and page.input_value("#episode-form input[name=lam]") == "0"
+    )
+    page.click("#jump-end")
+    page.wait_for_function("document.querySelector('#metrics').dataset.terminal !== ''", timeout=120_000)
+    page.wait_for_function(f"document.querySelector('#metrics').dataset.view === '{steps}'")
+    assert page.get_attribute("#metrics", "data-steps") == steps
+    assert page.get_attribute("#metrics", "data-terminal") == terminal
+    # Time travel: Home, → and ← over the steps taken, without planning (the step count stays).
+    page.locator("body").press("Home")
+    page.wait_for_function("document.querySelector('#scene').dataset.step === '0'")
+    page.locator("body").press("ArrowRight")
+    page.wait_for_function("document.querySelector('#scene').dataset.step === '1'")
+    page.locator("body").press("End")
+    page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{steps}'")
+    page.locator("body").press("ArrowLeft")
+    page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{int(steps) - 1}'")
+    assert page.get_attribute("#metrics", "data-steps") == steps
+    # A tree node: click the first value circle of a kept step.
+    page.wait_for_function("Number(document.querySelector('#scene').dataset.values) > 0")
+    box = page.locator("#scene").bounding_box()
+    hit = page.evaluate("(() => { const s = window.__inspector.hits[0]; return [s[0], s[1]]; })()")
+    page.mouse.click(box["x"] + hit[0], box["y"] + hit[1])
+    page.wait_for_function("document.querySelector('#node-detail').dataset.node !== ''")
+    assert "visits" in page.text_content("#node-detail") and "depth" in page.text_content("#node-detail")
+    shot(page, "inspector-time-travel.png")
+    # A reload finds the same episode, and the live list links to it.
+    page.reload()
+    assert page.evaluate("location.hash") == episode_hash
+    page.wait_for_function(f"document.querySelector('#metrics').dataset.steps === '{steps}'", timeout=60_000)
+    assert page.locator(f"#live-episodes li[data-episode='{episode_hash.split('/')[2]}']").count() == 1
+    ctx.close()
+    assert errors == [] and outside == [], (errors, outside)
+
+
+def test_docs_render_offline(server, browser):
+    ctx = browser.new_context()
+    outside: list[str] = []
+    _local_only(ctx, outside)
+    page = ctx.new_page()
+    page.goto(server.url + "/docs")
+    page.wait_for_selector(".opblock", timeout=30_000)
+    assert page.locator(".opblock").count() > 10
+    shot(page, "docs-offline.png")
+    ctx.close()
+    assert outside == [], outside
+
+
+def test_click_to_redraw_at_1000_iterations(server, browser):
+    """Measures (does not assert) going back and forth one step on a 1000-iteration episode: the time from the key
+    press to the redrawn canvas, in the browser; written to artifacts/redraw.json."""
+    ctx = browser.new_context(viewport={"width": 1440, "height": 960})
+    page = ctx.new_page()
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_selector("select[name=planner] option[value=pomcpow]", state="attached")
+    page.select_option("select[name=planner]", "pomcpow")
+    page.fill("input[name=iterations]", "1000")
+    page.click("#create-episode")
+    page.wait_for_function(
+        "document.querySelector('#metrics') && document.querySelector('#metrics').dataset.view === '0'", timeout=120_000
+    )
+    for k in (1, 2):
+        page.click("#step-btn")
+        page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{k}'", timeout=120_000)
+    times = []
+    for i in range(10):
+        key, want = ("ArrowLeft", "1") if i % 2 == 0 else ("ArrowRight", "2")
+        t0 = page.evaluate("performance.now()")
+        page.locator("body").press(key)
+        page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{want}'")
+        times.append(page.evaluate("performance.now()") - t0)
+    sizes = {}
+    eid = page.evaluate("location.hash.split('/')[2]")
+    for name, path in (
+        ("scene", f"/api/episodes/{eid}/history/2/scene?max_segments=12000"),
+        ("belief", f"/api/episodes/{eid}/history/2/belief"),
+        ("history", f"/api/episodes/{eid}/history"),
+    ):
+        raw = httpx.get(server.url + path, timeout=30, headers={"Accept-Encoding": "identity"})
+        gz = httpx.get(server.url + path, timeout=30, headers={"Accept-Encoding": "gzip"})
+        sizes[name] = {"bytes": len(raw.content), "gzip_bytes": int(gz.headers.get("content-length", len(raw.content)))}
+    ARTIFACTS.mkdir(exist_ok=True)
+    out = {"click_to_redraw_ms": times, "n": len(times), "payloads": sizes}
+    (ARTIFACTS / "redraw.json").write_text(json.dumps(out, indent=1))
+    print(json.dumps(out))
+    ctx.close()
+    assert len(times) == 10

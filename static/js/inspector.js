@@ -544,6 +544,8 @@ export const Inspector = {
 };
 
 // The live episodes on the server (GET /api/episodes), newest use first: a link back to each.
+window.__inspector = Inspector; // for the browser tests (hit points of the value circles)
+
 export const LiveList = {
   async refresh() {
     const box = $("#live-episodes");
