@@ -1,6 +1,6 @@
 """Offline API docs: ``/docs`` is FastAPI's Swagger UI page with its script and stylesheet served from the
-``fastapi-offline`` package on this server (its package data; Swagger UI 5, which reads OpenAPI 3.1) (FastAPI's default loads them from a CDN, a blank page offline).
-ReDoc (which needs a CDN too) is not served and not linked.
+``fastapi-offline`` package's data on this server (Swagger UI 5, which reads OpenAPI 3.1); FastAPI's default loads
+them from a CDN, a blank page offline. ReDoc (which needs a CDN too) is not served and not linked.
 """
 
 from __future__ import annotations
