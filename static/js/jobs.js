@@ -68,6 +68,9 @@ export const Jobs = {
       seed: numOrNull(f.seed.value),
     };
     for (const k of Object.keys(body)) if (body[k] === null) delete body[k];
+    // Numbers the form always has: left empty they go to the server as "" and come back as a 422 by the field
+    // (as in the inspector), instead of silently taking the spec's default.
+    for (const k of ["episodes", "iterations", "seed"]) if (!(k in body)) body[k] = "";
     return body;
   },
 
