@@ -198,11 +198,12 @@ def _clean(v: Any) -> Any:
     },
 )
 async def submit_job(body: JobCreate, request: Request, response: Response) -> dict:
-    """Queue a sweep; an identical spec with an unfinished job resumes that job instead (200, resumed: true)."""
+    """Queue a sweep; an identical spec with an unfinished job resumes that job instead (200, resumed: true), and
+    one whose job finished returns that job (200, existing: true) unless `force` is set."""
     from jobs.spec import JobSpec, parse_spec
 
     s = request.app.state.settings
-    data = body.model_dump(exclude_none=True)
+    data = body.model_dump(exclude_none=True, exclude={"force"})
     # Left out, the search budget defaults to the spec's unless this server caps it lower.
     data.setdefault("iterations", min(JobSpec.model_fields["iterations"].default, s.max_iterations))
     data.setdefault("depth", min(JobSpec.model_fields["depth"].default, s.max_depth))
@@ -215,6 +216,12 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
     if spec.depth > s.max_depth:
         raise bad_field("depth", f"at most depth {s.max_depth} on this server")
     store, runner = _store(request), _runner(request)
+    if not body.force:
+        # The same spec already ran to the end: its results are stored, so return that job instead of rerunning.
+        finished = await run_in_threadpool(store.find_done, spec.spec_hash())
+        if finished is not None:
+            response.status_code = 200
+            return {**job_out(finished, _progress(request)), "resumed": False, "existing": True}
     existing = await run_in_threadpool(store.find_unfinished, spec.spec_hash())
     job_id = await run_in_threadpool(runner.submit, spec)
     job = await run_in_threadpool(store.get_job, job_id)

@@ -349,6 +349,7 @@ class JobCreate(Strict):
     seed: int | None = Field(None, ge=0, le=2**53, description="base seed: episode k of every cell uses seed + k")
     iterations: int | None = Field(None, ge=1, le=ITERATIONS_MAX, description="search iterations per decision")
     depth: int | None = Field(None, ge=1, le=DEPTH_MAX, description="search depth")
+    force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
 
 
 class JobOut(Out):
@@ -374,6 +375,7 @@ class JobOut(Out):
     error: str | None = None
     runs: int = Field(0, description="times a runner started this job")
     resumed: bool = Field(False, description="POST only: an identical unfinished job was resumed")
+    existing: bool = Field(False, description="POST only: an identical finished job was returned, nothing runs")
 
 
 class JobListOut(Out):

@@ -99,3 +99,13 @@ def test_episode_outside_the_grid_is_404(client, job):
     assert client.get(f"/api/jobs/{job['id']}/episodes/2/0").status_code == 404
     assert client.get(f"/api/jobs/{job['id']}/episodes/0/8").status_code == 404
     assert client.get(f"/api/jobs/{job['id']}/episodes/0/8/recording.rrd").status_code == 404
+
+
+def test_resubmitting_a_finished_spec_returns_that_job(client, job):
+    again = client.post("/api/jobs", json=JOB)
+    assert again.status_code == 200, again.text
+    out = again.json()
+    assert out["id"] == job["id"] and out["existing"] is True and out["resumed"] is False
+    assert out["status"] == "done"
+    forced = client.post("/api/jobs", json={**JOB, "force": True})
+    assert forced.status_code == 201 and forced.json()["id"] != job["id"] and forced.json()["existing"] is False
