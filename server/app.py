@@ -30,6 +30,7 @@ from server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
 GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
+GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
 
 PLACEHOLDER_INDEX = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>
@@ -127,7 +128,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.warmup = WarmUp.finished()
     errors.install(app)
     # Large JSON (scenes with trees, episode tables) goes gzipped to clients that accept it; event streams do not.
-    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES)
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

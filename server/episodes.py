@@ -33,6 +33,9 @@ from server.settings import ServerSettings
 log = logging.getLogger("lanechange.server")
 router = APIRouter(prefix="/api/episodes", tags=["episodes"], responses=ERROR_RESPONSES)
 MUTATING = [Depends(require_api_key)]
+# GET .../decision's default: a tree a browser handles (about 0.1 MB without rollouts at 200 nodes; the whole
+# 1000-iteration tree with its rollouts is about 10 MB). The tree explorer fetches nodes on demand instead.
+DECISION_NODES = 200
 # OpenAPI links from a created episode to the operations on it (stateful API testing, client generators).
 EPISODE_LINKS = {
     op: {"operationId": op, "parameters": {"episode_id": "$response.body#/id"}}
@@ -221,8 +224,9 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
 async def get_decision(
     episode_id: str,
     request: Request,
-    max_nodes: int = Query(2000, ge=1, le=10_000_000, description="keep the first max_nodes nodes"),
+    max_nodes: int = Query(DECISION_NODES, ge=1, le=10_000_000, description="keep the first max_nodes nodes"),
     max_depth: int | None = Query(None, ge=0, le=DEPTH_MAX, description="keep nodes at most this deep"),
+    rollouts: bool = Query(False, description="also send the kept nodes' rollout trajectories (large)"),
 ) -> dict:
     """The last decision: root values and visits, and its search tree (nodes, edges, values, visits, rollouts)."""
     cap = _settings(request).max_tree_nodes
@@ -234,7 +238,10 @@ async def get_decision(
         summary = convert.decision_summary(ep)
         tree = None
         if ep.last_decision is not None:
-            tree = await run_in_threadpool(convert.tree_out, ep.last_decision.tree, max_nodes, max_depth)
+            record = ep.last_decision.tree
+            if record and not rollouts:
+                record = {k: v for k, v in record.items() if not k.startswith("rollout")}
+            tree = await run_in_threadpool(convert.tree_out, record, max_nodes, max_depth)
         return {
             "id": live.id,
             "steps": ep.steps,

@@ -18,6 +18,7 @@ import numpy as np
 from core.episode import Episode
 from core.state import State
 from server import convert
+from server.belief_params import car_parameters
 from server.views.scene import DEFAULT_PARTICLES_PER_CAR, ParticleSet, Scene, belief_particles, build_scene
 
 BELIEF_BINS = 20  # the histogram bins a step's belief summary keeps (the inspector's default)
@@ -33,6 +34,7 @@ class HistoryStep:
     particles: ParticleSet
     summary: dict[str, Any]  # HistoryStepOut: the step record, the decision summary, the ego's speed and lane
     belief: dict[str, Any]  # BeliefOut of the belief after the step
+    parameters: list[dict[str, Any]]  # per car: each parameter's histogram and true value (server.belief_params)
 
 
 class EpisodeHistory:
@@ -42,6 +44,7 @@ class EpisodeHistory:
         self.full_steps = max(0, int(full_steps))
         self.steps: list[HistoryStep] = []
         self._scenes: OrderedDict[int, Scene] = OrderedDict()
+        self._trees: OrderedDict[int, dict[str, np.ndarray]] = OrderedDict()
 
     def __len__(self) -> int:
         return len(self.steps)
@@ -71,11 +74,17 @@ class EpisodeHistory:
             summary.update({key: d[key] for key in ("action", "action_name", "reward", "hard_brakes", "unsafe")})
             summary["decision"] = convert.decision_summary(ep)
         belief = convert.belief_out(ep, BELIEF_BINS, 0, np.random.default_rng(k))
-        self.steps.append(HistoryStep(k, ep.state.copy(), ps, summary, belief))
+        params = [car_parameters(ep.belief, ep.state, int(c), BELIEF_BINS) for c in ep.state.others()]
+        self.steps.append(HistoryStep(k, ep.state.copy(), ps, summary, belief, params))
         if self.full_steps:
             self._scenes[k] = build_scene(ep.state, ep.last_decision, ps, settings, step=k, max_segments=SCENE_SEGMENTS)
+            tree = getattr(ep.last_decision, "tree", None) if step_record is not None else None
+            if tree:
+                self._trees[k] = _lean_tree(tree)
             while len(self._scenes) > self.full_steps:
                 self._scenes.popitem(last=False)
+            while len(self._trees) > self.full_steps:
+                self._trees.popitem(last=False)
 
     def get(self, step: int) -> HistoryStep:
         """Step `step` (IndexError when it has not been taken)."""
@@ -95,6 +104,21 @@ class EpisodeHistory:
         h = self.get(step)
         return build_scene(h.state, None, h.particles, settings, step=step)
 
+    def tree(self, step: int) -> dict[str, np.ndarray] | None:
+        """The search tree (without rollouts) of the decision that led to `step`, while it is kept."""
+        return self._trees.get(step)
+
     def summaries(self) -> list[dict[str, Any]]:
         """Every step's summary, with whether its tree is still kept."""
         return [{**h.summary, "has_tree": h.step in self._scenes} for h in self.steps]
+
+
+def _lean_tree(tree: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A tree record without its rollouts, floats as float32: what the tree explorer reads, at half the memory."""
+    out = {}
+    for key, arr in tree.items():
+        if key.startswith("rollout"):
+            continue
+        a = np.asarray(arr)
+        out[key] = a.astype(np.float32) if a.dtype.kind == "f" else a.copy()
+    return out

@@ -245,7 +245,9 @@ def test_decision_with_rollouts(client):
     settings = {**FAST, "collect_rollouts": True}
     ep = make(client, planner="omniscient", seed=5, settings=settings)
     client.post(f"/api/episodes/{ep['id']}/step")
-    tree = client.get(f"/api/episodes/{ep['id']}/decision").json()["tree"]
+    lean = client.get(f"/api/episodes/{ep['id']}/decision").json()["tree"]
+    assert not any(k.startswith("rollout") for k in lean)  # rollouts only on request: they are most of the bytes
+    tree = client.get(f"/api/episodes/{ep['id']}/decision", params={"rollouts": "true"}).json()["tree"]
     assert "rollout_node" in tree and len(tree["rollout_node"]) > 0
     assert len(tree["rollout_x"]) == len(tree["rollout_node"])
 

@@ -3,6 +3,9 @@ when it took the step, without planning again; full trees only for the latest `h
 
 from __future__ import annotations
 
+import base64
+
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
@@ -52,7 +55,7 @@ def test_history_lists_every_step_with_its_decision(played):
 def test_going_back_shows_the_step_as_it_was(played):
     c, eid, seen = played
     for k in range(STEPS + 1):
-        back = c.get(f"/api/episodes/{eid}/history/{k}/scene").json()
+        back = c.get(f"/api/episodes/{eid}/history/{k}/scene", params={"compact": "false"}).json()
         then = seen[k]["scene"]
         assert back["step"] == k and back["car_center"] == then["car_center"] and back["car_id"] == then["car_id"]
         assert back["part_points2"] == then["part_points2"]
@@ -67,10 +70,18 @@ def test_going_back_shows_the_step_as_it_was(played):
 
 def test_scene_segments_are_capped(played):
     c, eid, _ = played
-    full = c.get(f"/api/episodes/{eid}/history/{STEPS}/scene").json()
+    full = c.get(f"/api/episodes/{eid}/history/{STEPS}/scene", params={"compact": "false"}).json()
     assert len(full["seg_points"]) > 20
-    few = c.get(f"/api/episodes/{eid}/history/{STEPS}/scene", params={"max_segments": 20}).json()
+    few = c.get(f"/api/episodes/{eid}/history/{STEPS}/scene", params={"max_segments": 20, "compact": "false"}).json()
     assert len(few["seg_points"]) == 20 and len(few["seg_kind"]) == 20
+    # The compact form carries the same segments as base64 typed arrays (decimetre points).
+    packed = c.get(f"/api/episodes/{eid}/history/{STEPS}/scene").json()["segments"]
+    pts = np.frombuffer(base64.b64decode(packed["points"]), dtype="<i2").reshape(-1, 2, 2) * packed["scale"]
+    assert packed["n"] == len(full["seg_points"]) and np.allclose(pts, full["seg_points"], atol=0.051)
+    kinds = np.frombuffer(base64.b64decode(packed["kind"]), dtype=np.int8)
+    assert kinds.tolist() == full["seg_kind"]
+    colors = np.frombuffer(base64.b64decode(packed["color"]), dtype=np.uint8).reshape(-1, 3)
+    assert colors.tolist() == full["seg_color"]
 
 
 def test_steps_not_taken_are_404(played):
@@ -79,3 +90,38 @@ def test_steps_not_taken_are_404(played):
     assert r.status_code == 404 and "step" in r.json()["detail"]
     assert c.get(f"/api/episodes/{eid}/history/-1/belief").status_code == 422
     assert c.get("/api/episodes/nope/history").status_code == 404
+
+
+def test_tree_nodes_come_one_level_at_a_time(played):
+    c, eid, seen = played
+    root = c.get(f"/api/episodes/{eid}/history/{STEPS}/tree").json()
+    assert root["node"]["id"] == 0 and root["node"]["kind"] == "state" and root["node"]["depth"] == 0
+    assert root["n_nodes"] == seen[STEPS]["scene"]["n_nodes"]
+    kids = root["children"]
+    assert kids and all(k["kind"] == "action" for k in kids) and len(kids) == root["node"]["n_children"]
+    # The root's children are the decision's root actions, with its visits and values.
+    q = seen[STEPS]["decision"]["decision"]
+    for k in kids:
+        assert k["visits"] == q["n"][k["action"]] and k["value"] == pytest.approx(q["q"][k["action"]], abs=1e-5)
+    deeper = c.get(f"/api/episodes/{eid}/history/{STEPS}/tree", params={"node": kids[0]["id"]}).json()
+    assert deeper["node"]["cars"] and all(ch["depth"] == 1 for ch in deeper["children"])
+    assert any(car["x"] == 50.0 for car in deeper["node"]["cars"])  # the ego, in the section frame
+    # Old steps no longer keep their tree; a node past the end is named.
+    assert c.get(f"/api/episodes/{eid}/history/1/tree").status_code == 404
+    r = c.get(f"/api/episodes/{eid}/history/{STEPS}/tree", params={"node": 10**6})
+    assert r.status_code == 404 and "node" in r.json()["detail"]
+
+
+def test_belief_per_parameter(played):
+    c, eid, _ = played
+    out = c.get(f"/api/episodes/{eid}/history/{STEPS}/parameters").json()
+    assert out["kind"] == "joint" and out["cars"]
+    tracked = [car for car in out["cars"] if car["tracked"]]
+    assert tracked
+    names = [p["name"] for p in tracked[0]["parameters"]]
+    assert names == ["v0", "T", "s0", "a", "b", "p", "b_safe", "a_thr", "aggressiveness"]
+    for p in tracked[0]["parameters"]:
+        assert sum(p["weights"]) == pytest.approx(1.0) and p["edges"][0] <= p["mean"] <= p["edges"][-1]
+    for car in out["cars"]:
+        if not car["tracked"]:
+            assert "just entered" in car["reason"] and car["parameters"] == []

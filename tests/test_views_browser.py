@@ -209,6 +209,14 @@ def test_sweep_to_episode_to_time_travel(server, browser):
     page.mouse.click(box["x"] + hit[0], box["y"] + hit[1])
     page.wait_for_function("document.querySelector('#node-detail').dataset.node !== ''")
     assert "visits" in page.text_content("#node-detail") and "depth" in page.text_content("#node-detail")
+    page.wait_for_function("document.querySelector('#tree-detail').dataset.node !== ''")
+    assert "cars at this node" in page.text_content("#tree-detail")
+    # The tree browser: open the root (its children are fetched), then pick a child.
+    page.click("#tree-browser li[data-node='0'] > .toggle")
+    page.wait_for_selector("#tree-browser li[data-node='0'] > ul > li")
+    page.click("#tree-browser li[data-node='0'] > ul > li > .node")
+    page.wait_for_selector("#tree-browser .node.selected")
+    assert "action" in page.text_content("#tree-detail")
     shot(page, "inspector-time-travel.png")
     # A reload finds the same episode, and the live list links to it.
     page.reload()
@@ -248,13 +256,14 @@ def test_click_to_redraw_at_1000_iterations(server, browser):
     for k in (1, 2):
         page.click("#step-btn")
         page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{k}'", timeout=120_000)
-    times = []
+    times, fetch_draw = [], []  # key press to redrawn canvas; inside the page: requests sent to all panels drawn
     for i in range(10):
         key, want = ("ArrowLeft", "1") if i % 2 == 0 else ("ArrowRight", "2")
         t0 = page.evaluate("performance.now()")
         page.locator("body").press(key)
         page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{want}'")
         times.append(page.evaluate("performance.now()") - t0)
+        fetch_draw.append(float(page.get_attribute("#scene", "data-redraw-ms")))
     sizes = {}
     eid = page.evaluate("location.hash.split('/')[2]")
     for name, path in (
@@ -266,7 +275,7 @@ def test_click_to_redraw_at_1000_iterations(server, browser):
         gz = httpx.get(server.url + path, timeout=30, headers={"Accept-Encoding": "gzip"})
         sizes[name] = {"bytes": len(raw.content), "gzip_bytes": int(gz.headers.get("content-length", len(raw.content)))}
     ARTIFACTS.mkdir(exist_ok=True)
-    out = {"click_to_redraw_ms": times, "n": len(times), "payloads": sizes}
+    out = {"click_to_redraw_ms": times, "fetch_and_draw_ms": fetch_draw, "n": len(times), "payloads": sizes}
     (ARTIFACTS / "redraw.json").write_text(json.dumps(out, indent=1))
     print(json.dumps(out))
     ctx.close()

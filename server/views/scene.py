@@ -24,6 +24,7 @@ was just taken.
 
 from __future__ import annotations
 
+import base64
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,6 +82,8 @@ __all__ = [
 ]
 
 DEFAULT_MAX_SEGMENTS = 20_000
+SEGMENT_SCALE = 0.1  # metres per unit of the compact segment points
+JSON_DECIMALS = 2  # metres and m/s to the centimetre: finer than a pixel at any drawn range, and lean JSON
 
 
 @dataclass
@@ -145,9 +148,12 @@ class Scene:
     def n_cars(self) -> int:
         return len(self.car_slot)
 
-    def to_json(self, max_segments: int | None = None) -> dict[str, Any]:
+    def to_json(self, max_segments: int | None = None, compact: bool = False) -> dict[str, Any]:
         """JSON-ready copy (lists; NaN becomes None), with at most `max_segments` segments (tree segments first,
-        then evenly spaced rollout segments)."""
+        then evenly spaced rollout segments).
+
+        `compact` sends the segments, by far the largest part, as one ``segments`` object of base64 typed arrays
+        instead of nested lists (see :func:`compact_segments`): about a fifth of the bytes and no per-number work."""
         out: dict[str, Any] = {}
         fields = dict(self.__dict__)
         if max_segments is not None and len(self.seg_kind) > max_segments:
@@ -159,6 +165,10 @@ class Scene:
             keep = np.concatenate([tree, roll[: max(room, 0)]])
             for key in ("seg_points", "seg_color", "seg_kind"):
                 fields[key] = fields[key][keep]
+        if compact:
+            out["segments"] = compact_segments(fields["seg_points"], fields["seg_color"], fields["seg_kind"])
+            for key in ("seg_points", "seg_color", "seg_kind"):
+                del fields[key]
         for key, val in fields.items():
             if isinstance(val, ParticleSet):
                 out[key] = {k: _jsonable(v) for k, v in val.__dict__.items()}
@@ -167,11 +177,28 @@ class Scene:
         return out
 
 
+def compact_segments(points: np.ndarray, color: np.ndarray, kind: np.ndarray) -> dict[str, Any]:
+    """Segments as base64 little-endian typed arrays: ``points`` int16 (S, 2, 2) in units of ``scale`` metres
+    (decimetres: ±3.2 km, finer than a pixel at any drawn range), ``color`` uint8 (S, 3), ``kind`` int8 (S,)."""
+    q = np.clip(np.round(np.asarray(points) / SEGMENT_SCALE), np.iinfo(np.int16).min, np.iinfo(np.int16).max)
+    return {
+        "n": len(kind),
+        "scale": SEGMENT_SCALE,
+        "points": base64.b64encode(q.astype("<i2").tobytes()).decode(),
+        "color": base64.b64encode(np.asarray(color, dtype=np.uint8).tobytes()).decode(),
+        "kind": base64.b64encode(np.asarray(kind, dtype=np.int8).tobytes()).decode(),
+    }
+
+
 def _jsonable(v: Any) -> Any:
     if isinstance(v, np.ndarray):
         if v.dtype.kind == "f":
-            obj = np.round(v, 3).astype(object)
-            obj[~np.isfinite(v)] = None
+            r = np.round(v, JSON_DECIMALS)
+            finite = np.isfinite(v)
+            if finite.all():  # the common case, and the fast one (no object array)
+                return r.tolist()
+            obj = r.astype(object)
+            obj[~finite] = None
             return obj.tolist()
         return v.tolist()
     if isinstance(v, float) and not np.isfinite(v):

@@ -2,6 +2,9 @@
 // the steps taken (the server keeps each step: server/history.py), draw its scene, tree, values and belief.
 import { $, fmt, rgb, aggColor } from "./dom.js";
 import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits } from "./api.js";
+import { drawScene } from "./scene_canvas.js";
+import { TreeExplorer } from "./tree_explorer.js";
+import { drawParameters } from "./belief_params.js";
 
 const STEP_CHUNK = 25; // steps per request when running to the end
 const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
@@ -33,6 +36,8 @@ export const Inspector = {
     }
     document.addEventListener("keydown", (e) => this.onKey(e));
     $("#scene").addEventListener("click", (e) => this.pickNode(e));
+    TreeExplorer.onSelect = (n) => { this.nodeCars = n.cars; this.draw(); };
+    $("#param-car").addEventListener("change", () => drawParameters(this.params, $("#param-car").value));
     window.addEventListener("resize", () => this.draw());
     applyLimits($("#episode-form"), ["EpisodeCreate", "PlannerSettingsIn"]);
     this.draw();
@@ -170,18 +175,27 @@ export const Inspector = {
     const seq = ++this.loadSeq;
     const id = this.id;
     const t0 = performance.now();
-    const [scene, belief] = await Promise.all([
+    const [scene, belief, params] = await Promise.all([
       api("GET", `/api/episodes/${id}/history/${k}/scene?max_segments=12000`),
       api("GET", `/api/episodes/${id}/history/${k}/belief`),
+      api("GET", `/api/episodes/${id}/history/${k}/parameters`),
     ]);
     if (seq !== this.loadSeq || id !== this.id) return;
-    if (k !== this.view) { this.picked = null; $("#node-detail").textContent = "click a value circle to see its tree node"; }
+    const moved = k !== this.view;
+    if (moved) {
+      this.picked = null;
+      this.nodeCars = null;
+      $("#node-detail").textContent = "click a value circle to see its tree node";
+    }
     this.view = k;
     this.scene = scene;
     this.belief = belief;
+    this.params = params;
     this.draw();
     this.drawMetrics();
     this.drawBeliefs();
+    drawParameters(params, $("#param-car").value);
+    if (moved || TreeExplorer.episode !== id) TreeExplorer.show(id, k, scene.has_tree);
     this.setControls();
     if (k === this.history.length - 1) LiveList.refresh();
     $("#scene").dataset.redrawMs = String(Math.round(performance.now() - t0));
@@ -207,6 +221,7 @@ export const Inspector = {
         `${names[s.value_action[best]] ?? s.value_action[best]} · visits ${s.value_visits[best]} · ` +
         `mean value ${fmt(s.value[best], 3)}`;
       box.dataset.node = String(s.value_node[best]);
+      TreeExplorer.select(s.value_node[best]);
     }
     this.draw();
   },
@@ -293,161 +308,19 @@ export const Inspector = {
     this.setControls();
   },
 
-  // ---- scene canvas ----
+  // ---- scene canvas (scene_canvas.js) ----
   draw() {
     const canvas = $("#scene");
     if (!canvas || $("#page-inspector").hidden) return;
-    const cssW = canvas.clientWidth || 1100;
-    const dpr = window.devicePixelRatio || 1;
-    const sy = 9; // px per metre across the road (lanes are 4 m)
-    const H = 16 * sy + 70;
-    canvas.width = Math.round(cssW * dpr);
-    canvas.height = Math.round(H * dpr);
-    canvas.style.height = H + "px";
-    const g = canvas.getContext("2d");
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
-    g.fillStyle = "#24262b";
-    g.fillRect(0, 0, cssW, H);
-    const s = this.scene;
-    const range = Number($("#range").value);
-    const xmin = 50 - range / 2;
-    const sx = cssW / range;
-    const yBase = H - 30; // y = 0 (lane 1 centre) in px
-    const X = (x) => (x - xmin) * sx;
-    const Y = (y) => yBase - y * sy;
-    // Road.
-    const lanes = 4;
-    g.fillStyle = "#3a3c42";
-    g.fillRect(0, Y(lanes * 4 - 2), cssW, lanes * 4 * sy);
-    g.fillStyle = "rgba(70,140,70,0.25)";
-    g.fillRect(0, Y(14), cssW, 4 * sy);
-    g.fillStyle = "#9aa1ab";
-    g.font = "11px sans-serif";
-    g.fillText("target lane", 6, Y(12) - 8);
-    g.strokeStyle = "#e6e6e6";
-    g.lineWidth = 2;
-    for (const yy of [-2, 14]) {
-      g.beginPath(); g.moveTo(0, Y(yy)); g.lineTo(cssW, Y(yy)); g.stroke();
-    }
-    // Section bounds (0 and 100 m).
-    g.strokeStyle = "rgba(255,255,255,0.12)";
-    g.lineWidth = 1;
-    g.setLineDash([2, 4]);
-    for (const xx of [0, 100]) { g.beginPath(); g.moveTo(X(xx), Y(14)); g.lineTo(X(xx), Y(-2)); g.stroke(); }
-    g.setLineDash([]);
-    if (!s) {
-      g.fillStyle = "#9aa1ab";
-      g.font = "14px sans-serif";
-      g.fillText("Create an episode to see the scene.", 20, 30);
-      return;
-    }
-    g.strokeStyle = "#e6e6e6";
-    g.lineWidth = 1.5;
-    g.beginPath();
-    for (const d of s.lane_dashes) { g.moveTo(X(d[0][0]), Y(d[0][1])); g.lineTo(X(d[1][0]), Y(d[1][1])); }
-    g.stroke();
-    // Tree and rollouts (batched by colour).
-    const showTree = $("#show-tree").checked;
-    const showRoll = $("#show-rollouts").checked;
-    let drawn = 0;
-    if (showTree || showRoll) {
-      // The two toggles are independent: "tree" draws the tree's lines and value circles, "rollouts" the rollouts.
-      const batches = new Map();
-      for (let i = 0; i < s.seg_points.length; i++) {
-        const kind = s.seg_kind[i];
-        const rollout = kind >= 2;
-        if (rollout ? !showRoll : !showTree) continue;
-        const key = (rollout ? "r" : "t") + s.seg_color[i].join(",");
-        let b = batches.get(key);
-        if (!b) { b = { color: s.seg_color[i], rollout, segs: [] }; batches.set(key, b); }
-        b.segs.push(s.seg_points[i]);
-      }
-      for (const pass of [true, false]) {
-        for (const b of batches.values()) {
-          if (b.rollout !== pass) continue;
-          g.strokeStyle = rgb(b.color, b.rollout ? 0.35 : 0.95);
-          g.lineWidth = b.rollout ? 1 : 1.6;
-          g.beginPath();
-          for (const p of b.segs) { g.moveTo(X(p[0][0]), Y(p[0][1])); g.lineTo(X(p[1][0]), Y(p[1][1])); }
-          g.stroke();
-          drawn += b.segs.length;
-        }
-      }
-      // Where the tree was planned (the previous state).
-      if (s.tree_from_previous) {
-        g.setLineDash([3, 3]);
-        g.strokeStyle = "rgba(255,255,255,0.6)";
-        g.lineWidth = 1;
-        for (const c of s.ghost_center) g.strokeRect(X(c[0] - 2), Y(c[1] + 1), 4 * sx, 2 * sy);
-        g.setLineDash([]);
-      }
-    }
-    // Value circles at ego action nodes, under the cars so they never cover a car or its label.
-    this.hits = [];
-    if (showTree) {
-      for (let i = 0; i < s.value_points.length; i++) {
-        const [vx, vy] = s.value_points[i];
-        this.hits.push([X(vx), Y(vy), i]);
-        if (this.picked === i) {
-          g.beginPath(); g.arc(X(vx), Y(vy), 7, 0, 2 * Math.PI); g.strokeStyle = "#ffffff"; g.lineWidth = 2; g.stroke();
-        }
-        g.beginPath();
-        g.arc(X(vx), Y(vy), 3.5, 0, 2 * Math.PI);
-        g.fillStyle = rgb(s.value_color[i]);
-        g.fill();
-        g.strokeStyle = "rgba(0,0,0,0.7)";
-        g.lineWidth = 1;
-        g.stroke();
-      }
-    }
-    // Cars, each labelled on a dark plate so the text reads over lane marks and tree lines.
-    g.font = "11px sans-serif";
-    for (let i = 0; i < s.car_slot.length; i++) {
-      const [cx, cy] = s.car_center[i];
-      const [l, w] = s.car_size[i];
-      g.fillStyle = rgb(s.car_color[i]);
-      g.fillRect(X(cx - l / 2), Y(cy + w / 2), l * sx, w * sy);
-      g.strokeStyle = "rgba(0,0,0,0.6)";
-      g.lineWidth = 1;
-      g.strokeRect(X(cx - l / 2), Y(cy + w / 2), l * sx, w * sy);
-    }
-    for (let i = 0; i < s.car_slot.length; i++) {
-      const [cx, cy] = s.car_center[i];
-      const [l, w] = s.car_size[i];
-      const text = `${s.car_label[i]} ${fmt(s.car_speed[i], 1)}`;
-      const tx = X(cx - l / 2), ty = Y(cy - w / 2) + 12;
-      g.fillStyle = "rgba(16,18,21,0.85)";
-      g.fillRect(tx - 2, ty - 10, g.measureText(text).width + 4, 13);
-      g.fillStyle = "#f4f4f4";
-      g.fillText(text, tx, ty);
-    }
-    // Belief particles along each car (visible at the default zoom), the true value as a white tick.
-    if ($("#show-particles").checked) {
-      for (let i = 0; i < s.part_points2.length; i++) {
-        const [px, py] = s.part_points2[i];
-        g.fillStyle = rgb(s.part_color[i], 0.85);
-        g.fillRect(X(px) - 1.5, Y(py) - 1.5, 3, 3);
-      }
-      g.strokeStyle = "#ffffff";
-      g.lineWidth = 1.5;
-      for (const [tx, ty] of s.true_points2) {
-        g.beginPath(); g.moveTo(X(tx), Y(ty) - 5); g.lineTo(X(tx), Y(ty) + 5); g.stroke();
-      }
-    }
-    // Caption: two lines when one does not fit the canvas (e.g. at 800 px).
-    g.fillStyle = "#c8ccd2";
-    g.font = "12px sans-serif";
-    const what = s.n_nodes
-      ? `tree of the decision at step ${s.tree_from_previous ? s.step - 1 : s.step}: ${s.n_nodes} nodes, ` +
-        `${s.n_rollouts} rollouts drawn, ${drawn} segments`
-      : (s.has_tree === false && s.step > 0 ? "tree not kept for this step (only the latest are)"
-        : "no tree (the heuristic does not search, or no step yet)");
-    const where = `step ${s.step} · t = ${fmt(s.time, 2)} s · distance ${fmt(s.distance, 0)} m`;
-    if (g.measureText(`${where} · ${what}`).width < cssW - 16) g.fillText(`${where} · ${what}`, 8, 16);
-    else { g.fillText(where, 8, 14); g.fillText(what, 8, 28); }
-    canvas.dataset.segments = String(drawn);
-    canvas.dataset.values = String(showTree ? s.value_points.length : 0);
-    canvas.dataset.step = String(s.step);
+    const out = drawScene(canvas, this.scene, {
+      range: Number($("#range").value),
+      showTree: $("#show-tree").checked,
+      showRollouts: $("#show-rollouts").checked,
+      showParticles: $("#show-particles").checked,
+      picked: this.picked,
+      nodeCars: this.nodeCars,
+    });
+    this.hits = out.hits;
   },
 
   drawMetrics() {
@@ -511,6 +384,12 @@ export const Inspector = {
         `car #${car.id} · true ${fmt(car.true_aggressiveness, 2)}` +
         (mean !== null && mean !== undefined ? ` · mean ${fmt(mean, 2)} ± ${fmt(car.std_aggressiveness, 2)}` : "") +
         "</div>";
+      if (!car.histogram && b.kind !== "none") {
+        div.insertAdjacentHTML("beforeend", '<p class="muted small untracked">just entered: no particles yet ' +
+          "(its belief is the prior until the next update)</p>");
+        box.appendChild(div);
+        continue;
+      }
       const cv = document.createElement("canvas");
       cv.width = 420; cv.height = 180;
       div.appendChild(cv);

@@ -1,0 +1,199 @@
+// The top-down scene canvas, shared by the inspector and the compare page: road, tree and rollout segments in the
+// ego-speed frame, value circles, cars with labels, belief particles (server/views/scene.py describes the arrays).
+import { fmt, rgb } from "./dom.js";
+
+const SEG_ROLLOUT_EGO = 2; // segment kinds 2 and 3 are rollouts (server/views/scene_tree.py)
+
+// The scene's segments as typed arrays, from the compact form (base64, `segments`) or the plain lists.
+export function segments(s) {
+  if (s._seg) return s._seg;
+  const seg = s.segments;
+  const bytes = (b64) => Uint8Array.from(atob(b64), (ch) => ch.charCodeAt(0));
+  if (seg) {
+    s._seg = {
+      n: seg.n, scale: seg.scale, points: new Int16Array(bytes(seg.points).buffer),
+      color: bytes(seg.color), kind: new Int8Array(bytes(seg.kind).buffer),
+    };
+  } else {
+    const n = (s.seg_points || []).length;
+    s._seg = {
+      n, scale: 1, points: Float32Array.from((s.seg_points || []).flat(2)),
+      color: Uint8Array.from((s.seg_color || []).flat()), kind: Int8Array.from(s.seg_kind || []),
+    };
+  }
+  return s._seg;
+}
+
+// Draw scene `s` on `canvas`. opts: range (m), showTree, showRollouts, showParticles, picked (value circle index),
+// nodeCars ([{x, ym, v}]), empty (the message without a scene). Returns the segments drawn and the value circles'
+// pixel positions ([x, y, index]) for picking.
+export function drawScene(canvas, s, opts) {
+  const cssW = canvas.clientWidth || 1100;
+  const dpr = window.devicePixelRatio || 1;
+  const sy = 9; // px per metre across the road (lanes are 4 m)
+  const H = 16 * sy + 70;
+  canvas.width = Math.round(cssW * dpr);
+  canvas.height = Math.round(H * dpr);
+  canvas.style.height = H + "px";
+  const g = canvas.getContext("2d");
+  g.setTransform(dpr, 0, 0, dpr, 0, 0);
+  g.fillStyle = "#24262b";
+  g.fillRect(0, 0, cssW, H);
+  const range = opts.range;
+  const xmin = 50 - range / 2;
+  const sx = cssW / range;
+  const yBase = H - 30; // y = 0 (lane 1 centre) in px
+  const X = (x) => (x - xmin) * sx;
+  const Y = (y) => yBase - y * sy;
+  // Road.
+  const lanes = 4;
+  g.fillStyle = "#3a3c42";
+  g.fillRect(0, Y(lanes * 4 - 2), cssW, lanes * 4 * sy);
+  g.fillStyle = "rgba(70,140,70,0.25)";
+  g.fillRect(0, Y(14), cssW, 4 * sy);
+  g.fillStyle = "#9aa1ab";
+  g.font = "11px sans-serif";
+  g.fillText("target lane", 6, Y(12) - 8);
+  g.strokeStyle = "#e6e6e6";
+  g.lineWidth = 2;
+  for (const yy of [-2, 14]) {
+    g.beginPath(); g.moveTo(0, Y(yy)); g.lineTo(cssW, Y(yy)); g.stroke();
+  }
+  // Section bounds (0 and 100 m).
+  g.strokeStyle = "rgba(255,255,255,0.12)";
+  g.lineWidth = 1;
+  g.setLineDash([2, 4]);
+  for (const xx of [0, 100]) { g.beginPath(); g.moveTo(X(xx), Y(14)); g.lineTo(X(xx), Y(-2)); g.stroke(); }
+  g.setLineDash([]);
+  if (!s) {
+    g.fillStyle = "#9aa1ab";
+    g.font = "14px sans-serif";
+    g.fillText(opts.empty || "Create an episode to see the scene.", 20, 30);
+    return { drawn: 0, hits: [] };
+  }
+  g.strokeStyle = "#e6e6e6";
+  g.lineWidth = 1.5;
+  g.beginPath();
+  for (const d of s.lane_dashes) { g.moveTo(X(d[0][0]), Y(d[0][1])); g.lineTo(X(d[1][0]), Y(d[1][1])); }
+  g.stroke();
+  // Tree and rollouts (batched by colour).
+  const showTree = opts.showTree, showRoll = opts.showRollouts;
+  let drawn = 0;
+  if (showTree || showRoll) {
+    // The two toggles are independent: "tree" draws the tree's lines and value circles, "rollouts" the rollouts.
+    const seg = segments(s);
+    const batches = new Map();
+    for (let i = 0; i < seg.n; i++) {
+      const rollout = seg.kind[i] >= SEG_ROLLOUT_EGO;
+      if (rollout ? !showRoll : !showTree) continue;
+      const c = [seg.color[3 * i], seg.color[3 * i + 1], seg.color[3 * i + 2]];
+      const key = (rollout ? "r" : "t") + c.join(",");
+      let b = batches.get(key);
+      if (!b) { b = { color: c, rollout, segs: [] }; batches.set(key, b); }
+      b.segs.push(i);
+    }
+    for (const pass of [true, false]) {
+      for (const b of batches.values()) {
+        if (b.rollout !== pass) continue;
+        g.strokeStyle = rgb(b.color, b.rollout ? 0.35 : 0.95);
+        g.lineWidth = b.rollout ? 1 : 1.6;
+        g.beginPath();
+        const P = seg.points, k = seg.scale;
+        for (const i of b.segs) {
+          g.moveTo(X(P[4 * i] * k), Y(P[4 * i + 1] * k));
+          g.lineTo(X(P[4 * i + 2] * k), Y(P[4 * i + 3] * k));
+        }
+        g.stroke();
+        drawn += b.segs.length;
+      }
+    }
+    // Where the tree was planned (the previous state).
+    if (s.tree_from_previous) {
+      g.setLineDash([3, 3]);
+      g.strokeStyle = "rgba(255,255,255,0.6)";
+      g.lineWidth = 1;
+      for (const c of s.ghost_center) g.strokeRect(X(c[0] - 2), Y(c[1] + 1), 4 * sx, 2 * sy);
+      g.setLineDash([]);
+    }
+  }
+  // Value circles at ego action nodes, under the cars so they never cover a car or its label.
+  const hits = [];
+  if (showTree) {
+    for (let i = 0; i < s.value_points.length; i++) {
+      const [vx, vy] = s.value_points[i];
+      hits.push([X(vx), Y(vy), i]);
+      if (opts.picked === i) {
+        g.beginPath(); g.arc(X(vx), Y(vy), 7, 0, 2 * Math.PI); g.strokeStyle = "#ffffff"; g.lineWidth = 2; g.stroke();
+      }
+      g.beginPath();
+      g.arc(X(vx), Y(vy), 3.5, 0, 2 * Math.PI);
+      g.fillStyle = rgb(s.value_color[i]);
+      g.fill();
+      g.strokeStyle = "rgba(0,0,0,0.7)";
+      g.lineWidth = 1;
+      g.stroke();
+    }
+  }
+  // Cars, each labelled on a dark plate so the text reads over lane marks and tree lines.
+  g.font = "11px sans-serif";
+  for (let i = 0; i < s.car_slot.length; i++) {
+    const [cx, cy] = s.car_center[i];
+    const [l, w] = s.car_size[i];
+    g.fillStyle = rgb(s.car_color[i]);
+    g.fillRect(X(cx - l / 2), Y(cy + w / 2), l * sx, w * sy);
+    g.strokeStyle = "rgba(0,0,0,0.6)";
+    g.lineWidth = 1;
+    g.strokeRect(X(cx - l / 2), Y(cy + w / 2), l * sx, w * sy);
+  }
+  for (let i = 0; i < s.car_slot.length; i++) {
+    const [cx, cy] = s.car_center[i];
+    const [l, w] = s.car_size[i];
+    const text = `${s.car_label[i]} ${fmt(s.car_speed[i], 1)}`;
+    const tx = X(cx - l / 2), ty = Y(cy - w / 2) + 12;
+    g.fillStyle = "rgba(16,18,21,0.85)";
+    g.fillRect(tx - 2, ty - 10, g.measureText(text).width + 4, 13);
+    g.fillStyle = "#f4f4f4";
+    g.fillText(text, tx, ty);
+  }
+  // Belief particles along each car (visible at the default zoom), the true value as a white tick.
+  if (opts.showParticles) {
+    for (let i = 0; i < s.part_points2.length; i++) {
+      const [px, py] = s.part_points2[i];
+      g.fillStyle = rgb(s.part_color[i], 0.85);
+      g.fillRect(X(px) - 1.5, Y(py) - 1.5, 3, 3);
+    }
+    g.strokeStyle = "#ffffff";
+    g.lineWidth = 1.5;
+    for (const [tx, ty] of s.true_points2) {
+      g.beginPath(); g.moveTo(X(tx), Y(ty) - 5); g.lineTo(X(tx), Y(ty) + 5); g.stroke();
+    }
+  }
+  // Caption: two lines when one does not fit the canvas (e.g. at 800 px).
+  g.fillStyle = "#c8ccd2";
+  g.font = "12px sans-serif";
+  const what = s.n_nodes
+    ? `tree of the decision at step ${s.tree_from_previous ? s.step - 1 : s.step}: ${s.n_nodes} nodes, ` +
+      `${s.n_rollouts} rollouts drawn, ${drawn} segments`
+    : (s.has_tree === false && s.step > 0 ? "tree not kept for this step (only the latest are)"
+      : "no tree (the heuristic does not search, or no step yet)");
+  const where = `step ${s.step} · t = ${fmt(s.time, 2)} s · distance ${fmt(s.distance, 0)} m`;
+  if (g.measureText(`${where} · ${what}`).width < cssW - 16) g.fillText(`${where} · ${what}`, 8, 16);
+  else { g.fillText(where, 8, 14); g.fillText(what, 8, 28); }
+  // The cars at a tree node the user picked: dashed outlines with their speeds.
+  if (opts.nodeCars) {
+    g.setLineDash([4, 3]);
+    g.strokeStyle = "#ffd75e";
+    g.fillStyle = "#ffd75e";
+    g.lineWidth = 1.5;
+    for (const c of opts.nodeCars) {
+      const l = 4, w = 2;
+      g.strokeRect(X(c.x - l / 2), Y(c.ym + w / 2), l * sx, w * sy);
+      g.fillText(`${fmt(c.v, 1)}`, X(c.x - l / 2), Y(c.ym + w / 2) - 3);
+    }
+    g.setLineDash([]);
+  }
+  canvas.dataset.segments = String(drawn);
+  canvas.dataset.values = String(showTree ? s.value_points.length : 0);
+  canvas.dataset.step = String(s.step);
+  return { drawn, hits };
+}
