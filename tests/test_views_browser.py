@@ -280,3 +280,34 @@ def test_click_to_redraw_at_1000_iterations(server, browser):
     print(json.dumps(out))
     ctx.close()
     assert len(times) == 10
+
+
+def test_compare_two_planners_in_lockstep(server, page):
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_selector("#compare-planners option[value=heuristic]", state="attached")
+    page.fill("#episode-form input[name=iterations]", "20")
+    page.fill("#episode-form input[name=seed]", "5")
+    page.select_option("#compare-planners", ["omniscient", "heuristic"])
+    page.click("#compare-btn")
+    page.wait_for_function("/^#\\/compare\\/[0-9a-f]+,[0-9a-f]+$/.test(location.hash)")
+    page.wait_for_selector("#cmp-runs [data-run='1'][data-step='0']")
+    # Common random numbers: the same initial scene for both planners.
+    ids = page.evaluate("location.hash.split('/')[2].split(',')")
+    scenes = [httpx.get(f"{server.url}/api/episodes/{i}/history/0/scene", timeout=30).json() for i in ids]
+    assert scenes[0]["car_center"] == scenes[1]["car_center"] and scenes[0]["car_id"] == scenes[1]["car_id"]
+    for k in (1, 2, 3):
+        page.click("#cmp-step")
+        page.wait_for_function(
+            f"Array.from(document.querySelectorAll('#cmp-runs .cmp-run')).every(c => c.dataset.step === '{k}')",
+            timeout=60_000,
+        )
+    assert page.locator("#cmp-runs .cmp-run").count() == 2
+    text = page.text_content("#cmp-diff-text")
+    assert "first differ" in text or "agree" in text
+    shot(page, "compare.png")
+    page.click("#cmp-back")
+    page.wait_for_function("document.querySelector('#cmp-runs .cmp-run').dataset.step === '2'")
+    url = page.url
+    page.reload()
+    assert page.url == url
+    page.wait_for_selector("#cmp-runs [data-run='1'][data-step='3']")

@@ -5,6 +5,7 @@ import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits } from "
 import { drawScene } from "./scene_canvas.js";
 import { TreeExplorer } from "./tree_explorer.js";
 import { drawParameters } from "./belief_params.js";
+import { Compare } from "./compare.js";
 
 const STEP_CHUNK = 25; // steps per request when running to the end
 const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
@@ -24,6 +25,7 @@ export const Inspector = {
 
   init() {
     $("#episode-form").addEventListener("submit", (e) => { e.preventDefault(); this.create(); });
+    $("#compare-btn").addEventListener("click", () => this.compare());
     $("#step-btn").addEventListener("click", () => this.forward());
     $("#back-btn").addEventListener("click", () => this.show(this.view - 1));
     $("#step10-btn").addEventListener("click", () => this.step(10));
@@ -126,6 +128,23 @@ export const Inspector = {
     } finally {
       $("#create-episode").disabled = false;
       this.setControls();
+    }
+  },
+
+  // Run the form's episode with each selected planner, side by side (compare.js).
+  async compare() {
+    const form = $("#episode-form");
+    clearErrors(form);
+    const planners = Array.from($("#compare-planners").selectedOptions).map((o) => o.value);
+    if (planners.length < 2) {
+      $('[data-error-for="body"]', form).textContent = "pick two or more planners to compare";
+      return;
+    }
+    try {
+      await Compare.create(this.formBody(), planners);
+    } catch (err) {
+      if (err instanceof ApiError) showErrors(form, err);
+      else $('[data-error-for="body"]', form).textContent = String(err);
     }
   },
 

@@ -4,18 +4,23 @@ import { $, $$ } from "./dom.js";
 import { api } from "./api.js";
 import { Inspector, LiveList } from "./inspector.js";
 import { EpisodeTable } from "./episode_table.js";
+import { Compare } from "./compare.js";
 import { Jobs } from "./jobs.js";
 import { JobPage } from "./job.js";
 
-const pages = { inspector: $("#page-inspector"), jobs: $("#page-jobs"), job: $("#page-job") };
+const pages = {
+  inspector: $("#page-inspector"), jobs: $("#page-jobs"), job: $("#page-job"), compare: $("#page-compare"),
+};
 let currentPage = null;
 
 function route() {
   const h = location.hash || "#/inspector";
   const m = h.match(/^#\/jobs\/(\d+)/);
   const e = h.match(/^#\/episode\/([0-9a-f]+)/);
+  const c = h.match(/^#\/compare\/([0-9a-f,]+)/);
   let name = "inspector";
   if (m) name = "job";
+  else if (h.startsWith("#/compare")) name = "compare";
   else if (h.startsWith("#/jobs")) name = "jobs";
   for (const [k, el] of Object.entries(pages)) el.hidden = k !== name;
   $$("[data-nav]").forEach((a) => a.classList.toggle("active", a.dataset.nav === (name === "job" ? "jobs" : name)));
@@ -24,6 +29,10 @@ function route() {
   currentPage = name;
   if (name === "jobs") Jobs.start();
   if (name === "job") JobPage.start(Number(m[1]));
+  if (name === "compare") {
+    if (c) { Compare.open(c[1].split(",")); $("#nav-compare").href = h; }
+    else $("#cmp-error").textContent = "choose the planners to compare in the inspector's form";
+  }
   if (name === "inspector") {
     // The address names the episode on screen (#/episode/<id>), so a reload or a shared link finds it again.
     if (e) Inspector.open(e[1]);
@@ -58,6 +67,7 @@ const Health = {
 async function init() {
   Inspector.init();
   EpisodeTable.init();
+  Compare.init();
   Jobs.init();
   try {
     const p = await api("GET", "/api/planners");
@@ -65,6 +75,9 @@ async function init() {
     sel.innerHTML = p.planners.map((x) => `<option value="${x.name}" title="${x.description}">${x.name}</option>`).join("");
     const pick = p.planners.find((x) => x.name === "pomcpow") || p.planners[0];
     if (pick) sel.value = pick.name;
+    const cmp = $("#compare-planners");
+    cmp.innerHTML = sel.innerHTML;
+    for (const o of cmp.options) o.selected = ["pomcpow", "qmdp"].includes(o.value);
   } catch (e) {
     $("#inspector-error").textContent = `cannot list planners: ${e.message}`;
   }
