@@ -24,6 +24,7 @@ ARGS = [
     "--disable-sync",
 ]
 ARTIFACTS = REPO / "artifacts"
+FAST_UI = {"iterations": 20, "depth": 10}
 
 pytestmark = [
     pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
@@ -311,3 +312,29 @@ def test_compare_two_planners_in_lockstep(server, page):
     page.reload()
     assert page.url == url
     page.wait_for_selector("#cmp-runs [data-run='1'][data-step='3']")
+
+
+def test_rerun_web_viewer_makes_no_outside_requests(server):
+    """The served rerun viewer loads a recording with every request recorded: none leaves 127.0.0.1 (the page's
+    Content-Security-Policy keeps its release check and telemetry in the browser)."""
+    sync_api = pytest.importorskip("playwright.sync_api")
+    r = httpx.post(f"{server.url}/api/episodes", json={"planner": "omniscient", "settings": FAST_UI}, timeout=60)
+    eid = r.json()["id"]
+    httpx.post(f"{server.url}/api/episodes/{eid}/step", json={"n": 3}, timeout=60)
+    rrd = f"{server.url}/api/episodes/{eid}/recording.rrd"
+    with sync_api.sync_playwright() as p:
+        # A software WebGL renderer, so the viewer draws in the screenshot.
+        b = p.chromium.launch(
+            executable_path=CHROMIUM, args=[*ARGS[:-3], "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+        )
+        ctx = b.new_context(viewport={"width": 1280, "height": 720})
+        requests: list[str] = []
+        ctx.on("request", lambda req: requests.append(req.url))
+        page = ctx.new_page()
+        with page.expect_response(lambda resp: resp.url == rrd and resp.status == 200, timeout=120_000):
+            page.goto(f"{server.url}/rerun/?url={rrd}")
+        page.wait_for_load_state("networkidle", timeout=60_000)
+        shot(page, "rerun-viewer.png")
+        b.close()
+    outside = [u for u in requests if not u.startswith(server.url)]
+    assert outside == [] and any(u.endswith("re_viewer_bg.wasm") for u in requests), requests

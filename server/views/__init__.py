@@ -132,6 +132,12 @@ def _recording_bytes(config: Any, steps: int, actions: list[int]) -> bytes:
         return data
 
 
+# The viewer asks api.github.com for its latest release and sends telemetry to tel.rerun.io; this page may talk to
+# this server only (recordings come from the same origin), so the browser sends neither.
+RERUN_VIEWER_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data: blob:; connect-src 'self'; worker-src 'self' blob:; font-src 'self' data:"
+)
 _WEB_TYPES = {".wasm": "application/wasm", ".js": "text/javascript", ".html": "text/html", ".ico": "image/x-icon"}
 
 
@@ -156,4 +162,5 @@ async def rerun_web_viewer(name: str) -> Response:
         return JSONResponse({"detail": f"rerun web viewer unavailable: {exc}", "errors": []}, status_code=503)
     suffix = Path(name).suffix
     media = _WEB_TYPES.get(suffix) or mimetypes.guess_type(name)[0] or "application/octet-stream"
-    return FileResponse(root / name, media_type=media)
+    headers = {"Content-Security-Policy": RERUN_VIEWER_CSP} if suffix == ".html" else None
+    return FileResponse(root / name, media_type=media, headers=headers)

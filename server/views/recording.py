@@ -44,6 +44,7 @@ ENTITY_PATHS = (
     "scene/road/dashes",
     "scene/target_lane",
     "scene/cars",
+    "scene/cars/labels",
     "scene/tree",
     "scene/values",
     "scene/particles",
@@ -55,6 +56,9 @@ ENTITY_PATHS = (
     "metrics/hard_brakes",
     "log/actions",
 )
+LABEL_COLOR = (20, 22, 26)  # car labels: dark text on rerun's light label plate
+LABEL_POINT_RADIUS = 0.05  # the labels' anchor points, drawn about as small as rerun allows
+TARGET_LABEL_INSET = 70.0  # metres from the road's start to the "target lane" label (in view at the default zoom)
 SCALARS = {
     "speed": ("ego speed (m/s)", (40, 200, 80)),
     "reward": ("reward", (240, 200, 40)),
@@ -82,13 +86,22 @@ def default_blueprint():
                 background=[30, 32, 36],
                 visual_bounds=rrb.VisualBounds2D(x_range=[-10.0, 110.0], y_range=[-16.0, 5.0]),
             ),
+            # One plot per unit, so a 300 ms planning time does not flatten a 30 m/s speed or a 0/1 flag.
             rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/metrics", name="metrics"),
+                rrb.TimeSeriesView(origin="/metrics", contents=["/metrics/speed"], name="ego speed (m/s)"),
+                rrb.TimeSeriesView(origin="/metrics", contents=["/metrics/plan_ms"], name="planning time (ms)"),
+                rrb.TimeSeriesView(
+                    origin="/metrics",
+                    contents=["/metrics/reward", "/metrics/unsafe", "/metrics/hard_brakes"],
+                    name="reward, unsafe flag, hard brakes",
+                ),
                 rrb.TextLogView(origin="/log", name="actions"),
-                column_shares=[2, 1],
+                column_shares=[1, 1, 1, 1],
             ),
             row_shares=[3, 2],
         ),
+        # Paused on the step timeline, so the viewer shows one frame at a time instead of playing past them.
+        rrb.TimePanel(timeline="step", play_state="paused"),
         collapse_panels=True,
     )
 
@@ -159,8 +172,18 @@ class EpisodeRecorder:
         # A translucent band over the target lane (a wide line: 2-D boxes are drawn as outlines only).
         rec.log(
             "scene/target_lane",
-            rr.LineStrips2D(
-                [[[x0, -y], [x1, -y]]], colors=[[60, 120, 60, 50]], radii=1.9, labels=["target lane"], draw_order=-20
+            rr.LineStrips2D([[[x0, -y], [x1, -y]]], colors=[[60, 120, 60, 50]], radii=1.9, draw_order=-20),
+            static=True,
+        )
+        rec.log(
+            "scene/target_lane/label",
+            rr.Points2D(
+                [[x0 + TARGET_LABEL_INSET, -y]],
+                colors=[LABEL_COLOR],
+                radii=LABEL_POINT_RADIUS,
+                labels=["target lane"],
+                show_labels=True,
+                draw_order=-19,
             ),
             static=True,
         )
@@ -189,9 +212,20 @@ class EpisodeRecorder:
                     centers=_flip(scene.car_center),
                     sizes=scene.car_size.astype(np.float32),
                     colors=scene.car_color,
+                    draw_order=30,
+                ),
+            )
+            # rerun writes a label in its entity's colour on a light plate: blue or red text on it is hard to read,
+            # so the labels are their own entity in one dark colour.
+            rec.log(
+                "scene/cars/labels",
+                rr.Points2D(
+                    _flip(scene.car_center),
+                    colors=[LABEL_COLOR],
+                    radii=LABEL_POINT_RADIUS,
                     labels=labels,
                     show_labels=True,
-                    draw_order=30,
+                    draw_order=31,
                 ),
             )
             rec.log(
