@@ -94,3 +94,48 @@ def test_port_in_use_is_an_error(view):
             check_port_free("127.0.0.1", s.getsockname()[1])
     finally:
         s.close()
+
+
+def test_starts_top_down_over_the_section_and_moves_between_camera_presets(view):
+    cam = view.server.initial_camera
+    x, y, z = cam.position
+    assert (x, y) == tuple(cam.look_at[:2]) and z > 0  # straight down
+    half_width = z * np.tan(np.radians(55.0) / 2)
+    assert half_width >= 50.0  # the whole 100 m section (every car in it) is in view
+    view.submit("camera", "chase", wait=True)
+    assert (
+        view.camera == "chase" and view.server.initial_camera.position[0] < 50.0 < view.server.initial_camera.look_at[0]
+    )
+    view.submit("step", wait=True)
+    view.submit("camera", "fit", wait=True)
+    fx, fy, fz = view.server.initial_camera.position
+    pts = np.concatenate([view.scene.car_center, view.scene.seg_points.reshape(-1, 2)])
+    reach = fz * np.tan(np.radians(55.0) / 2)
+    assert np.all(np.abs(pts - [fx, fy]) <= reach + 1e-6)  # every car and the tree in view
+    view.submit("camera", "top", wait=True)
+    assert view.server.initial_camera.position[2] == z
+
+
+def test_follows_an_episode_created_in_the_inspector(tmp_path):
+    from fastapi.testclient import TestClient
+    from server_helpers import make_settings
+
+    from server.app import create_app
+
+    settings = make_settings(tmp_path, start_views=True, viser_port=free_port())
+    with TestClient(create_app(settings)) as c:
+        v = c.app.state.viser
+        body = {"planner": "omniscient", "seed": 6, "settings": {"iterations": 20, "depth": 8}}
+        eid = c.post("/api/episodes", json=body).json()["id"]
+        v.submit("follow", eid, wait=True)
+        assert v.error == "" and v.following == eid and v.scene.step == 0
+        c.post(f"/api/episodes/{eid}/step", json={"n": 2})
+        v.submit("refresh", wait=True)
+        shown = v.server.scene._handle_from_node_name
+        assert v.scene.step == 2 and shown["/tree"].visible
+        inspector = c.get(f"/api/episodes/{eid}/history/2/scene", params={"compact": "false"}).json()
+        assert np.allclose(v.scene.car_center, inspector["car_center"], atol=0.01)
+        v.submit("step", wait=True)  # the view does not step an inspector episode behind its back
+        assert "inspector" in v.error and c.get(f"/api/episodes/{eid}").json()["steps"] == 2
+        v.submit("follow", "nope", wait=True)
+        assert "nope" in v.error

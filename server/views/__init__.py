@@ -42,7 +42,7 @@ def start(app: Any, settings: Any):
         return None
     from server.views.viser_view import ViserView
 
-    view = ViserView(getattr(settings, "host", "127.0.0.1"), int(port)).start()
+    view = ViserView(getattr(settings, "host", "127.0.0.1"), int(port), registry=app.state.episodes).start()
     app.state.viser = view
     log.info("viser view at %s", view.url)
     return view.stop

@@ -45,6 +45,11 @@ log = logging.getLogger("lanechange.viser")
 CAR_HEIGHT = 1.5
 TREE_Z = 0.08
 VALUE_Z = 0.25
+FOV_DEG = 55.0
+TOP_DOWN_MARGIN = 1.15  # the top-down camera sees the 100 m section and this much more
+CHASE_BACK, CHASE_UP, CHASE_AHEAD = 28.0, 12.0, 30.0  # metres: behind and above the ego, the point looked at ahead
+FIT_MARGIN = 1.2  # fit-all frames every car and the tree with this much room
+FOLLOW_POLL_S = 0.3  # while following an inspector episode, look for its new steps this often
 LAYERS = ("cars", "labels", "tree", "rollouts", "values", "particles")
 
 
@@ -92,6 +97,7 @@ class ViserView:
         *,
         max_segments: int = 20_000,
         start_episode: bool = True,
+        registry: Any = None,
     ) -> None:
         self.host = host
         self.port = int(port)
@@ -112,6 +118,9 @@ class ViserView:
         self._h: dict[str, Any] = {}
         self._cars: list[Any] = []
         self._labels: list[Any] = []
+        self.registry = registry  # server.registry.EpisodeRegistry: episodes the inspector created, to follow
+        self.following: str | None = None  # the id of the live episode shown, None: the view's own episode
+        self._followed_step = -1
 
     # ---- lifecycle -----------------------------------------------------------------------------------------------
     def start(self) -> ViserView:
@@ -162,10 +171,14 @@ class ViserView:
         next_play = time.monotonic()
         while True:
             timeout = max(0.0, next_play - time.monotonic()) if self._playing else None
+            if self.following is not None:
+                timeout = FOLLOW_POLL_S
             try:
                 cmd = self._queue.get(timeout=timeout)
             except queue.Empty:
                 cmd = None
+            if cmd is None and self.following is not None:
+                cmd = _Cmd("refresh")
             if cmd is not None and cmd.kind == "stop":
                 if cmd.done is not None:
                     cmd.done.set()
@@ -189,7 +202,16 @@ class ViserView:
 
     def _handle(self, cmd: _Cmd) -> None:
         if cmd.kind == "new":
+            self.following = None
             self._new_episode(cmd.arg or self._config_from_gui())
+        elif cmd.kind == "follow":
+            self._follow(str(cmd.arg or "").strip())
+        elif cmd.kind == "refresh":
+            self._refresh_followed()
+        elif cmd.kind == "camera":
+            self._camera(str(cmd.arg))
+        elif cmd.kind == "step" and self.following is not None:
+            self.error = "following an inspector episode: step it in the inspector (or start a new episode here)"
         elif cmd.kind == "step":
             self._step()
         elif cmd.kind == "play":
@@ -235,14 +257,86 @@ class ViserView:
         if ep.done:
             self._playing = False
 
+    # ---- following an inspector episode -----------------------------------------------------------------------------
+    def _follow(self, episode_id: str) -> None:
+        """Show a live episode of the service (by id, as in the inspector's address) and its new steps as they come."""
+        if self.registry is None:
+            raise ValueError("this view has no access to the service's episodes")
+        live = self.registry.get(episode_id)  # 404-style ApiError when unknown
+        if live.history is None:
+            raise ValueError(f"episode {episode_id} keeps no history to follow")
+        self.error = ""
+        self._playing = False
+        self.following = episode_id
+        self._followed_step = -1
+        self._refresh_followed()
+
+    def _refresh_followed(self) -> None:
+        """Draw the followed episode's latest step when it has a new one (its scene comes from server.history)."""
+        if self.following is None:
+            return
+        try:
+            live = self.registry.get(self.following)
+        except Exception:
+            self.error = f"episode {self.following} is gone (deleted or evicted)"
+            self.following = None
+            return
+        k = len(live.history) - 1
+        if k == self._followed_step:
+            return
+        scene = live.history.scene(k, live.episode.world.settings)
+        self.episode = live.episode
+        self.scene = scene
+        self._followed_step = k
+        self._render(scene)
+
+    # ---- cameras -------------------------------------------------------------------------------------------------
+    def _camera_pose(self, kind: str) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        """(position, look_at, up) of a camera: top-down over the section, chasing the ego, or fitting everything."""
+        settings = ModelSettings()
+        mid_y = (settings.n_lanes - 1) * LANE_WIDTH / 2
+        half_fov = np.tan(np.radians(FOV_DEG) / 2)
+        if kind == "top":
+            height = TOP_DOWN_MARGIN * settings.scene_length / 2 / half_fov
+            return (settings.ego_x, mid_y, height), (settings.ego_x, mid_y, 0.0), (0.0, 1.0, 0.0)
+        sc = self.scene
+        ego = (settings.ego_x, 0.0) if sc is None or not sc.n_cars else tuple(float(v) for v in sc.car_center[0])
+        if kind == "chase":
+            return (ego[0] - CHASE_BACK, ego[1], CHASE_UP), (ego[0] + CHASE_AHEAD, ego[1], 0.0), (0.0, 0.0, 1.0)
+        if kind == "fit":
+            pts = [np.asarray([[settings.ego_x, mid_y]])]
+            if sc is not None:
+                pts += [sc.car_center, sc.seg_points.reshape(-1, 2)]
+            xy = np.concatenate([p for p in pts if len(p)])
+            lo, hi = xy.min(axis=0), xy.max(axis=0)
+            c = (lo + hi) / 2
+            half = max(float(hi[0] - lo[0]), float(hi[1] - lo[1])) / 2
+            height = FIT_MARGIN * max(half, LANE_WIDTH) / half_fov
+            return (float(c[0]), float(c[1]), height), (float(c[0]), float(c[1]), 0.0), (0.0, 1.0, 0.0)
+        raise ValueError(f"unknown camera {kind!r}; choose top, chase or fit")
+
+    def _camera(self, kind: str) -> None:
+        """Move every connected client's camera (and new clients' initial one) to a preset."""
+        position, look_at, up = self._camera_pose(kind)
+        cam = self.server.initial_camera
+        cam.position, cam.look_at, cam.up = position, look_at, up
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.up_direction = up
+                client.camera.position = position
+                client.camera.look_at = look_at
+        self.camera = kind
+
     # ---- drawing -------------------------------------------------------------------------------------------------
     def _build_static(self) -> None:
         srv = self.server
         srv.scene.set_up_direction("+z")
         srv.scene.world_axes.visible = False
-        srv.initial_camera.fov = 55.0 * np.pi / 180.0
-        srv.initial_camera.position = (50.0, -24.0, 26.0)
-        srv.initial_camera.look_at = (50.0, 5.0, 0.0)
+        srv.initial_camera.fov = np.radians(FOV_DEG)
+        # Start top-down over the whole 100 m section, every car in view.
+        position, look_at, up = self._camera_pose("top")
+        srv.initial_camera.position, srv.initial_camera.look_at, srv.initial_camera.up = position, look_at, up
+        self.camera = "top"
         settings = ModelSettings()
         (x0, x1), road_edges, dashes = road_geometry(settings, 0.0)
         target_y = float(lane_to_m(settings.target_lane))
@@ -410,6 +504,13 @@ class ViserView:
             g["step"] = gui.add_button("Step")
             g["play"] = gui.add_button("Play / pause")
             g["speed"] = gui.add_slider("steps per second", min=0.2, max=10.0, step=0.2, initial_value=2.0)
+        with gui.add_folder("Camera"):
+            g["cam_top"] = gui.add_button("top-down")
+            g["cam_chase"] = gui.add_button("chase")
+            g["cam_fit"] = gui.add_button("fit all")
+        with gui.add_folder("Follow an inspector episode"):
+            g["follow_id"] = gui.add_text("episode id", initial_value="")
+            g["follow"] = gui.add_button("Follow")
         with gui.add_folder("Layers"):
             for name in LAYERS:
                 g[f"layer_{name}"] = gui.add_checkbox(name, initial_value=True)
@@ -419,6 +520,10 @@ class ViserView:
 
         # Callbacks only queue commands (planning never runs on viser's threads).
         g["new"].on_click(lambda _e: self.submit("new", None))
+        g["cam_top"].on_click(lambda _e: self.submit("camera", "top"))
+        g["cam_chase"].on_click(lambda _e: self.submit("camera", "chase"))
+        g["cam_fit"].on_click(lambda _e: self.submit("camera", "fit"))
+        g["follow"].on_click(lambda _e: self.submit("follow", g["follow_id"].value))
         g["step"].on_click(lambda _e: self.submit("step"))
         g["play"].on_click(lambda _e: self.submit("toggle_play"))
         g["speed"].on_update(lambda _e: self.submit("speed", g["speed"].value))
@@ -443,6 +548,8 @@ class ViserView:
             return
         ep, sc = self.episode, self.scene
         lines = []
+        if self.following is not None:
+            lines.append(f"following inspector episode `{self.following}` (step it in the inspector)")
         if ep is not None:
             c = ep.config
             lines.append(f"**{c.planner}** λ={c.lam:g} ρ={c.rho:g} seed {c.seed}, {c.iterations} iterations")
