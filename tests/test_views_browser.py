@@ -314,27 +314,46 @@ def test_compare_two_planners_in_lockstep(server, page):
     page.wait_for_selector("#cmp-runs [data-run='1'][data-step='3']")
 
 
-def test_rerun_web_viewer_makes_no_outside_requests(server):
+def test_rerun_web_viewer_makes_no_outside_requests(server, browser):
     """The served rerun viewer loads a recording with every request recorded: none leaves 127.0.0.1 (the page's
     Content-Security-Policy keeps its release check and telemetry in the browser)."""
-    sync_api = pytest.importorskip("playwright.sync_api")
     r = httpx.post(f"{server.url}/api/episodes", json={"planner": "omniscient", "settings": FAST_UI}, timeout=60)
     eid = r.json()["id"]
     httpx.post(f"{server.url}/api/episodes/{eid}/step", json={"n": 3}, timeout=60)
     rrd = f"{server.url}/api/episodes/{eid}/recording.rrd"
-    with sync_api.sync_playwright() as p:
-        # A software WebGL renderer, so the viewer draws in the screenshot.
-        b = p.chromium.launch(
-            executable_path=CHROMIUM, args=[*ARGS[:-3], "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
-        )
-        ctx = b.new_context(viewport={"width": 1280, "height": 720})
-        requests: list[str] = []
-        ctx.on("request", lambda req: requests.append(req.url))
-        page = ctx.new_page()
-        with page.expect_response(lambda resp: resp.url == rrd and resp.status == 200, timeout=120_000):
-            page.goto(f"{server.url}/rerun/?url={rrd}")
-        page.wait_for_load_state("networkidle", timeout=60_000)
-        shot(page, "rerun-viewer.png")
-        b.close()
+    # A second chromium with a software WebGL renderer, so the viewer draws in the screenshot.
+    soft = browser.browser_type.launch(
+        executable_path=CHROMIUM, args=[*ARGS[:-3], "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+    )
+    ctx = soft.new_context(viewport={"width": 1280, "height": 720})
+    requests: list[str] = []
+    ctx.on("request", lambda req: requests.append(req.url))
+    page = ctx.new_page()
+    with page.expect_response(lambda resp: resp.url == rrd and resp.status == 200, timeout=120_000):
+        page.goto(f"{server.url}/rerun/?url={rrd}")
+    page.wait_for_load_state("networkidle", timeout=60_000)
+    shot(page, "rerun-viewer.png")
+    soft.close()
     outside = [u for u in requests if not u.startswith(server.url)]
     assert outside == [] and any(u.endswith("re_viewer_bg.wasm") for u in requests), requests
+
+
+def test_job_form_shows_every_error_at_once_with_the_servers_limit(server, page):
+    page.goto(server.url + "/#/jobs")
+    page.wait_for_function("document.querySelector('#job-form input[name=iterations]').max !== ''")
+    limit = httpx.get(f"{server.url}/api/planners", timeout=30).json()["limits"]["max_iterations"]
+    page.fill("#job-form input[name=episodes]", "0")
+    page.fill("#job-form input[name=iterations]", "10000000")
+    page.fill("#job-form input[name=seed]", "")
+    page.click("#submit-job")
+    page.wait_for_function("document.querySelector('#job-form [data-error-for=seed]').textContent.length > 0")
+    assert "greater than or equal to 1" in page.text_content("#job-form [data-error-for=episodes]")
+    assert str(limit) in page.text_content("#job-form [data-error-for=iterations]")
+    # One limit everywhere: the inspector says the same number.
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_function("document.querySelector('#episode-form input[name=iterations]').max !== ''")
+    page.fill("#episode-form input[name=iterations]", "1000000")
+    page.click("#create-episode")
+    page.wait_for_function("document.querySelector('[data-error-for=\"settings.iterations\"]').textContent.length > 0")
+    assert str(limit) in page.text_content("[data-error-for='settings.iterations']")
+    shot(page, "inspector-limits.png")

@@ -80,3 +80,26 @@ export async function applyLimits(form, models) {
     if (range) input.title = `server limits: ${range}`;
   }
 }
+
+// Every number input of a form outside the min / max the server stated (applyLimits), or empty where the server
+// needs a number: all of them at once, in the API's error shape, before a request is sent.
+export function limitErrors(form) {
+  const errors = [];
+  for (const input of $$("input[type=number][data-field]", form)) {
+    const field = input.dataset.field;
+    const v = input.value.trim();
+    if (v === "") {
+      if (input.required) errors.push({ field, message: "Input should be a valid number (it is empty)" });
+      continue;
+    }
+    // The server's limits in the server's words (pydantic's), so the form reads the same either way.
+    const x = Number(v);
+    if (!Number.isFinite(x)) errors.push({ field, message: "Input should be a valid number" });
+    else if (input.max !== "" && x > Number(input.max)) {
+      errors.push({ field, message: `Input should be less than or equal to ${input.max} (this server's limit)` });
+    } else if (input.min !== "" && x < Number(input.min)) {
+      errors.push({ field, message: `Input should be greater than or equal to ${input.min}` });
+    } else if (input.step === "1" && !Number.isInteger(x)) errors.push({ field, message: "Input should be a valid integer" });
+  }
+  return errors;
+}

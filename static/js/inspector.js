@@ -1,7 +1,7 @@
 // The episode inspector page (#/inspector, #/episode/<id>): create or reopen an episode, step it, travel back over
 // the steps taken (the server keeps each step: server/history.py), draw its scene, tree, values and belief.
 import { $, fmt, rgb, aggColor } from "./dom.js";
-import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits } from "./api.js";
+import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
 import { drawScene } from "./scene_canvas.js";
 import { TreeExplorer } from "./tree_explorer.js";
 import { drawParameters } from "./belief_params.js";
@@ -115,6 +115,8 @@ export const Inspector = {
   async create(body) {
     const form = $("#episode-form");
     clearErrors(form);
+    const early = body ? [] : limitErrors(form);
+    if (early.length) { showErrors(form, { errors: early }); return null; }
     this.playing = false;
     $("#create-episode").disabled = true;
     try {

@@ -1,6 +1,6 @@
 // The jobs page (#/jobs): submit a sweep, list the jobs.
 import { $ } from "./dom.js";
-import { api, ApiError, clearErrors, showErrors, numOrNull } from "./api.js";
+import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
 
 const PRESETS = {
   custom: { planners: "heuristic", lams: "1, 2", rhos: "0", plan_rhos: "", expansions: "1", episodes: 20 },
@@ -44,6 +44,7 @@ export const Jobs = {
     form.elements.study.addEventListener("change", () => this.applyPreset());
     form.addEventListener("input", () => this.estimate());
     form.addEventListener("submit", (e) => { e.preventDefault(); this.submit(); });
+    applyLimits(form, ["JobCreate"]);
     this.applyPreset();
   },
 
@@ -85,6 +86,8 @@ export const Jobs = {
   async submit() {
     const form = $("#job-form");
     clearErrors(form);
+    const early = limitErrors(form);
+    if (early.length) { showErrors(form, { errors: early }); return; }
     $("#submit-job").disabled = true;
     try {
       const job = await api("POST", "/api/jobs", this.body());
