@@ -98,6 +98,10 @@ CREATE TABLE IF NOT EXISTS episodes (
     created_at REAL NOT NULL,
     PRIMARY KEY (job_id, cell, episode)
 ) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS job_labels (
+    job_id INTEGER PRIMARY KEY REFERENCES jobs (id) ON DELETE CASCADE,
+    label TEXT NOT NULL
+);
 CREATE TABLE IF NOT EXISTS errors (
     job_id INTEGER NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
     cell INTEGER NOT NULL,
@@ -417,9 +421,31 @@ class Store:
     def delete_job(self, job_id: int) -> bool:
         """Delete a job with its cells, episodes and errors."""
         with self._write() as conn:
-            for table in ("episodes", "errors", "cells"):
+            for table in ("episodes", "errors", "cells", "job_labels"):
                 conn.execute(f"DELETE FROM {table} WHERE job_id = ?", (job_id,))
             return conn.execute("DELETE FROM jobs WHERE id = ?", (job_id,)).rowcount > 0
+
+    def set_label(self, job_id: int, label: str) -> None:
+        """A researcher's name for a job (an empty label removes it); labels never change the spec or its hash."""
+        with self._write() as conn:
+            if label:
+                conn.execute(
+                    "INSERT INTO job_labels (job_id, label) VALUES (?, ?) "
+                    "ON CONFLICT (job_id) DO UPDATE SET label = excluded.label",
+                    (job_id, label),
+                )
+            else:
+                conn.execute("DELETE FROM job_labels WHERE job_id = ?", (job_id,))
+
+    def labels(self, job_ids: Sequence[int]) -> dict[int, str]:
+        """The labels of these jobs (those that have one)."""
+        ids = [int(i) for i in job_ids]
+        if not ids:
+            return {}
+        rows = self._conn().execute(
+            f"SELECT job_id, label FROM job_labels WHERE job_id IN ({', '.join('?' * len(ids))})", ids
+        )
+        return {int(r[0]): str(r[1]) for r in rows}
 
     # -- results -----------------------------------------------------------------------------------------------
     def write_results(

@@ -1,4 +1,5 @@
-"""One stored episode of a job: its exact configuration (to open it in the inspector) and its rerun recording.
+"""One stored episode of a job: its exact configuration (to open it in the inspector) and its rerun recording; and
+a job's label (PATCH), a researcher's name for it that never changes its spec.
 
 A job's episode ``(cell, episode)`` is fully determined by the job's spec (``JobSpec.episode_config``): the same
 planner, λ, ρ, ρ_plan, f, terminate_unsafe, seed, iterations and depth replay the same trajectory (SPEC §8, common
@@ -14,8 +15,8 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import Field
 
 from server.errors import ERROR_RESPONSES, not_found
-from server.job_routes import _clean, _get_job, _store
-from server.schemas import Out
+from server.job_routes import MUTATING, _clean, _get_job, _progress, _store, job_out
+from server.schemas import JobOut, Out, Strict
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=ERROR_RESPONSES)
 CELL = Path(ge=0, le=10**9, description="cell index (GET /api/jobs/{id}/cells)")
@@ -111,3 +112,22 @@ async def get_job_episode_recording(
         media_type="application/octet-stream",
         headers={"Content-Disposition": f'attachment; filename="{name}"'},
     )
+
+
+LABEL_MAX = 200  # characters of a job label
+
+
+class JobLabel(Strict):
+    """A job's label (empty: none)."""
+
+    label: str = Field(max_length=LABEL_MAX, description="a name for the job; empty removes it")
+
+
+@router.patch("/{job_id}", response_model=JobOut, dependencies=MUTATING, operation_id="labelJob")
+async def label_job(job_id: str, body: JobLabel, request: Request) -> dict[str, Any]:
+    """Give a job a label (shown in the jobs list); its spec, hash and results are untouched."""
+    job = await _get_job(request, job_id)
+    label = body.label.strip()
+    await run_in_threadpool(_store(request).set_label, int(job["id"]), label)
+    request.app.state.job_cache.pop(int(job["id"]), None)
+    return {**job_out(job, _progress(request)), "label": label or None}

@@ -240,9 +240,11 @@ async def list_jobs(
     limit: int = Query(100, ge=1, le=1000),
 ) -> dict:
     """Jobs, newest first, optionally only those with one status."""
-    jobs = await run_in_threadpool(_store(request).list_jobs, status, limit)
+    store = _store(request)
+    jobs = await run_in_threadpool(store.list_jobs, status, limit)
+    labels = await run_in_threadpool(store.labels, [int(j["id"]) for j in jobs])
     progress = _progress(request)
-    return {"jobs": [job_out(j, progress) for j in jobs]}
+    return {"jobs": [{**job_out(j, progress), "label": labels.get(int(j["id"]))} for j in jobs]}
 
 
 @router.get("/{job_id}", response_model=JobOut, operation_id="getJob")
@@ -253,7 +255,9 @@ async def get_job(job_id: str, request: Request) -> Response:
     now = time.monotonic()
     hit = cache.get(jid)
     if hit is None or hit[0] <= now:
-        body = JobOut.model_validate(job_out(await _get_job(request, job_id), _progress(request)))
+        labels = await run_in_threadpool(_store(request).labels, [jid])
+        out = job_out(await _get_job(request, job_id), _progress(request))
+        body = JobOut.model_validate({**out, "label": labels.get(jid)})
         if len(cache) > 1000:
             cache.clear()
         hit = cache[jid] = (now + request.app.state.settings.status_cache_s, body.model_dump_json().encode())
@@ -261,9 +265,21 @@ async def get_job(job_id: str, request: Request) -> Response:
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=MUTATING, operation_id="cancelJob")
-async def cancel_job(job_id: str, request: Request) -> dict:
-    """Cancel a queued or running job (the runner stops within a few seconds); 409 when it already finished."""
+async def cancel_job(
+    job_id: str,
+    request: Request,
+    purge: bool = Query(False, description="delete a finished job with its episodes instead (409 while it runs)"),
+) -> dict:
+    """Cancel a queued or running job (the runner stops within a few seconds); 409 when it already finished.
+    With `purge`, delete a finished (done, failed or cancelled) job and everything stored for it."""
     job = await _get_job(request, job_id)
+    if purge:
+        if job["status"] not in TERMINAL:
+            raise ApiError(409, f"job {job['id']} is {job['status']}; cancel it before deleting it")
+        out = job_out(job, _progress(request))
+        await run_in_threadpool(_store(request).delete_job, int(job["id"]))
+        request.app.state.job_cache.pop(int(job["id"]), None)
+        return {**out, "deleted": True}
     if job["status"] in ("done", "failed"):
         raise ApiError(409, f"job {job['id']} is already {job['status']}; nothing to cancel")
     await run_in_threadpool(_runner(request).cancel, int(job["id"]))

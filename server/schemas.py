@@ -376,6 +376,8 @@ class JobOut(Out):
     runs: int = Field(0, description="times a runner started this job")
     resumed: bool = Field(False, description="POST only: an identical unfinished job was resumed")
     existing: bool = Field(False, description="POST only: an identical finished job was returned, nothing runs")
+    label: str | None = Field(None, description="the researcher's name for the job (PATCH /api/jobs/{id})")
+    deleted: bool = Field(False, description="DELETE ?purge=true only: the job and its results were deleted")
 
 
 class JobListOut(Out):

@@ -109,3 +109,25 @@ def test_resubmitting_a_finished_spec_returns_that_job(client, job):
     assert out["status"] == "done"
     forced = client.post("/api/jobs", json={**JOB, "force": True})
     assert forced.status_code == 201 and forced.json()["id"] != job["id"] and forced.json()["existing"] is False
+
+
+def test_label_and_delete_a_job(client):
+    small = {"planners": ["heuristic"], "lams": [3.0], "episodes": 1}
+    jid = client.post("/api/jobs", json=small).json()["id"]
+    deadline = time.time() + 60
+    while client.get(f"/api/jobs/{jid}").json()["status"] != "done":
+        assert time.time() < deadline
+        time.sleep(0.05)
+    r = client.patch(f"/api/jobs/{jid}", json={"label": "  first try  "})
+    assert r.status_code == 200 and r.json()["label"] == "first try"
+    assert client.get(f"/api/jobs/{jid}").json()["label"] == "first try"
+    listed = {j["id"]: j for j in client.get("/api/jobs").json()["jobs"]}
+    assert listed[jid]["label"] == "first try" and listed[jid]["spec"]["lams"] == [3.0]
+    too_long = client.patch(f"/api/jobs/{jid}", json={"label": "x" * 201})
+    assert too_long.status_code == 422 and "label" in too_long.json()["detail"]
+    assert client.patch(f"/api/jobs/{jid}", json={"label": ""}).json()["label"] is None
+    gone = client.delete(f"/api/jobs/{jid}", params={"purge": "true"})
+    assert gone.status_code == 200 and gone.json()["deleted"] is True
+    assert client.get(f"/api/jobs/{jid}").status_code == 404
+    assert client.get(f"/api/jobs/{jid}/episodes").status_code == 404
+    assert client.delete(f"/api/jobs/{jid}", params={"purge": "true"}).status_code == 404

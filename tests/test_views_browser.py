@@ -357,3 +357,18 @@ def test_job_form_shows_every_error_at_once_with_the_servers_limit(server, page)
     page.wait_for_function("document.querySelector('[data-error-for=\"settings.iterations\"]').textContent.length > 0")
     assert str(limit) in page.text_content("[data-error-for='settings.iterations']")
     shot(page, "inspector-limits.png")
+
+
+def test_jobs_can_be_labelled_and_deleted(server, page):
+    job = httpx.post(f"{server.url}/api/jobs", json={"planners": ["heuristic"], "lams": [7.0], "episodes": 1}).json()
+    page.goto(server.url + "/#/jobs")
+    row = f"#jobs-table tr[data-job='{job['id']}']"
+    page.wait_for_selector(f"{row} .status-done", timeout=60_000)
+    page.once("dialog", lambda d: d.accept("baseline sweep"))
+    page.click(f"{row} button[data-act=label]")
+    page.wait_for_function(f"document.querySelector(\"{row} .label\").textContent === 'baseline sweep'")
+    shot(page, "jobs-labelled.png")
+    page.once("dialog", lambda d: d.accept())
+    page.click(f"{row} button[data-act=delete]")
+    page.wait_for_selector(row, state="detached")
+    assert httpx.get(f"{server.url}/api/jobs/{job['id']}").status_code == 404

@@ -36,8 +36,11 @@ export function fmtEta(s) {
   return `${(s / 3600).toFixed(1)} h`;
 }
 
+const escapeHtml = (t) => String(t).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
+
 export const Jobs = {
   timer: null,
+  lastKey: null,
 
   init() {
     const form = $("#job-form");
@@ -45,6 +48,10 @@ export const Jobs = {
     form.addEventListener("input", () => this.estimate());
     form.addEventListener("submit", (e) => { e.preventDefault(); this.submit(); });
     applyLimits(form, ["JobCreate"]);
+    $("#jobs-table tbody").addEventListener("click", (e) => {
+      const btn = e.target.closest("button[data-act]");
+      if (btn) this.act(btn);
+    });
     this.applyPreset();
   },
 
@@ -100,23 +107,48 @@ export const Jobs = {
     }
   },
 
-  start() { this.refresh(); this.stop(); this.timer = setInterval(() => this.refresh(), 1500); },
+  start() { this.lastKey = null; this.refresh(); this.stop(); this.timer = setInterval(() => this.refresh(), 1500); },
   stop() { if (this.timer) clearInterval(this.timer); this.timer = null; },
 
   async refresh() {
     try {
       const out = await api("GET", "/api/jobs?limit=50");
+      const key = JSON.stringify(out.jobs.map((j) => [j.id, j.status, j.done, j.failed, j.label, Math.round(j.eta_s ?? -1)]));
+      if (key === this.lastKey) return; // re-render only on change
+      this.lastKey = key;
+      const finished = ["done", "failed", "cancelled"];
       const rows = out.jobs.map((j) => {
         const pct = Math.round(100 * j.progress);
-        return `<tr data-job="${j.id}"><td><a href="#/jobs/${j.id}">${j.id}</a></td><td>${j.study}</td>` +
+        return `<tr data-job="${j.id}"><td><a href="#/jobs/${j.id}">${j.id}</a></td>` +
+          `<td class="label">${j.label ? escapeHtml(j.label) : '<span class="muted">–</span>'}</td><td>${j.study}</td>` +
           `<td class="status-${j.status}">${j.status}</td>` +
           `<td><span class="mini-progress"><div style="width:${pct}%"></div></span>${j.done}/${j.total}` +
           (j.failed ? ` (${j.failed} failed)` : "") + `</td><td>${j.cells}</td><td>${fmtEta(j.eta_s)}</td>` +
-          `<td><a href="#/jobs/${j.id}">results</a></td></tr>`;
+          `<td class="nowrap"><a href="#/jobs/${j.id}">results</a> <button class="small" data-act="label">label</button>` +
+          (finished.includes(j.status) ? ' <button class="small" data-act="delete">delete</button>' : "") + "</td></tr>";
       });
       $("#jobs-table tbody").innerHTML = rows.join("") ||
-        '<tr><td colspan="7" class="muted">no jobs yet</td></tr>';
+        '<tr><td colspan="8" class="muted">no jobs yet</td></tr>';
       $("#jobs-error").textContent = "";
+    } catch (err) {
+      $("#jobs-error").textContent = err.message;
+    }
+  },
+
+  // Label (PATCH) or delete (DELETE ?purge=true) the job of a row's button.
+  async act(btn) {
+    const id = btn.closest("tr").dataset.job;
+    try {
+      if (btn.dataset.act === "label") {
+        const label = window.prompt(`label of job ${id} (empty: none)`, btn.closest("tr").querySelector(".label").textContent.replace(/^–$/, ""));
+        if (label === null) return;
+        await api("PATCH", `/api/jobs/${id}`, { label });
+      } else if (btn.dataset.act === "delete") {
+        if (!window.confirm(`delete job ${id} and all its stored episodes?`)) return;
+        await api("DELETE", `/api/jobs/${id}?purge=true`);
+      }
+      this.lastKey = null;
+      await this.refresh();
     } catch (err) {
       $("#jobs-error").textContent = err.message;
     }
