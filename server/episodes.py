@@ -15,6 +15,7 @@ from core import params as P
 from core.episode import Episode, EpisodeConfig
 from server import convert
 from server.errors import ERROR_RESPONSES, ApiError, bad_field
+from server.history import EpisodeHistory
 from server.registry import EpisodeRegistry, LiveEpisode
 from server.schemas import (
     DEPTH_MAX,
@@ -32,6 +33,9 @@ from server.settings import ServerSettings
 log = logging.getLogger("lanechange.server")
 router = APIRouter(prefix="/api/episodes", tags=["episodes"], responses=ERROR_RESPONSES)
 MUTATING = [Depends(require_api_key)]
+# GET .../decision's default: a tree a browser handles (about 0.1 MB without rollouts at 200 nodes; the whole
+# 1000-iteration tree with its rollouts is about 10 MB). The tree explorer fetches nodes on demand instead.
+DECISION_NODES = 200
 # OpenAPI links from a created episode to the operations on it (stateful API testing, client generators).
 EPISODE_LINKS = {
     op: {"operationId": op, "parameters": {"episode_id": "$response.body#/id"}}
@@ -103,7 +107,10 @@ class StepFailed(Exception):
 def _step(live: LiveEpisode) -> Any:
     """One core step; an exception marks the episode broken and becomes StepFailed."""
     try:
-        return live.episode.step()
+        rec = live.episode.step()
+        if live.history is not None:
+            live.history.record(live.episode, rec)
+        return rec
     except Exception as exc:
         log.exception("episode %s (%s) failed at step %d", live.id, live.episode.config, live.episode.steps + 1)
         live.error = f"the simulator failed at step {live.episode.steps + 1}: {type(exc).__name__}: {exc}"
@@ -147,11 +154,15 @@ def _ensure_steppable(live: LiveEpisode) -> None:
 async def create_episode(body: EpisodeCreate, request: Request) -> dict:
     """Start an episode (its initial scene is simulated off the event loop); evicts the LRU episode when full."""
     config = build_config(body, _settings(request))
+    await run_in_threadpool(request.app.state.warmup.wait)  # compile once, outside any planning time
     try:
         episode = await run_in_threadpool(Episode, config)
     except ValueError as exc:  # a planner or model setting the core rejects
         raise bad_field("planner" if "planner" in str(exc) else "body", str(exc)) from exc
+    history = EpisodeHistory(_settings(request).history_full_steps)
+    await run_in_threadpool(history.record, episode)
     live, evicted = _registry(request).add(episode)
+    live.history = history
     return episode_out(live, evicted)
 
 
@@ -192,6 +203,7 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
     if n > limit:
         raise bad_field("n", f"at most {limit} steps per request on this server")
     live = _registry(request).get(episode_id)
+    await run_in_threadpool(request.app.state.warmup.wait)  # compile once, outside any planning time
     async with live.lock:
         ep = live.episode
         _ensure_steppable(live)
@@ -212,8 +224,9 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
 async def get_decision(
     episode_id: str,
     request: Request,
-    max_nodes: int = Query(2000, ge=1, le=10_000_000, description="keep the first max_nodes nodes"),
+    max_nodes: int = Query(DECISION_NODES, ge=1, le=10_000_000, description="keep the first max_nodes nodes"),
     max_depth: int | None = Query(None, ge=0, le=DEPTH_MAX, description="keep nodes at most this deep"),
+    rollouts: bool = Query(False, description="also send the kept nodes' rollout trajectories (large)"),
 ) -> dict:
     """The last decision: root values and visits, and its search tree (nodes, edges, values, visits, rollouts)."""
     cap = _settings(request).max_tree_nodes
@@ -225,7 +238,10 @@ async def get_decision(
         summary = convert.decision_summary(ep)
         tree = None
         if ep.last_decision is not None:
-            tree = await run_in_threadpool(convert.tree_out, ep.last_decision.tree, max_nodes, max_depth)
+            record = ep.last_decision.tree
+            if record and not rollouts:
+                record = {k: v for k, v in record.items() if not k.startswith("rollout")}
+            tree = await run_in_threadpool(convert.tree_out, record, max_nodes, max_depth)
         return {
             "id": live.id,
             "steps": ep.steps,

@@ -9,7 +9,6 @@ from __future__ import annotations
 import asyncio
 import csv
 import io
-import itertools
 import json
 import logging
 import math
@@ -40,6 +39,21 @@ JOB_LINKS = {
     op: {"operationId": op, "parameters": {"job_id": "$response.body#/id"}}
     for op in ("getJob", "cancelJob", "getCells", "getJobEpisodes", "getJobErrors", "listPlots")
 }
+# The fields the episode table sorts by (the SPEC §8 record's, jobs.store.EPISODE_FIELDS, plus the row keys).
+EPISODE_SORT_KEYS = (
+    "cell",
+    "episode",
+    "seed",
+    "terminal",
+    "steps",
+    "distance",
+    "hard_brakes",
+    "unsafe",
+    "min_speed",
+    "mean_plan_ms",
+    "max_plan_ms",
+    "elapsed_s",
+)
 CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"application/json": {}, "text/csv": {}}}}
 
 
@@ -184,11 +198,12 @@ def _clean(v: Any) -> Any:
     },
 )
 async def submit_job(body: JobCreate, request: Request, response: Response) -> dict:
-    """Queue a sweep; an identical spec with an unfinished job resumes that job instead (200, resumed: true)."""
+    """Queue a sweep; an identical spec with an unfinished job resumes that job instead (200, resumed: true), and
+    one whose job finished returns that job (200, existing: true) unless `force` is set."""
     from jobs.spec import JobSpec, parse_spec
 
     s = request.app.state.settings
-    data = body.model_dump(exclude_none=True)
+    data = body.model_dump(exclude_none=True, exclude={"force"})
     # Left out, the search budget defaults to the spec's unless this server caps it lower.
     data.setdefault("iterations", min(JobSpec.model_fields["iterations"].default, s.max_iterations))
     data.setdefault("depth", min(JobSpec.model_fields["depth"].default, s.max_depth))
@@ -201,6 +216,12 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
     if spec.depth > s.max_depth:
         raise bad_field("depth", f"at most depth {s.max_depth} on this server")
     store, runner = _store(request), _runner(request)
+    if not body.force:
+        # The same spec already ran to the end: its results are stored, so return that job instead of rerunning.
+        finished = await run_in_threadpool(store.find_done, spec.spec_hash())
+        if finished is not None:
+            response.status_code = 200
+            return {**job_out(finished, _progress(request)), "resumed": False, "existing": True}
     existing = await run_in_threadpool(store.find_unfinished, spec.spec_hash())
     job_id = await run_in_threadpool(runner.submit, spec)
     job = await run_in_threadpool(store.get_job, job_id)
@@ -219,9 +240,11 @@ async def list_jobs(
     limit: int = Query(100, ge=1, le=1000),
 ) -> dict:
     """Jobs, newest first, optionally only those with one status."""
-    jobs = await run_in_threadpool(_store(request).list_jobs, status, limit)
+    store = _store(request)
+    jobs = await run_in_threadpool(store.list_jobs, status, limit)
+    labels = await run_in_threadpool(store.labels, [int(j["id"]) for j in jobs])
     progress = _progress(request)
-    return {"jobs": [job_out(j, progress) for j in jobs]}
+    return {"jobs": [{**job_out(j, progress), "label": labels.get(int(j["id"]))} for j in jobs]}
 
 
 @router.get("/{job_id}", response_model=JobOut, operation_id="getJob")
@@ -232,7 +255,9 @@ async def get_job(job_id: str, request: Request) -> Response:
     now = time.monotonic()
     hit = cache.get(jid)
     if hit is None or hit[0] <= now:
-        body = JobOut.model_validate(job_out(await _get_job(request, job_id), _progress(request)))
+        labels = await run_in_threadpool(_store(request).labels, [jid])
+        out = job_out(await _get_job(request, job_id), _progress(request))
+        body = JobOut.model_validate({**out, "label": labels.get(jid)})
         if len(cache) > 1000:
             cache.clear()
         hit = cache[jid] = (now + request.app.state.settings.status_cache_s, body.model_dump_json().encode())
@@ -240,9 +265,21 @@ async def get_job(job_id: str, request: Request) -> Response:
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=MUTATING, operation_id="cancelJob")
-async def cancel_job(job_id: str, request: Request) -> dict:
-    """Cancel a queued or running job (the runner stops within a few seconds); 409 when it already finished."""
+async def cancel_job(
+    job_id: str,
+    request: Request,
+    purge: bool = Query(False, description="delete a finished job with its episodes instead (409 while it runs)"),
+) -> dict:
+    """Cancel a queued or running job (the runner stops within a few seconds); 409 when it already finished.
+    With `purge`, delete a finished (done, failed or cancelled) job and everything stored for it."""
     job = await _get_job(request, job_id)
+    if purge:
+        if job["status"] not in TERMINAL:
+            raise ApiError(409, f"job {job['id']} is {job['status']}; cancel it before deleting it")
+        out = job_out(job, _progress(request))
+        await run_in_threadpool(_store(request).delete_job, int(job["id"]))
+        request.app.state.job_cache.pop(int(job["id"]), None)
+        return {**out, "deleted": True}
     if job["status"] in ("done", "failed"):
         raise ApiError(409, f"job {job['id']} is already {job['status']}; nothing to cancel")
     await run_in_threadpool(_runner(request).cancel, int(job["id"]))
@@ -271,27 +308,39 @@ async def get_episodes(
     request: Request,
     format: Literal["json", "csv"] = Query("json"),
     cell: int | None = Query(None, ge=0, le=10**9, description="only this cell"),
+    unsafe: bool | None = Query(
+        None, description="only episodes with (true) or without (false) a hard brake or a too-slow car"
+    ),
+    success: bool | None = Query(None, description="only successful (true) or failed (false) episodes"),
+    terminal: Literal["lane", "distance", "steps", "brake", "speed"] | None = Query(
+        None, description="only this terminal reason"
+    ),
+    sort: Literal[EPISODE_SORT_KEYS] | None = Query(None, description="order by this field (then cell, episode)"),
+    order: Literal["asc", "desc"] = Query("asc", description="sort direction"),
     offset: int = Query(0, ge=0, le=10**9, description="JSON only: skip this many rows"),
     limit: int = Query(1000, ge=1, le=100_000, description="JSON only: at most this many rows"),
 ) -> Any:
-    """Stored episode rows with every SPEC §8 field (JSON pages, or the whole table as CSV)."""
+    """Stored episode rows with every SPEC §8 field (JSON pages, or the whole table as CSV), filtered and sorted;
+    `total` counts the rows that match the filters."""
     from jobs.store import RECORD_KEYS
 
     job = await _get_job(request, job_id)
     store = _store(request)
     jid = int(job["id"])
     columns = ["job_id", "cell", "episode", *RECORD_KEYS, "elapsed_s", "run"]
+    where = {k: v for k, v in (("unsafe", unsafe), ("success", success), ("terminal", terminal)) if v is not None}
+    query = {"where": where, "sort": sort, "descending": order == "desc"}
     if format == "csv":
 
         def table() -> str:
-            return _csv(list(store.episodes(jid, cell)), columns)
+            return _csv(list(store.episodes(jid, cell, **query)), columns)
 
         text = await run_in_threadpool(table)
         return Response(text, media_type="text/csv", headers=_attachment(f"job{jid}-episodes.csv"))
 
     def page() -> tuple[int, list[dict[str, Any]]]:
-        rows = list(itertools.islice(store.episodes(jid, cell), offset, offset + limit))
-        return store.count_episodes(jid), [{k: _clean(v) for k, v in r.items()} for r in rows]
+        rows = list(store.episodes(jid, cell, **query, offset=offset, limit=limit))
+        return store.count_episodes(jid, cell, where=where), [{k: _clean(v) for k, v in r.items()} for r in rows]
 
     total, rows = await run_in_threadpool(page)
     return {"id": jid, "total": total, "offset": offset, "rows": rows}

@@ -23,6 +23,8 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 
+from server.views.scene_belief import DEFAULT_PARTICLES_PER_CAR
+
 log = logging.getLogger("lanechange.views")
 
 router = APIRouter(tags=["views"])
@@ -40,7 +42,7 @@ def start(app: Any, settings: Any):
         return None
     from server.views.viser_view import ViserView
 
-    view = ViserView(getattr(settings, "host", "127.0.0.1"), int(port)).start()
+    view = ViserView(getattr(settings, "host", "127.0.0.1"), int(port), registry=app.state.episodes).start()
     app.state.viser = view
     log.info("viser view at %s", view.url)
     return view.stop
@@ -67,7 +69,7 @@ async def episode_scene(
     episode_id: str,
     request: Request,
     max_segments: int = Query(8000, ge=0, le=200_000, description="tree and rollout line segments at most"),
-    particles: int = Query(48, ge=0, le=2000, description="belief particles drawn per car"),
+    particles: int = Query(DEFAULT_PARTICLES_PER_CAR, ge=0, le=2000, description="belief particles drawn per car"),
 ) -> JSONResponse:
     """The scene description of the episode now: cars, road, the last decision's tree in the ego-speed frame (with the
     cars where it was planned, ``ghost_center``), value circles and belief particles, as plain arrays in metres."""
@@ -130,6 +132,12 @@ def _recording_bytes(config: Any, steps: int, actions: list[int]) -> bytes:
         return data
 
 
+# The viewer asks api.github.com for its latest release and sends telemetry to tel.rerun.io; this page may talk to
+# this server only (recordings come from the same origin), so the browser sends neither.
+RERUN_VIEWER_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data: blob:; connect-src 'self'; worker-src 'self' blob:; font-src 'self' data:"
+)
 _WEB_TYPES = {".wasm": "application/wasm", ".js": "text/javascript", ".html": "text/html", ".ico": "image/x-icon"}
 
 
@@ -154,4 +162,5 @@ async def rerun_web_viewer(name: str) -> Response:
         return JSONResponse({"detail": f"rerun web viewer unavailable: {exc}", "errors": []}, status_code=503)
     suffix = Path(name).suffix
     media = _WEB_TYPES.get(suffix) or mimetypes.guess_type(name)[0] or "application/octet-stream"
-    return FileResponse(root / name, media_type=media)
+    headers = {"Content-Security-Policy": RERUN_VIEWER_CSP} if suffix == ".html" else None
+    return FileResponse(root / name, media_type=media, headers=headers)

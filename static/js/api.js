@@ -1,0 +1,105 @@
+import { $, $$ } from "./dom.js";
+
+// Shared API client and form helpers of the browser UI (every page talks to server/ through these).
+export class ApiError extends Error {
+  constructor(status, body) {
+    super((body && body.detail) || `HTTP ${status}`);
+    this.status = status;
+    this.body = body || {};
+    this.errors = (body && body.errors) || [];
+  }
+}
+
+export async function api(method, path, body) {
+  const opts = { method, headers: {} };
+  if (body !== undefined) {
+    opts.headers["Content-Type"] = "application/json";
+    opts.body = JSON.stringify(body);
+  }
+  const res = await fetch(path, opts);
+  const text = await res.text();
+  let data = null;
+  try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }
+  if (!res.ok) throw new ApiError(res.status, data);
+  return data;
+}
+
+export function clearErrors(form) {
+  $$("[data-error-for]", form).forEach((el) => { el.textContent = ""; });
+  $$(".invalid", form).forEach((el) => el.classList.remove("invalid"));
+}
+
+// Show the API's messages next to the fields they name; anything else under the form.
+export function showErrors(form, err) {
+  clearErrors(form);
+  const items = err.errors && err.errors.length ? err.errors : [{ field: "body", message: err.message }];
+  for (const item of items) {
+    let field = item.field || "body";
+    let slot = $(`[data-error-for="${CSS.escape(field)}"]`, form);
+    // "lams.2" or "settings.iterations.x": fall back to the longest known prefix.
+    while (!slot && field.includes(".")) {
+      field = field.slice(0, field.lastIndexOf("."));
+      slot = $(`[data-error-for="${CSS.escape(field)}"]`, form);
+    }
+    if (!slot) slot = $('[data-error-for="body"]', form);
+    slot.textContent = (slot.textContent ? slot.textContent + "; " : "") + item.message;
+    const input = $(`[data-field="${CSS.escape(field)}"]`, form);
+    if (input) input.classList.add("invalid");
+  }
+}
+
+export function numOrNull(v) {
+  if (v === "" || v === null || v === undefined) return null;
+  const x = Number(v);
+  return Number.isFinite(x) ? x : v;
+}
+
+// The server's OpenAPI document, fetched once: the one source of the inputs' limits.
+let openapi = null;
+export async function openApi() {
+  if (!openapi) openapi = api("GET", "/openapi.json");
+  return openapi;
+}
+
+// Set min / max / step of a form's number inputs from the server's request models (their `data-field` names a
+// property, "settings.x" a property of the nested model), so the browser says the server's limits before a request.
+export async function applyLimits(form, models) {
+  let doc;
+  try { doc = await openApi(); } catch (e) { return; }
+  const schemas = (doc.components && doc.components.schemas) || {};
+  for (const input of $$("input[type=number][data-field]", form)) {
+    const path = input.dataset.field.split(".");
+    const model = path.length > 1 ? models[1] : models[0];
+    const prop = ((schemas[model] || {}).properties || {})[path[path.length - 1]];
+    if (!prop) continue;
+    const branch = (prop.anyOf || [prop]).find((b) => b.type === "number" || b.type === "integer") || prop;
+    if (branch.minimum !== undefined) input.min = String(branch.minimum);
+    if (branch.maximum !== undefined) input.max = String(branch.maximum);
+    if (branch.type === "integer") input.step = "1";
+    const range = [input.min && `≥ ${input.min}`, input.max && `≤ ${input.max}`].filter(Boolean).join(", ");
+    if (range) input.title = `server limits: ${range}`;
+  }
+}
+
+// Every number input of a form outside the min / max the server stated (applyLimits), or empty where the server
+// needs a number: all of them at once, in the API's error shape, before a request is sent.
+export function limitErrors(form) {
+  const errors = [];
+  for (const input of $$("input[type=number][data-field]", form)) {
+    const field = input.dataset.field;
+    const v = input.value.trim();
+    if (v === "") {
+      if (input.required) errors.push({ field, message: "Input should be a valid number (it is empty)" });
+      continue;
+    }
+    // The server's limits in the server's words (pydantic's), so the form reads the same either way.
+    const x = Number(v);
+    if (!Number.isFinite(x)) errors.push({ field, message: "Input should be a valid number" });
+    else if (input.max !== "" && x > Number(input.max)) {
+      errors.push({ field, message: `Input should be less than or equal to ${input.max} (this server's limit)` });
+    } else if (input.min !== "" && x < Number(input.min)) {
+      errors.push({ field, message: `Input should be greater than or equal to ${input.min}` });
+    } else if (input.step === "1" && !Number.isInteger(x)) errors.push({ field, message: "Input should be a valid integer" });
+  }
+  return errors;
+}
