@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install serve test lint format bench fidelity reproduce-small clean
+.PHONY: install serve test lint format bench fidelity reproduce-small clean docker-check
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -12,6 +12,7 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/python -m server.warmup  # compile the numba kernels into this machine's on-disk cache once
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -56,3 +57,8 @@ reproduce-small: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# `make docker-check`: build the image with docker or podman and check it end to end (scripts/docker_check.py; one
+# JSON summary). Not part of `make test`: it needs a container engine and the base image.
+docker-check:
+	$(PY) scripts/docker_check.py

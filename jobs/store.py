@@ -80,6 +80,10 @@ CREATE TABLE IF NOT EXISTS episodes (
     created_at REAL NOT NULL,
     PRIMARY KEY (job_id, cell, episode)
 ) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS job_labels (
+    job_id INTEGER PRIMARY KEY REFERENCES jobs (id) ON DELETE CASCADE,
+    label TEXT NOT NULL
+);
 CREATE TABLE IF NOT EXISTS errors (
     job_id INTEGER NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
     cell INTEGER NOT NULL,
@@ -399,9 +403,31 @@ class Store:
     def delete_job(self, job_id: int) -> bool:
         """Delete a job with its cells, episodes and errors."""
         with self._write() as conn:
-            for table in ("episodes", "errors", "cells"):
+            for table in ("episodes", "errors", "cells", "job_labels"):
                 conn.execute(f"DELETE FROM {table} WHERE job_id = ?", (job_id,))
             return conn.execute("DELETE FROM jobs WHERE id = ?", (job_id,)).rowcount > 0
+
+    def set_label(self, job_id: int, label: str) -> None:
+        """A researcher's name for a job (an empty label removes it); labels never change the spec or its hash."""
+        with self._write() as conn:
+            if label:
+                conn.execute(
+                    "INSERT INTO job_labels (job_id, label) VALUES (?, ?) "
+                    "ON CONFLICT (job_id) DO UPDATE SET label = excluded.label",
+                    (job_id, label),
+                )
+            else:
+                conn.execute("DELETE FROM job_labels WHERE job_id = ?", (job_id,))
+
+    def labels(self, job_ids: Sequence[int]) -> dict[int, str]:
+        """The labels of these jobs (those that have one)."""
+        ids = [int(i) for i in job_ids]
+        if not ids:
+            return {}
+        rows = self._conn().execute(
+            f"SELECT job_id, label FROM job_labels WHERE job_id IN ({', '.join('?' * len(ids))})", ids
+        )
+        return {int(r[0]): str(r[1]) for r in rows}
 
     # -- results -----------------------------------------------------------------------------------------------
     def write_results(
@@ -479,14 +505,30 @@ class Store:
             out.append(d)
         return out
 
-    def episodes(self, job_id: int, cell: int | None = None) -> Iterator[dict[str, Any]]:
-        """Stored episode records (SPEC §8 fields plus job_id, cell, episode, elapsed_s, run), in key order."""
-        sql = f"SELECT job_id, cell, episode, {', '.join(RECORD_KEYS)}, elapsed_s, run FROM episodes WHERE job_id = ?"
-        params: list[Any] = [job_id]
-        if cell is not None:
-            sql += " AND cell = ?"
-            params.append(cell)
-        cur = self._conn().execute(sql + " ORDER BY cell, episode", params)
+    def episodes(
+        self,
+        job_id: int,
+        cell: int | None = None,
+        *,
+        where: dict[str, Any] | None = None,
+        sort: str | None = None,
+        descending: bool = False,
+        offset: int = 0,
+        limit: int | None = None,
+    ) -> Iterator[dict[str, Any]]:
+        """Stored episode records (SPEC §8 fields plus job_id, cell, episode, elapsed_s, run), in key order.
+
+        `where` keeps rows whose record fields equal the given values (e.g. ``{"unsafe": True, "terminal": "lane"}``);
+        `sort` orders by one record field (ties in key order); `offset` / `limit` page the result in SQL."""
+        clause, params = self._episode_where(job_id, cell, where)
+        order = "cell, episode"
+        if sort is not None:
+            if sort not in (*RECORD_KEYS, "cell", "episode", "elapsed_s"):
+                raise ValueError(f"sort: unknown episode field {sort!r}")
+            order = f"{sort} {'DESC' if descending else 'ASC'}, cell, episode"
+        sql = f"SELECT job_id, cell, episode, {', '.join(RECORD_KEYS)}, elapsed_s, run FROM episodes WHERE {clause}"
+        sql += f" ORDER BY {order} LIMIT ? OFFSET ?"
+        cur = self._conn().execute(sql, [*params, -1 if limit is None else int(limit), int(offset)])
         while chunk := cur.fetchmany(1000):
             for r in chunk:
                 d = dict(r)
@@ -494,9 +536,24 @@ class Store:
                     d[k] = bool(d[k])
                 yield d
 
-    def count_episodes(self, job_id: int) -> int:
-        """Number of stored episode rows of a job."""
-        return int(self._conn().execute("SELECT COUNT(*) FROM episodes WHERE job_id = ?", (job_id,)).fetchone()[0])
+    def count_episodes(self, job_id: int, cell: int | None = None, *, where: dict[str, Any] | None = None) -> int:
+        """Number of stored episode rows of a job (of one cell, matching `where` as in :meth:`episodes`)."""
+        clause, params = self._episode_where(job_id, cell, where)
+        return int(self._conn().execute(f"SELECT COUNT(*) FROM episodes WHERE {clause}", params).fetchone()[0])
+
+    @staticmethod
+    def _episode_where(job_id: int, cell: int | None, where: dict[str, Any] | None) -> tuple[str, list[Any]]:
+        """The WHERE clause and parameters of an episode query (field names checked against the record)."""
+        parts, params = ["job_id = ?"], [job_id]
+        if cell is not None:
+            parts.append("cell = ?")
+            params.append(cell)
+        for key, value in (where or {}).items():
+            if key not in (*RECORD_KEYS, "episode"):
+                raise ValueError(f"{key}: unknown episode field")
+            parts.append(f"{key} = ?")
+            params.append(int(value) if key in _BOOL_KEYS else value)
+        return " AND ".join(parts), params
 
     def errors(self, job_id: int, limit: int | None = None) -> list[dict[str, Any]]:
         """Episodes that raised: cell, episode, seed, error, traceback."""

@@ -15,18 +15,22 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from server import errors, hooks, job_routes
+from server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
 from server.episodes import router as episodes_router
 from server.meta import _version
 from server.meta import router as meta_router
 from server.registry import EpisodeRegistry
 from server.settings import ServerSettings
+from server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
+GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
+GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
 
 PLACEHOLDER_INDEX = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>
@@ -87,6 +91,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.started_at = time.time()
+        # 0. The numba kernels warm in the background; /health says "warming" and steps wait until it is done.
+        if settings.warm_up:
+            app.state.warmup = WarmUp().start()
         # 1. The durable store, interrupted jobs re-queued, and the job runner (server.job_routes).
         if settings.start_jobs:
             await run_in_threadpool(job_routes.start_jobs, app, settings)
@@ -109,7 +116,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         description="Freeway lane-change POMDP: interactive episodes, planners' search trees and beliefs, sweeps.",
         lifespan=lifespan,
         max_body_size=settings.max_request_bytes,
-        docs_url="/docs",
+        docs_url=None,  # served offline by server.docs_routes
         redoc_url=None,
     )
     app.state.settings = settings
@@ -118,7 +125,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.store = None
     app.state.runner = None
     app.state.job_cache = {}
+    app.state.warmup = WarmUp.finished()
     errors.install(app)
+    # Large JSON (scenes with trees, episode tables) goes gzipped to clients that accept it; event streams do not.
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -126,9 +136,12 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
             allow_headers=["Content-Type", "X-API-Key"],
         )
+    docs_routes.install(app)
     app.include_router(meta_router)
+    app.include_router(history_routes.router)
     app.include_router(episodes_router)
     app.include_router(job_routes.router)
+    app.include_router(job_episode_routes.router)
     router = getattr(views, "router", None)
     if router is not None:
         app.include_router(router, responses={k: errors.ERROR_RESPONSES[k] for k in (404, 422)})

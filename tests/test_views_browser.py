@@ -6,6 +6,7 @@ installs it).
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -23,6 +24,7 @@ ARGS = [
     "--disable-sync",
 ]
 ARTIFACTS = REPO / "artifacts"
+FAST_UI = {"iterations": 20, "depth": 10}
 
 pytestmark = [
     pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
@@ -134,3 +136,239 @@ def test_job_form_errors_by_field(server, page):
     page.click("#submit-job")
     page.wait_for_function("document.querySelector('[data-error-for=episodes]').textContent.length > 0")
     assert "greater than or equal to 1" in page.text_content("[data-error-for=episodes]")
+
+
+def _local_only(ctx, outside: list[str]) -> None:
+    """Block (and note) every request to anything but the test server's loopback address."""
+
+    def handle(route):
+        url = route.request.url
+        if url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
+            route.continue_()
+        else:
+            outside.append(url)
+            route.abort()
+
+    ctx.route("**/*", handle)
+
+
+def test_sweep_to_episode_to_time_travel(server, browser):
+    """The researcher's loop: a tiny job, its unsafe episodes, one opened in the inspector with the job's exact
+    configuration (same steps and terminal), scrubbed back and forth, a tree node picked, and found after a reload."""
+    ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
+    outside: list[str] = []
+    _local_only(ctx, outside)
+    page = ctx.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(server.url + "/#/jobs")
+    page.select_option("select[name=study]", "custom")
+    # λ = 0: the omniscient planner drives unsafe episodes often (SPEC §8), so the unsafe filter has rows.
+    page.fill("#job-form input[name=planners]", "omniscient")
+    page.fill("#job-form input[name=lams]", "0")
+    page.fill("#job-form input[name=episodes]", "4")
+    page.fill("#job-form input[name=iterations]", "20")
+    page.click("#submit-job")
+    page.wait_for_function("/^#\\/jobs\\/\\d+$/.test(location.hash)")
+    page.wait_for_function("document.querySelector('#job-status').dataset.status === 'done'", timeout=120_000)
+    page.wait_for_selector("#episodes-table tr[data-episode]")
+    page.select_option("#ep-unsafe", "true")
+    page.wait_for_function(
+        "(() => { const r = document.querySelectorAll('#episodes-table tr[data-episode]');"
+        " return r.length > 0 && Array.from(r).every(x => x.dataset.unsafe === 'true'); })()"
+    )
+    shot(page, "job-episodes-unsafe.png")
+    row = page.locator("#episodes-table tr[data-episode]").first
+    steps, terminal = row.get_attribute("data-steps"), row.get_attribute("data-terminal")
+    row.locator("button.inspect").click()
+    page.wait_for_function("/^#\\/episode\\/[0-9a-f]+$/.test(location.hash)")
+    episode_hash = page.evaluate("location.hash")
+    page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=60_000)
+    assert (
+        page.input_value("#episode-form input[name=iterations]") == "20"
+        and page.input_value("#episode-form input[name=lam]") == "0"
+    )
+    page.click("#jump-end")
+    page.wait_for_function("document.querySelector('#metrics').dataset.terminal !== ''", timeout=120_000)
+    page.wait_for_function(f"document.querySelector('#metrics').dataset.view === '{steps}'")
+    assert page.get_attribute("#metrics", "data-steps") == steps
+    assert page.get_attribute("#metrics", "data-terminal") == terminal
+    # Time travel: Home, → and ← over the steps taken, without planning (the step count stays).
+    page.locator("body").press("Home")
+    page.wait_for_function("document.querySelector('#scene').dataset.step === '0'")
+    page.locator("body").press("ArrowRight")
+    page.wait_for_function("document.querySelector('#scene').dataset.step === '1'")
+    page.locator("body").press("End")
+    page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{steps}'")
+    page.locator("body").press("ArrowLeft")
+    page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{int(steps) - 1}'")
+    assert page.get_attribute("#metrics", "data-steps") == steps
+    # A tree node: click the first value circle of a kept step.
+    page.wait_for_function("Number(document.querySelector('#scene').dataset.values) > 0")
+    box = page.locator("#scene").bounding_box()
+    hit = page.evaluate("(() => { const s = window.__inspector.hits[0]; return [s[0], s[1]]; })()")
+    page.mouse.click(box["x"] + hit[0], box["y"] + hit[1])
+    page.wait_for_function("document.querySelector('#node-detail').dataset.node !== ''")
+    assert "visits" in page.text_content("#node-detail") and "depth" in page.text_content("#node-detail")
+    page.wait_for_function("document.querySelector('#tree-detail').dataset.node !== ''")
+    assert "cars at this node" in page.text_content("#tree-detail")
+    # The tree browser: open the root (its children are fetched), then pick a child.
+    page.click("#tree-browser li[data-node='0'] > .toggle")
+    page.wait_for_selector("#tree-browser li[data-node='0'] > ul > li")
+    page.click("#tree-browser li[data-node='0'] > ul > li > .node")
+    page.wait_for_selector("#tree-browser .node.selected")
+    assert "action" in page.text_content("#tree-detail")
+    shot(page, "inspector-time-travel.png")
+    # A reload finds the same episode, and the live list links to it.
+    page.reload()
+    assert page.evaluate("location.hash") == episode_hash
+    page.wait_for_function(f"document.querySelector('#metrics').dataset.steps === '{steps}'", timeout=60_000)
+    assert page.locator(f"#live-episodes li[data-episode='{episode_hash.split('/')[2]}']").count() == 1
+    ctx.close()
+    assert errors == [] and outside == [], (errors, outside)
+
+
+def test_docs_render_offline(server, browser):
+    ctx = browser.new_context()
+    outside: list[str] = []
+    _local_only(ctx, outside)
+    page = ctx.new_page()
+    page.goto(server.url + "/docs")
+    page.wait_for_selector(".opblock", timeout=30_000)
+    assert page.locator(".opblock").count() > 10
+    shot(page, "docs-offline.png")
+    ctx.close()
+    assert outside == [], outside
+
+
+def test_click_to_redraw_at_1000_iterations(server, browser):
+    """Measures (does not assert) going back and forth one step on a 1000-iteration episode: the time from the key
+    press to the redrawn canvas, in the browser; written to artifacts/redraw.json."""
+    ctx = browser.new_context(viewport={"width": 1440, "height": 960})
+    page = ctx.new_page()
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_selector("select[name=planner] option[value=pomcpow]", state="attached")
+    page.select_option("select[name=planner]", "pomcpow")
+    page.fill("input[name=iterations]", "1000")
+    page.click("#create-episode")
+    page.wait_for_function(
+        "document.querySelector('#metrics') && document.querySelector('#metrics').dataset.view === '0'", timeout=120_000
+    )
+    for k in (1, 2):
+        page.click("#step-btn")
+        page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{k}'", timeout=120_000)
+    times, fetch_draw = [], []  # key press to redrawn canvas; inside the page: requests sent to all panels drawn
+    for i in range(10):
+        key, want = ("ArrowLeft", "1") if i % 2 == 0 else ("ArrowRight", "2")
+        t0 = page.evaluate("performance.now()")
+        page.locator("body").press(key)
+        page.wait_for_function(f"document.querySelector('#scene').dataset.step === '{want}'")
+        times.append(page.evaluate("performance.now()") - t0)
+        fetch_draw.append(float(page.get_attribute("#scene", "data-redraw-ms")))
+    sizes = {}
+    eid = page.evaluate("location.hash.split('/')[2]")
+    for name, path in (
+        ("scene", f"/api/episodes/{eid}/history/2/scene?max_segments=12000"),
+        ("belief", f"/api/episodes/{eid}/history/2/belief"),
+        ("history", f"/api/episodes/{eid}/history"),
+    ):
+        raw = httpx.get(server.url + path, timeout=30, headers={"Accept-Encoding": "identity"})
+        gz = httpx.get(server.url + path, timeout=30, headers={"Accept-Encoding": "gzip"})
+        sizes[name] = {"bytes": len(raw.content), "gzip_bytes": int(gz.headers.get("content-length", len(raw.content)))}
+    ARTIFACTS.mkdir(exist_ok=True)
+    out = {"click_to_redraw_ms": times, "fetch_and_draw_ms": fetch_draw, "n": len(times), "payloads": sizes}
+    (ARTIFACTS / "redraw.json").write_text(json.dumps(out, indent=1))
+    print(json.dumps(out))
+    ctx.close()
+    assert len(times) == 10
+
+
+def test_compare_two_planners_in_lockstep(server, page):
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_selector("#compare-planners option[value=heuristic]", state="attached")
+    page.fill("#episode-form input[name=iterations]", "20")
+    page.fill("#episode-form input[name=seed]", "5")
+    page.select_option("#compare-planners", ["omniscient", "heuristic"])
+    page.click("#compare-btn")
+    page.wait_for_function("/^#\\/compare\\/[0-9a-f]+,[0-9a-f]+$/.test(location.hash)")
+    page.wait_for_selector("#cmp-runs [data-run='1'][data-step='0']")
+    # Common random numbers: the same initial scene for both planners.
+    ids = page.evaluate("location.hash.split('/')[2].split(',')")
+    scenes = [httpx.get(f"{server.url}/api/episodes/{i}/history/0/scene", timeout=30).json() for i in ids]
+    assert scenes[0]["car_center"] == scenes[1]["car_center"] and scenes[0]["car_id"] == scenes[1]["car_id"]
+    for k in (1, 2, 3):
+        page.click("#cmp-step")
+        page.wait_for_function(
+            f"Array.from(document.querySelectorAll('#cmp-runs .cmp-run')).every(c => c.dataset.step === '{k}')",
+            timeout=60_000,
+        )
+    assert page.locator("#cmp-runs .cmp-run").count() == 2
+    text = page.text_content("#cmp-diff-text")
+    assert "first differ" in text or "agree" in text
+    shot(page, "compare.png")
+    page.click("#cmp-back")
+    page.wait_for_function("document.querySelector('#cmp-runs .cmp-run').dataset.step === '2'")
+    url = page.url
+    page.reload()
+    assert page.url == url
+    page.wait_for_selector("#cmp-runs [data-run='1'][data-step='3']")
+
+
+def test_rerun_web_viewer_makes_no_outside_requests(server, browser):
+    """The served rerun viewer loads a recording with every request recorded: none leaves 127.0.0.1 (the page's
+    Content-Security-Policy keeps its release check and telemetry in the browser)."""
+    r = httpx.post(f"{server.url}/api/episodes", json={"planner": "omniscient", "settings": FAST_UI}, timeout=60)
+    eid = r.json()["id"]
+    httpx.post(f"{server.url}/api/episodes/{eid}/step", json={"n": 3}, timeout=60)
+    rrd = f"{server.url}/api/episodes/{eid}/recording.rrd"
+    # A second chromium with a software WebGL renderer, so the viewer draws in the screenshot.
+    soft = browser.browser_type.launch(
+        executable_path=CHROMIUM, args=[*ARGS[:-3], "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+    )
+    ctx = soft.new_context(viewport={"width": 1280, "height": 720})
+    requests: list[str] = []
+    ctx.on("request", lambda req: requests.append(req.url))
+    page = ctx.new_page()
+    with page.expect_response(lambda resp: resp.url == rrd and resp.status == 200, timeout=120_000):
+        page.goto(f"{server.url}/rerun/?url={rrd}")
+    page.wait_for_load_state("networkidle", timeout=60_000)
+    shot(page, "rerun-viewer.png")
+    soft.close()
+    outside = [u for u in requests if not u.startswith(server.url)]
+    assert outside == [] and any(u.endswith("re_viewer_bg.wasm") for u in requests), requests
+
+
+def test_job_form_shows_every_error_at_once_with_the_servers_limit(server, page):
+    page.goto(server.url + "/#/jobs")
+    page.wait_for_function("document.querySelector('#job-form input[name=iterations]').max !== ''")
+    limit = httpx.get(f"{server.url}/api/planners", timeout=30).json()["limits"]["max_iterations"]
+    page.fill("#job-form input[name=episodes]", "0")
+    page.fill("#job-form input[name=iterations]", "10000000")
+    page.fill("#job-form input[name=seed]", "")
+    page.click("#submit-job")
+    page.wait_for_function("document.querySelector('#job-form [data-error-for=seed]').textContent.length > 0")
+    assert "greater than or equal to 1" in page.text_content("#job-form [data-error-for=episodes]")
+    assert str(limit) in page.text_content("#job-form [data-error-for=iterations]")
+    # One limit everywhere: the inspector says the same number.
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_function("document.querySelector('#episode-form input[name=iterations]').max !== ''")
+    page.fill("#episode-form input[name=iterations]", "1000000")
+    page.click("#create-episode")
+    page.wait_for_function("document.querySelector('[data-error-for=\"settings.iterations\"]').textContent.length > 0")
+    assert str(limit) in page.text_content("[data-error-for='settings.iterations']")
+    shot(page, "inspector-limits.png")
+
+
+def test_jobs_can_be_labelled_and_deleted(server, page):
+    job = httpx.post(f"{server.url}/api/jobs", json={"planners": ["heuristic"], "lams": [7.0], "episodes": 1}).json()
+    page.goto(server.url + "/#/jobs")
+    row = f"#jobs-table tr[data-job='{job['id']}']"
+    page.wait_for_selector(f"{row} .status-done", timeout=60_000)
+    page.once("dialog", lambda d: d.accept("baseline sweep"))
+    page.click(f"{row} button[data-act=label]")
+    page.wait_for_function(f"document.querySelector(\"{row} .label\").textContent === 'baseline sweep'")
+    shot(page, "jobs-labelled.png")
+    page.once("dialog", lambda d: d.accept())
+    page.click(f"{row} button[data-act=delete]")
+    page.wait_for_selector(row, state="detached")
+    assert httpx.get(f"{server.url}/api/jobs/{job['id']}").status_code == 404

@@ -1,0 +1,463 @@
+// The episode inspector page (#/inspector, #/episode/<id>): create or reopen an episode, step it, travel back over
+// the steps taken (the server keeps each step: server/history.py), draw its scene, tree, values and belief.
+import { $, fmt, rgb, aggColor } from "./dom.js";
+import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
+import { drawScene } from "./scene_canvas.js";
+import { TreeExplorer } from "./tree_explorer.js";
+import { drawParameters } from "./belief_params.js";
+import { Compare } from "./compare.js";
+
+const STEP_CHUNK = 25; // steps per request when running to the end
+const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
+
+export const Inspector = {
+  id: null,
+  episode: null,
+  actionNames: [],
+  history: [], // HistoryStepOut per step taken (0: the initial scene)
+  firstHardBrake: null,
+  view: null, // the step on screen
+  scene: null,
+  belief: null,
+  playing: false,
+  busy: false,
+  loadSeq: 0,
+
+  init() {
+    $("#episode-form").addEventListener("submit", (e) => { e.preventDefault(); this.create(); });
+    $("#compare-btn").addEventListener("click", () => this.compare());
+    $("#step-btn").addEventListener("click", () => this.forward());
+    $("#back-btn").addEventListener("click", () => this.show(this.view - 1));
+    $("#step10-btn").addEventListener("click", () => this.step(10));
+    $("#play-btn").addEventListener("click", () => this.togglePlay());
+    $("#jump-brake").addEventListener("click", () => this.jumpFirstHardBrake());
+    $("#jump-end").addEventListener("click", () => this.runToEnd());
+    $("#timeline").addEventListener("input", (e) => this.show(Number(e.target.value)));
+    for (const id of ["range", "show-rollouts", "show-tree", "show-particles"]) {
+      $("#" + id).addEventListener("change", () => this.draw());
+    }
+    document.addEventListener("keydown", (e) => this.onKey(e));
+    $("#scene").addEventListener("click", (e) => this.pickNode(e));
+    TreeExplorer.onSelect = (n) => { this.nodeCars = n.cars; this.draw(); };
+    $("#param-car").addEventListener("change", () => drawParameters(this.params, $("#param-car").value));
+    window.addEventListener("resize", () => this.draw());
+    applyLimits($("#episode-form"), ["EpisodeCreate", "PlannerSettingsIn"]);
+    this.draw();
+  },
+
+  // Space play/pause, → next step (plans a new one at the end), ← back, Home / End: first / last step taken.
+  onKey(e) {
+    if ($("#page-inspector").hidden || this.id === null) return;
+    const tag = (e.target && e.target.tagName) || "";
+    if (["INPUT", "SELECT", "TEXTAREA", "BUTTON"].includes(tag) && e.target.type !== "range") return;
+    const last = this.history.length - 1;
+    const keys = {
+      " ": () => this.togglePlay(),
+      ArrowRight: () => this.forward(),
+      ArrowLeft: () => this.show(this.view - 1),
+      Home: () => this.show(0),
+      End: () => this.show(last),
+    };
+    const act = keys[e.key];
+    if (!act) return;
+    e.preventDefault();
+    act();
+  },
+
+  setControls() {
+    const has = this.id !== null && this.episode;
+    const live = has && !this.episode.done;
+    const last = this.history.length - 1;
+    $("#step-btn").disabled = !has || this.busy || this.playing || (!live && this.view >= last);
+    $("#back-btn").disabled = !has || this.busy || this.playing || this.view <= 0;
+    $("#step10-btn").disabled = !live || this.busy || this.playing;
+    $("#jump-end").disabled = !live || this.busy || this.playing;
+    $("#jump-brake").disabled = !has || this.busy || this.playing || (this.episode.done && this.firstHardBrake === null);
+    $("#play-btn").disabled = !has || (!live && this.view >= last);
+    $("#play-btn").textContent = this.playing ? "Pause" : "Play";
+    const tl = $("#timeline");
+    tl.max = String(Math.max(last, 0));
+    tl.value = String(this.view ?? 0);
+    tl.disabled = !has || last < 1;
+    $("#timeline-label").textContent = has ? `step ${this.view} / ${last}` + (this.episode.done ? " (end)" : "") : "";
+  },
+
+  formBody() {
+    const f = $("#episode-form").elements;
+    return {
+      planner: f.planner.value,
+      lam: numOrNull(f.lam.value),
+      rho: numOrNull(f.rho.value),
+      plan_rho: numOrNull(f.plan_rho.value),
+      expansion: numOrNull(f.expansion.value),
+      plan_expansion: numOrNull(f.plan_expansion.value),
+      terminate_unsafe: f.terminate_unsafe.checked,
+      seed: numOrNull(f.seed.value) ?? "",
+      settings: {
+        iterations: numOrNull(f.iterations.value) ?? "",
+        depth: numOrNull(f.depth.value) ?? "",
+        collect_tree: true,
+        collect_rollouts: f.rollouts.checked,
+      },
+    };
+  },
+
+  // Show an episode's configuration in the form (an episode opened from a job shows the job's exact settings).
+  fillForm(cfg) {
+    const f = $("#episode-form").elements;
+    f.planner.value = cfg.planner;
+    for (const k of ["lam", "rho", "expansion", "plan_expansion", "seed", "iterations", "depth"]) f[k].value = cfg[k];
+    f.plan_rho.value = cfg.plan_rho ?? "";
+    f.terminate_unsafe.checked = !!cfg.terminate_unsafe;
+    f.rollouts.checked = !!cfg.collect_rollouts;
+  },
+
+  async create(body) {
+    const form = $("#episode-form");
+    clearErrors(form);
+    const early = body ? [] : limitErrors(form);
+    if (early.length) { showErrors(form, { errors: early }); return null; }
+    this.playing = false;
+    $("#create-episode").disabled = true;
+    try {
+      const ep = await api("POST", "/api/episodes", body || this.formBody());
+      location.hash = `#/episode/${ep.id}`; // the router opens it
+      return ep;
+    } catch (err) {
+      if (err instanceof ApiError) showErrors(form, err);
+      else $('[data-error-for="body"]', form).textContent = String(err);
+      return null;
+    } finally {
+      $("#create-episode").disabled = false;
+      this.setControls();
+    }
+  },
+
+  // Run the form's episode with each selected planner, side by side (compare.js).
+  async compare() {
+    const form = $("#episode-form");
+    clearErrors(form);
+    const planners = Array.from($("#compare-planners").selectedOptions).map((o) => o.value);
+    if (planners.length < 2) {
+      $('[data-error-for="body"]', form).textContent = "pick two or more planners to compare";
+      return;
+    }
+    try {
+      await Compare.create(this.formBody(), planners);
+    } catch (err) {
+      if (err instanceof ApiError) showErrors(form, err);
+      else $('[data-error-for="body"]', form).textContent = String(err);
+    }
+  },
+
+  // Open a live episode by id (#/episode/<id>): its configuration, the steps taken, and the latest step.
+  async open(id) {
+    if (id === this.id && this.episode) { this.setControls(); this.draw(); return; }
+    this.playing = false;
+    this.id = id;
+    this.episode = null;
+    this.history = [];
+    this.scene = null;
+    $("#episode-id").textContent = `episode ${id}`;
+    const rrd = `/api/episodes/${id}/recording.rrd`;
+    $("#rrd-link").href = rrd;
+    $("#rerun-link").href = "/rerun/?url=" + encodeURIComponent(location.origin + rrd);
+    $("#rrd-link").hidden = $("#rerun-link").hidden = false;
+    try {
+      this.episode = await api("GET", `/api/episodes/${id}`);
+      this.fillForm(this.episode.config);
+      await this.loadHistory();
+      await this.show(this.history.length - 1);
+      $("#inspector-error").textContent = "";
+    } catch (err) {
+      this.id = null;
+      $("#episode-id").textContent = "";
+      $("#rrd-link").hidden = $("#rerun-link").hidden = true;
+      $("#inspector-error").textContent = err.status === 404
+        ? `episode ${id} is gone (deleted, evicted or the server restarted): create a new one`
+        : err.message;
+      this.draw();
+    }
+    this.setControls();
+    LiveList.refresh();
+  },
+
+  async loadHistory() {
+    const h = await api("GET", `/api/episodes/${this.id}/history`);
+    this.history = h.steps;
+    this.firstHardBrake = h.first_hard_brake;
+    this.actionNames = h.action_names;
+  },
+
+  // Show step k of the steps taken: its scene (with the tree while the server keeps it) and belief; no planning.
+  async show(k) {
+    if (this.id === null || !this.history.length) return;
+    k = Math.max(0, Math.min(this.history.length - 1, k));
+    const seq = ++this.loadSeq;
+    const id = this.id;
+    const t0 = performance.now();
+    const [scene, belief, params] = await Promise.all([
+      api("GET", `/api/episodes/${id}/history/${k}/scene?max_segments=12000`),
+      api("GET", `/api/episodes/${id}/history/${k}/belief`),
+      api("GET", `/api/episodes/${id}/history/${k}/parameters`),
+    ]);
+    if (seq !== this.loadSeq || id !== this.id) return;
+    const moved = k !== this.view;
+    if (moved) {
+      this.picked = null;
+      this.nodeCars = null;
+      $("#node-detail").textContent = "click a value circle to see its tree node";
+    }
+    this.view = k;
+    this.scene = scene;
+    this.belief = belief;
+    this.params = params;
+    this.draw();
+    this.drawMetrics();
+    this.drawBeliefs();
+    drawParameters(params, $("#param-car").value);
+    if (moved || TreeExplorer.episode !== id) TreeExplorer.show(id, k, scene.has_tree);
+    this.setControls();
+    if (k === this.history.length - 1) LiveList.refresh();
+    $("#scene").dataset.redrawMs = String(Math.round(performance.now() - t0));
+  },
+
+  // A click near a value circle shows that action node: depth, action, visits, mean value.
+  pickNode(e) {
+    const s = this.scene;
+    if (!s || !this.hits || !this.hits.length) return;
+    const r = e.target.getBoundingClientRect();
+    const x = e.clientX - r.left, y = e.clientY - r.top;
+    let best = null, bestD = PICK_RADIUS_PX ** 2;
+    for (const [hx, hy, i] of this.hits) {
+      const d = (hx - x) ** 2 + (hy - y) ** 2;
+      if (d <= bestD) { best = i; bestD = d; }
+    }
+    this.picked = best;
+    const box = $("#node-detail");
+    if (best === null) { box.textContent = "click a value circle to see its tree node"; box.dataset.node = ""; }
+    else {
+      const names = this.actionNames;
+      box.innerHTML = `<b>node ${s.value_node[best]}</b> · depth ${s.value_depth[best]} · action ` +
+        `${names[s.value_action[best]] ?? s.value_action[best]} · visits ${s.value_visits[best]} · ` +
+        `mean value ${fmt(s.value[best], 3)}`;
+      box.dataset.node = String(s.value_node[best]);
+      TreeExplorer.select(s.value_node[best]);
+    }
+    this.draw();
+  },
+
+  forward() {
+    if (this.view < this.history.length - 1) return this.show(this.view + 1);
+    return this.step(1);
+  },
+
+  async step(n) {
+    if (this.busy || this.id === null || !this.episode || this.episode.done) return;
+    this.busy = true;
+    this.setControls();
+    try {
+      const out = await api("POST", `/api/episodes/${this.id}/step`, { n });
+      this.applySteps(out);
+      await this.loadHistory();
+      await this.show(this.history.length - 1);
+      $("#inspector-error").textContent = "";
+    } catch (err) {
+      this.playing = false;
+      $("#inspector-error").textContent = err.message;
+    } finally {
+      this.busy = false;
+      if (this.episode && this.episode.done) this.playing = false;
+      this.setControls();
+    }
+  },
+
+  applySteps(out) {
+    this.episode.done = out.done;
+    this.episode.terminal = out.terminal;
+    this.episode.record = out.record;
+    this.episode.steps = out.record.steps;
+  },
+
+  // Play (without drawing each step) until `stop(step)` holds or the episode ends; then show the step it names.
+  async runUntil(stop) {
+    if (this.busy) return;
+    this.busy = true;
+    this.setControls();
+    try {
+      while (!this.episode.done) {
+        const out = await api("POST", `/api/episodes/${this.id}/step`, { n: stop ? 1 : STEP_CHUNK });
+        this.applySteps(out);
+        $("#timeline-label").textContent = `playing… step ${out.record.steps}`;
+        if (stop && out.steps.some(stop)) break;
+      }
+      await this.loadHistory();
+    } catch (err) {
+      $("#inspector-error").textContent = err.message;
+    } finally {
+      this.busy = false;
+    }
+  },
+
+  async runToEnd() {
+    await this.runUntil(null);
+    await this.show(this.history.length - 1);
+  },
+
+  async jumpFirstHardBrake() {
+    if (this.firstHardBrake === null && !this.episode.done) await this.runUntil((s) => s.hard_brakes > 0);
+    if (this.firstHardBrake !== null) await this.show(this.firstHardBrake);
+    else $("#inspector-error").textContent = "no hard brake in this episode";
+    this.setControls();
+  },
+
+  togglePlay() {
+    this.playing = !this.playing;
+    this.setControls();
+    if (this.playing) this.playLoop();
+  },
+
+  // Play forward: through the steps already taken, then planning new ones until the end.
+  async playLoop() {
+    while (this.playing && this.episode && (!this.episode.done || this.view < this.history.length - 1)) {
+      const t0 = performance.now();
+      await this.forward();
+      const wait = Number($("#speed").value) - (performance.now() - t0);
+      if (wait > 0) await new Promise((r) => setTimeout(r, wait));
+    }
+    this.playing = false;
+    this.setControls();
+  },
+
+  // ---- scene canvas (scene_canvas.js) ----
+  draw() {
+    const canvas = $("#scene");
+    if (!canvas || $("#page-inspector").hidden) return;
+    const out = drawScene(canvas, this.scene, {
+      range: Number($("#range").value),
+      showTree: $("#show-tree").checked,
+      showRollouts: $("#show-rollouts").checked,
+      showParticles: $("#show-particles").checked,
+      picked: this.picked,
+      nodeCars: this.nodeCars,
+    });
+    this.hits = out.hits;
+  },
+
+  drawMetrics() {
+    const ep = this.episode;
+    const r = ep.record || {};
+    const h = this.history[this.view] || {};
+    const d = h.decision;
+    const last = this.history.length - 1;
+    const rows = [
+      ["planner", ep.config.planner],
+      ["step", this.view === last ? `${this.view}` : `${this.view} of ${last} (going back)`],
+      ["distance", `${fmt(h.distance, 1)} m`],
+      ["ego speed", `${fmt(h.ego_speed, 2)} m/s`],
+      ["ego lane", fmt(h.ego_lane, 2)],
+      ["action to here", h.action_name ?? "–"],
+      ["reward", h.action_name ? fmt(h.reward, 2) : "–"],
+      ["hard brakes on this step", h.hard_brakes],
+      ["plan time", d ? `${fmt(d.plan_ms, 1)} ms (${d.iterations} it, ${d.n_nodes} nodes)` : "–"],
+      ["mean plan time", `${fmt(r.mean_plan_ms, 1)} ms`],
+      ["hard brakes (episode)", r.hard_brakes],
+      ["unsafe (episode)", r.unsafe ? "yes" : "no"],
+      ["min speed", `${fmt(r.min_speed, 2)} m/s`],
+      ["steps taken", ep.steps],
+      ["terminal", ep.done ? `${ep.terminal} (${r.success ? "success" : "failure"})` : "running"],
+    ];
+    $("#metrics").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${v ?? "–"}</td></tr>`).join("");
+    $("#metrics").dataset.steps = String(ep.steps);
+    $("#metrics").dataset.terminal = ep.terminal || "";
+    $("#metrics").dataset.view = String(this.view);
+    const q = $("#qtable");
+    // The heuristic does not search: no root values to show.
+    const searched = d && d.n.some((x) => x > 0);
+    $("#qcard").hidden = !!d && !searched;
+    if (!d) { q.innerHTML = '<tr><td class="muted">no decision yet (step 0)</td></tr>'; return; }
+    if (!searched) return;
+    const names = this.actionNames;
+    const vals = d.q.filter((v) => v !== null);
+    const lo = Math.min(...vals, 0);
+    const hi = Math.max(...vals, 1e-9);
+    let html = "<tr><th>action</th><th>Q</th><th>visits</th><th></th></tr>";
+    d.q.forEach((v, a) => {
+      if (v === null && !d.n[a]) return;
+      const w = v === null ? 0 : Math.round(60 * (v - lo) / (hi - lo || 1));
+      html += `<tr class="${a === d.action ? "chosen" : ""}"><td>${names[a]}</td><td>${fmt(v, 3)}</td>` +
+        `<td>${d.n[a]}</td><td><span class="qbar" style="width:${w}px"></span></td></tr>`;
+    });
+    q.innerHTML = html;
+  },
+
+  drawBeliefs() {
+    const b = this.belief;
+    const box = $("#beliefs");
+    box.innerHTML = "";
+    $("#belief-kind").textContent = b.kind === "none" ? "(this planner keeps no belief: true values only)" : `(${b.kind} filter)`;
+    for (const car of b.cars) {
+      const div = document.createElement("div");
+      div.className = "belief";
+      const col = aggColor(car.true_aggressiveness);
+      const mean = car.mean_aggressiveness;
+      div.innerHTML = `<div class="title"><span class="swatch" style="background:${rgb(col)}"></span>` +
+        `car #${car.id} · true ${fmt(car.true_aggressiveness, 2)}` +
+        (mean !== null && mean !== undefined ? ` · mean ${fmt(mean, 2)} ± ${fmt(car.std_aggressiveness, 2)}` : "") +
+        "</div>";
+      if (!car.histogram && b.kind !== "none") {
+        div.insertAdjacentHTML("beforeend", '<p class="muted small untracked">just entered: no particles yet ' +
+          "(its belief is the prior until the next update)</p>");
+        box.appendChild(div);
+        continue;
+      }
+      const cv = document.createElement("canvas");
+      cv.width = 420; cv.height = 180;
+      div.appendChild(cv);
+      box.appendChild(div);
+      const g = cv.getContext("2d");
+      g.scale(2, 2);
+      const W = 210, Hh = 90, pad = 12;
+      const X = (u) => pad + u * (W - 2 * pad);
+      g.strokeStyle = "#444"; g.beginPath(); g.moveTo(pad, Hh - 14); g.lineTo(W - pad, Hh - 14); g.stroke();
+      g.fillStyle = "#8d96a3"; g.font = "9px sans-serif";
+      g.fillText("timid 0", pad - 4, Hh - 3); g.fillText("1 aggressive", W - pad - 50, Hh - 3);
+      if (car.histogram) {
+        const wts = car.histogram.weights, edges = car.histogram.edges;
+        const top = Math.max(...wts, 1e-9);
+        for (let k = 0; k < wts.length; k++) {
+          const h = (Hh - 24) * wts[k] / top;
+          const mid = (edges[k] + edges[k + 1]) / 2;
+          g.fillStyle = rgb(aggColor(mid), 0.9);
+          g.fillRect(X(edges[k]) + 0.5, Hh - 14 - h, X(edges[k + 1]) - X(edges[k]) - 1, h);
+        }
+        if (mean !== null && mean !== undefined) {
+          g.setLineDash([3, 2]); g.strokeStyle = "#d0d0d0";
+          g.beginPath(); g.moveTo(X(mean), 6); g.lineTo(X(mean), Hh - 14); g.stroke(); g.setLineDash([]);
+        }
+      }
+      g.strokeStyle = "#ffffff"; g.lineWidth = 2;
+      g.beginPath(); g.moveTo(X(car.true_aggressiveness), 4); g.lineTo(X(car.true_aggressiveness), Hh - 14); g.stroke();
+    }
+    if (!b.cars.length) box.innerHTML = '<p class="muted">no other cars in the scene</p>';
+  },
+};
+
+// The live episodes on the server (GET /api/episodes), newest use first: a link back to each.
+window.__inspector = Inspector; // for the browser tests (hit points of the value circles)
+
+export const LiveList = {
+  async refresh() {
+    const box = $("#live-episodes");
+    try {
+      const out = await api("GET", "/api/episodes");
+      const items = out.episodes.slice().reverse().map((e) =>
+        `<li data-episode="${e.id}" class="${e.id === Inspector.id ? "current" : ""}">` +
+        `<a href="#/episode/${e.id}">${e.planner} · seed ${e.seed} · ${e.steps} steps` +
+        `${e.done ? ` · ${e.terminal}` : ""}</a> <span class="muted small">${e.id}</span></li>`);
+      box.innerHTML = items.join("") || '<li class="muted">none yet</li>';
+    } catch (err) {
+      box.innerHTML = `<li class="form-error">${err.message}</li>`;
+    }
+  },
+};
