@@ -1,8 +1,8 @@
 """Belief per parameter (SPEC §6): each car's weighted particle histogram of every one of the 8 IDM/MOBIL parameters
 (and of the aggressiveness), over that parameter's range of the planner's Θ, next to the true value.
 
-:func:`histogram` has the name and signature of the belief protocol's ``histogram(c, param, bins)`` method agreed
-with the core refactor (issue 12 item 2); until core's beliefs carry it, this function reads the particles itself.
+:func:`histogram` is the belief protocol's ``histogram(c, param, bins)`` (core.filters, issue 12 item 2) with the
+API's errors; the particle values come from the protocol too (``car_aggressiveness``).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from core import params as P
-from core.copula import aggressiveness, theta_to_u
+from core.copula import theta_to_u
 from core.state import State
 
 AGGRESSIVENESS = "aggressiveness"
@@ -31,20 +31,8 @@ def _weights(belief: Any, c: int) -> np.ndarray | None:
 def _values(belief: Any, c: int, param: str) -> np.ndarray:
     """Each particle's value of `param` for car slot c."""
     if param == AGGRESSIVENESS:
-        if getattr(belief, "kind", "") == "aggressiveness":
-            return np.asarray(belief.u[c], dtype=np.float64)
-        return aggressiveness(np.asarray(belief.theta[c]), belief.settings)
+        return np.asarray(belief.car_aggressiveness(c), dtype=np.float64)
     return np.asarray(belief.theta[c][:, P.THETA_NAMES.index(param)], dtype=np.float64)
-
-
-def param_range(belief: Any, param: str) -> tuple[float, float]:
-    """The histogram range of `param`: its bounds under the planner's Θ (expansion factor included), [0, 1] for the
-    aggressiveness."""
-    if param == AGGRESSIVENESS:
-        return 0.0, 1.0
-    lo, hi = belief.settings.theta_bounds()
-    k = P.THETA_NAMES.index(param)
-    return float(min(lo[k], hi[k])), float(max(lo[k], hi[k]))
 
 
 def histogram(belief: Any, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]:
@@ -53,12 +41,9 @@ def histogram(belief: Any, c: int, param: str, bins: int) -> tuple[np.ndarray, n
     ValueError for an unknown parameter; LookupError when the filter does not track slot c."""
     if param not in PARAMETERS:
         raise ValueError(f"param: unknown parameter {param!r}; choose from {', '.join(PARAMETERS)}")
-    w = _weights(belief, c)
-    if w is None:
+    if _weights(belief, c) is None or not belief.tracks(c):
         raise LookupError(c)
-    lo, hi = param_range(belief, param)
-    values = np.clip(_values(belief, c, param), lo, hi)
-    return np.histogram(values, bins=bins, range=(lo, hi), weights=w)
+    return belief.histogram(c, param, bins)
 
 
 def car_parameters(belief: Any, state: State, c: int, bins: int) -> dict[str, Any]:

@@ -317,7 +317,7 @@ class ParticleBelief:
             k = P.THETA_NAMES.index(param)
             a, b = (float(v[k]) for v in self.settings.theta_bounds())
             lo, hi = min(a, b), max(a, b)
-            values = self.theta[c, :, k] if self.tracks(c) else np.zeros(0)
+            values = np.clip(self.theta[c, :, k], lo, hi) if self.tracks(c) else np.zeros(0)
         w = self._normalised(c)
         if w is None:
             return np.zeros(bins), np.linspace(lo, hi, bins + 1)

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from core.copula import aggressiveness, theta_to_u
+from core.copula import aggressiveness
 from core.settings import ModelSettings
 from core.state import State
 from server.views.scene_colors import agg_colors
@@ -47,15 +47,13 @@ def belief_particles(
 ) -> ParticleSet:
     """Subsample each tracked car's weighted particles (systematic resampling with a fixed offset: deterministic).
 
-    `belief` is a core.filters.Belief (``ids``, ``weights`` (C, M), ``theta`` (C, M, 8), ``u`` (C, M) for the
-    aggressiveness filter, ``kind``) or None.  Cars whose filter tracks another id than the state's are skipped.
+    `belief` is a core.filters.Belief (its ``weights`` (C, M) and ``car_aggressiveness(c)``) or None.  Cars whose
+    filter tracks another id than the state's are skipped.
     """
-    if belief is None or not hasattr(belief, "weights") or not hasattr(belief, "ids"):
+    if belief is None:
         return ParticleSet.empty()
     ids = np.asarray(belief.ids)
     weights = np.asarray(belief.weights)
-    kind = str(getattr(belief, "kind", ""))
-    b_settings = getattr(belief, "settings", settings)
     slots, aggs, ws = [], [], []
     car_slot, car_mean, car_std, car_true = [], [], [], []
     state_ids = state.ids
@@ -69,11 +67,7 @@ def belief_particles(
         if not np.isfinite(total) or total <= 0.0:
             continue
         w = w / total
-        if kind == "aggressiveness" and hasattr(belief, "u"):
-            a = np.asarray(belief.u[c], dtype=np.float64)
-        else:
-            a = theta_to_u(np.asarray(belief.theta[c]), b_settings).mean(axis=-1)
-        a = np.clip(a, 0.0, 1.0)
+        a = np.clip(np.asarray(belief.car_aggressiveness(c), dtype=np.float64), 0.0, 1.0)
         mean = float(w @ a)
         std = float(np.sqrt(max(float(w @ (a - mean) ** 2), 0.0)))
         cdf = np.cumsum(w)
@@ -97,7 +91,7 @@ def belief_particles(
         np.array(car_mean),
         np.array(car_std),
         np.array(car_true),
-        kind,
+        str(belief.kind),
     )
 
 
