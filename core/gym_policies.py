@@ -91,7 +91,7 @@ class PlannerPolicy:
         self._model = LaneChangeModel(self.plan_model_settings(info["settings"]))
         self._streams = EpisodeStreams.from_seed(int(info["seed"]))
         self._planner = make_planner(self.planner_name, self._model, self.settings)
-        kind = getattr(self._planner, "belief_kind", None)
+        kind = self._planner.belief_kind
         self._belief = None
         if kind is not None:
             self._belief = make_belief(kind, self._model.settings, obs, self._streams.filter)
@@ -102,10 +102,8 @@ class PlannerPolicy:
         if info["steps"] == 0 or self._model is None:
             self._start(info, state)
         elif self._belief is not None and self._prev is not None:
-            _, acc, lat = self._model.actions(self._prev)
-            a = int(info["action"])
-            self._belief.update(self._prev, float(acc[a]), int(lat[a]), state, self._streams.filter)  # type: ignore[union-attr]
-        view = core_true_state(info) if getattr(self._planner, "needs_true_state", False) else state
+            self._belief.update(self._prev, int(info["action"]), state, self._streams.filter)
+        view = core_true_state(info) if self._planner.needs_true_state else state
         decision = self._planner.plan(view, self._belief, self._streams.planner)  # type: ignore[union-attr]
         self.last_decision = decision
         self._prev = state
