@@ -372,3 +372,23 @@ def test_jobs_can_be_labelled_and_deleted(server, page):
     page.click(f"{row} button[data-act=delete]")
     page.wait_for_selector(row, state="detached")
     assert httpx.get(f"{server.url}/api/jobs/{job['id']}").status_code == 404
+
+
+def test_jobs_form_presets_come_from_the_server(server, page):
+    """The jobs form fills a study's grid from GET /api/presets (jobs/spec.py), not from a copy in the UI."""
+    from jobs.spec import PRESETS
+
+    page.goto(server.url + "/#/jobs")
+    page.wait_for_function("document.querySelector('#job-form') !== null")
+    for study in ("pareto", "correlation-robustness", "custom"):
+        page.select_option("select[name=study]", study)
+        want = ", ".join(f"{v:g}" for v in PRESETS[study]["lams"])
+        page.wait_for_function(
+            "w => document.querySelector('#job-form').elements.lams.value === w", arg=want, timeout=10_000
+        )
+        plan_rhos = PRESETS[study]["plan_rhos"]
+        got = page.eval_on_selector("#job-form", "f => f.elements.plan_rhos.value")
+        assert got == (", ".join(f"{v:g}" for v in plan_rhos) if plan_rhos else "")
+        assert page.eval_on_selector("#job-form", "f => f.elements.planners.value") == ", ".join(
+            PRESETS[study]["planners"]
+        )

@@ -2,25 +2,19 @@
 import { $ } from "./dom.js";
 import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
 
-const PRESETS = {
-  custom: { planners: "heuristic", lams: "1, 2", rhos: "0", plan_rhos: "", expansions: "1", episodes: 20 },
-  pareto: {
-    planners: "omniscient, assume-normal, naive-mdp, mean-state-mdp, qmdp, pomcpow",
-    lams: "0.5, 1, 2, 4, 8", rhos: "0, 1, 0.75", plan_rhos: "", expansions: "1", episodes: 50,
-  },
-  correlation: {
-    planners: "qmdp, pomcpow, mean-state-mdp, assume-normal, omniscient",
-    lams: "0", rhos: "0, 0.2, 0.4, 0.6, 0.8, 1", plan_rhos: "", expansions: "1", episodes: 50,
-  },
-  "correlation-robustness": {
-    planners: "pomcpow, qmdp", lams: "0", rhos: "0, 0.2, 0.4, 0.6, 0.8, 1", plan_rhos: "0, 1", expansions: "1",
-    episodes: 50,
-  },
-  "domain-robustness": {
-    planners: "omniscient, assume-normal, naive-mdp, mean-state-mdp, qmdp, pomcpow", lams: "0", rhos: "0.75",
-    plan_rhos: "", expansions: "0.2, 0.4, 0.6, 0.8, 1, 1.2, 1.4, 1.6, 1.8, 2", episodes: 50,
-  },
-};
+// The study grids come from GET /api/presets (jobs/spec.py, their one home); the episode counts are the UI's own
+// (small, for sweeps started from the browser).
+const UI_EPISODES = { custom: 20 };
+const UI_EPISODES_DEFAULT = 50;
+let PRESETS = {};
+
+function presetFields(p) {
+  const list = (xs) => (xs ? xs.join(", ") : "");
+  return {
+    planners: list(p.planners), lams: list(p.lams), rhos: list(p.rhos), plan_rhos: list(p.plan_rhos),
+    expansions: list(p.expansions), episodes: UI_EPISODES[p.study] ?? UI_EPISODES_DEFAULT,
+  };
+}
 
 function parseList(text, numeric) {
   const t = String(text || "").trim();
@@ -40,24 +34,36 @@ const escapeHtml = (t) => String(t).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt
 
 export const Jobs = {
   timer: null,
+  touched: false,
   lastKey: null,
 
   init() {
     const form = $("#job-form");
     form.elements.study.addEventListener("change", () => this.applyPreset());
-    form.addEventListener("input", () => this.estimate());
+    form.addEventListener("input", () => { this.touched = true; this.estimate(); });
     form.addEventListener("submit", (e) => { e.preventDefault(); this.submit(); });
     applyLimits(form, ["JobCreate"]);
     $("#jobs-table tbody").addEventListener("click", (e) => {
       const btn = e.target.closest("button[data-act]");
       if (btn) this.act(btn);
     });
-    this.applyPreset();
+    this.loadPresets();
+  },
+
+  async loadPresets() {
+    try {
+      const body = await api("GET", "/api/presets");
+      PRESETS = Object.fromEntries(body.presets.map((p) => [p.study, presetFields(p)]));
+    } catch (e) {
+      return; // the fields keep what the page has; a study's grid is still filled in by the server
+    }
+    if (!this.touched) this.applyPreset(); // never overwrite what the user typed meanwhile
   },
 
   applyPreset() {
     const f = $("#job-form").elements;
     const p = PRESETS[f.study.value] || PRESETS.custom;
+    if (!p) return; // presets not loaded yet
     for (const k of ["planners", "lams", "rhos", "plan_rhos", "expansions", "episodes"]) f[k].value = p[k];
     this.estimate();
   },
