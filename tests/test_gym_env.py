@@ -169,14 +169,12 @@ def test_render_rgb_array_draws_the_scene() -> None:
     assert plain.render() is None
 
 
-def test_render_colours_match_the_views_scene() -> None:
-    """core.topdown restates the views' colours (core may not import server); both must stay equal."""
+def test_render_colours_are_the_views_scene() -> None:
+    """The views draw with core.topdown's colours and road geometry (one home; core may not import server)."""
     import core.topdown as top
-    from server.views import scene
+    from server.views import scene_colors, scene_road
 
-    for name in ("EGO_COLOR", "TIMID_COLOR", "AGGRESSIVE_COLOR", "UNKNOWN_COLOR"):
-        assert np.array_equal(getattr(top, name), getattr(scene, name)), name
-    for name in ("LANE_WIDTH", "CAR_WIDTH", "DASH_LENGTH", "DASH_PERIOD"):
-        assert getattr(top, name) == getattr(scene, name), name
-    agg = np.array([0.0, 0.3, 1.0, np.nan])
-    assert np.array_equal(top.agg_colors(agg), scene.agg_colors(agg))
+    for name in ("EGO_COLOR", "TIMID_COLOR", "AGGRESSIVE_COLOR", "UNKNOWN_COLOR", "agg_colors"):
+        assert getattr(top, name) is getattr(scene_colors, name), name
+    for name in ("LANE_WIDTH", "CAR_WIDTH", "DASH_LENGTH", "DASH_PERIOD", "lane_to_m"):
+        assert getattr(top, name) is getattr(scene_road, name), name

@@ -5,17 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from core.settings import ModelSettings
+from core.topdown import CAR_WIDTH, DASH_LENGTH, DASH_PERIOD, LANE_WIDTH, lane_to_m
 
-LANE_WIDTH = 4.0
-CAR_WIDTH = 2.0
-DASH_LENGTH = 3.0
-DASH_PERIOD = 12.0
+__all__ = ["CAR_WIDTH", "DASH_LENGTH", "DASH_PERIOD", "LANE_WIDTH", "ROAD_MARGIN", "lane_to_m", "road_geometry"]
+
 ROAD_MARGIN = 60.0  # the road is drawn this far before and after the 100 m section
-
-
-def lane_to_m(lane: np.ndarray | float) -> np.ndarray:
-    """Lateral position in metres of a (fractional) lane index."""
-    return (np.asarray(lane, dtype=np.float64) - 1.0) * LANE_WIDTH
 
 
 def road_geometry(settings: ModelSettings, distance: float) -> tuple[tuple[float, float], np.ndarray, np.ndarray]:
