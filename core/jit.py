@@ -3,23 +3,30 @@ while the event loop keeps answering), numpy error model, strict IEEE arithmetic
 
 Numba's on-disk cache only notices edits to a kernel's own file, not to the kernels it inlines from other files, so
 the cache lives in a folder keyed by a hash of core/'s sources: any edit starts a fresh cache.  core/testing/ (the
-pure-Python oracles, no kernels) is left out of the key.
+oracles and the toy problems, which no production kernel depends on) is left out of the key, and so a kernel compiled
+for a type defined there (a toy problem's model, core.testing.toy) is never written to the cache either: it would go
+stale unnoticed when core/testing/ changes, and a production process loading the kernel's cache index would import
+core/testing/ to unpickle its signature (issue 12 item 5).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numba
 from numba import njit
+from numba.core.caching import FunctionCache
+from numba.core.dispatcher import Dispatcher
 
 _CORE = Path(__file__).resolve().parent
 
 
 _NOT_KEYED = ("testing",)
-"""Sub-packages of core/ whose sources no kernel depends on."""
+"""Sub-packages of core/ whose sources no production kernel depends on."""
+_NOT_CACHED_MODULES = tuple(f"{__package__}.{p}" for p in _NOT_KEYED)
 
 
 def _source_hash() -> str:
@@ -67,4 +74,33 @@ numba.config.CACHE_DIR = str(_DIR)
 # function of its seed alone (SPEC §8, common random numbers).
 FASTMATH = False
 
-kernel = njit(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH)
+KERNEL_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=FASTMATH)
+"""numba options of every kernel, and of the model overloads compiled into them (core.planners.models)."""
+
+
+def is_test_only(sig: tuple) -> bool:
+    """Whether a signature has an argument type defined in core/testing/ (a toy problem's model NamedTuple)."""
+    for t in sig:
+        cls = getattr(t, "instance_class", None)
+        if cls is not None and cls.__module__.startswith(_NOT_CACHED_MODULES):
+            return True
+    return False
+
+
+class _ProductionCache(FunctionCache):
+    """numba's on-disk cache of one kernel, for the production signatures only (is_test_only: compiled in the
+    process, never stored or loaded)."""
+
+    def load_overload(self, sig: tuple, target_context: object) -> object | None:
+        return None if is_test_only(sig) else super().load_overload(sig, target_context)
+
+    def save_overload(self, sig: tuple, data: object) -> None:
+        if not is_test_only(sig):
+            super().save_overload(sig, data)
+
+
+def kernel(fn: Callable) -> Dispatcher:
+    """Compile fn with KERNEL_OPTIONS, cached on disk (what njit(cache=True) does, with _ProductionCache)."""
+    disp = njit(**KERNEL_OPTIONS)(fn)
+    disp._cache = _ProductionCache(disp.py_func)  # the attribute Dispatcher.enable_caching sets
+    return disp

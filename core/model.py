@@ -15,6 +15,13 @@ from core.state import State
 from core.step import step_core
 
 
+class FreewayModel(NamedTuple):
+    """The freeway world as the compiled searches see it: its type picks the freeway's implementations of the
+    searches' model interface (core.planners.models), its field the planning variant."""
+
+    redraw: bool  # every car's behaviour redrawn from Θ before each step: the Naive MDP's model (OutcomeMDP)
+
+
 class StepResult(NamedTuple):
     """One transition's outcome (SPEC §5); an immutable record (a NamedTuple: cheap to create per step)."""
 
@@ -49,6 +56,10 @@ class LaneChangeModel:
 
     def initial_state(self, rng: np.random.Generator) -> State:
         return initial_state(self.settings, rng)
+
+    def search_model(self, redraw: bool = False) -> FreewayModel:
+        """The value the compiled searches plan in; `redraw`: the Naive MDP's behaviour redraw before each step."""
+        return FreewayModel(bool(redraw))
 
     def actions(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(legal mask, acceleration, effective lateral direction) of the ten actions."""

@@ -6,78 +6,96 @@ import numpy as np
 import pytest
 
 from core import params as P
-from core import toy
 from core.copula import aggressiveness
 from core.episode import Episode, EpisodeConfig
 from core.filters import make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
-from core.model import LaneChangeModel
+from core.model import FreewayModel, LaneChangeModel
 from core.planners import PLANNER_NAMES, PlannerSettings, make_planner
-from core.planners.dpw import dpw_search
-from core.planners.models import MODEL_CHAIN, MODEL_LANECHANGE_REDRAW, MODEL_TIGER
-from core.planners.pomcpow_kernel import pomcpow_search
 from core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
-from core.planners.search import root_of as search_root
 from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State
+from core.testing import toy
+from core.testing.toy import ChainMDP, TigerPOMDP
 
 SEARCH = ("omniscient", "assume-normal", "naive-mdp", "naive-mdp-terminal", "mean-state-mdp", "qmdp", "pomcpow")
 SMALL = dict(iterations=60, depth=12)
 
 
-def no_belief(c: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return np.zeros((c, 1, 8)), np.ones((c, 1)), np.zeros(c, dtype=np.bool_)
-
-
-def root_of(out: tuple) -> tuple[int, np.ndarray, np.ndarray]:
-    """The root decision of a compiled search's output (counts, nodes, actions, ...)."""
-    return search_root(out[1], out[2])
-
-
 def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
     """Greedy reward says action 0 (0.5); lookahead through the stochastic branch says action 1 (0.722)."""
-    pv = ModelSettings().vector()
-    s, m = toy.chain_state()
+    problem = ChainMDP()
+    planner = make_planner("omniscient", problem, PlannerSettings(iterations=3000, depth=3, c=0.5))
     for seed in range(3):
-        out = dpw_search(
-            MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, False, *no_belief(), False
-        )
-        action, q, _ = root_of(out)
-        assert action == 1
-        assert q[0] == pytest.approx(0.5)
-        assert 0.5 < q[1] <= 0.95 * 1.0 + 1e-9, "UCB exploration below the root only biases Q(A, 1) down"
+        rng = np.random.default_rng(seed)
+        d = planner.plan(problem.initial_state(rng), None, rng)
+        assert d.action == 1
+        assert d.q[0] == pytest.approx(toy.CHAIN_QUIT_REWARD)
+        assert 0.5 < d.q[1] <= 0.95 * 1.0 + 1e-9, "UCB exploration below the root only biases Q(A, 1) down"
+        assert np.isnan(d.q[toy.CHAIN_ACTIONS :]).all(), "only the chain's two actions are expanded"
+
+
+def test_chain_mdp_episodes_through_the_model_interface() -> None:
+    """Planning and stepping through the same interface as the freeway: the planner's action 1 earns 0.7 x 1.0 on
+    average (B, then action 0) or 0.2 (C, then action 1), so a mean two-step return near 0.76 (n = 40)."""
+    problem = ChainMDP()
+    planner = make_planner("omniscient", problem, PlannerSettings(iterations=3000, depth=3, c=0.5))
+    rng = np.random.default_rng(7)
+    returns = []
+    for _ in range(40):
+        s = problem.initial_state(rng)
+        total = 0.0
+        for _ in range(3):
+            r = problem.step(s, planner.plan(s, None, rng).action, rng)
+            total += r.reward
+            s = r.state
+            if r.terminal:
+                break
+        assert r.terminal == "lane"
+        returns.append(total)
+    assert 0.6 < np.mean(returns) <= 1.0
+    with pytest.raises(ValueError, match="not legal"):
+        problem.step(problem.initial_state(rng), 2, rng)
 
 
 @pytest.mark.parametrize("confident", [False, True])
 def test_pomcpow_tiger(confident: bool) -> None:
     """Uniform belief: listen; tiger surely behind the left door: open the right one."""
-    pv = ModelSettings().vector()
-    s, m = toy.tiger_state()
-    theta = np.zeros((2, 2, 8))
-    theta[1, 1, 0] = 1.0  # particle 1: tiger right
-    w = np.array([[1.0, 1.0], [1.0, 0.0] if confident else [0.5, 0.5]])
-    tracked = np.array([False, True])
-    out = pomcpow_search(
-        MODEL_TIGER,
-        s,
-        m,
-        pv,
-        np.random.default_rng(1),
-        3000,
-        5,
-        10.0,
-        4.5,
-        0.1,
-        theta,
-        np.cumsum(w, axis=1),
-        tracked,
-        False,
-        30000,
-    )
-    action, _, _ = root_of(out)
-    assert action == (2 if confident else 0)
+    problem = TigerPOMDP()
+    planner = make_planner("pomcpow", problem, PlannerSettings(iterations=3000, depth=5, c=10.0))
+    rng = np.random.default_rng(1)
+    obs = problem.initial_state(rng).observation()
+    d = planner.plan(obs, toy.TigerBelief(p_left=1.0 if confident else 0.5), rng)
+    assert d.action == (toy.TIGER_OPEN_RIGHT if confident else toy.TIGER_LISTEN)
+
+
+def test_tiger_listens_until_sure_then_escapes() -> None:
+    """Plan, step, update the belief with the action and the next observation (the episode loop): POMCPOW listens
+    until its belief is firm and then opens the other door, escaping far more often than the 50 % of guessing."""
+    problem = TigerPOMDP()
+    planner = make_planner("pomcpow", problem, PlannerSettings(iterations=1000, depth=5, c=10.0))
+    rng = np.random.default_rng(2)
+    escaped = 0
+    n = 12
+    for _ in range(n):
+        s = problem.initial_state(rng)
+        belief = toy.TigerBelief()
+        for _ in range(10):
+            obs = s.observation()
+            p_left = belief.p_left
+            a = planner.plan(obs, belief, rng).action
+            r = problem.step(s, a, rng)
+            belief.update(obs, a, r.state.observation(), rng)
+            if a != toy.TIGER_LISTEN:
+                assert abs(p_left - 0.5) > 0.3, "a door is opened only on a firm belief"
+                assert a == (toy.TIGER_OPEN_RIGHT if p_left > 0.5 else toy.TIGER_OPEN_LEFT)
+                assert belief.p_left == 0.5, "an opened door starts over"
+                escaped += r.reward == toy.TIGER_ESCAPE_REWARD
+                break
+            s = r.state
+    assert escaped >= 10
 
 
 def busy_state(seed: int = 5, rho: float = 0.0):
@@ -256,8 +274,8 @@ def test_planners_are_built_from_their_table_rows(rho: float) -> None:
         assert p.name == spec.name and p.needs_true_state == spec.needs_true_state
         assert p.belief_kind == spec.belief.kind(model.settings)
         assert (p.belief_kind is None) == (spec.belief is BeliefRule.NONE)
-        if spec.search is Search.DPW:
-            assert (p.model_id == MODEL_LANECHANGE_REDRAW) == spec.model.redraw
+        if spec.search is not Search.NONE:
+            assert p.search_model == FreewayModel(redraw=spec.model.redraw)
     assert [v.name for v in VARIANTS if v.needs_true_state] == ["omniscient"]
     assert {v.name for v in VARIANTS if v.model.redraw} == {"naive-mdp", "naive-mdp-terminal"}
 

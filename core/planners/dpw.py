@@ -3,6 +3,8 @@ named arrays."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from core import params as P
@@ -25,7 +27,7 @@ from core.planners.search import (
 
 @kernel
 def dpw_search(
-    model: int,
+    model: NamedTuple,
     root: np.ndarray,
     root_meta: np.ndarray,
     pv: np.ndarray,
@@ -46,7 +48,8 @@ def dpw_search(
     At an action node a new child state is sampled while #children <= k N^alpha, otherwise an existing child is
     picked uniformly at random; every legal action is expanded at once and new leaves are valued by a rollout.
     With root_from_belief each iteration starts from the root with every car's behaviour drawn from the belief
-    (QMDP: fully observable below the root); the model id decides the transition (the Naive MDP's redraws).
+    (QMDP: fully observable below the root); the model (core.planners.models) decides the transition (the Naive
+    MDP's redraws).
     """
     NF, C = root.shape
     ns_cap = iterations + 1

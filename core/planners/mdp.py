@@ -12,7 +12,6 @@ from core.filters.belief import Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
 from core.planners.dpw import dpw_search
-from core.planners.models import MODEL_LANECHANGE, MODEL_LANECHANGE_REDRAW
 from core.planners.registry import PlannerVariant, Root
 from core.planners.search import belief_arrays, make_decision, tree_record
 from core.state import State
@@ -28,7 +27,7 @@ class DPWPlanner:
         self.model = model
         self.settings = settings
         self.pv = spec.planning_vector(model.settings)
-        self.model_id = MODEL_LANECHANGE_REDRAW if spec.model.redraw else MODEL_LANECHANGE
+        self.search_model = model.search_model(spec.model.redraw)
         self.needs_true_state = spec.needs_true_state
         self.belief_kind = spec.belief.kind(model.settings)
 
@@ -54,7 +53,7 @@ class DPWPlanner:
         from_belief = self.spec.root is Root.BELIEF_DRAW
         bt, bc, tr = belief_arrays(belief if from_belief else None, root.capacity)
         counts, nodes, acts, ro = dpw_search(
-            self.model_id,
+            self.search_model,
             root.data,
             root.meta,
             self.pv,

@@ -1,64 +1,43 @@
-"""The small model interface the compiled searches call: legal actions, a sampled transition, a rollout value,
-the Naive MDP's behaviour redraw and the POMCPOW observation weight, dispatched on an integer model id.
+"""The small model interface the compiled searches call (SPEC §7): legal actions, a sampled transition, a leaf value
+and the POMCPOW observation weight, chosen by the TYPE of the model value the searches are given.
 
-Numba cannot cache a kernel that takes functions as arguments, so the searches take a model id instead and stay
-generic over every model registered here: the freeway world and the two reference problems of core.toy.
+Numba cannot cache a kernel that takes functions (or closures) as arguments, so the searches take a model value, a
+NamedTuple owned by the Python model (its `search_model`), and each m_* stub below is a `numba.extending.overload`
+whose implementation is picked at compile time by the NamedTuple's class: one specialisation per model type, each
+cached like any kernel.  This module holds the freeway's (core.model.FreewayModel); another model registers its own
+overloads of the same stubs where it is defined (the toy problems of core.testing.toy, imported only by the tests),
+so the searches carry no branch for any one model.
 """
 
 from __future__ import annotations
 
-from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 from core import params as P
-from core import toy
 from core.actions import legal_actions
 from core.filters.kernels import car_likelihood
-from core.jit import kernel
+from core.jit import KERNEL_OPTIONS
+from core.model import FreewayModel
 from core.planners.common import redraw_all, rollout
 from core.step import draw_step_randoms, step_core
 
 
-class ModelId(IntEnum):
-    """The models the compiled searches can plan in (passed to the kernels as ints)."""
-
-    LANECHANGE = 0  # the freeway world (SPEC §1-5)
-    LANECHANGE_REDRAW = 1  # the freeway with every car's behaviour redrawn from Θ before each step (OutcomeMDP)
-    CHAIN = 2  # core.toy's chain MDP
-    TIGER = 3  # core.toy's tiger POMDP
+def is_model(model: types.Type, cls: type) -> bool:
+    """Whether the numba type `model` is that of a NamedTuple of class cls (for the overloads' type dispatch)."""
+    return isinstance(model, types.BaseNamedTuple) and model.instance_class is cls
 
 
-MODEL_LANECHANGE = int(ModelId.LANECHANGE)
-MODEL_LANECHANGE_REDRAW = int(ModelId.LANECHANGE_REDRAW)
-MODEL_CHAIN = int(ModelId.CHAIN)
-MODEL_TIGER = int(ModelId.TIGER)
+def m_legal(model: NamedTuple, s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray):
+    """Legal-action mask of state s plus each action's acceleration and lateral direction (compiled code only)."""
+    raise NotImplementedError("m_legal is implemented per model type by numba overloads")
 
 
-@kernel
-def is_freeway(model: int) -> bool:
-    """The freeway world, with or without the behaviour redraw."""
-    return model == MODEL_LANECHANGE or model == MODEL_LANECHANGE_REDRAW
-
-
-@kernel
-def m_legal(model: int, s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarray, lat: np.ndarray) -> None:
-    """Legal-action mask plus each action's acceleration and lateral direction (the freeway's only)."""
-    if is_freeway(model):
-        legal_actions(s, pv, mask, acc, lat)
-        return
-    for k in range(P.N_ACTIONS):
-        acc[k] = 0.0
-        lat[k] = 0
-    if model == MODEL_CHAIN:
-        toy.chain_legal(s, mask)
-    else:
-        toy.tiger_legal(s, mask)
-
-
-@kernel
 def m_transition(
-    model: int,
+    model: NamedTuple,
     s: np.ndarray,
     meta: np.ndarray,
     action: int,
@@ -72,28 +51,13 @@ def m_transition(
     work: np.ndarray,
     th: np.ndarray,
     rnd: np.ndarray,
-) -> None:
-    """Sample (s2, meta2) ~ G(s, a); info holds the reward and the terminal code.
-
-    The redraw model first gives every car of s (in place) a fresh behaviour from Θ: the Naive MDP's transition.
-    """
-    if model == MODEL_LANECHANGE_REDRAW:
-        redraw_all(s, pv, rng, th)
-    if is_freeway(model):
-        draw_step_randoms(rng, rnd, s.shape[1])
-        step_core(s, meta, acc, lat, False, rnd, pv, s2, meta2, info, work, th)
-        return
-    meta2[:] = meta
-    meta2[P.M_STEPS] += 1.0
-    if model == MODEL_CHAIN:
-        toy.chain_step(s, action, rng, s2, info)
-    else:
-        toy.tiger_step(s, action, rng, s2, info)
+):
+    """Sample (s2, meta2) ~ G(s, a); info holds the reward and the terminal code (compiled code only)."""
+    raise NotImplementedError("m_transition is implemented per model type by numba overloads")
 
 
-@kernel
 def m_rollout(
-    model: int,
+    model: NamedTuple,
     s: np.ndarray,
     meta: np.ndarray,
     pv: np.ndarray,
@@ -105,24 +69,66 @@ def m_rollout(
     rid: np.ndarray,
     rdist: np.ndarray,
     rtime: np.ndarray,
-) -> float:
-    """Value of a new leaf: the heuristic rollout on the freeway (redrawing behaviours in the redraw model), 0 for
-    the reference problems."""
-    if is_freeway(model):
-        redraw = model == MODEL_LANECHANGE_REDRAW
-        return rollout(s, meta, pv, rng, depth, redraw, record, rx, ry, rid, rdist, rtime)
-    return 0.0
+):
+    """Value of a new leaf with `depth` steps left, optionally recording its rollout (compiled code only)."""
+    raise NotImplementedError("m_rollout is implemented per model type by numba overloads")
 
 
-@kernel
-def m_weight(model: int, nxt: np.ndarray, obs: np.ndarray, c: int, pv: np.ndarray) -> float:
-    """Weight of car c's behaviour in the simulated next state nxt given an observation node's observation."""
-    if model == MODEL_TIGER:
-        return toy.tiger_weight(nxt, obs, c)
-    if nxt[P.PRES, c] < 0.5 or obs[P.PRES, c] < 0.5 or nxt[P.ID, c] != obs[P.ID, c]:
-        return 0.0
-    if model == MODEL_CHAIN:
-        return 1.0
-    return car_likelihood(
-        nxt[P.X, c], nxt[P.Y, c], nxt[P.V, c], nxt[P.TH0 + P.A_MAX, c], obs[P.X, c], obs[P.Y, c], obs[P.V, c], pv
-    )
+def m_weight(model: NamedTuple, nxt: np.ndarray, obs: np.ndarray, c: int, pv: np.ndarray):
+    """Weight of car c's behaviour in the simulated next state nxt given an observation node's observation
+    (compiled code only)."""
+    raise NotImplementedError("m_weight is implemented per model type by numba overloads")
+
+
+@overload(m_legal, jit_options=KERNEL_OPTIONS)
+def _freeway_legal(model, s, pv, mask, acc, lat):
+    if not is_model(model, FreewayModel):
+        return None
+
+    def impl(model, s, pv, mask, acc, lat):
+        legal_actions(s, pv, mask, acc, lat)
+
+    return impl
+
+
+@overload(m_transition, jit_options=KERNEL_OPTIONS)
+def _freeway_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+    """The redraw model first gives every car of s (in place) a fresh behaviour from Θ: the Naive MDP's transition."""
+    if not is_model(model, FreewayModel):
+        return None
+
+    def impl(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+        if model.redraw:
+            redraw_all(s, pv, rng, th)
+        draw_step_randoms(rng, rnd, s.shape[1])
+        step_core(s, meta, acc, lat, False, rnd, pv, s2, meta2, info, work, th)
+
+    return impl
+
+
+@overload(m_rollout, jit_options=KERNEL_OPTIONS)
+def _freeway_rollout(model, s, meta, pv, rng, depth, record, rx, ry, rid, rdist, rtime):
+    """The heuristic rollout (redrawing behaviours in the redraw model)."""
+    if not is_model(model, FreewayModel):
+        return None
+
+    def impl(model, s, meta, pv, rng, depth, record, rx, ry, rid, rdist, rtime):
+        return rollout(s, meta, pv, rng, depth, model.redraw, record, rx, ry, rid, rdist, rtime)
+
+    return impl
+
+
+@overload(m_weight, jit_options=KERNEL_OPTIONS)
+def _freeway_weight(model, nxt, obs, c, pv):
+    """The filter's likelihood of the observed car given the simulated one (0: the car is not the same one)."""
+    if not is_model(model, FreewayModel):
+        return None
+
+    def impl(model, nxt, obs, c, pv):
+        if nxt[P.PRES, c] < 0.5 or obs[P.PRES, c] < 0.5 or nxt[P.ID, c] != obs[P.ID, c]:
+            return 0.0
+        return car_likelihood(
+            nxt[P.X, c], nxt[P.Y, c], nxt[P.V, c], nxt[P.TH0 + P.A_MAX, c], obs[P.X, c], obs[P.Y, c], obs[P.V, c], pv
+        )
+
+    return impl

@@ -10,7 +10,6 @@ from core.copula import theta_to_u
 from core.filters.belief import Belief
 from core.model import LaneChangeModel
 from core.planners.base import Decision, PlannerSettings
-from core.planners.models import MODEL_LANECHANGE
 from core.planners.pomcpow_kernel import pomcpow_search
 from core.planners.registry import PlannerVariant
 from core.planners.search import belief_arrays, make_decision, tree_record
@@ -29,6 +28,7 @@ class POMCPOWPlanner:
         self.model = model
         self.settings = settings
         self.pv = spec.planning_vector(model.settings)
+        self.search_model = model.search_model(spec.model.redraw)
         self.needs_true_state = spec.needs_true_state
         self.belief_kind = spec.belief.kind(model.settings)
 
@@ -37,7 +37,7 @@ class POMCPOWPlanner:
         st = self.settings
         bt, bc, tr = belief_arrays(belief, obs.capacity)
         counts, nodes, acts, ro, parts = pomcpow_search(
-            MODEL_LANECHANGE,
+            self.search_model,
             obs.data,
             obs.meta,
             self.pv,

@@ -96,7 +96,7 @@ def draw_from_node(
 
 @kernel
 def pomcpow_search(
-    model: int,
+    model: NamedTuple,
     obs: np.ndarray,
     obs_meta: np.ndarray,
     pv: np.ndarray,

@@ -106,7 +106,7 @@ def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
 
 
 @kernel
-def expand(model: int, s: np.ndarray, pv: np.ndarray, node: int, na: int, nodes: Nodes, acts: Actions) -> int:
+def expand(model: NamedTuple, s: np.ndarray, pv: np.ndarray, node: int, na: int, nodes: Nodes, acts: Actions) -> int:
     """Create one action node per legal action of state s under `node` (no action widening); returns new count."""
     mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
     acc = np.empty(P.N_ACTIONS)
@@ -173,7 +173,7 @@ def pick_child(a: int, nodes: Nodes, acts: Actions, rng: np.random.Generator) ->
 
 @kernel
 def leaf_value(
-    model: int,
+    model: NamedTuple,
     s: np.ndarray,
     meta: np.ndarray,
     pv: np.ndarray,
