@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -35,6 +35,30 @@ class StepResult(NamedTuple):
 
 
 TERMINAL_NAMES = P.TERMINAL_NAMES
+
+
+class Model(Protocol):
+    """What the planners use of a generative model (POMDPs.jl's `gen` / `actions`): LaneChangeModel, and the toy
+    problems of core.testing.toy the tests solve through the same `make_planner`."""
+
+    settings: ModelSettings  # the planners' settings vector (discount, Θ bounds) comes from these
+    pv: np.ndarray
+
+    @property
+    def gamma(self) -> float: ...
+
+    def initial_state(self, rng: np.random.Generator) -> State: ...
+
+    def actions(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+    def heuristic(self, state: State) -> int: ...
+
+    def step(self, state: State, action: int, rng: np.random.Generator) -> StepResult: ...
+
+    def search_model(self, redraw: bool = False) -> NamedTuple:
+        """The value the compiled searches plan in: its NamedTuple type picks the model's compiled interface
+        (core.planners.models)."""
+        ...
 
 
 class LaneChangeModel:

@@ -9,7 +9,7 @@ import numpy as np
 from core import params as P
 from core.copula import aggressiveness_to_theta, theta_to_u
 from core.filters.belief import Belief
-from core.model import LaneChangeModel
+from core.model import Model
 from core.planners.base import Decision, PlannerSettings
 from core.planners.dpw import dpw_search
 from core.planners.registry import PlannerVariant, Root
@@ -21,7 +21,7 @@ class DPWPlanner:
     """MCTS-DPW on a fully observable planning state built from the observation and (maybe) the belief, as the
     planner's table row (core.planners.registry) says."""
 
-    def __init__(self, spec: PlannerVariant, model: LaneChangeModel, settings: PlannerSettings) -> None:
+    def __init__(self, spec: PlannerVariant, model: Model, settings: PlannerSettings) -> None:
         self.spec = spec
         self.name = spec.name
         self.model = model

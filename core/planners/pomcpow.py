@@ -8,7 +8,7 @@ import numpy as np
 
 from core.copula import theta_to_u
 from core.filters.belief import Belief
-from core.model import LaneChangeModel
+from core.model import Model
 from core.planners.base import Decision, PlannerSettings
 from core.planners.pomcpow_kernel import pomcpow_search
 from core.planners.registry import PlannerVariant
@@ -23,7 +23,7 @@ PARTICLES_PER_ITERATION = 8
 class POMCPOWPlanner:
     """Partially observable Monte Carlo planning with observation widening over the particle-filter belief."""
 
-    def __init__(self, spec: PlannerVariant, model: LaneChangeModel, settings: PlannerSettings) -> None:
+    def __init__(self, spec: PlannerVariant, model: Model, settings: PlannerSettings) -> None:
         self.name = spec.name
         self.model = model
         self.settings = settings
@@ -64,7 +64,7 @@ class POMCPOWPlanner:
 
 
 def particle_summary(
-    no: int, npart: int, p_theta: np.ndarray, p_w: np.ndarray, p_node: np.ndarray, model: LaneChangeModel
+    no: int, npart: int, p_theta: np.ndarray, p_w: np.ndarray, p_node: np.ndarray, model: Model
 ) -> tuple[np.ndarray, np.ndarray]:
     """Weighted mean and standard deviation of each car's aggressiveness over each observation node's particles."""
     C = p_theta.shape[2]

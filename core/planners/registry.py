@@ -16,7 +16,7 @@ import numpy as np
 
 from core import params as P
 from core.filters.belief import AGGRESSIVENESS, JOINT, BeliefKind
-from core.model import LaneChangeModel
+from core.model import Model
 from core.planners.base import Decision, Planner, PlannerSettings
 from core.settings import LC_FOLLOW_FACTOR, ModelSettings
 from core.state import State
@@ -201,7 +201,7 @@ class HeuristicPlanner:
     belief_kind = None
     needs_true_state = False
 
-    def __init__(self, spec: PlannerVariant, model: LaneChangeModel) -> None:
+    def __init__(self, spec: PlannerVariant, model: Model) -> None:
         self.name = spec.name
         self.model = model
 
@@ -211,7 +211,7 @@ class HeuristicPlanner:
         return Decision(action=a, plan_ms=(time.perf_counter() - t0) * 1e3, iterations=0)
 
 
-def make_planner(name: str, model: LaneChangeModel, settings: PlannerSettings) -> Planner:
+def make_planner(name: str, model: Model, settings: PlannerSettings) -> Planner:
     """Build the planner `name` for the planning model, as its table row says."""
     spec = variant(name)
     if spec.search is Search.NONE:
