@@ -26,27 +26,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def validate(args: argparse.Namespace) -> None:
-    """One-line errors for bad episode values (exit code 2); flags a command lacks are skipped."""
-    from core.planners import PLANNER_NAMES
+    """One-line errors for bad episode values (exit code 2): the planner and every bounded field the command has
+    (the one range definition, core.bounds)."""
+    from cli.errors import check_flags, flag_error
+    from core.bounds import EPISODE_BOUNDS, ConfigError, check_planner
 
-    if args.planner not in PLANNER_NAMES:
-        raise CliError(f"--planner: unknown planner {args.planner!r}; choose from {', '.join(PLANNER_NAMES)}")
-    for name in ("rho", "plan_rho"):
-        v = getattr(args, name, None)
-        if v is not None and not 0.0 <= v <= 1.0:
-            raise CliError(f"--{name.replace('_', '-')} must be in [0, 1], got {v}")
-    for name in ("expansion", "plan_expansion"):
-        v = getattr(args, name, 1.0)
-        if not v > 0.0:
-            raise CliError(f"--{name.replace('_', '-')} must be > 0, got {v}")
-    if not args.lam >= 0:
-        raise CliError(f"--lam must be >= 0, got {args.lam}")
-    if args.seed < 0:
-        raise CliError(f"--seed must be >= 0, got {args.seed}")
-    if args.iterations < 1:
-        raise CliError(f"--iterations must be >= 1, got {args.iterations}")
-    if args.depth < 1:
-        raise CliError(f"--depth must be >= 1, got {args.depth}")
+    try:
+        check_planner(args.planner)
+    except ConfigError as exc:
+        raise flag_error(exc) from None
+    check_flags(args, tuple(EPISODE_BOUNDS))
 
 
 def run(args: argparse.Namespace) -> int:

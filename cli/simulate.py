@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from typing import Any
 
 import numpy as np
 
+from cli.errors import check_flags
 from cli.main import CliError
 from core import params as P
 from core.rng import EpisodeStreams
@@ -72,16 +72,9 @@ def settings_from(args: argparse.Namespace) -> ModelSettings:
     """Validate the arguments (one-line CliError on a bad value) and build the settings (SPEC §1–5, issue 2 item 7)."""
     if args.policy not in POLICIES:
         raise CliError(f"unknown policy {args.policy!r} (choose from {', '.join(POLICIES)})")
-    if not (math.isfinite(args.rho) and 0.0 <= args.rho <= 1.0):
-        raise CliError(f"--rho must be in [0, 1], got {args.rho}")
-    if not (math.isfinite(args.expansion) and args.expansion > 0.0):
-        raise CliError(f"--expansion must be > 0, got {args.expansion}")
-    if not math.isfinite(args.lam):
-        raise CliError(f"--lam must be a finite number, got {args.lam}")
+    check_flags(args, ("rho", "expansion", "lam", "seed"))  # the one range definition (core.bounds)
     if args.episodes < 1:
         raise CliError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.seed < 0:
-        raise CliError(f"--seed must be >= 0, got {args.seed}")
     return ModelSettings(rho=args.rho, expansion=args.expansion, lam=args.lam, terminate_unsafe=args.terminate_unsafe)
 
 

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from core import params as P
+from core.bounds import check_episode
 from core.filters import Belief, make_belief
 from core.model import LaneChangeModel, StepResult
 from core.planners import Decision, PlannerSettings, make_planner
@@ -33,6 +34,10 @@ class EpisodeConfig:
     depth: int = 40
     collect_tree: bool = False
     collect_rollouts: bool = False
+
+    def __post_init__(self) -> None:
+        """Refuse values outside the one range definition (core.bounds; raises ConfigError naming the field)."""
+        check_episode(asdict(self))
 
     def world_settings(self) -> ModelSettings:
         return ModelSettings(

@@ -283,6 +283,10 @@ class JobRunner:
                     err = f"all {job['episodes_failed']} episodes raised" if all_failed else None
                     if job["episodes_failed"] and not all_failed:
                         err = f"{job['episodes_failed']} episode(s) raised; see errors"
+                    mismatch = self._count_mismatch(job)
+                    if mismatch is not None:
+                        status, err = "failed", mismatch
+                        log.error("job %s: %s", job_id, mismatch)
                     self.store.finish(job_id, self.owner, status, err)
         except Exception as exc:
             self.store.finish(job_id, self.owner, "failed", f"{type(exc).__name__}: {exc}")
@@ -298,6 +302,18 @@ class JobRunner:
         self._emit(self._snapshot(job, ran, t0), on_progress)
         job["ran"] = ran
         return job
+
+    def _count_mismatch(self, job: dict[str, Any]) -> str | None:
+        """The finish check: a finished job's done + failed must equal its total and its stored rows (episodes and
+        errors tables); a message saying what differs, or None.  Catches any path that loses a row silently."""
+        rows, errors = self.store.count_episodes(job["id"]), self.store.count_errors(job["id"])
+        done, failed, total = job["episodes_done"], job["episodes_failed"], job["total"]
+        if (done, failed) == (rows, errors) and done + failed == total:
+            return None
+        return (
+            f"count check failed: done {done} + failed {failed} of total {total}, but the store holds {rows} "
+            f"episode rows and {errors} error rows"
+        )
 
     def _snapshot(self, job: dict[str, Any], ran: int, t0: float) -> JobProgress:
         elapsed = time.monotonic() - t0

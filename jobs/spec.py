@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+
+from core.bounds import SEED_MAX, ConfigError, check_value
 
 if TYPE_CHECKING:
     from core.episode import EpisodeConfig
@@ -121,6 +122,18 @@ class Cell:
         }
 
 
+GRID_FIELDS = {"lams": "lam", "rhos": "rho", "plan_rhos": "plan_rho", "expansions": "expansion"}
+"""The EpisodeConfig field each grid list becomes: its values are checked by that field's bounds (core.bounds)."""
+
+
+def _checked(name: str, field: str, value: Any) -> float | int:
+    """core.bounds.check_value, its error naming the spec field `name` (a ValueError for pydantic)."""
+    try:
+        return check_value(field, value)
+    except ConfigError as exc:
+        raise ValueError(f"{name}: {exc.message}") from None
+
+
 def _float_list(value: Any) -> Any:
     if isinstance(value, str):
         value = [v for v in value.replace(" ", "").split(",") if v != ""]
@@ -190,18 +203,9 @@ class JobSpec(BaseModel):
             return None
         if not value:
             raise ValueError(f"{name} must not be empty")
-        if any(not math.isfinite(v) for v in value):
-            raise ValueError(f"{name} must be finite numbers")
         if len(set(value)) != len(value):
             raise ValueError(f"{name} contains a duplicate")
-        if name in ("rhos", "plan_rhos") and any(not 0.0 <= v <= 1.0 for v in value):
-            bad = next(v for v in value if not 0.0 <= v <= 1.0)
-            raise ValueError(f"{name}: ρ must be in [0, 1], got {bad}")
-        if name == "lams" and any(v < 0 for v in value):
-            raise ValueError(f"lams: λ must be >= 0, got {min(value)}")
-        if name == "expansions" and any(v <= 0 for v in value):
-            raise ValueError(f"expansions: f must be > 0, got {min(value)}")
-        return [float(v) for v in value]
+        return [float(_checked(name, GRID_FIELDS[name], v)) for v in value]
 
     @field_validator("episodes")
     @classmethod
@@ -210,22 +214,16 @@ class JobSpec(BaseModel):
             raise ValueError(f"episodes must be >= 1, got {value}")
         return value
 
-    @field_validator("seed")
+    @field_validator("seed", "iterations", "depth")
     @classmethod
-    def _check_seed(cls, value: int) -> int:
-        if value < 0:
-            raise ValueError(f"seed must be >= 0, got {value}")
-        return value
-
-    @field_validator("iterations", "depth")
-    @classmethod
-    def _check_budget(cls, value: int, info: ValidationInfo) -> int:
-        if value < 1:
-            raise ValueError(f"{info.field_name} must be >= 1, got {value}")
-        return value
+    def _check_scalar(cls, value: int, info: ValidationInfo) -> int:
+        return int(_checked(info.field_name, info.field_name, value))
 
     @model_validator(mode="after")
     def _check_size(self, info: ValidationInfo) -> JobSpec:
+        last_seed = self.seed + self.episodes - 1
+        if last_seed > SEED_MAX:
+            raise ValueError(f"seed: the last episode's seed {last_seed} (seed + episodes - 1) exceeds {SEED_MAX}")
         limit = max_episodes_limit(info.context)
         total = self.n_cells * self.episodes
         if total > limit:

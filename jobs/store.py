@@ -10,6 +10,7 @@ transactions, so several runner processes and readers can share one file.
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import sqlite3
@@ -53,6 +54,34 @@ EPISODE_FIELDS: tuple[tuple[str, str], ...] = (
 )
 RECORD_KEYS: tuple[str, ...] = tuple(name for name, _ in EPISODE_FIELDS)
 _BOOL_KEYS = ("success", "unsafe")
+
+
+class RecordError(ValueError):
+    """An episode record that cannot be stored as it is (a missing, non-finite or mistyped field)."""
+
+
+def validate_record(rec: dict[str, Any]) -> None:
+    """Check a record against EPISODE_FIELDS before it is written: every field present, REAL fields finite numbers,
+    INTEGER fields whole numbers, TEXT fields strings.  SQLite would store a NaN as NULL and the NOT NULL column
+    would refuse the row, so a bad record must fail here, loudly, as an episode error (issue 10, defect 2)."""
+    for name, kind in EPISODE_FIELDS:
+        if name not in rec or rec[name] is None:
+            raise RecordError(f"record field {name!r} is missing")
+        v = rec[name]
+        if isinstance(v, np.generic):
+            v = v.item()
+        sql_type = kind.split()[0]
+        if sql_type == "TEXT":
+            ok = isinstance(v, str)
+        elif sql_type == "INTEGER":
+            ok = isinstance(v, bool | int) or (isinstance(v, float) and math.isfinite(v) and v.is_integer())
+        else:
+            ok = isinstance(v, bool | int) or (isinstance(v, float) and math.isfinite(v))
+        if not ok:
+            raise RecordError(
+                f"record field {name!r} = {v!r} is not a {'finite ' if sql_type == 'REAL' else ''}{sql_type} value"
+            )
+
 
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
@@ -432,7 +461,15 @@ class Store:
         owner: str | None = None,
     ) -> tuple[int, int]:
         """Store finished episodes (cell, episode, record, elapsed_s) and errors (cell, episode, seed, error,
-        traceback) in one transaction; duplicates are ignored.  Returns (episodes inserted, errors inserted)."""
+        traceback) in one transaction; duplicates are ignored.  Returns (episodes inserted, errors inserted).
+
+        Every record is validated first (RecordError naming the episode and the field; nothing of the batch is
+        written), and only a duplicate key is ignored: any other constraint violation raises."""
+        for cell, ep, rec, _ in rows:
+            try:
+                validate_record(rec)
+            except RecordError as exc:
+                raise RecordError(f"job {job_id}, cell {cell}, episode {ep}: {exc}") from None
         now = time.time()
         names = ", ".join(RECORD_KEYS)
         marks = ", ".join("?" * (len(RECORD_KEYS) + 6))
@@ -445,8 +482,8 @@ class Store:
             before = conn.total_changes
             if ep_params:
                 conn.executemany(
-                    f"INSERT OR IGNORE INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, created_at) "
-                    f"VALUES ({marks})",
+                    f"INSERT INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, created_at) "
+                    f"VALUES ({marks}) ON CONFLICT (job_id, cell, episode) DO NOTHING",
                     ep_params,
                 )
             n_ep = conn.total_changes - before
@@ -454,9 +491,10 @@ class Store:
             if err_params:
                 # An episode that was stored cannot also be an error.
                 conn.executemany(
-                    "INSERT OR IGNORE INTO errors (job_id, cell, episode, seed, error, traceback, run, created_at) "
+                    "INSERT INTO errors (job_id, cell, episode, seed, error, traceback, run, created_at) "
                     "SELECT ?, ?, ?, ?, ?, ?, ?, ? WHERE NOT EXISTS "
-                    "(SELECT 1 FROM episodes WHERE job_id = ?1 AND cell = ?2 AND episode = ?3)",
+                    "(SELECT 1 FROM episodes WHERE job_id = ?1 AND cell = ?2 AND episode = ?3) "
+                    "ON CONFLICT (job_id, cell, episode) DO NOTHING",
                     err_params,
                 )
             n_err = conn.total_changes - before
@@ -515,6 +553,10 @@ class Store:
     def count_episodes(self, job_id: int) -> int:
         """Number of stored episode rows of a job."""
         return int(self._conn().execute("SELECT COUNT(*) FROM episodes WHERE job_id = ?", (job_id,)).fetchone()[0])
+
+    def count_errors(self, job_id: int) -> int:
+        """Number of stored error rows of a job."""
+        return int(self._conn().execute("SELECT COUNT(*) FROM errors WHERE job_id = ?", (job_id,)).fetchone()[0])
 
     def errors(self, job_id: int, limit: int | None = None) -> list[dict[str, Any]]:
         """Episodes that raised: cell, episode, seed, error, traceback."""

@@ -82,6 +82,7 @@ def _fault_seeds() -> set[int]:
 def run_task(task: EpisodeTask) -> EpisodeOutcome:
     """Run one episode; an exception becomes an outcome with its traceback."""
     from core.episode import EpisodeConfig, run_episode
+    from jobs.store import validate_record
 
     seed = int(task.config.get("seed", 0))
     t0, c0 = time.perf_counter(), time.process_time()
@@ -89,6 +90,7 @@ def run_task(task: EpisodeTask) -> EpisodeOutcome:
         if seed in _fault_seeds():
             raise RuntimeError(f"injected fault for seed {seed} ({FAULT_SEEDS_ENV})")
         record = run_episode(EpisodeConfig(**task.config))
+        validate_record(record)  # a NaN field is this episode's error, with its traceback, never a dropped row
         out = EpisodeOutcome(task.job_id, task.cell, task.episode, seed, 0.0, record=record)
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the job goes on
         out = EpisodeOutcome(

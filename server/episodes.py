@@ -12,6 +12,7 @@ from fastapi import APIRouter, Body, Depends, Query, Request, Response, WebSocke
 from fastapi.concurrency import run_in_threadpool
 
 from core import params as P
+from core.bounds import ConfigError
 from core.episode import Episode, EpisodeConfig
 from server import convert
 from server.errors import ERROR_RESPONSES, ApiError, bad_field
@@ -47,13 +48,13 @@ def _registry(request: Request | WebSocket) -> EpisodeRegistry:
     return request.app.state.episodes
 
 
-def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
-    """EpisodeConfig from a request, checking the planner name and the service's caps (422 naming the field)."""
-    from core import planners as core_planners
+CONFIG_FIELD_PATHS = {"iterations": "settings.iterations", "depth": "settings.depth"}
+"""Where an EpisodeConfig field sits in the request body (EpisodeCreate), for 422s that name it."""
 
-    names = tuple(core_planners.PLANNER_NAMES)
-    if body.planner not in names:
-        raise bad_field("planner", f"unknown planner {body.planner!r}; choose from {', '.join(names)}")
+
+def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
+    """EpisodeConfig from a request: the one range check (core.bounds, run by EpisodeConfig) and the service's caps,
+    each failure a 422 naming the field."""
     fields_set = body.settings.model_fields_set
     iterations = (
         body.settings.iterations if "iterations" in fields_set else min(body.settings.iterations, s.max_iterations)
@@ -63,20 +64,23 @@ def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
         raise bad_field("settings.iterations", f"at most {s.max_iterations} iterations per decision on this server")
     if depth > s.max_depth:
         raise bad_field("settings.depth", f"at most depth {s.max_depth} on this server")
-    return EpisodeConfig(
-        planner=body.planner,
-        lam=body.lam,
-        rho=body.rho,
-        plan_rho=body.plan_rho,
-        expansion=body.expansion,
-        plan_expansion=body.plan_expansion,
-        terminate_unsafe=body.terminate_unsafe,
-        seed=body.seed,
-        iterations=iterations,
-        depth=depth,
-        collect_tree=body.settings.collect_tree,
-        collect_rollouts=body.settings.collect_rollouts,
-    )
+    try:
+        return EpisodeConfig(
+            planner=body.planner,
+            lam=body.lam,
+            rho=body.rho,
+            plan_rho=body.plan_rho,
+            expansion=body.expansion,
+            plan_expansion=body.plan_expansion,
+            terminate_unsafe=body.terminate_unsafe,
+            seed=body.seed,
+            iterations=iterations,
+            depth=depth,
+            collect_tree=body.settings.collect_tree,
+            collect_rollouts=body.settings.collect_rollouts,
+        )
+    except ConfigError as exc:
+        raise bad_field(CONFIG_FIELD_PATHS.get(exc.field, exc.field), exc.message) from None
 
 
 def episode_out(live: LiveEpisode, evicted: list[str] | None = None) -> dict[str, Any]:

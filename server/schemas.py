@@ -6,11 +6,18 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-# Static schema bounds; the configurable (usually tighter) limits of ServerSettings are checked per request.
-SEED_MAX = 2**63 - 1
-ITERATIONS_MAX = 1_000_000
-DEPTH_MAX = 1000
+from core.bounds import EPISODE_BOUNDS
+
+# Static schema bounds come from the one range definition (core.bounds); the configurable (usually tighter) limits
+# of ServerSettings are checked per request.
+DEPTH_MAX = int(EPISODE_BOUNDS["depth"].hi)
 STEPS_MAX = 10_000
+
+
+def bounded(field: str, default: Any, description: str | None = None) -> Any:
+    """A pydantic Field with the bounds and meaning of core.bounds.EPISODE_BOUNDS[field] (shown in OpenAPI)."""
+    b = EPISODE_BOUNDS[field]
+    return Field(default, ge=b.lo, le=b.hi, description=description or b.meaning)
 
 
 class Strict(BaseModel):
@@ -111,8 +118,8 @@ class ScenariosOut(Out):
 class PlannerSettingsIn(Strict):
     """Search budget of one episode's planner."""
 
-    iterations: int = Field(1000, ge=1, le=ITERATIONS_MAX, description="search iterations per decision")
-    depth: int = Field(40, ge=1, le=DEPTH_MAX, description="search depth (tree plus rollout)")
+    iterations: int = bounded("iterations", 1000)
+    depth: int = bounded("depth", 40)
     collect_tree: bool = Field(True, description="keep each decision's search tree for GET .../decision")
     collect_rollouts: bool = Field(False, description="also keep the rollout trajectories")
 
@@ -121,13 +128,13 @@ class EpisodeCreate(Strict):
     """A new interactive episode."""
 
     planner: str = Field("heuristic", min_length=1, max_length=64, description="one of GET /api/planners")
-    lam: float = Field(1.0, ge=0.0, le=1e6, description="λ, the penalty of an unsafe transition")
-    rho: float = Field(0.0, ge=0.0, le=1.0, description="ρ of the world's behaviour distribution")
-    plan_rho: float | None = Field(None, ge=0.0, le=1.0, description="ρ the planner assumes (default: rho)")
-    expansion: float = Field(1.0, ge=0.01, le=10.0, description="domain expansion factor f of the world")
-    plan_expansion: float = Field(1.0, ge=0.01, le=10.0, description="domain expansion factor f the planner assumes")
+    lam: float = bounded("lam", 1.0)
+    rho: float = bounded("rho", 0.0)
+    plan_rho: float | None = bounded("plan_rho", None, "ρ the planner assumes (default: rho)")
+    expansion: float = bounded("expansion", 1.0)
+    plan_expansion: float = bounded("plan_expansion", 1.0)
     terminate_unsafe: bool = Field(False, description="end on a hard brake or a too-slow car (the λ = 0 studies)")
-    seed: int = Field(0, ge=0, le=SEED_MAX)
+    seed: int = bounded("seed", 0)
     settings: PlannerSettingsIn = Field(default_factory=PlannerSettingsIn)
 
 
@@ -340,14 +347,15 @@ class JobCreate(Strict):
         None, description="study preset (default custom)"
     )
     planners: list[str] | None = Field(None, description="planner names, or ['all'] for the six paper planners")
+    # Grid values are checked by JobSpec with the bounds of the episode field each becomes (core.bounds).
     lams: list[float] | None = Field(None, description="λ values; 0 also ends episodes on brake / speed")
-    rhos: list[float] | None = Field(None, description="world correlations ρ_sim in [0, 1]")
+    rhos: list[float] | None = Field(None, description="world correlations ρ_sim")
     plan_rhos: list[float] | None = Field(None, description="planning correlations ρ_plan (null: ρ_sim)")
-    expansions: list[float] | None = Field(None, description="world domain expansion factors f > 0")
+    expansions: list[float] | None = Field(None, description="world domain expansion factors f")
     episodes: int | None = Field(None, ge=1, le=10**9, description="episodes per cell")
-    seed: int | None = Field(None, ge=0, le=2**53, description="base seed: episode k of every cell uses seed + k")
-    iterations: int | None = Field(None, ge=1, le=ITERATIONS_MAX, description="search iterations per decision")
-    depth: int | None = Field(None, ge=1, le=DEPTH_MAX, description="search depth")
+    seed: int | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
+    iterations: int | None = bounded("iterations", None)
+    depth: int | None = bounded("depth", None)
 
 
 class JobOut(Out):

@@ -373,9 +373,9 @@ def test_world_and_planner_prune_alike_under_expansion() -> None:
         (["--planner", "nope"], "--planner: unknown planner 'nope'"),
         (["--rho", "1.5"], "--rho must be in [0, 1]"),
         (["--plan-rho", "-0.1"], "--plan-rho must be in [0, 1]"),
-        (["--expansion", "0"], "--expansion must be > 0"),
-        (["--seed", "-1"], "--seed must be >= 0"),
-        (["--iterations", "0"], "--iterations must be >= 1"),
+        (["--expansion", "0"], "--expansion must be in [0.01, 10], got 0"),
+        (["--seed", "-1"], "--seed must be in [0, "),
+        (["--iterations", "0"], "--iterations must be in [1, 1000000], got 0"),
     ],
 )
 def test_episode_cli_rejects_bad_values(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
