@@ -6,8 +6,6 @@ import argparse
 import json
 import sys
 
-from cli.main import CliError
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("episode", help="run one closed-loop planning episode")
