@@ -35,25 +35,13 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-def _port_free(host: str, port: int) -> bool:
-    """Whether `port` can be bound on `host` now (viser would otherwise silently move to the next port)."""
-    import socket
-
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as sock:
-        try:
-            sock.bind((host, port))
-        except OSError:
-            return False
-    return True
-
-
 def run(args: argparse.Namespace) -> int:
     """Build the settings, then serve until interrupted (graceful shutdown re-queues unfinished work)."""
     import uvicorn
 
     from cli.main import CliError
     from server.app import create_app
+    from server.ports import port_free
     from server.settings import ServerSettings
 
     try:
@@ -68,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--workers must be >= 1, got {settings.workers}")
     if settings.viser_port is not None and not 0 <= settings.viser_port < 65536:
         raise CliError(f"--viser-port must be in 0..65535, got {settings.viser_port}")
-    if not _port_free(settings.host, settings.port):
+    if not port_free(settings.host, settings.port):
         raise CliError(f"--port {settings.port} is already in use on {settings.host}")
-    if settings.viser_port and not _port_free(settings.host, settings.viser_port):
+    if settings.viser_port and not port_free(settings.host, settings.viser_port):
         raise CliError(f"--viser-port {settings.viser_port} is already in use on {settings.host} (0 turns viser off)")
     if not _is_loopback(settings.host) and not settings.api_key:
         print(

@@ -13,10 +13,8 @@ they watch the same episode.
 
 from __future__ import annotations
 
-import errno
 import logging
 import queue
-import socket
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -26,6 +24,7 @@ import numpy as np
 
 from core.episode import Episode, EpisodeConfig
 from core.settings import ModelSettings
+from server.ports import port_free
 from server.views.scene import (
     CAR_WIDTH,
     LANE_WIDTH,
@@ -53,19 +52,12 @@ class PortInUseError(RuntimeError):
 
 
 def check_port_free(host: str, port: int) -> None:
-    """Raise PortInUseError when something listens on (host, port)."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as exc:
-            if exc.errno in (errno.EADDRINUSE, errno.EACCES):
-                raise PortInUseError(
-                    f"viser port {port} on {host} is already in use; pick another with --viser-port "
-                    "(or 0 to run without the viser view)"
-                ) from exc
-            raise
+    """Raise PortInUseError when (host, port) cannot be bound (checked as viser binds it: server.ports)."""
+    if not port_free(host, port):
+        raise PortInUseError(
+            f"viser port {port} on {host} is already in use; pick another with --viser-port "
+            "(or 0 to run without the viser view)"
+        )
 
 
 def _default_planner() -> str:
