@@ -35,6 +35,18 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def _check_store(path: str) -> None:
+    """Open the job store once before serving: a corrupt file or an unwritable location is one line, exit 2
+    (jobs.store.Store runs SQLite's quick check read-only first and never modifies a corrupt file)."""
+    from cli.errors import CliError
+    from jobs.store import Store, StoreError
+
+    try:
+        Store(path).close()
+    except StoreError as exc:
+        raise CliError(f"--db: {exc}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     """Build the settings, then serve until interrupted (graceful shutdown re-queues unfinished work)."""
     import uvicorn
@@ -60,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--port {settings.port} is already in use on {settings.host}")
     if settings.viser_port and not port_free(settings.host, settings.viser_port):
         raise CliError(f"--viser-port {settings.viser_port} is already in use on {settings.host} (0 turns viser off)")
+    if settings.start_jobs:
+        _check_store(settings.db_path)
     if not _is_loopback(settings.host) and not settings.api_key:
         print(
             f"warning: serving on {settings.host} without LANECHANGE_API_KEY: anyone who can reach it may mutate",

@@ -150,6 +150,23 @@ class StoreError(RuntimeError):
     """The store file cannot be used (e.g. written by a newer schema)."""
 
 
+def quick_check(path: str | os.PathLike[str]) -> str | None:
+    """SQLite's ``PRAGMA quick_check`` on a read-only connection: None when the file is sound, else the problem."""
+    uri = f"{Path(path).resolve().as_uri()}?mode=ro"
+    try:
+        conn = sqlite3.connect(uri, uri=True, timeout=10.0)
+    except sqlite3.Error as exc:
+        return str(exc)
+    try:
+        rows = conn.execute("PRAGMA quick_check").fetchall()
+    except sqlite3.DatabaseError as exc:  # "file is not a database", "database disk image is malformed"
+        return str(exc)
+    finally:
+        conn.close()
+    result = "; ".join(str(r[0]) for r in rows[:3])
+    return None if result == "ok" else result
+
+
 def default_db_path() -> Path:
     """LANECHANGE_DB, else data/jobs.sqlite under the working directory."""
     return Path(os.environ.get("LANECHANGE_DB", "data/jobs.sqlite"))
@@ -208,8 +225,32 @@ class Store:
         self._conns: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
         if str(self.path) != ":memory:":
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._init_schema()
+            self._preflight()
+        try:
+            self._init_schema()
+        except sqlite3.DatabaseError as exc:  # e.g. "database is locked" for longer than timeout_s
+            self.close()
+            raise StoreError(f"{self.path}: cannot initialise the store: {exc}") from None
+
+    def _preflight(self) -> None:
+        """Before anything is written: the location must be writable and an existing file must pass SQLite's
+        quick check (read-only, so a corrupt file is never modified).  StoreError naming the file otherwise."""
+        path = self.path
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{path}: cannot create the directory {path.parent}: {exc.strerror or exc}") from None
+        if not path.exists():
+            if not os.access(path.parent, os.W_OK | os.X_OK):
+                raise StoreError(f"{path}: cannot create the store: the directory {path.parent} is not writable")
+            return
+        if not path.is_file():
+            raise StoreError(f"{path}: not a regular file")
+        if not os.access(path, os.R_OK | os.W_OK) or not os.access(path.parent, os.W_OK | os.X_OK):
+            raise StoreError(f"{path}: the store (or its directory, for the WAL files) is not writable")
+        problem = quick_check(path)
+        if problem is not None:
+            raise StoreError(f"{path}: the store is corrupt ({problem}); it was left untouched")
 
     # -- connections -------------------------------------------------------------------------------------------
     def _conn(self) -> sqlite3.Connection:
