@@ -80,5 +80,12 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, timeout_graceful_shutdown=10)
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level=args.log_level,
+        timeout_graceful_shutdown=10,
+        h11_max_incomplete_event_size=settings.max_head_bytes,  # so an over-long URL reaches the 414 (server.limits)
+    )
     return 0

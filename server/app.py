@@ -21,6 +21,7 @@ from fastapi.staticfiles import StaticFiles
 
 from server import errors, hooks, job_routes
 from server.episodes import router as episodes_router
+from server.limits import RequestGuard
 from server.meta import _version
 from server.meta import router as meta_router
 from server.registry import EpisodeRegistry
@@ -108,7 +109,6 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         version=_version(),
         description="Freeway lane-change POMDP: interactive episodes, planners' search trees and beliefs, sweeps.",
         lifespan=lifespan,
-        max_body_size=settings.max_request_bytes,
         docs_url="/docs",
         redoc_url=None,
     )
@@ -119,6 +119,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.runner = None
     app.state.job_cache = {}
     errors.install(app)
+    app.add_middleware(RequestGuard, max_url_bytes=settings.max_url_bytes, max_body_bytes=settings.max_request_bytes)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

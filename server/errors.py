@@ -62,9 +62,20 @@ def bad_field(field: str, message: str) -> ApiError:
     return ApiError(422, message, field=field)
 
 
+MAX_ECHO_CHARS = 64
+"""At most this much of a client's id is echoed back in a message."""
+
+
+def echo(text: str) -> str:
+    """A client-supplied string for a message: its repr, cut to MAX_ECHO_CHARS with its length said."""
+    if len(text) <= MAX_ECHO_CHARS:
+        return repr(text)
+    return f"{text[:MAX_ECHO_CHARS]!r}… ({len(text)} characters)"
+
+
 def not_found(kind: str, id_: str) -> ApiError:
-    """A 404 for an unknown id."""
-    return ApiError(404, f"{kind} {id_!r} not found")
+    """A 404 for an unknown id (a long id is not echoed back whole)."""
+    return ApiError(404, f"{kind} {echo(id_)} not found")
 
 
 def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
@@ -112,7 +123,11 @@ def install(app: FastAPI) -> None:
         headers = dict(exc.headers or {}) | _auth_headers(exc.status_code)
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(_allowed_methods(request))
-        return JSONResponse({"detail": detail, "errors": []}, status_code=exc.status_code, headers=headers)
+        errors: list[dict[str, str]] = []
+        if exc.status_code in (400, 413):  # the body could not be read or parsed (bad UTF-8, too deep, too large)
+            errors = [{"field": "body", "message": detail, "type": "body_invalid"}]
+            detail = f"body: {detail}"
+        return JSONResponse({"detail": detail, "errors": errors}, status_code=exc.status_code, headers=headers)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

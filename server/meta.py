@@ -44,7 +44,7 @@ def _version() -> str:
         return "0+unknown"
 
 
-@router.get("/health", response_model=HealthOut, tags=["meta"], operation_id="health")
+@router.api_route("/health", methods=["GET", "HEAD"], response_model=HealthOut, tags=["meta"], operation_id="health")
 async def health(request: Request) -> dict:
     """Liveness: answers from the event loop even while planning runs in worker threads."""
     st = request.app.state

@@ -36,6 +36,8 @@ class ServerSettings:
     max_steps_per_request: int = 100  # `n` of one step request
     max_job_episodes: int = 200_000  # episodes in one job (cells × episodes per cell)
     max_request_bytes: int = 64 * 1024
+    max_url_bytes: int = 8 * 1024  # path plus query string; longer answers 414
+    max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
