@@ -87,5 +87,6 @@ def run(args: argparse.Namespace) -> int:
         log_level=args.log_level,
         timeout_graceful_shutdown=10,
         h11_max_incomplete_event_size=settings.max_head_bytes,  # so an over-long URL reaches the 414 (server.limits)
+        ws_max_size=settings.max_request_bytes,  # a larger WebSocket frame closes the stream (1009), never echoed
     )
     return 0

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
+import math
 from typing import Annotated, Any
 
 import numpy as np
@@ -15,7 +17,7 @@ from core import params as P
 from core.bounds import ConfigError
 from core.episode import Episode, EpisodeConfig
 from server import convert
-from server.errors import ERROR_RESPONSES, ApiError, bad_field
+from server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
 from server.registry import EpisodeRegistry, LiveEpisode
 from server.schemas import (
     DEPTH_MAX,
@@ -199,8 +201,13 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
     async with live.lock:
         ep = live.episode
         _ensure_steppable(live)
+        steps = []
         try:
-            steps = await run_in_threadpool(_play, live, n)
+            # One step per worker-thread call, so a client that has gone away stops the planning between steps.
+            for _ in range(n):
+                if ep.done or await request.is_disconnected():
+                    break
+                steps += await run_in_threadpool(_play, live, 1)
         except StepFailed as exc:
             raise ApiError(409, f"episode {live.id!r}: {exc}") from None
         return {
@@ -273,6 +280,48 @@ async def _close(ws: WebSocket, code: int, status: int, detail: str) -> None:
         await ws.close(code=code, reason=detail[:120])
 
 
+STREAM_COMMANDS = ("pause", "play", "step", "stop", "interval")
+BAD_FRAME = "_bad_frame"  # internal: the reader got a frame it cannot use (binary, not JSON, not an object)
+MAX_INTERVAL_S = 60.0
+
+
+def _interval_value(raw: Any) -> float:
+    """A stream interval in [0, MAX_INTERVAL_S] seconds (finite); ValueError naming `value` otherwise."""
+    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
+        raise ValueError(f"value: the interval must be a finite number of seconds, got {echo(repr(raw))}")
+    if not 0.0 <= raw <= MAX_INTERVAL_S:
+        raise ValueError(f"value: the interval must be in [0, {MAX_INTERVAL_S:g}] seconds, got {raw}")
+    return float(raw)
+
+
+async def _read_commands(ws: WebSocket, commands: asyncio.Queue[dict]) -> None:
+    """Client frames to commands until the socket closes; a frame it cannot use becomes a BAD_FRAME command (the
+    stream answers with an error and goes on), so one bad frame never stops the reader.  Always ends with a
+    "disconnect" command, so the stream loop ends with its socket."""
+    try:
+        while True:
+            message = await ws.receive()
+            if message["type"] == "websocket.disconnect":
+                break
+            text = message.get("text")
+            if text is None:
+                await commands.put({"cmd": BAD_FRAME, "detail": "body: binary frames are not accepted; send JSON text"})
+                continue
+            try:
+                cmd = json.loads(text)
+            except ValueError:
+                await commands.put({"cmd": BAD_FRAME, "detail": 'body: not JSON; send {"cmd": ...}'})
+                continue
+            if not isinstance(cmd, dict):
+                await commands.put({"cmd": BAD_FRAME, "detail": 'body: send a JSON object {"cmd": ...}'})
+                continue
+            await commands.put(cmd)
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        commands.put_nowait({"cmd": "disconnect"})
+
+
 def _float_param(ws: WebSocket, name: str, default: float, lo: float, hi: float) -> float:
     """A float query parameter within [lo, hi] (ValueError naming it otherwise)."""
     raw = ws.query_params.get(name)
@@ -282,8 +331,8 @@ def _float_param(ws: WebSocket, name: str, default: float, lo: float, hi: float)
         v = float(raw)
     except ValueError:
         raise ValueError(f"{name}: not a number: {raw!r}") from None
-    if not lo <= v <= hi:
-        raise ValueError(f"{name}: must be in [{lo}, {hi}], got {raw}")
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name}: must be in [{lo:g}, {hi:g}], got {echo(raw)}")
     return v
 
 
@@ -307,23 +356,14 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
         await _close(ws, 4404, 404, exc.detail)
         return
     try:
-        interval = _float_param(ws, "interval", s.stream_interval, 0.0, 60.0)
+        interval = _float_param(ws, "interval", s.stream_interval, 0.0, MAX_INTERVAL_S)
         max_steps = int(_float_param(ws, "steps", 1e9, 1, 1e9))
     except ValueError as exc:
         await _close(ws, 4422, 422, str(exc))
         return
     paused = ws.query_params.get("paused", "0").lower() in ("1", "true", "yes")
     commands: asyncio.Queue[dict] = asyncio.Queue()
-
-    async def reader() -> None:
-        try:
-            while True:
-                msg = await ws.receive_json()
-                await commands.put(msg if isinstance(msg, dict) else {})
-        except (WebSocketDisconnect, RuntimeError, ValueError):
-            await commands.put({"cmd": "disconnect"})
-
-    reader_task = asyncio.create_task(reader())
+    reader_task = asyncio.create_task(_read_commands(ws, commands))
     played = 0
     try:
         async with live.lock:
@@ -350,10 +390,15 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
                     single = True
                     break
                 elif kind == "interval":
-                    with contextlib.suppress(TypeError, ValueError):
-                        interval = min(max(float(cmd.get("value")), 0.0), 60.0)
+                    try:
+                        interval = _interval_value(cmd.get("value"))
+                    except ValueError as exc:
+                        await ws.send_json({"type": "error", "status": 422, "detail": str(exc)})
+                elif kind == BAD_FRAME:
+                    await ws.send_json({"type": "error", "status": 400, "detail": cmd["detail"]})
                 else:
-                    await ws.send_json({"type": "error", "status": 422, "detail": f"cmd: unknown command {kind!r}"})
+                    detail = f"cmd: unknown command {echo(str(kind))}; send {', '.join(STREAM_COMMANDS)}"
+                    await ws.send_json({"type": "error", "status": 422, "detail": detail})
             if paused and not single:
                 continue
             try:

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import json
 import socket
+import time
+from pathlib import Path
 
 import httpx
 import pytest
 from server_helpers import FAST, LiveServer
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
 
 KEY = "hardening-key"
 AUTH = {"X-API-Key": KEY}
@@ -74,3 +78,66 @@ def make_episode(c: httpx.Client, **body) -> str:
     r = c.post("/api/episodes", json={"settings": dict(FAST), **body}, headers=AUTH)
     assert r.status_code == 201, r.text
     return r.json()["id"]
+
+
+def close_wait_sockets(port: int) -> int:
+    """Server-side sockets on `port` in CLOSE-WAIT (the peer closed; the server has not): /proc/net/tcp state 08."""
+    n = 0
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        if int(local.split(":")[1], 16) == port and state == "08":
+            n += 1
+    return n
+
+
+def wait_for(predicate, timeout: float = 30.0) -> bool:
+    """Poll `predicate` until true or `timeout` (a bounded wait, not a timing assertion)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.1)
+    return predicate()
+
+
+# ---------------------------------------------------------------------------------------------------- defect 6
+def test_stream_survives_bad_frames_and_closes_cleanly(server):
+    with httpx.Client(base_url=server.url, timeout=120) as c:
+        eid = make_episode(c, seed=4)
+    url = f"ws://127.0.0.1:{server.port}/api/episodes/{eid}/stream?paused=1&interval=0&api_key={KEY}"
+    with connect(url, open_timeout=30, close_timeout=5) as ws:
+        assert json.loads(ws.recv(timeout=60))["type"] == "hello"
+        ws.send(b"\x00\x01binary")
+        err = json.loads(ws.recv(timeout=30))
+        assert err["type"] == "error" and err["status"] == 400 and "binary" in err["detail"]
+        ws.send('{"cmd": "interval", "value": NaN}')
+        err = json.loads(ws.recv(timeout=30))
+        assert err["status"] == 422 and "finite" in err["detail"]
+        ws.send(json.dumps({"cmd": "x" * 60_000}))
+        err = json.loads(ws.recv(timeout=30))
+        assert err["status"] == 422 and len(err["detail"]) < 500
+        ws.send(json.dumps({"cmd": "step"}))  # the reader is still alive after all of that
+        assert json.loads(ws.recv(timeout=120))["step"]["step"] == 1
+    with connect(url, open_timeout=30, close_timeout=5) as ws:
+        assert json.loads(ws.recv(timeout=60))["type"] == "hello"
+        ws.send(json.dumps({"cmd": "y" * 200_000}))  # over the frame limit: the server closes the stream
+        with pytest.raises(ConnectionClosed) as closed:
+            while True:
+                ws.recv(timeout=30)
+        assert closed.value.rcvd is not None and closed.value.rcvd.code == 1009
+    for _ in range(5):  # paused streams whose client leaves after a binary frame
+        ws = connect(url, open_timeout=30)
+        ws.recv(timeout=60)
+        ws.send(b"\xff")
+        ws.close()
+    assert wait_for(lambda: close_wait_sockets(server.port) == 0), close_wait_sockets(server.port)
+
+
+# ---------------------------------------------------------------------------------------------------- defect 5
+def test_step_stops_when_its_client_goes_away(server):
+    with httpx.Client(base_url=server.url, timeout=120) as c:
+        eid = make_episode(c, planner="pomcpow", seed=5, settings={"iterations": 2000, "depth": 40})
+        with pytest.raises(httpx.TimeoutException):
+            c.post(f"/api/episodes/{eid}/step", json={"n": 40}, headers=AUTH, timeout=1.0)
+        ep = c.get(f"/api/episodes/{eid}").json()  # waits for the episode's lock: the step request has ended
+        assert 0 < ep["steps"] < 20 and not ep["done"], ep["steps"]
