@@ -40,7 +40,12 @@ def start(app: Any, settings: Any):
         return None
     from server.views.viser_view import ViserView
 
-    view = ViserView(getattr(settings, "host", "127.0.0.1"), int(port)).start()
+    view = ViserView(
+        getattr(settings, "host", "127.0.0.1"),
+        int(port),
+        api_key=getattr(settings, "api_key", None),
+        max_iterations=getattr(settings, "max_iterations", 5000),
+    ).start()
     app.state.viser = view
     log.info("viser view at %s", view.url)
     return view.stop

@@ -14,6 +14,7 @@ they watch the same episode.
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -22,9 +23,11 @@ from typing import Any
 
 import numpy as np
 
+from core.bounds import EPISODE_BOUNDS
 from core.episode import Episode, EpisodeConfig
 from core.settings import ModelSettings
 from server.ports import port_free
+from server.security import key_ok
 from server.views.scene import (
     CAR_WIDTH,
     LANE_WIDTH,
@@ -84,11 +87,25 @@ class ViserView:
         *,
         max_segments: int = 20_000,
         start_episode: bool = True,
+        api_key: str | None = None,
+        max_iterations: int = 5000,
     ) -> None:
+        """`api_key` set: the panel is read-only until a client enters the key; `max_iterations`: the server's cap
+        (ServerSettings.max_iterations), which GUI values are clamped to like the API's."""
         self.host = host
         self.port = int(port)
-        self.config = config or EpisodeConfig(planner=_default_planner(), iterations=300)
-        self.config = replace(self.config, collect_tree=True, collect_rollouts=True)
+        self.api_key = api_key or None
+        self.max_iterations = int(max_iterations)
+        self._unlocked: dict[int, dict[str, Any]] = {}  # client id -> that client's controls
+        self._gui: dict[str, Any] | None = None  # the shared controls (no API key)
+        self._status: Any = None
+        self.config = config or EpisodeConfig(planner=_default_planner(), iterations=min(300, self.max_iterations))
+        self.config = replace(
+            self.config,
+            iterations=min(self.config.iterations, self.max_iterations),
+            collect_tree=True,
+            collect_rollouts=True,
+        )
         self.max_segments = max_segments
         self._start_episode = start_episode
         self.server: Any = None
@@ -181,7 +198,7 @@ class ViserView:
 
     def _handle(self, cmd: _Cmd) -> None:
         if cmd.kind == "new":
-            self._new_episode(cmd.arg or self._config_from_gui())
+            self._new_episode(cmd.arg or self.config)
         elif cmd.kind == "step":
             self._step()
         elif cmd.kind == "play":
@@ -191,7 +208,7 @@ class ViserView:
         elif cmd.kind == "toggle_play":
             self._playing = not self._playing
         elif cmd.kind == "speed":
-            self._interval = 1.0 / max(float(cmd.arg), 0.05)
+            self._interval = 1.0 / _clamp(cmd.arg, *self.SPEED_RANGE, self.DEFAULT_SPEED)
         elif cmd.kind == "layers":
             if cmd.arg:
                 self._layers.update(cmd.arg)
@@ -215,7 +232,7 @@ class ViserView:
     def _step(self) -> None:
         ep = self.episode
         if ep is None:
-            self._new_episode(self._config_from_gui())
+            self._new_episode(self.config)
             ep = self.episode
         if ep.done:
             self._playing = False
@@ -386,52 +403,93 @@ class ViserView:
 
     # ---- GUI -----------------------------------------------------------------------------------------------------
     def _build_gui(self) -> None:
+        """The status panel for everyone; the controls for everyone when no API key is set, else per client once
+        that client has entered the key (read-only otherwise: viser cannot see a client's headers)."""
+        gui = self.server.gui
+        self._interval = 1.0 / self.DEFAULT_SPEED
+        if self.api_key:
+            self.server.on_client_connect(self._offer_unlock)
+            self._status = gui.add_markdown("starting…")
+        else:
+            self._gui = self._build_controls(gui)
+            self._status = gui.add_markdown("starting…")
+
+    def _offer_unlock(self, client: Any) -> None:
+        """Per-client: a key field; the right key builds that client's own controls."""
+        with client.gui.add_folder("Control (API key)"):
+            key = client.gui.add_text("API key", initial_value="")
+            unlock = client.gui.add_button("Unlock controls")
+        unlock.on_click(lambda _e: self.unlock(client, str(key.value)))
+
+    def unlock(self, client: Any, given: str) -> bool:
+        """Give `client` the controls when `given` is the server's API key (constant-time check)."""
+        if client.client_id in self._unlocked or not key_ok(self.api_key, given):
+            return client.client_id in self._unlocked
+        self._unlocked[client.client_id] = self._build_controls(client.gui)
+        return True
+
+    DEFAULT_SPEED = 2.0  # steps per second
+    SPEED_RANGE = (0.2, 10.0)
+
+    def _build_controls(self, gui: Any) -> dict[str, Any]:
+        """Episode, playback and layer controls on `gui` (the shared panel or one client's); callbacks only queue
+        commands, with every value clamped to the server's limits first (a raw client can send anything)."""
         from core.planners import PLANNER_NAMES
 
-        gui = self.server.gui
         c = self.config
+        lam, seed = EPISODE_BOUNDS["lam"], EPISODE_BOUNDS["seed"]
         g: dict[str, Any] = {}
         with gui.add_folder("Episode"):
             g["planner"] = gui.add_dropdown("planner", tuple(PLANNER_NAMES), initial_value=c.planner)
-            g["lam"] = gui.add_number("λ", initial_value=float(c.lam), min=0.0, max=1e6, step=0.5)
+            g["lam"] = gui.add_number("λ", initial_value=float(c.lam), min=lam.lo, max=lam.hi, step=0.5)
             g["rho"] = gui.add_slider("ρ", min=0.0, max=1.0, step=0.05, initial_value=float(c.rho))
-            g["seed"] = gui.add_number("seed", initial_value=int(c.seed), min=0, step=1)
-            g["iterations"] = gui.add_number("iterations", initial_value=int(c.iterations), min=1, max=5000, step=50)
+            g["seed"] = gui.add_number("seed", initial_value=int(c.seed), min=0, max=seed.hi, step=1)
+            g["iterations"] = gui.add_number(
+                "iterations", initial_value=int(c.iterations), min=1, max=self.max_iterations, step=50
+            )
             g["new"] = gui.add_button("New episode")
         with gui.add_folder("Playback"):
             g["step"] = gui.add_button("Step")
             g["play"] = gui.add_button("Play / pause")
-            g["speed"] = gui.add_slider("steps per second", min=0.2, max=10.0, step=0.2, initial_value=2.0)
+            g["speed"] = gui.add_slider(
+                "steps per second",
+                min=self.SPEED_RANGE[0],
+                max=self.SPEED_RANGE[1],
+                step=0.2,
+                initial_value=self.DEFAULT_SPEED,
+            )
         with gui.add_folder("Layers"):
             for name in LAYERS:
                 g[f"layer_{name}"] = gui.add_checkbox(name, initial_value=True)
-        g["status"] = gui.add_markdown("starting…")
-        self._gui = g
-        self._interval = 1.0 / 2.0
 
-        # Callbacks only queue commands (planning never runs on viser's threads).
-        g["new"].on_click(lambda _e: self.submit("new", None))
+        g["new"].on_click(lambda _e: self.submit("new", self.config_from(g)))
         g["step"].on_click(lambda _e: self.submit("step"))
         g["play"].on_click(lambda _e: self.submit("toggle_play"))
         g["speed"].on_update(lambda _e: self.submit("speed", g["speed"].value))
         for name in LAYERS:
             handle = g[f"layer_{name}"]
-            handle.on_update(lambda _e, n=name, hd=handle: self.submit("layers", {n: bool(hd.value)}))
+            handle.on_update(lambda _e, n=name, hd=handle: self.submit("layers", {n: hd.value is True}))
+        return g
 
-    def _config_from_gui(self) -> EpisodeConfig:
-        g = self._gui
+    def config_from(self, g: dict[str, Any]) -> EpisodeConfig:
+        """The episode config a panel asks for, every value clamped into the server's limits (core.bounds and
+        max_iterations): viser does not enforce a number input's min / max on values a client sends."""
+        from core.planners import PLANNER_NAMES
+
+        planner = g["planner"].value
+        b = EPISODE_BOUNDS
         return replace(
             self.config,
-            planner=str(g["planner"].value),
-            lam=float(g["lam"].value),
-            rho=float(g["rho"].value),
-            seed=int(g["seed"].value),
-            iterations=int(g["iterations"].value),
+            planner=planner if planner in PLANNER_NAMES else self.config.planner,
+            lam=_clamp(g["lam"].value, b["lam"].lo, b["lam"].hi, self.config.lam),
+            rho=_clamp(g["rho"].value, b["rho"].lo, b["rho"].hi, self.config.rho),
+            seed=int(_clamp(g["seed"].value, b["seed"].lo, b["seed"].hi, self.config.seed)),
+            iterations=int(_clamp(g["iterations"].value, 1, self.max_iterations, self.config.iterations)),
         )
 
     def _update_status(self) -> None:
-        g = getattr(self, "_gui", None)
-        if not g:
+        status = getattr(self, "_status", None)
+        if status is None:
             return
         ep, sc = self.episode, self.scene
         lines = []
@@ -450,7 +508,16 @@ class ViserView:
         lines.append("playing" if self._playing else "paused")
         if self.error:
             lines.append(f"error: {self.error}")
-        g["status"].content = "  \n".join(lines)
+        if self.api_key:
+            lines.append("read-only: enter the API key to control the view")
+        status.content = "  \n".join(lines)
+
+
+def _clamp(value: Any, lo: float, hi: float, default: float) -> float:
+    """`value` as a float in [lo, hi]; `default` when it is not a finite number (NaN, a string, None)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return float(default)
+    return float(min(max(value, lo), hi))
 
 
 def start_viser_view(host: str, port: int, **kwargs: Any) -> ViserView:
