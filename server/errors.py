@@ -39,8 +39,10 @@ class ApiError(Exception):
         field: str | None = None,
         type_: str = "value_error",
         items: list[dict[str, str]] | None = None,
+        headers: dict[str, str] | None = None,
     ) -> None:
         super().__init__(detail)
+        self.headers = headers or {}
         self.status = status
         self.detail = detail
         self.field = field
@@ -107,7 +109,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
-        return JSONResponse(exc.body(), status_code=exc.status, headers=_auth_headers(exc.status))
+        return JSONResponse(exc.body(), status_code=exc.status, headers=exc.headers | _auth_headers(exc.status))
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:

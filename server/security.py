@@ -26,6 +26,12 @@ def key_ok(expected: str | None, given: str | None) -> bool:
     return hmac.compare_digest(given.encode("utf-8", "surrogateescape"), expected.encode("utf-8", "surrogateescape"))
 
 
+def request_key(request: Request) -> str | None:
+    """The key a request presents: the X-API-Key header, else an `api_key` query parameter (for links and
+    WebSockets, which cannot set headers)."""
+    return request.headers.get(API_KEY_HEADER) or request.query_params.get("api_key")
+
+
 async def require_api_key(request: Request, key: str | None = Security(_header)) -> None:
     """Dependency of every mutating route: 401 on a missing or wrong X-API-Key when a key is configured."""
     if not key_ok(request.app.state.settings.api_key, key):

@@ -39,9 +39,17 @@ class ServerSettings:
     max_url_bytes: int = 8 * 1024  # path plus query string; longer answers 414
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
+    max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
+    recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
+    recording_cache_dir: str = ""  # empty: "recordings" next to the job store
+    retry_after_s: int = 5  # Retry-After of a 503 for a busy resource
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
     status_cache_s: float = 0.25  # GET /api/jobs/{id} answers from a cache at most this old
+
+    def recordings_dir(self) -> Path:
+        """Where built recordings are cached."""
+        return Path(self.recording_cache_dir) if self.recording_cache_dir else Path(self.db_path).parent / "recordings"
 
     def with_(self, **changes: Any) -> ServerSettings:
         """A copy with some fields replaced (None values are ignored)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import socket
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
@@ -20,7 +21,12 @@ AUTH = {"X-API-Key": KEY}
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     db = tmp_path_factory.mktemp("hardening") / "jobs.sqlite"
-    env = {"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_JOBS": "0", "LANECHANGE_START_VIEWS": "1"}
+    env = {
+        "LANECHANGE_API_KEY": KEY,
+        "LANECHANGE_START_JOBS": "0",
+        "LANECHANGE_START_VIEWS": "1",
+        "LANECHANGE_MAX_RECORDING_BUILDS": "1",
+    }
     with LiveServer(db, env=env) as s:
         yield s
 
@@ -141,3 +147,37 @@ def test_step_stops_when_its_client_goes_away(server):
             c.post(f"/api/episodes/{eid}/step", json={"n": 40}, headers=AUTH, timeout=1.0)
         ep = c.get(f"/api/episodes/{eid}").json()  # waits for the episode's lock: the step request has ended
         assert 0 < ep["steps"] < 20 and not ep["done"], ep["steps"]
+
+
+# ---------------------------------------------------------------------------------------------------- defect 4
+def recordings(server) -> list[Path]:
+    return sorted((server.db.parent / "recordings").glob("*.rrd"))
+
+
+def test_recordings_need_the_key_are_cached_shared_and_capped(server):
+    with httpx.Client(base_url=server.url, timeout=300) as c:
+        eid = make_episode(c, planner="qmdp", seed=6)
+        assert c.post(f"/api/episodes/{eid}/step", json={"n": 2}, headers=AUTH).status_code == 200
+        url = f"/api/episodes/{eid}/recording.rrd"
+        r = c.get(url)
+        assert r.status_code == 401 and recordings(server) == []  # building needs the key: nothing was built
+        before = len(recordings(server))
+        with ThreadPoolExecutor(6) as pool:  # concurrent requests for one recording share one build
+            answers = list(pool.map(lambda _: c.get(url, params={"api_key": KEY}), range(6)))
+        assert [a.status_code for a in answers] == [200] * 6 and len({a.content for a in answers}) == 1
+        assert len(recordings(server)) == before + 1
+        assert c.get(url).content == answers[0].content  # built once: served without the key, from disk
+
+        ids = [make_episode(c, planner="pomcpow", seed=10 + k, settings={"iterations": 300, "depth": 20})
+               for k in range(4)]  # fmt: skip
+        for e in ids:
+            assert c.post(f"/api/episodes/{e}/step", json={"n": 3}, headers=AUTH).status_code == 200
+        with ThreadPoolExecutor(4) as pool:  # four different recordings at once on a server that builds one
+            answers = list(pool.map(lambda e: c.get(f"/api/episodes/{e}/recording.rrd", headers=AUTH), ids))
+        codes = [a.status_code for a in answers]
+        assert set(codes) <= {200, 503} and 503 in codes, codes
+        assert all(
+            a.headers["retry-after"] == "5" and "retry" in a.json()["detail"] for a in answers if a.status_code == 503
+        )
+        assert len(recordings(server)) == before + 1 + codes.count(200)
+        assert c.get("/health", timeout=30).status_code == 200

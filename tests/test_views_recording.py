@@ -149,3 +149,21 @@ def test_replay_matches_the_live_episode(tmp_path):
     assert not any("differ" in t for t in _texts(good))
     assert any("differ" in t for t in _texts(bad))
     assert sum(t.startswith("step ") and "final" not in t for t in _texts(good)) == 4
+
+
+def test_recording_shows_the_original_runs_plan_times(tmp_path):
+    """Plan times in a recording come from the run it replays (issue 10 defect 4), not from the replay."""
+    from core.episode import EpisodeConfig
+    from server.views.recording import episode_rrd_bytes
+
+    config = EpisodeConfig(planner="qmdp", seed=5, iterations=40)
+    original = [1234.5, 2345.5, 3456.5]
+    path = tmp_path / "r.rrd"
+    path.write_bytes(episode_rrd_bytes(config, 3, None, original))
+    logged = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path == "/metrics/plan_ms":
+            batch = chunk.to_record_batch()
+            if "Scalars:scalars" in batch.column_names:  # (the other chunk is the static series style)
+                logged += [v[0] for v in batch.column("Scalars:scalars").to_pylist()]
+    assert logged == original

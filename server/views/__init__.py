@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import logging
 import mimetypes
-import threading
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -26,10 +24,6 @@ from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Resp
 log = logging.getLogger("lanechange.views")
 
 router = APIRouter(tags=["views"])
-
-_RRD_CACHE: OrderedDict[tuple, bytes] = OrderedDict()
-_RRD_CACHE_MAX = 4
-_rrd_lock = threading.Lock()
 
 
 def start(app: Any, settings: Any):
@@ -99,17 +93,39 @@ async def episode_scene(
     "/api/episodes/{episode_id}/recording.rrd",
     response_class=Response,
     operation_id="getEpisodeRecording",
-    responses={200: {"content": {"application/octet-stream": {}}, "description": "a rerun .rrd recording"}},
+    responses={
+        200: {"content": {"application/octet-stream": {}}, "description": "a rerun .rrd recording"},
+        401: {"description": "Not built yet, and building it needs X-API-Key (or ?api_key=) on this server"},
+        503: {"description": "Too many recordings are being built; retry after Retry-After seconds"},
+    },
 )
 async def episode_recording(episode_id: str, request: Request) -> Response:
-    """A rerun recording of the episode's steps so far (replayed from its seed with the tree and rollouts kept):
-    timelines `step` and `sim_time`, the scene, the search trees, belief particles, scalars and the action log."""
+    """A rerun recording of the episode's steps so far (replayed from its seed with the tree and rollouts kept, the
+    planning times of the original run): timelines `step` and `sim_time`, the scene, the search trees, belief
+    particles, scalars and the action log.  Built once per step count and cached on disk; concurrent requests
+    share one build; builds are capped (503 with Retry-After) and need the API key when one is set."""
+    from server.errors import ApiError
+    from server.security import API_KEY_HEADER, key_ok, request_key
+    from server.views.recording import BuildsBusy, RecordingCache, episode_rrd_bytes
+
+    settings = request.app.state.settings
     live = _registry(request).get(episode_id)
     async with live.lock:
         ep = live.episode
         config, steps = ep.config, ep.steps
         actions = [r.action for r in ep.history]
-    data = await run_in_threadpool(_recording_bytes, config, steps, actions)
+        plan_ms = [r.plan_ms for r in ep.history]  # the original run's, kept with the episode
+    cache = _recording_cache(request.app)
+    key = RecordingCache.key(config, steps)
+    data = await cache.cached(key)
+    if data is None:
+        if not key_ok(settings.api_key, request_key(request)):
+            raise ApiError(401, f"building a recording needs the {API_KEY_HEADER} header (or ?api_key=)")
+        try:
+            data = await cache.get(key, lambda: episode_rrd_bytes(config, steps, actions, plan_ms))
+        except BuildsBusy as exc:
+            retry = str(settings.retry_after_s)
+            raise ApiError(503, f"{exc}; retry in {retry} s", headers={"Retry-After": retry}) from None
     name = f"episode-{live.id}-{config.planner}-seed{config.seed}-step{steps}.rrd"
     return Response(
         content=data,
@@ -118,21 +134,16 @@ async def episode_recording(episode_id: str, request: Request) -> Response:
     )
 
 
-def _recording_bytes(config: Any, steps: int, actions: list[int]) -> bytes:
-    """The replayed .rrd, from a small cache keyed by (config, steps) (worker thread; one replay at a time)."""
-    from server.views.recording import episode_rrd_bytes
+def _recording_cache(app: Any) -> Any:
+    """The app's recording cache (created on first use from its settings)."""
+    from server.views.recording import RecordingCache
 
-    key = (config, steps)
-    with _rrd_lock:
-        data = _RRD_CACHE.get(key)
-        if data is None:
-            data = episode_rrd_bytes(config, steps, actions)
-            _RRD_CACHE[key] = data
-            while len(_RRD_CACHE) > _RRD_CACHE_MAX:
-                _RRD_CACHE.popitem(last=False)
-        else:
-            _RRD_CACHE.move_to_end(key)
-        return data
+    cache = getattr(app.state, "recordings", None)
+    if cache is None:
+        s = app.state.settings
+        cache = RecordingCache(s.recordings_dir(), s.recording_cache_mb * 1024 * 1024, s.max_recording_builds)
+        app.state.recordings = cache
+    return cache
 
 
 _WEB_TYPES = {".wasm": "application/wasm", ".js": "text/javascript", ".html": "text/html", ".ico": "image/x-icon"}

@@ -19,6 +19,10 @@ viewer can watch an episode while it is stepped; a viewer that joins late receiv
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import hashlib
+import json
 import logging
 import os
 import shutil
@@ -27,7 +31,8 @@ import sys
 import tempfile
 import threading
 import uuid
-from dataclasses import replace
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -276,11 +281,17 @@ def record_episode(
     *,
     max_steps: int | None = None,
     on_step: Any = None,
+    plan_ms: Sequence[float] | None = None,
 ) -> int:
-    """Step `episode` to its end (or max_steps), logging one frame per step and the final state; returns frames."""
+    """Step `episode` to its end (or max_steps), logging one frame per step and the final state; returns frames.
+
+    `plan_ms` (per step, from the run being replayed) replaces the replay's own planning times in the recording, so
+    a recording built later, on a busy server, shows how long the original run planned."""
     n = 0
     while not episode.done and (max_steps is None or n < max_steps):
         rec, scene = step_with_scene(episode)
+        if plan_ms is not None and n < len(plan_ms):
+            scene.plan_ms = float(plan_ms[n])
         recorder.log_scene(scene)
         n += 1
         if on_step is not None:
@@ -294,23 +305,133 @@ def recording_config(config: Any) -> Any:
     return replace(config, collect_tree=True, collect_rollouts=True)
 
 
-def episode_rrd_bytes(config: Any, steps: int, actions: list[int] | None = None) -> bytes:
+def episode_rrd_bytes(
+    config: Any, steps: int, actions: list[int] | None = None, plan_ms: Sequence[float] | None = None
+) -> bytes:
     """The .rrd of the first `steps` steps of an episode, replayed from its config (episodes are seeded).
 
     `actions` (the actions the live episode took) are compared with the replay; a difference is noted in the log.
-    The replay collects the tree and rollouts, so the recording shows the search even if the live episode did not.
+    `plan_ms` are the live episode's planning times, shown instead of the replay's.  The replay collects the tree
+    and rollouts, so the recording shows the search even if the live episode did not.
     """
     from core.episode import Episode
 
     ep = Episode(recording_config(config))
     recorder = EpisodeRecorder(memory=True, name=_describe(config))
     taken: list[int] = []
-    record_episode(ep, recorder, max_steps=steps, on_step=lambda rec, scene: taken.append(rec.action))
+    record_episode(ep, recorder, max_steps=steps, on_step=lambda rec, scene: taken.append(rec.action), plan_ms=plan_ms)
     if actions is not None and list(actions) != taken[: len(actions)]:
         recorder.log_text("note: the replay's actions differ from the live episode's", level="WARN")
     data = recorder.read_bytes()
     recorder.close()
     return data
+
+
+# ---- the service's recordings: built once per (episode, step count), cached on disk, builds capped -------------------
+
+
+class BuildsBusy(Exception):
+    """Every recording build slot is taken (the service answers 503 with Retry-After)."""
+
+
+class RecordingCache:
+    """Recordings on disk, one file per key, at most `max_bytes` in all (least recently used files go first).
+
+    Concurrent requests for one key share one build; at most `max_builds` builds run at once (beyond that,
+    :class:`BuildsBusy`).  Lives on the event loop: ``get`` is a coroutine and the build runs in a worker thread,
+    so a flood of requests holds no threads while it waits (issue 10, defect 4).
+    """
+
+    SUFFIX = ".rrd"
+
+    def __init__(self, root: str | os.PathLike, max_bytes: int, max_builds: int) -> None:
+        self.root = Path(root)
+        self.max_bytes = int(max_bytes)
+        self.max_builds = max(1, int(max_builds))
+        self._building: dict[str, asyncio.Future[bytes]] = {}
+        self.builds = 0  # builds started since creation (for tests and the abuse bench)
+
+    @staticmethod
+    def key(config: Any, steps: int) -> str:
+        """A file-safe key of one recording: the episode's config, its step count and the rerun version."""
+        import rerun as rr
+
+        raw = json.dumps([asdict(config), steps, getattr(rr, "__version__", "")], sort_keys=True, default=str)
+        return hashlib.sha256(raw.encode()).hexdigest()[:32]
+
+    def path(self, key: str) -> Path:
+        return self.root / f"{key}{self.SUFFIX}"
+
+    async def cached(self, key: str) -> bytes | None:
+        """The recording if it is on disk (marked as just used), else None."""
+        from starlette.concurrency import run_in_threadpool
+
+        return await run_in_threadpool(self._read, self.path(key))
+
+    async def get(self, key: str, build: Callable[[], bytes]) -> bytes:
+        """The recording of `key`: from disk, from a build already running, or from a new build of `build()`."""
+        from starlette.concurrency import run_in_threadpool
+
+        data = await self.cached(key)
+        if data is not None:
+            return data
+        running = self._building.get(key)
+        if running is not None:
+            return await asyncio.shield(running)
+        if len(self._building) >= self.max_builds:
+            raise BuildsBusy(f"{len(self._building)} recordings are being built; at most {self.max_builds} at once")
+        fut: asyncio.Future[bytes] = asyncio.get_running_loop().create_future()
+        self._building[key] = fut
+        self.builds += 1
+        try:
+            data = await run_in_threadpool(self._build_and_store, key, build)
+            fut.set_result(data)
+        except BaseException as exc:
+            fut.set_exception(exc)
+            fut.exception()  # retrieved: no "never retrieved" warning when nobody else waited
+            raise
+        finally:
+            del self._building[key]
+        return data
+
+    def _build_and_store(self, key: str, build: Callable[[], bytes]) -> bytes:
+        data = build()
+        if len(data) <= self.max_bytes:
+            self.root.mkdir(parents=True, exist_ok=True)
+            tmp = self.root / f".{key}.{uuid.uuid4().hex}.tmp"
+            tmp.write_bytes(data)
+            tmp.replace(self.path(key))  # atomic: a reader sees the whole file or none
+            self._evict()
+        return data
+
+    @staticmethod
+    def _read(path: Path) -> bytes | None:
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return None
+        with contextlib.suppress(OSError):
+            os.utime(path)  # least recently used eviction reads the modification time
+        return data
+
+    def _evict(self) -> None:
+        """Delete the least recently used files until the cache fits in max_bytes."""
+        files = []
+        for p in self.root.glob(f"*{self.SUFFIX}"):
+            with contextlib.suppress(FileNotFoundError):
+                st = p.stat()
+                files.append((st.st_mtime, st.st_size, p))
+        total = sum(size for _, size, _ in files)
+        for _, size, p in sorted(files):
+            if total <= self.max_bytes:
+                break
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+            total -= size
+
+    def total_bytes(self) -> int:
+        """Bytes of the recordings on disk now."""
+        return sum(p.stat().st_size for p in self.root.glob(f"*{self.SUFFIX}")) if self.root.is_dir() else 0
 
 
 def _describe(config: Any) -> str:
