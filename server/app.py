@@ -114,7 +114,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.started_at = time.time()
-    app.state.episodes = EpisodeRegistry(settings.max_live_episodes)
+    app.state.episodes = EpisodeRegistry(settings.max_live_episodes, settings.max_episode_mb * 1024 * 1024)
     app.state.store = None
     app.state.runner = None
     app.state.job_cache = {}

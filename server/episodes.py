@@ -210,6 +210,8 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
                 steps += await run_in_threadpool(_play, live, 1)
         except StepFailed as exc:
             raise ApiError(409, f"episode {live.id!r}: {exc}") from None
+        finally:
+            await run_in_threadpool(_registry(request).account, live)
         return {
             "id": live.id,
             "steps": steps,
@@ -236,7 +238,8 @@ async def get_decision(
         summary = convert.decision_summary(ep)
         tree = None
         if ep.last_decision is not None:
-            tree = await run_in_threadpool(convert.tree_out, ep.last_decision.tree, max_nodes, max_depth)
+            limit = _settings(request).max_tree_bytes
+            tree = await run_in_threadpool(_tree_within, ep.last_decision.tree, max_nodes, max_depth, limit)
         return {
             "id": live.id,
             "steps": ep.steps,
@@ -244,6 +247,21 @@ async def get_decision(
             "decision": summary,
             "tree": tree,
         }
+
+
+def _tree_within(tree: Any, max_nodes: int, max_depth: int | None, max_bytes: int) -> dict[str, Any] | None:
+    """TreeOut cut to max_nodes / max_depth and, when its JSON is larger than max_bytes, to fewer nodes (in
+    proportion, then halving) until it fits; `cut_to_bytes` says so (issue 10 defect 5: nodes differ in size)."""
+    out = convert.tree_out(tree, max_nodes, max_depth)
+    if out is None:
+        return None
+    size = len(json.dumps(out))
+    while size > max_bytes and out["n_nodes"] > 1:
+        n = max(1, min(out["n_nodes"] // 2, int(out["n_nodes"] * max_bytes / size)))
+        out = convert.tree_out(tree, n, max_depth)
+        size = len(json.dumps(out))
+        out["cut_to_bytes"] = max_bytes
+    return out
 
 
 @router.get("/{episode_id}/belief", response_model=BeliefOut, operation_id="getBelief")
@@ -412,6 +430,7 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
                 try:
                     _ensure_steppable(live)
                     msg = await run_in_threadpool(_play_one, live)
+                    await run_in_threadpool(reg.account, live)
                 except (StepFailed, ApiError) as exc:
                     await _close(ws, 4409, 409, str(exc))
                     return

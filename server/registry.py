@@ -1,4 +1,4 @@
-"""Live episodes held in memory: a bounded LRU map with one asyncio lock per episode."""
+"""Live episodes held in memory: an LRU map bounded by count and by memory, with one asyncio lock per episode."""
 
 from __future__ import annotations
 
@@ -9,8 +9,40 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from core.episode import Episode
 from server.errors import not_found
+
+SIZE_DEPTH = 8
+"""How deep episode_nbytes follows attributes (Episode -> decision -> tree dict -> arrays is four levels)."""
+
+
+def episode_nbytes(episode: Episode) -> int:
+    """Bytes of the numpy arrays an episode holds (state, belief particles, the last decision's tree and rollouts,
+    history): what dominates its memory, each buffer counted once (views share their base)."""
+    seen: set[int] = set()
+    total = 0
+    stack: list[tuple[object, int]] = [(episode, 0)]
+    while stack:
+        obj, depth = stack.pop()
+        if id(obj) in seen or depth > SIZE_DEPTH:
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, np.ndarray):
+            base = obj
+            while isinstance(base.base, np.ndarray):
+                base = base.base
+            if base is obj or id(base) not in seen:
+                seen.add(id(base))
+                total += base.nbytes
+        elif isinstance(obj, dict):
+            stack += [(v, depth + 1) for v in obj.values()]
+        elif isinstance(obj, list | tuple | set | frozenset):
+            stack += [(v, depth + 1) for v in obj]
+        elif hasattr(obj, "__dict__") and not isinstance(obj, type):
+            stack.append((vars(obj), depth + 1))
+    return total
 
 
 @dataclass
@@ -23,15 +55,41 @@ class LiveEpisode:
     last_used: float = field(default_factory=time.time)
     lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     error: str | None = None  # set when the simulator or planner raised on a step: the episode cannot go on
+    nbytes: int = 0  # episode_nbytes at the last account()
 
 
 class EpisodeRegistry:
-    """At most `max_live` episodes; adding one beyond that evicts the least recently used (later requests: 404)."""
+    """At most `max_live` episodes holding at most `max_bytes` in all; beyond either, the least recently used are
+    evicted (later requests: 404).  The episode just added or stepped is never the one evicted for its own size."""
 
-    def __init__(self, max_live: int) -> None:
+    def __init__(self, max_live: int, max_bytes: int | None = None) -> None:
         self.max_live = max(1, int(max_live))
+        self.max_bytes = max_bytes
         self._items: OrderedDict[str, LiveEpisode] = OrderedDict()
         self._guard = threading.Lock()
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the live episodes at their last accounting."""
+        with self._guard:
+            return sum(e.nbytes for e in self._items.values())
+
+    def account(self, live: LiveEpisode) -> list[str]:
+        """Re-measure `live` (after a step) and evict least recently used others while over max_bytes; the ids."""
+        live.nbytes = episode_nbytes(live.episode)
+        evicted: list[str] = []
+        if self.max_bytes is None:
+            return evicted
+        with self._guard:
+            total = sum(e.nbytes for e in self._items.values())
+            for old_id in list(self._items):
+                if total <= self.max_bytes:
+                    break
+                if old_id == live.id:
+                    continue
+                total -= self._items.pop(old_id).nbytes
+                evicted.append(old_id)
+        return evicted
 
     def __len__(self) -> int:
         return len(self._items)
@@ -45,7 +103,7 @@ class EpisodeRegistry:
                 old_id, _ = self._items.popitem(last=False)
                 evicted.append(old_id)
             self._items[live.id] = live
-        return live, evicted
+        return live, evicted + self.account(live)
 
     def get(self, episode_id: str) -> LiveEpisode:
         """The episode, marked as just used; 404 when unknown, deleted or evicted."""

@@ -31,6 +31,7 @@ class ServerSettings:
     views_module: str = "server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
     # Limits.
     max_live_episodes: int = 64  # least recently used episodes are evicted beyond this
+    max_episode_mb: int = 1024  # memory of all live episodes (arrays: trees, rollouts, beliefs); LRU evicted beyond
     max_iterations: int = 5000  # search iterations per decision
     max_depth: int = 100  # search depth
     max_steps_per_request: int = 100  # `n` of one step request
@@ -39,6 +40,7 @@ class ServerSettings:
     max_url_bytes: int = 8 * 1024  # path plus query string; longer answers 414
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
+    max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
     max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
     recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
     recording_cache_dir: str = ""  # empty: "recordings" next to the job store
