@@ -148,11 +148,13 @@ def run_to_end(
     finally:
         bar.close()
         runner.close()
+    job["nodes"] = dict(runner.episodes_per_node)
     return job
 
 
 def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
-    """The --json object: job_id, status, episodes (rows stored), failed, ran, total and the cells' aggregates."""
+    """The --json object: job_id, status, episodes (rows stored), failed, ran, total, nodes (episodes this run
+    finished per node: Ray node ids, or the host name) and the cells' aggregates."""
     from jobs.aggregate import aggregate_job, cell_summary
 
     return {
@@ -163,6 +165,7 @@ def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
         "ran": job.get("ran", 0),
         "total": job["total"],
         "error": job["error"],
+        "nodes": job.get("nodes", {}),
         "cells": [cell_summary(c) for c in aggregate_job(store, job["id"])],
     }
 

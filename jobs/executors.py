@@ -284,7 +284,9 @@ class InlineExecutor(Executor):
 
 
 def _ray_batch(tasks: list[EpisodeTask]) -> list[EpisodeOutcome]:
-    return run_batch(tasks)
+    import ray
+
+    return run_batch(tasks, node=ray.get_runtime_context().get_node_id())
 
 
 def make_executor(backend: str = "local", *, workers: int | None = None, ray_address: str | None = None) -> Executor:

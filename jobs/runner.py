@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -117,6 +117,7 @@ class JobRunner:
         self.store_seconds = 0.0  # time spent writing results (for the overhead bench)
         self.episode_seconds = 0.0  # worker wall time spent in episodes
         self.episode_cpu_seconds = 0.0  # worker CPU time spent in episodes
+        self.episodes_per_node: Counter[str] = Counter()  # finished episodes by the node that ran them
 
     # -- executor ----------------------------------------------------------------------------------------------
     @property
@@ -440,6 +441,7 @@ class JobRunner:
         rows, errors = [], []
         outcome: EpisodeOutcome
         for outcome in result:
+            self.episodes_per_node[outcome.node] += 1
             self.episode_seconds += outcome.elapsed_s
             self.episode_cpu_seconds += outcome.cpu_s
             if outcome.record is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import threading
 import time
@@ -39,6 +40,7 @@ class EpisodeOutcome:
     error: str | None = None
     traceback: str | None = None
     cpu_s: float = 0.0  # CPU time of this process for the episode (elapsed_s minus time descheduled)
+    node: str = ""  # where it ran: the Ray node id under Ray, else the host name
 
 
 def limit_threads() -> None:
@@ -106,6 +108,10 @@ def run_task(task: EpisodeTask) -> EpisodeOutcome:
     return out
 
 
-def run_batch(tasks: list[EpisodeTask]) -> list[EpisodeOutcome]:
-    """Run a batch of episodes in order."""
-    return [run_task(t) for t in tasks]
+def run_batch(tasks: list[EpisodeTask], node: str | None = None) -> list[EpisodeOutcome]:
+    """Run a batch of episodes in order; each outcome names the node it ran on (default: this host)."""
+    where = node or socket.gethostname()
+    out = [run_task(t) for t in tasks]
+    for o in out:
+        o.node = where
+    return out
