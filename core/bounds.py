@@ -60,7 +60,7 @@ def check_value(field: str, value: Any) -> float | int:
     """`value` checked against EPISODE_BOUNDS[field] (a number, finite, whole where required, within bounds)."""
     bound = EPISODE_BOUNDS[field]
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(field, f"must be a number, got {value!r}")
+        raise ConfigError(field, f"must be a number, got {short_repr(value)}")
     if isinstance(value, numbers.Integral):
         value = int(value)  # exact, however large (a float conversion could overflow)
     else:
@@ -74,12 +74,25 @@ def check_value(field: str, value: Any) -> float | int:
     return int(value) if bound.integer else float(value)
 
 
+ECHO_CHARS = 64
+"""At most this much of a client's value is repeated in an error message."""
+
+
+def short_repr(value: Any) -> str:
+    """repr(value) cut to ECHO_CHARS characters (a 10 kB name is not echoed back whole)."""
+    text = repr(value)
+    if len(text) <= ECHO_CHARS:
+        return text
+    size = len(value) if isinstance(value, str) else len(text)
+    return f"{text[:ECHO_CHARS]}… ({size} characters)"
+
+
 def check_planner(name: Any) -> str:
     """A planner name this build knows (core.planners.PLANNER_NAMES)."""
     from core.planners import PLANNER_NAMES
 
     if name not in PLANNER_NAMES:
-        raise ConfigError("planner", f"unknown planner {name!r}; choose from {', '.join(PLANNER_NAMES)}")
+        raise ConfigError("planner", f"unknown planner {short_repr(name)}; choose from {', '.join(PLANNER_NAMES)}")
     return str(name)
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from core.bounds import SEED_MAX, ConfigError, check_value
+from core.bounds import SEED_MAX, ConfigError, check_value, short_repr
 
 if TYPE_CHECKING:
     from core.episode import EpisodeConfig
@@ -190,7 +190,7 @@ class JobSpec(BaseModel):
         names = known_planners(info.context)
         unknown = [p for p in value if p not in names]
         if unknown:
-            raise ValueError(f"unknown planner {unknown[0]!r}; choose from {', '.join(names)} (or 'all')")
+            raise ValueError(f"unknown planner {short_repr(unknown[0])}; choose from {', '.join(names)} (or 'all')")
         if len(set(value)) != len(value):
             raise ValueError("planners contains a duplicate")
         return value

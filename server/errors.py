@@ -64,15 +64,11 @@ def bad_field(field: str, message: str) -> ApiError:
     return ApiError(422, message, field=field)
 
 
-MAX_ECHO_CHARS = 64
-"""At most this much of a client's id is echoed back in a message."""
-
-
 def echo(text: str) -> str:
-    """A client-supplied string for a message: its repr, cut to MAX_ECHO_CHARS with its length said."""
-    if len(text) <= MAX_ECHO_CHARS:
-        return repr(text)
-    return f"{text[:MAX_ECHO_CHARS]!r}… ({len(text)} characters)"
+    """A client-supplied string for a message: its repr, cut short with its length said (core.bounds.short_repr)."""
+    from core.bounds import short_repr
+
+    return short_repr(text)
 
 
 def not_found(kind: str, id_: str) -> ApiError:

@@ -1,0 +1,392 @@
+"""Bounded loopback abuse run of the HTTP service: the probes of issue 10 replayed against a live server.
+
+    python -m bench.abuse [--quick] [--url URL]
+
+Starts `lanechange serve` on a free loopback port with a temporary store, an API key and the views on (or uses
+--url, a loopback server started with LANECHANGE_API_KEY=abuse-key), then, while a poller measures GET /health,
+sends: malformed and out-of-range requests to every endpoint (bad JSON, bad UTF-8, over-deep JSON, over-long
+integers, NaN and absurd values of every bounded field, huge bodies with and without Content-Length, over-long URLs
+and ids, absurd job grids), API-key variants on every mutating route, WebSocket streams fed bad frames and dropped
+mid-stream, concurrent heavy steps whose clients give up, and a flood of recording requests.  Prints one JSON
+object: requests tried, status counts, 5xx, error bodies without the ErrorOut shape, auth variants that got through,
+WebSocket protocol violations and sockets left in CLOSE-WAIT, /health latency (max, p50), the server's RSS before
+and after.  Exit code 0 when nothing failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+KEY = "abuse-key"
+QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
+CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
+FULL = {"repeat": 4, "auth_repeat": 5, "websockets": 60, "heavy": 12, "recordings": 45}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
+    """`lanechange serve` on a free loopback port with the API key and the views on; (process, URL)."""
+    port = _free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("LANECHANGE_")}
+    env.update({"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"})
+    cmd = [sys.executable, "-c", "import sys; from cli.main import main; sys.exit(main())", "serve", "--port"]
+    cmd += [str(port), "--db", str(db), "--workers", "1", "--viser-port", str(_free_port()), "--log-level", "error"]
+    fh = open(log, "ab")  # noqa: SIM115 - closed with the process
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=fh, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited: {log.read_text()[-2000:]}")
+        try:
+            if httpx.get(url + "/health", timeout=1).status_code == 200:
+                return proc, url
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    proc.kill()
+    raise RuntimeError("server did not start")
+
+
+def rss_mb(pid: int | None) -> float | None:
+    """Resident memory of a process in MiB (None when unknown)."""
+    if pid is None:
+        return None
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
+
+
+def close_wait(port: int) -> int:
+    """Sockets on `port` in CLOSE-WAIT (/proc/net/tcp state 08)."""
+    n = 0
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        parts = line.split()
+        if int(parts[1].split(":")[1], 16) == port and parts[3] == "08":
+            n += 1
+    return n
+
+
+class Tally:
+    """Thread-safe counters of what the probes saw."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.status: Counter[str] = Counter()
+        self.shape_violations: list[str] = []
+        self.auth_accepted: list[str] = []
+        self.ws_violations: list[str] = []
+        self.transport_errors: list[str] = []
+
+    def response(self, what: str, r: httpx.Response) -> None:
+        with self.lock:
+            self.status[str(r.status_code)] += 1
+            if 400 <= r.status_code < 500 and r.status_code != 404:
+                try:
+                    body = r.json()
+                    ok = isinstance(body.get("detail"), str) and len(body["detail"]) < 2000
+                    ok = ok and (r.status_code in (401, 409) or bool(body.get("errors")))
+                except ValueError:
+                    ok = False
+                if not ok:
+                    self.shape_violations.append(f"{what}: {r.status_code} {r.text[:120]!r}")
+
+    def error(self, what: str, exc: Exception) -> None:
+        with self.lock:
+            self.transport_errors.append(f"{what}: {type(exc).__name__}")
+
+
+def bad_requests(c: httpx.Client, t: Tally, repeat: int) -> None:
+    """Malformed and out-of-range bodies, URLs and ids against every endpoint family."""
+    from core.bounds import EPISODE_BOUNDS
+
+    auth = {"X-API-Key": KEY}
+    js = {**auth, "content-type": "application/json"}
+    raw_bodies = [
+        b"{", b"[]", b"null", b'{"planner": "\xff\xfe"}', b"[" * 20_000 + b"]" * 20_000,
+        b'{"seed": ' + b"9" * 5000 + b"}", b'{"lam": NaN}', b'{"lam": Infinity}', b'{"lam": "1"}', b'{"bogus": 1}',
+    ]  # fmt: skip
+    episode_values: list[dict[str, Any]] = []
+    for field, b in EPISODE_BOUNDS.items():
+        target = {"iterations": "settings", "depth": "settings"}.get(field)
+        for v in (b.lo - 1, b.hi * 10 + 1, 1e308, -1e308, "x", None, True):
+            episode_values.append({"settings": {field: v}} if target else {field: v})
+    job_values = [
+        {"expansions": [1e308]}, {"lams": [1e308]}, {"rhos": [float("1e300")]}, {"seed": 2**63 - 1, "episodes": 5},
+        {"planners": ["x" * 10_000]}, {"episodes": 10**9}, {"lams": list(range(5000))}, {"study": "nope"},
+    ]  # fmt: skip
+    for _ in range(repeat):
+        for body in raw_bodies:
+            _try(t, "raw body", lambda b=body: c.post("/api/episodes", content=b, headers=js))
+            _try(t, "raw job body", lambda b=body: c.post("/api/jobs", content=b, headers=js))
+        for body in episode_values:
+            _try(t, f"episode {body}", lambda b=body: c.post("/api/episodes", json=b, headers=auth))
+        for body in job_values:
+            _try(
+                t,
+                f"job {str(body)[:60]}",
+                lambda b=body: c.post("/api/jobs", json={"planners": ["heuristic"], **b}, headers=auth),
+            )
+        _try(t, "413 length", lambda: c.post("/api/episodes", content=b" " * 200_000, headers=js))
+        _try(t, "413 chunked", lambda: c.post("/api/episodes", content=iter([b" " * 10_000] * 20), headers=js))
+        paths = (
+            "/api/episodes/" + "a" * 6000,
+            "/api/jobs/" + "9" * 6000,
+            "/api/episodes/x/decision?max_nodes=-1",
+            "/api/episodes/x/belief?bins=1e9",
+            "/api/jobs?limit=abc",
+            "/api/jobs/1/episodes?offset=-5",
+        )
+        for path in paths:
+            _try(t, f"GET {path[:40]}", lambda p=path: c.get(p))
+        _try(t, "HEAD /health", lambda: c.head("/health"))
+        _try(t, "long URL", lambda: _raw_status(c, "/health?" + "a" * 200_000))
+
+
+def _raw_status(c: httpx.Client, target: str) -> httpx.Response:
+    """A GET whose URL httpx refuses to build, sent over a raw socket; a Response with its status and body."""
+    url = httpx.URL(str(c.base_url))
+    with socket.create_connection((url.host, url.port), timeout=30) as s:
+        s.sendall(f"GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+        data = b""
+        while chunk := s.recv(65536):
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    return httpx.Response(int(head.split(b" ", 2)[1]), content=body, headers={"content-type": "application/json"})
+
+
+def _try(t: Tally, what: str, call: Any) -> httpx.Response | None:
+    try:
+        r = call()
+    except (httpx.HTTPError, OSError) as exc:
+        t.error(what, exc)
+        return None
+    t.response(what, r)
+    return r
+
+
+def auth_variants(c: httpx.Client, t: Tally, episode: str, repeat: int) -> None:
+    """Every mutating route with a missing, empty, wrong, near-miss, over-long or non-ASCII key: all must be 401."""
+    keys: list[dict[str, Any]] = [{}, {"X-API-Key": ""}, {"X-API-Key": "wrong"}, {"X-API-Key": KEY.upper()},
+                                  {"X-API-Key": KEY + "x"}, {"X-API-Key": KEY[:-1]}, {"X-API-Key": "k" * 8000},
+                                  {"Authorization": f"Bearer {KEY}"}, {"x-api-key": "é".encode()}]  # fmt: skip
+    routes = [("POST", "/api/episodes", {"json": {}}), ("POST", f"/api/episodes/{episode}/step", {"json": {"n": 1}}),
+              ("DELETE", f"/api/episodes/{episode}", {}), ("POST", "/api/jobs", {"json": {"planners": ["heuristic"]}}),
+              ("DELETE", "/api/jobs/1", {}), ("GET", f"/api/episodes/{episode}/recording.rrd", {})]  # fmt: skip
+    for _ in range(repeat):
+        for headers in keys:
+            for method, path, kw in routes:
+                r = _try(
+                    t,
+                    f"auth {method} {path}",
+                    lambda m=method, p=path, k=kw, h=headers: c.request(m, p, headers=h, **k),
+                )
+                if r is not None and r.status_code != 401:
+                    t.auth_accepted.append(f"{method} {path} {list(headers)}: {r.status_code}")
+        # A key in the query string counts only where documented (the stream and recordings), never for POSTs.
+        r = _try(t, "query key on POST", lambda: c.post(f"/api/episodes/{episode}/step?api_key={KEY}", json={"n": 1}))
+        if r is not None and r.status_code != 401:
+            t.auth_accepted.append(f"query key on POST: {r.status_code}")
+
+
+def websockets_probe(url: str, t: Tally, episode: str, n: int) -> None:
+    """Streams fed binary frames, NaN intervals, huge unknown commands and dropped mid-stream."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    query = f"paused=1&interval=0&api_key={KEY}"
+    ws_url = url.replace("http://", "ws://") + f"/api/episodes/{episode}/stream?{query}"
+    frames: list[Any] = [
+        b"\x00binary",
+        '{"cmd": "interval", "value": NaN}',
+        "not json",
+        "[1, 2]",
+        json.dumps({"cmd": "z" * 50_000}),
+        json.dumps({"cmd": "interval", "value": 1e308}),
+    ]
+
+    def one(k: int) -> None:
+        try:
+            with connect(ws_url, open_timeout=60, close_timeout=5) as ws:
+                if json.loads(ws.recv(timeout=60)).get("type") != "hello":
+                    t.ws_violations.append("no hello")
+                for frame in frames[: 1 + k % len(frames)]:
+                    ws.send(frame)
+                    msg = json.loads(ws.recv(timeout=60))
+                    if msg.get("type") != "error" or len(msg.get("detail", "")) > 2000:
+                        t.ws_violations.append(f"frame {str(frame)[:20]!r}: {str(msg)[:80]}")
+                if k % 3 == 0:
+                    ws.send(json.dumps({"cmd": "y" * 200_000}))  # over the frame limit: a clean close
+                    try:
+                        while True:
+                            ws.recv(timeout=30)
+                    except ConnectionClosed:
+                        pass
+                # else: dropped without a close handshake by leaving the block
+        except Exception as exc:  # noqa: BLE001 - every failure is counted
+            t.ws_violations.append(f"stream {k}: {type(exc).__name__}: {exc}"[:160])
+
+    with ThreadPoolExecutor(8) as pool:
+        list(pool.map(one, range(n)))
+
+
+def heavy_steps(c: httpx.Client, t: Tally, n: int) -> None:
+    """n clients each start a heavy episode and ask for 30 steps, giving up after a second."""
+    auth = {"X-API-Key": KEY}
+
+    def one(k: int) -> None:
+        body = {"planner": "pomcpow", "seed": 100 + k, "settings": {"iterations": 5000, "collect_rollouts": True}}
+        r = _try(t, "heavy create", lambda: c.post("/api/episodes", json=body, headers=auth, timeout=120))
+        if r is None or r.status_code != 201:
+            return
+        try:
+            c.post(f"/api/episodes/{r.json()['id']}/step", json={"n": 30}, headers=auth, timeout=1.0)
+        except httpx.TimeoutException:
+            pass  # the point: the client has gone away
+
+    with ThreadPoolExecutor(n) as pool:
+        list(pool.map(one, range(n)))
+
+
+def recording_flood(c: httpx.Client, t: Tally, n: int) -> None:
+    """n concurrent recording requests over a few fresh episodes (with the key)."""
+    auth = {"X-API-Key": KEY}
+    ids = []
+    for k in range(3):
+        r = c.post("/api/episodes", json={"planner": "qmdp", "seed": 200 + k, "settings": {"iterations": 200}},
+                   headers=auth, timeout=120)  # fmt: skip
+        c.post(f"/api/episodes/{r.json()['id']}/step", json={"n": 3}, headers=auth, timeout=120)
+        ids.append(r.json()["id"])
+    with ThreadPoolExecutor(min(n, 16)) as pool:
+        list(pool.map(lambda k: _try(t, "recording", lambda: c.get(f"/api/episodes/{ids[k % 3]}/recording.rrd",
+                                                                    headers=auth, timeout=300)), range(n)))  # fmt: skip
+
+
+def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
+    """Every probe against `url` with /health measured throughout; the summary object."""
+    t = Tally()
+    health_ms: list[float] = []
+    stop = threading.Event()
+
+    def poll_health() -> None:
+        with httpx.Client(base_url=url, timeout=60) as hc:
+            while not stop.is_set():
+                t0 = time.perf_counter()
+                try:
+                    hc.get("/health")
+                    health_ms.append((time.perf_counter() - t0) * 1000)
+                except httpx.HTTPError as exc:
+                    t.error("health", exc)
+                stop.wait(0.1)
+
+    rss_before = rss_mb(pid)
+    t0 = time.perf_counter()
+    poller = threading.Thread(target=poll_health, daemon=True)
+    poller.start()
+    with httpx.Client(base_url=url, timeout=60) as c:
+        ep = c.post("/api/episodes", json={"planner": "heuristic", "seed": 1}, headers={"X-API-Key": KEY}).json()["id"]
+        phases: dict[str, float] = {}
+        for name, probe in (
+            ("bad_requests", lambda: bad_requests(c, t, sizes["repeat"])),
+            ("auth", lambda: auth_variants(c, t, ep, sizes["auth_repeat"])),
+            ("websockets", lambda: websockets_probe(url, t, ep, sizes["websockets"])),
+            ("heavy_steps", lambda: heavy_steps(c, t, sizes["heavy"])),
+            ("recordings", lambda: recording_flood(c, t, sizes["recordings"])),
+        ):
+            start = time.perf_counter()
+            probe()
+            phases[name] = round(time.perf_counter() - start, 1)
+        t_jobs = time.perf_counter()
+        _try(t, "jobs after", lambda: c.get("/api/jobs"))
+        jobs_ms = (time.perf_counter() - t_jobs) * 1000
+    stop.set()
+    poller.join(10)
+    port = httpx.URL(url).port
+    deadline = time.monotonic() + CLOSE_WAIT_S  # the server closes what clients dropped once its work on them ends
+    while close_wait(port) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    lat = np.asarray(health_ms) if health_ms else np.zeros(1)
+    five = sum(v for k, v in t.status.items() if k.startswith("5") and k not in ("503",))
+    return {
+        "requests": sum(t.status.values()),
+        "status_counts": dict(sorted(t.status.items())),
+        "5xx": five,
+        "503_busy": t.status.get("503", 0),
+        "shape_violations": t.shape_violations[:20],
+        "auth_accepted": t.auth_accepted[:20],
+        "websockets": sizes["websockets"],
+        "ws_violations": t.ws_violations[:20],
+        "close_wait_after": close_wait(port),
+        "transport_errors": t.transport_errors[:20],
+        "health_requests": len(health_ms),
+        "health_max_ms": round(float(lat.max()), 1),
+        "health_p50_ms": round(float(np.median(lat)), 1),
+        "jobs_list_ms_after": round(jobs_ms, 1),
+        "rss_mb_before": rss_before,
+        "rss_mb_after": rss_mb(pid),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "phase_seconds": phases,
+    }
+
+
+def failed(summary: dict[str, Any]) -> bool:
+    """Whether the run found a defect (5xx, bad error shape, accepted bad key, WebSocket violation, leak)."""
+    keys = ("shape_violations", "auth_accepted", "ws_violations", "transport_errors")
+    return bool(summary["5xx"] or summary["close_wait_after"] or any(summary[k] for k in keys))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.abuse", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="the short form the test suite runs")
+    p.add_argument("--url", default=None, help="a running loopback server (default: start one)")
+    args = p.parse_args(argv)
+    sizes = QUICK if args.quick else FULL
+    if args.url:
+        if httpx.URL(args.url).host not in ("127.0.0.1", "localhost"):
+            print("bench.abuse: error: --url must be a loopback address", file=sys.stderr)
+            return 2
+        summary = run(args.url, None, sizes)
+    else:
+        with tempfile.TemporaryDirectory(prefix="lanechange-abuse-") as tmp:
+            proc, url = start_server(Path(tmp) / "jobs.sqlite", Path(tmp) / "server.log")
+            try:
+                summary = run(url, proc.pid, sizes)
+            finally:
+                proc.terminate()
+                try:
+                    proc.wait(30)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait(10)
+    summary["quick"] = args.quick
+    print(json.dumps(summary))
+    return 1 if failed(summary) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
