@@ -36,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 KEY = "abuse-key"
 QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
-FULL = {"repeat": 4, "auth_repeat": 5, "websockets": 60, "heavy": 12, "recordings": 45}
+FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45}  # the probe sizes
 
 
 def _free_port() -> int:
