@@ -97,9 +97,10 @@ def check_planner(name: Any) -> str:
 
 
 def check_episode(values: dict[str, Any]) -> None:
-    """Check every bounded field present in `values` (None means "not given", e.g. plan_rho) and the planner."""
-    if "planner" in values:
-        check_planner(values["planner"])
+    """Check every bounded field present in `values` (None means "not given", e.g. plan_rho).
+
+    The planner name is checked where it enters (check_planner: the CLIs, the API, job specs), not here: a job's
+    Gymnasium policy cells (jobs.policy) carry a policy name in the same configuration."""
     for field in EPISODE_BOUNDS:
         if values.get(field) is not None:
             check_value(field, values[field])

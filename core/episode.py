@@ -36,7 +36,7 @@ class EpisodeConfig:
     collect_rollouts: bool = False
 
     def __post_init__(self) -> None:
-        """Refuse values outside the one range definition (core.bounds; raises ConfigError naming the field)."""
+        """Refuse values outside the one range definition (core.bounds; ConfigError naming the field)."""
         check_episode(asdict(self))
 
     def world_settings(self) -> ModelSettings:

@@ -14,7 +14,7 @@ from fastapi import APIRouter, Body, Depends, Query, Request, Response, WebSocke
 from fastapi.concurrency import run_in_threadpool
 
 from core import params as P
-from core.bounds import ConfigError
+from core.bounds import ConfigError, check_planner
 from core.episode import Episode, EpisodeConfig
 from server import convert
 from server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
@@ -67,6 +67,7 @@ def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
     if depth > s.max_depth:
         raise bad_field("settings.depth", f"at most depth {s.max_depth} on this server")
     try:
+        check_planner(body.planner)
         return EpisodeConfig(
             planner=body.planner,
             lam=body.lam,
