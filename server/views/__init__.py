@@ -3,7 +3,8 @@
 This package is the app's views module (``ServerSettings.views_module``):
 
 - ``router``: ``GET /api/episodes/{id}/scene`` (the scene description the canvas draws),
-  ``GET /api/episodes/{id}/recording.rrd`` (a rerun recording of the episode so far), ``GET /api/views`` (where the
+  ``GET /api/episodes/{id}/recording.rrd`` (a rerun recording of the episode so far: built once per step count,
+  cached on disk, builds capped, the API key needed to build one), ``GET /api/views`` (where the
   viser view and the rerun viewer are) and ``GET /rerun/…`` (rerun's web viewer, served from the installed wheel on
   the same origin, so it opens ``/rerun/?url=<the .rrd URL>`` with no internet and no CORS);
 - ``start(app, settings)``: starts the viser view on ``settings.viser_port`` (bound to ``settings.host``) in the
