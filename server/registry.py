@@ -8,6 +8,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -18,12 +19,13 @@ SIZE_DEPTH = 8
 """How deep episode_nbytes follows attributes (Episode -> decision -> tree dict -> arrays is four levels)."""
 
 
-def episode_nbytes(episode: Episode) -> int:
+def episode_nbytes(episode: Episode, *also: object) -> int:
     """Bytes of the numpy arrays an episode holds (state, belief particles, the last decision's tree and rollouts,
-    history): what dominates its memory, each buffer counted once (views share their base)."""
+    its history) and those of `also` (the service's per-step history of it): what dominates its memory, each buffer
+    counted once (views share their base, the history shares the current tree)."""
     seen: set[int] = set()
     total = 0
-    stack: list[tuple[object, int]] = [(episode, 0)]
+    stack: list[tuple[object, int]] = [(episode, 0), *((obj, 0) for obj in also if obj is not None)]
     while stack:
         obj, depth = stack.pop()
         if id(obj) in seen or depth > SIZE_DEPTH:
@@ -55,6 +57,7 @@ class LiveEpisode:
     last_used: float = field(default_factory=time.time)
     lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     error: str | None = None  # set when the simulator or planner raised on a step: the episode cannot go on
+    history: Any = None  # server.history.EpisodeHistory: the steps taken, for the inspector's time travel
     nbytes: int = 0  # episode_nbytes at the last account()
 
 
@@ -76,7 +79,7 @@ class EpisodeRegistry:
 
     def account(self, live: LiveEpisode) -> list[str]:
         """Re-measure `live` (after a step) and evict least recently used others while over max_bytes; the ids."""
-        live.nbytes = episode_nbytes(live.episode)
+        live.nbytes = episode_nbytes(live.episode, live.history)
         evicted: list[str] = []
         if self.max_bytes is None:
             return evicted

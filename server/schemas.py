@@ -58,6 +58,7 @@ class HealthOut(Out):
     live_episodes: int
     jobs_runner: bool = Field(description="whether the job runner is running in this process")
     auth: bool = Field(description="whether mutating endpoints require X-API-Key")
+    warming: bool = Field(False, description="whether the planners' numba kernels are still compiling (start-up)")
 
 
 class PlannerOut(Out):
@@ -356,6 +357,7 @@ class JobCreate(Strict):
     seed: int | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
     iterations: int | None = bounded("iterations", None)
     depth: int | None = bounded("depth", None)
+    force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
 
 
 class JobOut(Out):
@@ -381,6 +383,9 @@ class JobOut(Out):
     error: str | None = None
     runs: int = Field(0, description="times a runner started this job")
     resumed: bool = Field(False, description="POST only: an identical unfinished job was resumed")
+    existing: bool = Field(False, description="POST only: an identical finished job was returned, nothing runs")
+    label: str | None = Field(None, description="the researcher's name for the job (PATCH /api/jobs/{id})")
+    deleted: bool = Field(False, description="DELETE ?purge=true only: the job and its results were deleted")
 
 
 class JobListOut(Out):

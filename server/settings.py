@@ -28,6 +28,7 @@ class ServerSettings:
     static_dir: str = str(DEFAULT_STATIC)
     start_jobs: bool = True  # start the job runner in the lifespan
     start_views: bool = True  # start the optional viser / recording views in the lifespan
+    warm_up: bool = True  # compile / load the numba kernels in the background at start-up (server.warmup)
     views_module: str = "server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
     # Limits.
     max_live_episodes: int = 64  # least recently used episodes are evicted beyond this
@@ -45,6 +46,7 @@ class ServerSettings:
     recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
     recording_cache_dir: str = ""  # empty: "recordings" next to the job store
     retry_after_s: int = 5  # Retry-After of a 503 for a busy resource
+    history_full_steps: int = 10  # a live episode keeps the full scene (tree) of this many latest steps
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
     status_cache_s: float = 0.25  # GET /api/jobs/{id} answers from a cache at most this old
