@@ -99,19 +99,16 @@ async def get_job_episode(job_id: str, request: Request, cell: int = CELL, episo
 async def get_job_episode_recording(
     job_id: str, request: Request, cell: int = CELL, episode: int = EPISODE
 ) -> Response:
-    """The rerun recording of a stored job episode, replayed from its configuration (404 until it has run)."""
-    from server.views import _recording_bytes
+    """The rerun recording of a stored job episode, replayed from its configuration (404 until it has run); cached,
+    capped and keyed like every recording (server.views.recording_response).  The store keeps only the mean and
+    maximum planning time of a job episode, so its recording shows the replay's per-step times."""
+    from server.views import recording_response
 
     job, config, row = await _episode(request, job_id, cell, episode)
     if row is None:
         raise not_found("stored episode", f"{cell}/{episode} of job {job['id']}")
-    data = await run_in_threadpool(_recording_bytes, config, int(row["steps"]), None)
     name = f"job{job['id']}-cell{cell}-episode{episode}-{config.planner}-seed{config.seed}.rrd"
-    return Response(
-        content=data,
-        media_type="application/octet-stream",
-        headers={"Content-Disposition": f'attachment; filename="{name}"'},
-    )
+    return await recording_response(request, config, int(row["steps"]), None, None, name, "attachment")
 
 
 LABEL_MAX = 200  # characters of a job label

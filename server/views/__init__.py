@@ -108,19 +108,36 @@ async def episode_recording(episode_id: str, request: Request) -> Response:
     planning times of the original run): timelines `step` and `sim_time`, the scene, the search trees, belief
     particles, scalars and the action log.  Built once per step count and cached on disk; concurrent requests
     share one build; builds are capped (503 with Retry-After) and need the API key when one is set."""
-    from server.errors import ApiError
-    from server.security import API_KEY_HEADER, key_ok, request_key
-    from server.views.recording import BuildsBusy, RecordingCache, episode_rrd_bytes
-
-    settings = request.app.state.settings
     live = _registry(request).get(episode_id)
     async with live.lock:
         ep = live.episode
         config, steps = ep.config, ep.steps
         actions = [r.action for r in ep.history]
         plan_ms = [r.plan_ms for r in ep.history]  # the original run's, kept with the episode
+    name = f"episode-{live.id}-{config.planner}-seed{config.seed}-step{steps}.rrd"
+    return await recording_response(request, config, steps, actions, plan_ms, name, "inline")
+
+
+async def recording_response(
+    request: Request,
+    config: Any,
+    steps: int,
+    actions: list[int] | None,
+    plan_ms: list[float] | None,
+    filename: str,
+    disposition: str,
+) -> Response:
+    """The .rrd of `steps` steps of `config` from the app's recording cache (server.views.recording.RecordingCache):
+    from disk when built before (no key needed), else built once for all concurrent requests, which needs the API
+    key when one is set (401) and a free build slot (503 with Retry-After).  Every recording route goes through
+    here (issue 10, defect 4)."""
+    from server.errors import ApiError
+    from server.security import API_KEY_HEADER, key_ok, request_key
+    from server.views.recording import BuildsBusy, RecordingCache, episode_rrd_bytes
+
+    settings = request.app.state.settings
     cache = _recording_cache(request.app)
-    key = RecordingCache.key(config, steps)
+    key = RecordingCache.key(config, steps, plan_ms)
     data = await cache.cached(key)
     if data is None:
         if not key_ok(settings.api_key, request_key(request)):
@@ -130,11 +147,10 @@ async def episode_recording(episode_id: str, request: Request) -> Response:
         except BuildsBusy as exc:
             retry = str(settings.retry_after_s)
             raise ApiError(503, f"{exc}; retry in {retry} s", headers={"Retry-After": retry}) from None
-    name = f"episode-{live.id}-{config.planner}-seed{config.seed}-step{steps}.rrd"
     return Response(
         content=data,
         media_type="application/octet-stream",
-        headers={"Content-Disposition": f'inline; filename="{name}"', "Cache-Control": "no-store"},
+        headers={"Content-Disposition": f'{disposition}; filename="{filename}"', "Cache-Control": "no-store"},
     )
 
 

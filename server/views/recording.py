@@ -386,11 +386,13 @@ class RecordingCache:
         self.builds = 0  # builds started since creation (for tests and the abuse bench)
 
     @staticmethod
-    def key(config: Any, steps: int) -> str:
-        """A file-safe key of one recording: the episode's config, its step count and the rerun version."""
+    def key(config: Any, steps: int, plan_ms: Sequence[float] | None = None) -> str:
+        """A file-safe key of one recording: the episode's config, its step count, the planning times it shows (two
+        runs of one seeded config differ only in those) and the rerun version."""
         import rerun as rr
 
-        raw = json.dumps([asdict(config), steps, getattr(rr, "__version__", "")], sort_keys=True, default=str)
+        times = None if plan_ms is None else [float(t) for t in plan_ms]
+        raw = json.dumps([asdict(config), steps, times, getattr(rr, "__version__", "")], sort_keys=True, default=str)
         return hashlib.sha256(raw.encode()).hexdigest()[:32]
 
     def path(self, key: str) -> Path:
