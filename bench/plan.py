@@ -6,10 +6,11 @@ import json
 import time
 from typing import Any
 
+import numba
 import numpy as np
 
 from core.episode import Episode, EpisodeConfig
-from core.filters import make_belief
+from core.filters import FilterSettings, make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
 from core.planners import PlannerSettings, make_planner
@@ -54,7 +55,7 @@ def dense_decisions(scenes: int, iterations: int, depth: int) -> dict[str, dict[
     return out
 
 
-def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
+def filter_ms(kind: str, repeats: int, parallel: bool = False) -> tuple[float, int]:
     """Median ms of one belief update in a scene with 10 other cars (bench.sim's dense scene)."""
     from bench.sim import dense_scene
 
@@ -64,14 +65,28 @@ def filter_ms(kind: str, repeats: int) -> tuple[float, int]:
     s = dense_scene(st, rng, n_cars=10)
     times = []
     for _ in range(repeats):
-        b = make_belief(kind, st, s, rng)
+        b = make_belief(kind, st, s, rng, FilterSettings(parallel=parallel))
         a = model.heuristic(s)
-        _, acc, lat = model.actions(s)
         r = model.step(s, a, rng)
         t0 = time.perf_counter()
-        b.update(s.observation(), acc[a], lat[a], r.state.observation(), rng)
+        b.update(s.observation(), a, r.state.observation(), rng)
         times.append((time.perf_counter() - t0) * 1e3)
     return float(np.median(times)), len(s.others())
+
+
+FILTER_REPEATS = 15
+
+
+def filter_bench(repeats: int) -> dict[str, Any]:
+    """Both filters' update on one thread (the default) and with the propagation on all of numba's threads
+    (FilterSettings.parallel), in the same run."""
+    all_threads = numba.get_num_threads()
+    out: dict[str, Any] = {"filter_threads": all_threads}
+    for parallel, suffix in ((False, ""), (True, "_all_threads")):
+        filter_ms(JOINT, 1, parallel)  # compile / load before timing
+        out[f"filter_joint_ms{suffix}"], out["filter_cars"] = filter_ms(JOINT, repeats, parallel)
+        out[f"filter_aggressiveness_ms{suffix}"], _ = filter_ms(AGGRESSIVENESS, repeats, parallel)
+    return out
 
 
 def run_bench(seeds: int = 20, iterations: int = 1000, depth: int = 40) -> dict[str, Any]:
@@ -83,9 +98,7 @@ def run_bench(seeds: int = 20, iterations: int = 1000, depth: int = 40) -> dict[
         ms = decision_times(name, seeds, iterations, depth, 0.0)
         out["planners"][name] = {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90))}
     out["planners_dense10"] = dense_decisions(max(5, seeds // 2), iterations, depth)
-    out["filter_joint_ms"], n1 = filter_ms(JOINT, 5)
-    out["filter_aggressiveness_ms"], _ = filter_ms(AGGRESSIVENESS, 5)
-    out["filter_cars"] = n1
+    out.update(filter_bench(FILTER_REPEATS))
     ms10k = decision_times("pomcpow", max(3, seeds // 4), 10 * iterations, depth, 0.0)
     out["pomcpow_10k_median_ms"] = float(np.median(ms10k))
     t0 = time.perf_counter()
@@ -106,7 +119,14 @@ def run(args: Any) -> int:
     else:
         for name, v in res["planners"].items():
             print(f"{name:>15}: median {v['median_ms']:.1f} ms, p90 {v['p90_ms']:.1f} ms")
-        for k in ("filter_joint_ms", "filter_aggressiveness_ms", "pomcpow_10k_median_ms", "pomcpow_episode_s"):
+        for k in (
+            "filter_joint_ms",
+            "filter_joint_ms_all_threads",
+            "filter_aggressiveness_ms",
+            "filter_aggressiveness_ms_all_threads",
+            "pomcpow_10k_median_ms",
+            "pomcpow_episode_s",
+        ):
             print(f"{k}: {res[k]:.2f}")
     return 0
 

@@ -13,6 +13,7 @@ from core.filters import Belief, make_belief
 from core.model import LaneChangeModel, StepResult
 from core.planners import Decision, PlannerSettings, make_planner
 from core.planners.registry import planning_settings
+from core.record import RECORD_KEYS
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State
@@ -92,9 +93,10 @@ class Episode:
         self.planner = make_planner(config.planner, self.plan_model, config.planner_settings())
         self.state: State = self.world.initial_state(self.streams.scene)
         self.belief: Belief | None = None
-        kind = getattr(self.planner, "belief_kind", None)
-        if kind is not None:
-            self.belief = make_belief(kind, self.plan_model.settings, self.state, self.streams.filter)
+        if self.planner.belief_kind is not None:
+            self.belief = make_belief(
+                self.planner.belief_kind, self.plan_model.settings, self.state, self.streams.filter
+            )
         self.last_decision: Decision | None = None
         self.terminal = ""
         self.steps = 0
@@ -115,20 +117,13 @@ class Episode:
             raise RuntimeError("episode is over")
         prev = self.state
         obs = prev.observation()
-        view = prev if getattr(self.planner, "needs_true_state", False) else obs
+        view = prev if self.planner.needs_true_state else obs
         decision = self.planner.plan(view, self.belief, self.streams.planner)
         self.last_decision = decision
-        _, acc, lat = self.world.actions(prev)
         res: StepResult = self.world.step(prev, decision.action, self.streams.world)
         self.state = res.state
         if self.belief is not None and not res.terminal:
-            self.belief.update(
-                obs,
-                float(acc[decision.action]),
-                int(lat[decision.action]),
-                res.state.observation(),
-                self.streams.filter,
-            )
+            self.belief.update(obs, decision.action, res.state.observation(), self.streams.filter)
         self.steps += 1
         self.hard_brakes += res.hard_brakes
         self.unsafe = self.unsafe or res.unsafe
@@ -157,10 +152,10 @@ class Episode:
         return self.record()
 
     def record(self) -> dict[str, Any]:
-        """The SPEC §8 per-episode record."""
+        """The SPEC §8 per-episode record, its fields in core.record.EPISODE_RECORD's order."""
         c = self.config
         pm = np.array(self.plan_ms) if self.plan_ms else np.zeros(1)
-        return {
+        values = {
             "planner": c.planner,
             "lam": c.lam,
             "rho": c.rho,
@@ -180,6 +175,7 @@ class Episode:
             "iterations": int(np.mean(self.iterations)) if self.iterations else 0,
             "depth": c.depth,
         }
+        return {k: values[k] for k in RECORD_KEYS}
 
 
 def run_episode(config: EpisodeConfig) -> dict[str, Any]:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from core.bounds import EPISODE_BOUNDS
+from core.record import EPISODE_RECORD
 
 # Static schema bounds come from the one range definition (core.bounds); the configurable (usually tighter) limits
 # of ServerSettings are checked per request.
@@ -62,10 +63,16 @@ class HealthOut(Out):
 
 
 class PlannerOut(Out):
-    """One planner."""
+    """One planner: its row of the planner table (core.planners.registry)."""
 
     name: str
     description: str
+    search: str | None = Field(None, description="dpw, pomcpow or none")
+    belief: str | None = Field(
+        None, description="none, aggressiveness, or by-rho (aggressiveness at ρ = 1, else joint)"
+    )
+    needs_true_state: bool | None = Field(None, description="plans on the true state, behaviours included")
+    root: str | None = Field(None, description="how the other cars' behaviours at the root are made")
 
 
 class PlannerLimitsOut(Out):
@@ -85,6 +92,24 @@ class PlannersOut(Out):
     planners: list[PlannerOut]
     defaults: dict[str, float | int | bool | str | None]
     limits: PlannerLimitsOut
+
+
+class PresetOut(Out):
+    """One study preset (jobs.spec.PRESETS): the grid a job of that study gets for every field left out."""
+
+    study: str
+    planners: list[str]
+    lams: list[float]
+    rhos: list[float]
+    plan_rhos: list[float] | None = Field(description="null: plan with the world's ρ (ρ_plan = ρ_sim)")
+    expansions: list[float]
+
+
+class PresetsOut(Out):
+    """The study presets of SPEC §8 and the job defaults (episodes, seed, iterations, depth)."""
+
+    presets: list[PresetOut]
+    defaults: dict[str, int]
 
 
 class ParameterOut(Out):
@@ -184,29 +209,16 @@ class EpisodeConfigOut(Out):
     collect_rollouts: bool
 
 
-class EpisodeRecordOut(Out):
-    """The SPEC §8 per-episode record so far."""
-
+class _RecordBase(Out):
     model_config = ConfigDict(extra="allow")
 
-    planner: str
-    lam: float
-    rho: float
-    plan_rho: float
-    expansion: float
-    plan_expansion: float
-    seed: int
-    terminal: str
-    success: bool
-    steps: int
-    distance: float
-    hard_brakes: int
-    unsafe: bool
-    min_speed: float
-    mean_plan_ms: float
-    max_plan_ms: float
-    iterations: int
-    depth: int
+
+EpisodeRecordOut = create_model(
+    "EpisodeRecordOut",
+    __base__=_RecordBase,
+    __doc__="The SPEC §8 per-episode record so far (fields: core.record.EPISODE_RECORD).",
+    **{f.name: (f.type, Field(description=f.description)) for f in EPISODE_RECORD},
+)
 
 
 class EpisodeOut(Out):

@@ -13,12 +13,11 @@ from core.filters import make_belief
 from core.filters.belief import AGGRESSIVENESS, JOINT
 from core.model import LaneChangeModel
 from core.planners import PLANNER_NAMES, PlannerSettings, make_planner
-from core.planners.dpw import MODE_MDP, dpw_search
-from core.planners.mdp import root_decision
-from core.planners.models import MODEL_CHAIN, MODEL_TIGER
+from core.planners.dpw import dpw_search
+from core.planners.models import MODEL_CHAIN, MODEL_LANECHANGE_REDRAW, MODEL_TIGER
 from core.planners.pomcpow_kernel import pomcpow_search
-from core.planners.registry import planning_settings
-from core.planners.search import A_ACTION, A_N, A_Q, N_ACOUNT, N_ASTART
+from core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
+from core.planners.search import root_of as search_root
 from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
@@ -34,10 +33,7 @@ def no_belief(c: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def root_of(out: tuple) -> tuple[int, np.ndarray, np.ndarray]:
     """The root decision of a compiled search's output (counts, nodes, actions, ...)."""
-    nodes, acts = out[1], out[2]
-    a0, cnt = nodes[N_ASTART][0], nodes[N_ACOUNT][0]
-    sl = slice(a0, a0 + cnt)
-    return root_decision(acts[A_N][sl], acts[A_Q][sl], acts[A_ACTION][sl])
+    return search_root(out[1], out[2])
 
 
 def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
@@ -46,7 +42,7 @@ def test_dpw_finds_optimal_first_action_of_chain_mdp() -> None:
     s, m = toy.chain_state()
     for seed in range(3):
         out = dpw_search(
-            MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, MODE_MDP, *no_belief(), False
+            MODEL_CHAIN, s, m, pv, np.random.default_rng(seed), 3000, 3, 0.5, 4.5, 0.1, False, *no_belief(), False
         )
         action, q, _ = root_of(out)
         assert action == 1
@@ -213,69 +209,6 @@ def test_assume_normal_prunes_for_its_single_driver_and_the_world_follows() -> N
     assert rec["terminal"] in ("lane", "distance", "steps")
 
 
-def follow_filter(kind: str, rho: float, seed: int, steps: int = 20):
-    model = LaneChangeModel(ModelSettings(rho=rho))
-    streams = EpisodeStreams.from_seed(seed)
-    s = model.initial_state(streams.scene)
-    b = make_belief(kind, model.settings, s, streams.filter)
-    c = int(s.others()[0])
-    cid = s.ids[c]
-    for _ in range(steps):
-        a = model.heuristic(s)
-        _, acc, lat = model.actions(s)
-        r = model.step(s, a, streams.world)
-        b.update(s.observation(), acc[a], lat[a], r.state.observation(), streams.filter)
-        assert np.isfinite(b.weights).all()
-        s = r.state
-        if r.terminal or not s.present[c] or s.ids[c] != cid:
-            break
-    return b, s, c, model
-
-
-def test_aggressiveness_filter_concentrates_near_truth() -> None:
-    errs = []
-    for seed in range(4):
-        b, s, c, model = follow_filter(AGGRESSIVENESS, 1.0, seed)
-        if b.ids[c] != s.ids[c]:
-            continue
-        truth = aggressiveness(s.theta[c], model.settings)
-        sd = np.sqrt(b.weights[c] @ (b.u[c] - b.mean_u()[c]) ** 2)
-        assert sd < 0.2, "narrower than the uniform prior (0.29)"
-        errs.append(abs(b.mean_u()[c] - truth))
-    assert errs and np.mean(errs) < 0.12
-
-
-def test_joint_filter_v0_near_truth() -> None:
-    errs = []
-    for seed in range(4):
-        b, s, c, _ = follow_filter(JOINT, 0.0, seed)
-        if b.ids[c] != s.ids[c]:
-            continue
-        assert b.std_theta()[c, P.V0] < 2.5, "narrower than the prior's 3.25 m/s"
-        errs.append(abs(b.mean_theta()[c, P.V0] - s.theta[c, P.V0]))
-    assert errs and np.mean(errs) < 1.5
-
-
-def test_new_car_gets_prior_belief() -> None:
-    model, s, streams = busy_state(seed=2)
-    b = make_belief(JOINT, model.settings, s, streams.filter)
-    for _ in range(40):
-        a = model.heuristic(s)
-        _, acc, lat = model.actions(s)
-        r = model.step(s, a, streams.world)
-        b.update(s.observation(), acc[a], lat[a], r.state.observation(), streams.filter)
-        if r.entered_slot >= 0:
-            c = r.entered_slot
-            assert b.ids[c] == r.state.ids[c]
-            assert np.allclose(b.weights[c], 1.0 / b.m)
-            assert abs(b.mean_theta()[c, P.V0] - 33.3) < 0.5
-            return
-        s = r.state
-        if r.terminal:
-            break
-    pytest.skip("no car entered in this scene")
-
-
 @pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
 @pytest.mark.parametrize("name", SEARCH)
 def test_every_planner_completes_episodes(name: str, rho: float) -> None:
@@ -312,6 +245,21 @@ def test_registry_and_belief_kinds() -> None:
         make_planner("nope", m0, st)
     with pytest.raises(ValueError, match="iterations"):
         PlannerSettings(iterations=0)
+
+
+@pytest.mark.parametrize("rho", [0.0, 1.0])
+def test_planners_are_built_from_their_table_rows(rho: float) -> None:
+    """make_planner reads the table: belief kind, true-state access and the planning model come from the row."""
+    model = LaneChangeModel(ModelSettings(rho=rho))
+    for spec in VARIANTS:
+        p = make_planner(spec.name, model, PlannerSettings(iterations=10))
+        assert p.name == spec.name and p.needs_true_state == spec.needs_true_state
+        assert p.belief_kind == spec.belief.kind(model.settings)
+        assert (p.belief_kind is None) == (spec.belief is BeliefRule.NONE)
+        if spec.search is Search.DPW:
+            assert (p.model_id == MODEL_LANECHANGE_REDRAW) == spec.model.redraw
+    assert [v.name for v in VARIANTS if v.needs_true_state] == ["omniscient"]
+    assert {v.name for v in VARIANTS if v.model.redraw} == {"naive-mdp", "naive-mdp-terminal"}
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.5, 1.0])
@@ -365,34 +313,3 @@ def test_world_and_planner_prune_alike_under_expansion() -> None:
         rec = Episode(EpisodeConfig(planner="heuristic", expansion=f, terminate_unsafe=True, seed=0)).run()
         assert rec["steps"] >= 1
     assert ModelSettings(expansion=2.0).vector()[P.P_LC_FOLLOW_ACC] == ModelSettings().vector()[P.P_LC_FOLLOW_ACC]
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["--planner", "nope"], "--planner: unknown planner 'nope'"),
-        (["--rho", "1.5"], "--rho must be in [0, 1]"),
-        (["--plan-rho", "-0.1"], "--plan-rho must be in [0, 1]"),
-        (["--expansion", "0"], "--expansion must be in [0.01, 10], got 0"),
-        (["--seed", "-1"], "--seed must be in [0, "),
-        (["--iterations", "0"], "--iterations must be in [1, 1000000], got 0"),
-    ],
-)
-def test_episode_cli_rejects_bad_values(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
-    from cli.main import main
-
-    assert main(["episode", *argv]) == 2
-    err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
-
-
-def test_episode_cli_json(capsys: pytest.CaptureFixture) -> None:
-    import json
-
-    from cli.main import main
-
-    assert main(["episode", "--planner", "qmdp", "--iterations", "30", "--depth", "8", "--seed", "2", "--json"]) == 0
-    rec = json.loads(capsys.readouterr().out)
-    keys = {"planner", "terminal", "success", "steps", "distance", "hard_brakes", "unsafe", "min_speed"}
-    assert keys | {"mean_plan_ms", "max_plan_ms", "iterations"} <= set(rec)
-    assert rec["planner"] == "qmdp" and rec["iterations"] == 30

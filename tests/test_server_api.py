@@ -53,6 +53,9 @@ def test_planners_lists_registry_and_defaults(client):
     body = client.get("/api/planners").json()
     assert [p["name"] for p in body["planners"]] == list(PLANNER_NAMES)
     assert all(p["description"] for p in body["planners"])
+    by = {p["name"]: p for p in body["planners"]}
+    assert by["omniscient"]["needs_true_state"] and not by["qmdp"]["needs_true_state"]
+    assert by["pomcpow"]["search"] == "pomcpow" and by["qmdp"]["belief"] == "by-rho"
     assert body["defaults"]["iterations"] == 1000 and body["defaults"]["depth"] == 40
     assert body["limits"]["max_iterations"] == 5000
 
@@ -67,12 +70,26 @@ def test_scenarios_table(client):
     assert body["parameters"][0]["normal"] == pytest.approx(120 / 3.6)
 
 
+def test_presets_are_the_job_specs(client):
+    """GET /api/presets serves jobs.spec.PRESETS; a job created from a preset gets exactly that grid."""
+    from jobs.spec import PRESETS, JobSpec
+
+    body = client.get("/api/presets").json()
+    assert [p["study"] for p in body["presets"]] == list(PRESETS)
+    for p in body["presets"]:
+        assert {k: v for k, v in p.items() if k != "study"} == PRESETS[p["study"]]
+        spec = JobSpec.model_validate({"study": p["study"]})
+        assert spec.planners == p["planners"] and spec.lams == p["lams"] and spec.plan_rhos == p["plan_rhos"]
+    assert body["defaults"] == {"episodes": 100, "seed": 0, "iterations": 1000, "depth": 40}
+
+
 def test_openapi_and_docs(client):
     paths = client.get("/openapi.json").json()["paths"]
     for p in [
         "/health",
         "/api/planners",
         "/api/scenarios",
+        "/api/presets",
         "/api/episodes",
         "/api/episodes/{episode_id}",
         "/api/episodes/{episode_id}/step",

@@ -7,6 +7,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from core import params as P
 from core.state import State
 
 
@@ -36,12 +37,17 @@ class Decision:
     action: int
     plan_ms: float
     iterations: int
-    q: np.ndarray = field(default_factory=lambda: np.full(10, np.nan))  # root action values (NaN: not legal)
-    n: np.ndarray = field(default_factory=lambda: np.zeros(10, dtype=np.int64))  # root action visit counts
+    q: np.ndarray = field(default_factory=lambda: np.full(P.N_ACTIONS, np.nan))  # root action values (NaN: not legal)
+    n: np.ndarray = field(default_factory=lambda: np.zeros(P.N_ACTIONS, dtype=np.int64))  # root action visit counts
     tree: dict[str, Any] | None = None  # flat arrays, see core.planners.tree
 
 
 class Planner(Protocol):
+    """What the episode loop uses of a planner (SPEC §7): its belief kind, whether it plans on the true state, and
+    `plan` on a (true or observed) state and the belief."""
+
     name: str
+    belief_kind: str | None  # core.filters.BeliefKind the episode keeps for it, None: no belief
+    needs_true_state: bool  # plan() gets the true state (behaviours included) instead of the observation
 
     def plan(self, obs: State, belief: Any, rng: np.random.Generator) -> Decision: ...

@@ -1,8 +1,6 @@
-"""Compiled pieces shared by MCTS-DPW and POMCPOW: UCB selection, expansion, theta draws and rollouts (SPEC §7)."""
+"""Compiled behaviour draws and the heuristic rollout the searches use (SPEC §7)."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -15,44 +13,12 @@ from core.step import draw_step_randoms, step_core
 
 
 @kernel
-def alloc_rollouts(n: int, d: int, C: int):
-    """Rollout record arrays for n rollouts of d rows: leaf node, x, y, ids (C per row), distance and time."""
-    return (
-        np.full(n, -1, dtype=np.int64),
-        np.full((n, d, C), np.nan),
-        np.full((n, d, C), np.nan),
-        np.full((n, d, C), -1, dtype=np.int64),
-        np.full((n, d), np.nan),
-        np.full((n, d), np.nan),
-    )
-
-
-@kernel
-def ucb_select(
-    node: int, s_N: np.ndarray, s_astart: np.ndarray, s_acount: np.ndarray, a_N: np.ndarray, a_Q: np.ndarray, c: float
-) -> int:
-    """UCB1 over the node's action children; an unvisited action has UCB +inf (the first one is taken)."""
-    start = s_astart[node]
-    best = start
-    best_v = -math.inf
-    logn = math.log(max(s_N[node], 1))
-    for a in range(start, start + s_acount[node]):
-        if a_N[a] == 0:
-            return a
-        v = a_Q[a] + c * math.sqrt(logn / a_N[a])
-        if v > best_v:
-            best_v = v
-            best = a
-    return best
-
-
-@kernel
 def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.ndarray) -> None:
     """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model)."""
     for c in range(1, s.shape[1]):
         if s[P.PRES, c] > 0.5:
             draw_theta(rng, pv, th)
-            for k in range(8):
+            for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = th[k]
 
 
@@ -72,11 +38,11 @@ def draw_from_belief(
             continue
         if tracked[c]:
             i = sample_index(bel_cdf[c], rng.random())
-            for k in range(8):
+            for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = bel_theta[c, i, k]
         else:
             draw_theta(rng, pv, th)
-            for k in range(8):
+            for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = th[k]
 
 
@@ -101,10 +67,10 @@ def rollout(
     b = np.empty_like(s)
     ma = meta.copy()
     mb = np.empty_like(meta)
-    rnd = np.empty(C + 10)
+    rnd = np.empty(P.n_rand(C))
     info = np.empty(P.N_INFO)
     work = np.empty((3, C))
-    th = np.empty(8)
+    th = np.empty(P.N_THETA)
     gamma = pv[P.P_GAMMA]
     disc = 1.0
     total = 0.0

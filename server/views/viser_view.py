@@ -626,8 +626,3 @@ def _clamp(value: Any, lo: float, hi: float, default: float) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         return float(default)
     return float(min(max(value, lo), hi))
-
-
-def start_viser_view(host: str, port: int, **kwargs: Any) -> ViserView:
-    """Start a view (raises PortInUseError when the port is taken)."""
-    return ViserView(host, port, **kwargs).start()
