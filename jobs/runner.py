@@ -446,7 +446,7 @@ class JobRunner:
             self.episode_seconds += outcome.elapsed_s
             self.episode_cpu_seconds += outcome.cpu_s
             if outcome.record is not None:
-                rows.append((outcome.cell, outcome.episode, outcome.record, outcome.elapsed_s))
+                rows.append((outcome.cell, outcome.episode, outcome.record, outcome.elapsed_s, outcome.node))
                 planner = outcome.record["planner"]
                 prev = self._est.get(planner)
                 self._est[planner] = outcome.elapsed_s if prev is None else 0.8 * prev + 0.2 * outcome.elapsed_s

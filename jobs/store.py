@@ -106,6 +106,7 @@ CREATE TABLE IF NOT EXISTS episodes (
     {", ".join(f"{name} {kind}" for name, kind in EPISODE_FIELDS)},
     elapsed_s REAL,
     run INTEGER,
+    node TEXT,
     created_at REAL NOT NULL,
     PRIMARY KEY (job_id, cell, episode)
 ) WITHOUT ROWID;
@@ -290,6 +291,9 @@ class Store:
                     "UPDATE episodes SET depth = (SELECT json_extract(spec, '$.depth') FROM jobs WHERE id = job_id)"
                 )
                 conn.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION,))
+            columns = {r[1] for r in conn.execute("PRAGMA table_info(episodes)")}
+            if "node" not in columns:  # where an episode ran (additive, nullable: older rows have none)
+                conn.execute("ALTER TABLE episodes ADD COLUMN node TEXT")
 
     def schema_version(self) -> int:
         """The schema version recorded in the file."""
@@ -503,35 +507,35 @@ class Store:
     def write_results(
         self,
         job_id: int,
-        rows: Sequence[tuple[int, int, dict[str, Any], float]],
+        rows: Sequence[tuple[Any, ...]],
         errors: Sequence[tuple[int, int, int, str, str]] = (),
         *,
         run: int | None = None,
         owner: str | None = None,
     ) -> tuple[int, int]:
-        """Store finished episodes (cell, episode, record, elapsed_s) and errors (cell, episode, seed, error,
+        """Store finished episodes (cell, episode, record, elapsed_s[, node]) and errors (cell, episode, seed, error,
         traceback) in one transaction; duplicates are ignored.  Returns (episodes inserted, errors inserted).
 
         Every record is validated first (RecordError naming the episode and the field; nothing of the batch is
         written), and only a duplicate key is ignored: any other constraint violation raises."""
-        for cell, ep, rec, _ in rows:
+        for cell, ep, rec, *_ in rows:
             try:
                 validate_record(rec)
             except RecordError as exc:
                 raise RecordError(f"job {job_id}, cell {cell}, episode {ep}: {exc}") from None
         now = time.time()
         names = ", ".join(RECORD_KEYS)
-        marks = ", ".join("?" * (len(RECORD_KEYS) + 6))
+        marks = ", ".join("?" * (len(RECORD_KEYS) + 7))
         ep_params = [
-            (job_id, cell, ep, *(_value(rec, k) for k in RECORD_KEYS), elapsed, run, now)
-            for cell, ep, rec, elapsed in rows
+            (job_id, cell, ep, *(_value(rec, k) for k in RECORD_KEYS), elapsed, run, (node or [None])[0], now)
+            for cell, ep, rec, elapsed, *node in rows
         ]
         err_params = [(job_id, cell, ep, seed, msg, tb, run, now) for cell, ep, seed, msg, tb in errors]
         with self._write() as conn:
             before = conn.total_changes
             if ep_params:
                 conn.executemany(
-                    f"INSERT INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, created_at) "
+                    f"INSERT INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, node, created_at) "
                     f"VALUES ({marks}) ON CONFLICT (job_id, cell, episode) DO NOTHING",
                     ep_params,
                 )
@@ -633,6 +637,13 @@ class Store:
             parts.append(f"{key} = ?")
             params.append(int(value) if key in _BOOL_KEYS else value)
         return " AND ".join(parts), params
+
+    def episodes_per_node(self, job_id: int) -> dict[str, int]:
+        """Stored episodes of a job by the node that ran them (Ray node id or host name; "" when not recorded)."""
+        rows = self._conn().execute(
+            "SELECT COALESCE(node, ''), COUNT(*) FROM episodes WHERE job_id = ? GROUP BY node", (job_id,)
+        )
+        return {str(node): int(n) for node, n in rows}
 
     def count_errors(self, job_id: int) -> int:
         """Number of stored error rows of a job."""

@@ -141,13 +141,13 @@ def rows(store: Store, job_id: int) -> list[tuple]:
     return [(r["cell"], r["episode"], *(r[k] for k in RECORD_KEYS if k not in TIMING)) for r in store.episodes(job_id)]
 
 
-def stored(db: Path) -> int:
-    """Episode rows in the sweep's store so far (0 before it exists)."""
+def stored(db: Path) -> dict[str, int]:
+    """Episode rows in the sweep's store so far, by the node that ran them (empty before the store exists)."""
     try:
         with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)) as conn:
-            return int(conn.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+            return {str(n): int(c) for n, c in conn.execute("SELECT node, COUNT(*) FROM episodes GROUP BY node")}
     except sqlite3.Error:
-        return 0
+        return {}
 
 
 def sweep_args(db: Path) -> list[str]:
@@ -174,10 +174,10 @@ def test_sweep_survives_losing_the_worker_node(tmp_path):
         )  # fmt: skip
         try:
             deadline = time.monotonic() + SWEEP_S
-            while stored(db) < total // 3:  # kill the worker node once about a third is stored
+            # Kill the worker node once both nodes have stored episodes and about a third of the sweep is stored.
+            while len(at_kill := stored(db)) < 2 or sum(at_kill.values()) < total // 3:
                 assert time.monotonic() < deadline and sweep.poll() is None, sweep.stderr.read()[-3000:]
-                time.sleep(0.2)
-            at_kill = stored(db)
+                time.sleep(0.1)
             worker.kill()
             out, err = sweep.communicate(timeout=max(1.0, deadline - time.monotonic()))
         finally:
@@ -186,10 +186,11 @@ def test_sweep_survives_losing_the_worker_node(tmp_path):
                 sweep.wait(10)
     assert sweep.returncode == 0, err[-3000:]
     result = json.loads(out.strip().splitlines()[-1])  # Ray may print its own notes (task retries) before it
-    assert at_kill < total and result["status"] == "done" and result["episodes"] == total, result
+    assert sum(at_kill.values()) < total and result["status"] == "done" and result["episodes"] == total, result
     nodes = result["nodes"]
     assert len(nodes) == 2 and all(n > 0 for n in nodes.values()) and sum(nodes.values()) == total, nodes
     store = Store(db)
+    assert store.episodes_per_node(result["job_id"]) == nodes  # recorded per node in the store too
     job = store.get_job(result["job_id"])
     assert job["backend"] == "ray" and job["episodes_done"] == total and job["episodes_failed"] == 0
     got = rows(store, job["id"])
