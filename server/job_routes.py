@@ -207,14 +207,15 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
     # Left out, the search budget defaults to the spec's unless this server caps it lower.
     data.setdefault("iterations", min(JobSpec.model_fields["iterations"].default, s.max_iterations))
     data.setdefault("depth", min(JobSpec.model_fields["depth"].default, s.max_depth))
+    # The service's caps first (schemas.SERVER_CAPPED): they are the one upper limit a client meets.
+    if data["iterations"] > s.max_iterations:
+        raise bad_field("iterations", f"at most {s.max_iterations} iterations per decision on this server")
+    if data["depth"] > s.max_depth:
+        raise bad_field("depth", f"at most depth {s.max_depth} on this server")
     try:
         spec = parse_spec(data, context={"max_episodes": s.max_job_episodes})
     except ValidationError as exc:
         raise _spec_errors(exc) from None
-    if spec.iterations > s.max_iterations:
-        raise bad_field("iterations", f"at most {s.max_iterations} iterations per decision on this server")
-    if spec.depth > s.max_depth:
-        raise bad_field("depth", f"at most depth {s.max_depth} on this server")
     store, runner = _store(request), _runner(request)
     if not body.force:
         # The same spec already ran to the end: its results are stored, so return that job instead of rerunning.

@@ -44,9 +44,10 @@ def _version() -> str:
         return "0+unknown"
 
 
-@router.api_route("/health", methods=["GET", "HEAD"], response_model=HealthOut, tags=["meta"], operation_id="health")
+@router.head("/health", include_in_schema=False)  # HEAD for load balancers; the schema lists the GET once
+@router.get("/health", response_model=HealthOut, tags=["meta"], operation_id="health")
 async def health(request: Request) -> dict:
-    """Liveness: answers from the event loop even while planning runs in worker threads."""
+    """Liveness: answers from the event loop even while planning runs in worker threads (HEAD too)."""
     st = request.app.state
     return {
         "status": "ok",

@@ -15,10 +15,17 @@ DEPTH_MAX = int(EPISODE_BOUNDS["depth"].hi)
 STEPS_MAX = 10_000
 
 
+SERVER_CAPPED = ("iterations", "depth")
+"""Fields whose upper limit is the service's own (ServerSettings.max_iterations / max_depth, never above core.bounds):
+the route checks it with one message and OpenAPI shows it as the maximum, so a client meets one limit, not two."""
+
+
 def bounded(field: str, default: Any, description: str | None = None) -> Any:
-    """A pydantic Field with the bounds and meaning of core.bounds.EPISODE_BOUNDS[field] (shown in OpenAPI)."""
+    """A pydantic Field with the bounds and meaning of core.bounds.EPISODE_BOUNDS[field] (shown in OpenAPI); for the
+    SERVER_CAPPED fields only the lower bound (the upper is the service's)."""
     b = EPISODE_BOUNDS[field]
-    return Field(default, ge=b.lo, le=b.hi, description=description or b.meaning)
+    le = None if field in SERVER_CAPPED else b.hi
+    return Field(default, ge=b.lo, le=le, description=description or b.meaning)
 
 
 class Strict(BaseModel):

@@ -55,6 +55,16 @@ class ServerSettings:
         """Where built recordings are cached."""
         return Path(self.recording_cache_dir) if self.recording_cache_dir else Path(self.db_path).parent / "recordings"
 
+    def __post_init__(self) -> None:
+        """A service may cap the search budget below core.bounds, never above it (one limit per field)."""
+        from core.bounds import EPISODE_BOUNDS
+
+        for name, field in (("max_iterations", "iterations"), ("max_depth", "depth")):
+            b = EPISODE_BOUNDS[field]
+            value = getattr(self, name)
+            if not b.lo <= value <= b.hi:
+                raise ValueError(f"{name} must be within {b.describe()}, got {value}")
+
     def with_(self, **changes: Any) -> ServerSettings:
         """A copy with some fields replaced (None values are ignored)."""
         return replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -498,3 +498,13 @@ def test_core_failure_is_a_409_not_a_500(client, monkeypatch):
         assert ws.receive_json()["type"] == "hello"
         msg = ws.receive_json()
         assert msg["type"] == "error" and msg["status"] == 409
+
+
+@pytest.mark.parametrize("iterations", [6000, 10**6, 10**7])
+def test_one_iteration_limit(client, iterations):
+    """Over the service's cap, whether or not over core.bounds: the same one message (issue 9 item 10)."""
+    r = client.post("/api/episodes", json={"planner": "qmdp", "settings": {"iterations": iterations}})
+    assert_field_error(r, "settings.iterations")
+    assert "at most 5000 iterations per decision on this server" in r.json()["detail"]
+    r = client.post("/api/jobs", json={"planners": ["qmdp"], "lams": [1], "episodes": 1, "iterations": iterations})
+    assert r.status_code == 422 and "at most 5000 iterations per decision on this server" in r.json()["detail"]

@@ -67,3 +67,12 @@ def test_serve_refuses_a_port_in_use(flag, capsys):
             free_port = free.getsockname()[1]
         assert main(["serve", flag, str(port), other, str(free_port)]) == 2
     assert f"{flag} {port} is already in use" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("changes", [{"max_iterations": 10**7}, {"max_iterations": 0}, {"max_depth": 5000}])
+def test_service_caps_stay_within_core_bounds(changes):
+    """A service may lower the search budget's limit, never raise it above core.bounds (one limit per field)."""
+    from server.settings import ServerSettings
+
+    with pytest.raises(ValueError, match="must be within"):
+        ServerSettings(**changes)
