@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -118,6 +118,7 @@ class JobRunner:
         self.store_seconds = 0.0  # time spent writing results (for the overhead bench)
         self.episode_seconds = 0.0  # worker wall time spent in episodes
         self.episode_cpu_seconds = 0.0  # worker CPU time spent in episodes
+        self.episodes_per_node: Counter[str] = Counter()  # finished episodes by the node that ran them
 
     # -- executor ----------------------------------------------------------------------------------------------
     @property
@@ -284,6 +285,10 @@ class JobRunner:
                     err = f"all {job['episodes_failed']} episodes raised" if all_failed else None
                     if job["episodes_failed"] and not all_failed:
                         err = f"{job['episodes_failed']} episode(s) raised; see errors"
+                    mismatch = self._count_mismatch(job)
+                    if mismatch is not None:
+                        status, err = "failed", mismatch
+                        log.error("job %s: %s", job_id, mismatch)
                     self.store.finish(job_id, self.owner, status, err)
         except Exception as exc:
             self.store.finish(job_id, self.owner, "failed", f"{type(exc).__name__}: {exc}")
@@ -299,6 +304,18 @@ class JobRunner:
         self._emit(self._snapshot(job, ran, t0), on_progress)
         job["ran"] = ran
         return job
+
+    def _count_mismatch(self, job: dict[str, Any]) -> str | None:
+        """The finish check: a finished job's done + failed must equal its total and its stored rows (episodes and
+        errors tables); a message saying what differs, or None.  Catches any path that loses a row silently."""
+        rows, errors = self.store.count_episodes(job["id"]), self.store.count_errors(job["id"])
+        done, failed, total = job["episodes_done"], job["episodes_failed"], job["total"]
+        if (done, failed) == (rows, errors) and done + failed == total:
+            return None
+        return (
+            f"count check failed: done {done} + failed {failed} of total {total}, but the store holds {rows} "
+            f"episode rows and {errors} error rows"
+        )
 
     def _snapshot(self, job: dict[str, Any], ran: int, t0: float) -> JobProgress:
         elapsed = time.monotonic() - t0
@@ -425,10 +442,11 @@ class JobRunner:
         rows, errors = [], []
         outcome: EpisodeOutcome
         for outcome in result:
+            self.episodes_per_node[outcome.node] += 1
             self.episode_seconds += outcome.elapsed_s
             self.episode_cpu_seconds += outcome.cpu_s
             if outcome.record is not None:
-                rows.append((outcome.cell, outcome.episode, outcome.record, outcome.elapsed_s))
+                rows.append((outcome.cell, outcome.episode, outcome.record, outcome.elapsed_s, outcome.node))
                 planner = outcome.record["planner"]
                 prev = self._est.get(planner)
                 self._est[planner] = outcome.elapsed_s if prev is None else 0.8 * prev + 0.2 * outcome.elapsed_s

@@ -10,6 +10,7 @@ transactions, so several runner processes and readers can share one file.
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import sqlite3
@@ -35,6 +36,34 @@ _SQL_TYPES = {str: "TEXT NOT NULL", float: "REAL NOT NULL", int: "INTEGER NOT NU
 # The SPEC §8 per-episode record (core.record, its one definition), in storage order, with SQLite types.
 EPISODE_FIELDS: tuple[tuple[str, str], ...] = tuple((f.name, _SQL_TYPES[f.type]) for f in EPISODE_RECORD)
 _BOOL_KEYS = tuple(f.name for f in EPISODE_RECORD if f.type is bool)
+
+
+class RecordError(ValueError):
+    """An episode record that cannot be stored as it is (a missing, non-finite or mistyped field)."""
+
+
+def validate_record(rec: dict[str, Any]) -> None:
+    """Check a record against EPISODE_FIELDS before it is written: every field present, REAL fields finite numbers,
+    INTEGER fields whole numbers, TEXT fields strings.  SQLite would store a NaN as NULL and the NOT NULL column
+    would refuse the row, so a bad record must fail here, loudly, as an episode error (issue 10, defect 2)."""
+    for name, kind in EPISODE_FIELDS:
+        if name not in rec or rec[name] is None:
+            raise RecordError(f"record field {name!r} is missing")
+        v = rec[name]
+        if isinstance(v, np.generic):
+            v = v.item()
+        sql_type = kind.split()[0]
+        if sql_type == "TEXT":
+            ok = isinstance(v, str)
+        elif sql_type == "INTEGER":
+            ok = isinstance(v, bool | int) or (isinstance(v, float) and math.isfinite(v) and v.is_integer())
+        else:
+            ok = isinstance(v, bool | int) or (isinstance(v, float) and math.isfinite(v))
+        if not ok:
+            raise RecordError(
+                f"record field {name!r} = {v!r} is not a {'finite ' if sql_type == 'REAL' else ''}{sql_type} value"
+            )
+
 
 _SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
@@ -77,6 +106,7 @@ CREATE TABLE IF NOT EXISTS episodes (
     {", ".join(f"{name} {kind}" for name, kind in EPISODE_FIELDS)},
     elapsed_s REAL,
     run INTEGER,
+    node TEXT,
     created_at REAL NOT NULL,
     PRIMARY KEY (job_id, cell, episode)
 ) WITHOUT ROWID;
@@ -105,6 +135,23 @@ _JOB_COLUMNS = (
 
 class StoreError(RuntimeError):
     """The store file cannot be used (e.g. written by a newer schema)."""
+
+
+def quick_check(path: str | os.PathLike[str]) -> str | None:
+    """SQLite's ``PRAGMA quick_check`` on a read-only connection: None when the file is sound, else the problem."""
+    uri = f"{Path(path).resolve().as_uri()}?mode=ro"
+    try:
+        conn = sqlite3.connect(uri, uri=True, timeout=10.0)
+    except sqlite3.Error as exc:
+        return str(exc)
+    try:
+        rows = conn.execute("PRAGMA quick_check").fetchall()
+    except sqlite3.DatabaseError as exc:  # "file is not a database", "database disk image is malformed"
+        return str(exc)
+    finally:
+        conn.close()
+    result = "; ".join(str(r[0]) for r in rows[:3])
+    return None if result == "ok" else result
 
 
 def default_db_path() -> Path:
@@ -165,8 +212,32 @@ class Store:
         self._conns: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
         if str(self.path) != ":memory:":
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._init_schema()
+            self._preflight()
+        try:
+            self._init_schema()
+        except sqlite3.DatabaseError as exc:  # e.g. "database is locked" for longer than timeout_s
+            self.close()
+            raise StoreError(f"{self.path}: cannot initialise the store: {exc}") from None
+
+    def _preflight(self) -> None:
+        """Before anything is written: the location must be writable and an existing file must pass SQLite's
+        quick check (read-only, so a corrupt file is never modified).  StoreError naming the file otherwise."""
+        path = self.path
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{path}: cannot create the directory {path.parent}: {exc.strerror or exc}") from None
+        if not path.exists():
+            if not os.access(path.parent, os.W_OK | os.X_OK):
+                raise StoreError(f"{path}: cannot create the store: the directory {path.parent} is not writable")
+            return
+        if not path.is_file():
+            raise StoreError(f"{path}: not a regular file")
+        if not os.access(path, os.R_OK | os.W_OK) or not os.access(path.parent, os.W_OK | os.X_OK):
+            raise StoreError(f"{path}: the store (or its directory, for the WAL files) is not writable")
+        problem = quick_check(path)
+        if problem is not None:
+            raise StoreError(f"{path}: the store is corrupt ({problem}); it was left untouched")
 
     # -- connections -------------------------------------------------------------------------------------------
     def _conn(self) -> sqlite3.Connection:
@@ -220,6 +291,9 @@ class Store:
                     "UPDATE episodes SET depth = (SELECT json_extract(spec, '$.depth') FROM jobs WHERE id = job_id)"
                 )
                 conn.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION,))
+            columns = {r[1] for r in conn.execute("PRAGMA table_info(episodes)")}
+            if "node" not in columns:  # where an episode ran (additive, nullable: older rows have none)
+                conn.execute("ALTER TABLE episodes ADD COLUMN node TEXT")
 
     def schema_version(self) -> int:
         """The schema version recorded in the file."""
@@ -433,28 +507,36 @@ class Store:
     def write_results(
         self,
         job_id: int,
-        rows: Sequence[tuple[int, int, dict[str, Any], float]],
+        rows: Sequence[tuple[Any, ...]],
         errors: Sequence[tuple[int, int, int, str, str]] = (),
         *,
         run: int | None = None,
         owner: str | None = None,
     ) -> tuple[int, int]:
-        """Store finished episodes (cell, episode, record, elapsed_s) and errors (cell, episode, seed, error,
-        traceback) in one transaction; duplicates are ignored.  Returns (episodes inserted, errors inserted)."""
+        """Store finished episodes (cell, episode, record, elapsed_s[, node]) and errors (cell, episode, seed, error,
+        traceback) in one transaction; duplicates are ignored.  Returns (episodes inserted, errors inserted).
+
+        Every record is validated first (RecordError naming the episode and the field; nothing of the batch is
+        written), and only a duplicate key is ignored: any other constraint violation raises."""
+        for cell, ep, rec, *_ in rows:
+            try:
+                validate_record(rec)
+            except RecordError as exc:
+                raise RecordError(f"job {job_id}, cell {cell}, episode {ep}: {exc}") from None
         now = time.time()
         names = ", ".join(RECORD_KEYS)
-        marks = ", ".join("?" * (len(RECORD_KEYS) + 6))
+        marks = ", ".join("?" * (len(RECORD_KEYS) + 7))
         ep_params = [
-            (job_id, cell, ep, *(_value(rec, k) for k in RECORD_KEYS), elapsed, run, now)
-            for cell, ep, rec, elapsed in rows
+            (job_id, cell, ep, *(_value(rec, k) for k in RECORD_KEYS), elapsed, run, (node or [None])[0], now)
+            for cell, ep, rec, elapsed, *node in rows
         ]
         err_params = [(job_id, cell, ep, seed, msg, tb, run, now) for cell, ep, seed, msg, tb in errors]
         with self._write() as conn:
             before = conn.total_changes
             if ep_params:
                 conn.executemany(
-                    f"INSERT OR IGNORE INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, created_at) "
-                    f"VALUES ({marks})",
+                    f"INSERT INTO episodes (job_id, cell, episode, {names}, elapsed_s, run, node, created_at) "
+                    f"VALUES ({marks}) ON CONFLICT (job_id, cell, episode) DO NOTHING",
                     ep_params,
                 )
             n_ep = conn.total_changes - before
@@ -462,9 +544,10 @@ class Store:
             if err_params:
                 # An episode that was stored cannot also be an error.
                 conn.executemany(
-                    "INSERT OR IGNORE INTO errors (job_id, cell, episode, seed, error, traceback, run, created_at) "
+                    "INSERT INTO errors (job_id, cell, episode, seed, error, traceback, run, created_at) "
                     "SELECT ?, ?, ?, ?, ?, ?, ?, ? WHERE NOT EXISTS "
-                    "(SELECT 1 FROM episodes WHERE job_id = ?1 AND cell = ?2 AND episode = ?3)",
+                    "(SELECT 1 FROM episodes WHERE job_id = ?1 AND cell = ?2 AND episode = ?3) "
+                    "ON CONFLICT (job_id, cell, episode) DO NOTHING",
                     err_params,
                 )
             n_err = conn.total_changes - before
@@ -554,6 +637,17 @@ class Store:
             parts.append(f"{key} = ?")
             params.append(int(value) if key in _BOOL_KEYS else value)
         return " AND ".join(parts), params
+
+    def episodes_per_node(self, job_id: int) -> dict[str, int]:
+        """Stored episodes of a job by the node that ran them (Ray node id or host name; "" when not recorded)."""
+        rows = self._conn().execute(
+            "SELECT COALESCE(node, ''), COUNT(*) FROM episodes WHERE job_id = ? GROUP BY node", (job_id,)
+        )
+        return {str(node): int(n) for node, n in rows}
+
+    def count_errors(self, job_id: int) -> int:
+        """Number of stored error rows of a job."""
+        return int(self._conn().execute("SELECT COUNT(*) FROM errors WHERE job_id = ?", (job_id,)).fetchone()[0])
 
     def errors(self, job_id: int, limit: int | None = None) -> list[dict[str, Any]]:
         """Episodes that raised: cell, episode, seed, error, traceback."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import threading
 import time
@@ -39,6 +40,7 @@ class EpisodeOutcome:
     error: str | None = None
     traceback: str | None = None
     cpu_s: float = 0.0  # CPU time of this process for the episode (elapsed_s minus time descheduled)
+    node: str = ""  # where it ran: the Ray node id under Ray, else the host name
 
 
 def limit_threads() -> None:
@@ -83,6 +85,7 @@ def run_task(task: EpisodeTask) -> EpisodeOutcome:
     """Run one episode; an exception becomes an outcome with its traceback."""
     from core.episode import EpisodeConfig, run_episode
     from jobs.policy import is_policy, run_policy_config
+    from jobs.store import validate_record
 
     seed = int(task.config.get("seed", 0))
     t0, c0 = time.perf_counter(), time.process_time()
@@ -93,6 +96,7 @@ def run_task(task: EpisodeTask) -> EpisodeOutcome:
             record = run_policy_config(task.config)
         else:
             record = run_episode(EpisodeConfig(**task.config))
+        validate_record(record)  # a NaN field is this episode's error, with its traceback, never a dropped row
         out = EpisodeOutcome(task.job_id, task.cell, task.episode, seed, 0.0, record=record)
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the job goes on
         out = EpisodeOutcome(
@@ -108,6 +112,10 @@ def run_task(task: EpisodeTask) -> EpisodeOutcome:
     return out
 
 
-def run_batch(tasks: list[EpisodeTask]) -> list[EpisodeOutcome]:
-    """Run a batch of episodes in order."""
-    return [run_task(t) for t in tasks]
+def run_batch(tasks: list[EpisodeTask], node: str | None = None) -> list[EpisodeOutcome]:
+    """Run a batch of episodes in order; each outcome names the node it ran on (default: this host)."""
+    where = node or socket.gethostname()
+    out = [run_task(t) for t in tasks]
+    for o in out:
+        o.node = where
+    return out

@@ -80,8 +80,8 @@ def test_simulate_progress_bar_without_json(capsys):
         (("--rho", "1.5"), "--rho must be in [0, 1]"),
         (("--rho", "-0.2"), "--rho must be in [0, 1]"),
         (("--episodes", "0"), "--episodes must be >= 1"),
-        (("--expansion", "0"), "--expansion must be > 0"),
-        (("--expansion", "-1"), "--expansion must be > 0"),
+        (("--expansion", "0"), "--expansion must be in [0.01, 10], got 0"),
+        (("--expansion", "-1"), "--expansion must be in [0.01, 10], got -1"),
         (("--policy", "random"), "unknown policy 'random'"),
         (("--rho", "abc"), "invalid float value"),
     ],
@@ -148,9 +148,9 @@ def test_bench_bad_arguments(capsys, argv, message):
         (["--planner", "nope"], "--planner: unknown planner 'nope'"),
         (["--rho", "1.5"], "--rho must be in [0, 1]"),
         (["--plan-rho", "-0.1"], "--plan-rho must be in [0, 1]"),
-        (["--expansion", "0"], "--expansion must be > 0"),
-        (["--seed", "-1"], "--seed must be >= 0"),
-        (["--iterations", "0"], "--iterations must be >= 1"),
+        (["--expansion", "0"], "--expansion must be in [0.01, 10], got 0"),
+        (["--seed", "-1"], "--seed must be in [0, "),
+        (["--iterations", "0"], "--iterations must be in [1, 1000000], got 0"),
     ],
 )
 def test_episode_cli_rejects_bad_values(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
