@@ -21,7 +21,7 @@ from core import params as P
 from core.actions import legal_actions
 from core.batch import SharedBatch, step_particles
 from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
-from core.filters.kernels import low_variance_indices, weigh_particles
+from core.filters.kernels import resample_particles, weigh_particles
 from core.settings import ModelSettings
 from core.state import State
 
@@ -85,28 +85,6 @@ class Belief(Protocol):
     def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]: ...
 
     def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray: ...
-
-    def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
-        """The M scenes' random vectors (M, n_rand(C)): C noise uniforms each (drawn scene by scene), then the entry
-        normals, zero since the filter's scenes have no entries (pv's P_ENTRY is off)."""
-        rnd = self._buffer("rnd", (self.m, P.n_rand(capacity)))
-        rnd[:, capacity:] = 0.0
-        rnd[:, :capacity] = rng.random((self.m, capacity))
-        return rnd
-
-    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
-        """A scratch array kept between updates (the M-scene arrays are megabytes: fresh pages cost each time)."""
-        buf = self._scratch.get(name)
-        if buf is None or buf.shape != shape:
-            buf = self._scratch[name] = np.empty(shape)
-        return buf
-
-    def _batch_out(self, capacity: int) -> SharedBatch:
-        return SharedBatch(
-            self._buffer("phys", (self.m, P.TH0, capacity)),
-            self._buffer("meta", (self.m, P.N_META)),
-            self._buffer("info", (self.m, P.N_INFO)),
-        )
 
     def cdf(self) -> np.ndarray: ...
 
@@ -187,11 +165,12 @@ class ParticleBelief:
         base = obs.copy()
         loose = np.flatnonzero(present & ~tracked)
         base.theta[loose[loose > 0]] = P.NORMAL
-        idx = np.empty(self.m, dtype=np.int64)
+        idx = self._buffer("idx", (self.m,), np.int64)
+        pick = self._buffer("pick", (self.m,), np.int64)
+        moved = self._buffer("moved", (self.m, P.N_THETA))
         for c in np.flatnonzero(tracked):
-            low_variance_indices(self.weights[c], self.m, rng.random(), idx)
-            pick = idx[rng.permutation(self.m)]
-            self.theta[c] = self.theta[c][pick]
+            u0 = rng.random()
+            resample_particles(self.weights[c], u0, rng.permutation(self.m), self.theta[c], idx, pick, moved)
             self._after_resample(c, pick, rng)
         batch = step_particles(
             base.data,
@@ -205,38 +184,30 @@ class ParticleBelief:
             parallel=self.fs.parallel and numba.get_num_threads() > 1,
             out=self._batch_out(C),
         )
-        w = np.zeros((C, self.m))
+        w = self._buffer("w", (C, self.m))  # rows of cars not weighed are neither written nor read
         weigh_particles(batch.phys, self.theta, weigh, next_obs.data, self.pv, w)
         for c in np.flatnonzero(weigh):
-            total = w[c].sum()
+            total = w[c].sum()  # numpy's pairwise sum: the normalised weights keep their bits
             if not np.isfinite(total) or total <= 0.0:
                 self.init_car(c, int(next_obs.ids[c]), rng)
             else:
-                self.weights[c] = w[c] / total
+                np.divide(w[c], total, out=self.weights[c])
         self.sync(next_obs, rng)
-
-    def scene_thetas(self, base: State, tracked: np.ndarray) -> np.ndarray:
-        """Behaviour matrices (M, C, 8) of the M particle scenes: scene m gives tracked car c its particle m, every
-        other car the behaviour it has in `base`."""
-        thetas = self._buffer("thetas", (self.m, base.capacity, P.N_THETA))
-        thetas[:] = base.theta
-        for c in np.flatnonzero(tracked):
-            thetas[:, c] = self.theta[c]
-        return thetas
 
     def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
         """The M scenes' random vectors (M, n_rand(C)): C noise uniforms each (drawn scene by scene), then the entry
         normals, zero since the filter's scenes have no entries (pv's P_ENTRY is off)."""
         rnd = self._buffer("rnd", (self.m, P.n_rand(capacity)))
         rnd[:, capacity:] = 0.0
-        rnd[:, :capacity] = rng.random((self.m, capacity))
+        uniforms = self._buffer("uniforms", (self.m, capacity))  # numpy draws into contiguous arrays only
+        rnd[:, :capacity] = rng.random(out=uniforms)
         return rnd
 
-    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    def _buffer(self, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
         """A scratch array kept between updates (the M-scene arrays are megabytes: fresh pages cost each time)."""
         buf = self._scratch.get(name)
-        if buf is None or buf.shape != shape:
-            buf = self._scratch[name] = np.empty(shape)
+        if buf is None or buf.shape != shape or buf.dtype != dtype:
+            buf = self._scratch[name] = np.empty(shape, dtype=dtype)
         return buf
 
     def _batch_out(self, capacity: int) -> SharedBatch:

@@ -14,15 +14,33 @@ def car_likelihood(
     x_pred: float, y_pred: float, v_pred: float, a_p: float, x_obs: float, y_obs: float, v_obs: float, pv: np.ndarray
 ) -> float:
     """Triangular speed density with half-width a_p dt / 2, wrong-lane factor and x gate (SPEC §6)."""
-    if abs(x_pred - x_obs) >= pv[P.P_GATE_X]:
+    return likelihood(x_pred, y_pred, v_pred, a_p, x_obs, y_obs, v_obs, pv[P.P_GATE_X], pv[P.P_DT], pv[P.P_GAMMA_LANE])
+
+
+@kernel
+def likelihood(
+    x_pred: float,
+    y_pred: float,
+    v_pred: float,
+    a_p: float,
+    x_obs: float,
+    y_obs: float,
+    v_obs: float,
+    gate_x: float,
+    dt: float,
+    gamma_lane: float,
+) -> float:
+    """car_likelihood with the settings as scalars: numba passes an array argument at a cost that, once per
+    particle and car, took three quarters of the likelihood pass."""
+    if abs(x_pred - x_obs) >= gate_x:
         return 0.0
     dy = abs(y_pred - y_obs)
     if dy >= 1.0 - 1e-9:
         return 0.0
-    h = a_p * pv[P.P_DT] / 2.0
+    h = a_p * dt / 2.0
     w = max(0.0, h - abs(v_obs - v_pred)) / (h * h)
     if dy > 1e-6:
-        w *= pv[P.P_GAMMA_LANE]
+        w *= gamma_lane
     return w
 
 
@@ -45,6 +63,30 @@ def low_variance_indices(w: np.ndarray, m: int, u0: float, out: np.ndarray) -> N
 
 
 @kernel
+def resample_particles(
+    weights: np.ndarray,
+    u0: float,
+    perm: np.ndarray,
+    theta: np.ndarray,
+    idx: np.ndarray,
+    pick: np.ndarray,
+    moved: np.ndarray,
+) -> None:
+    """Resample one car's particles theta (M, 8) in place (SPEC §6): low-variance indices from `weights` and u0,
+    taken in the order of `perm` (the caller draws u0 and perm with numpy, so an episode draws the same numbers as
+    ever), into pick (M,); idx (M,) and moved (M, 8) are scratch."""
+    m = theta.shape[0]
+    low_variance_indices(weights, m, u0, idx)
+    for j in range(m):  # idx is sorted: a forward read of theta
+        for q in range(P.N_THETA):
+            moved[j, q] = theta[idx[j], q]
+    for k in range(m):  # then the shuffle, out of the copy just written (in cache)
+        pick[k] = idx[perm[k]]
+        for q in range(P.N_THETA):
+            theta[k, q] = moved[perm[k], q]
+
+
+@kernel
 def weigh_particles(
     phys: np.ndarray, thetas: np.ndarray, weigh: np.ndarray, obs: np.ndarray, pv: np.ndarray, w_out: np.ndarray
 ) -> None:
@@ -55,10 +97,13 @@ def weigh_particles(
     """
     M = phys.shape[0]
     C = phys.shape[2]
+    gate_x = pv[P.P_GATE_X]
+    dt = pv[P.P_DT]
+    gamma_lane = pv[P.P_GAMMA_LANE]
     for m in range(M):
         for c in range(1, C):
             if weigh[c]:
-                w_out[c, m] = car_likelihood(
+                w_out[c, m] = likelihood(
                     phys[m, P.X, c],
                     phys[m, P.Y, c],
                     phys[m, P.V, c],
@@ -66,7 +111,9 @@ def weigh_particles(
                     obs[P.X, c],
                     obs[P.Y, c],
                     obs[P.V, c],
-                    pv,
+                    gate_x,
+                    dt,
+                    gamma_lane,
                 )
 
 
