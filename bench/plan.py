@@ -55,37 +55,45 @@ def dense_decisions(scenes: int, iterations: int, depth: int) -> dict[str, dict[
     return out
 
 
-def filter_ms(kind: str, repeats: int, parallel: bool = False) -> tuple[float, int]:
-    """Median ms of one belief update in a scene with 10 other cars (bench.sim's dense scene)."""
+def filter_ms(kind: str, repeats: int, parallel: bool = False) -> tuple[float, float, int]:
+    """Median wall and CPU ms of one belief update in a scene with 10 other cars (bench.sim's dense scene).
+
+    One belief is updated `repeats` times from the same scene, as an episode updates its belief every step; the
+    first update, which also allocates the belief's scratch arrays, is not counted.  The CPU time (process_time, all
+    threads together) is what the update costs where other processes share the cores and stretch the wall time.
+    """
     from bench.sim import dense_scene
 
     st = ModelSettings(rho=0.0 if kind == JOINT else 1.0)
     model = LaneChangeModel(st)
     rng = np.random.default_rng(0)
     s = dense_scene(st, rng, n_cars=10)
-    times = []
-    for _ in range(repeats):
-        b = make_belief(kind, st, s, rng, FilterSettings(parallel=parallel))
-        a = model.heuristic(s)
+    b = make_belief(kind, st, s, rng, FilterSettings(parallel=parallel))
+    a = model.heuristic(s)
+    wall, cpu = [], []
+    for _ in range(repeats + 1):
         r = model.step(s, a, rng)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         b.update(s.observation(), a, r.state.observation(), rng)
-        times.append((time.perf_counter() - t0) * 1e3)
-    return float(np.median(times)), len(s.others())
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
+    return float(np.median(wall[1:])), float(np.median(cpu[1:])), len(s.others())
 
 
-FILTER_REPEATS = 15
+FILTER_REPEATS = 21
 
 
 def filter_bench(repeats: int) -> dict[str, Any]:
     """Both filters' update on one thread (the default) and with the propagation on all of numba's threads
-    (FilterSettings.parallel), in the same run."""
+    (FilterSettings.parallel), in the same run: wall ms (`filter_*_ms*`) and CPU ms (`filter_*_cpu_ms*`)."""
     all_threads = numba.get_num_threads()
-    out: dict[str, Any] = {"filter_threads": all_threads}
+    out: dict[str, Any] = {"filter_threads": all_threads, "filter_repeats": repeats}
     for parallel, suffix in ((False, ""), (True, "_all_threads")):
         filter_ms(JOINT, 1, parallel)  # compile / load before timing
-        out[f"filter_joint_ms{suffix}"], out["filter_cars"] = filter_ms(JOINT, repeats, parallel)
-        out[f"filter_aggressiveness_ms{suffix}"], _ = filter_ms(AGGRESSIVENESS, repeats, parallel)
+        for kind in (JOINT, AGGRESSIVENESS):
+            wall, cpu, out["filter_cars"] = filter_ms(kind, repeats, parallel)
+            out[f"filter_{kind}_ms{suffix}"] = wall
+            out[f"filter_{kind}_cpu_ms{suffix}"] = cpu
     return out
 
 
@@ -121,9 +129,13 @@ def run(args: Any) -> int:
             print(f"{name:>15}: median {v['median_ms']:.1f} ms, p90 {v['p90_ms']:.1f} ms")
         for k in (
             "filter_joint_ms",
+            "filter_joint_cpu_ms",
             "filter_joint_ms_all_threads",
+            "filter_joint_cpu_ms_all_threads",
             "filter_aggressiveness_ms",
+            "filter_aggressiveness_cpu_ms",
             "filter_aggressiveness_ms_all_threads",
+            "filter_aggressiveness_cpu_ms_all_threads",
             "pomcpow_10k_median_ms",
             "pomcpow_episode_s",
         ):
