@@ -11,7 +11,7 @@ from core.batch import step_particles, step_shared
 from core.copula import aggressiveness
 from core.filters import AggressivenessBelief, FilterSettings, JointBelief, make_belief
 from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
-from core.filters.kernels import car_likelihood, weigh_particles
+from core.filters.kernels import car_likelihood, low_variance_indices, resample_car, weigh_particles
 from core.model import LaneChangeModel
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
@@ -174,3 +174,22 @@ def test_parallel_propagation_gives_the_same_belief() -> None:
         out.append((b.theta.copy(), b.weights.copy()))
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+def test_resample_kernel_equals_the_numpy_gather() -> None:
+    """resample_car picks low_variance_indices in the order of numpy's permutation and moves theta accordingly, as
+    the numpy expression idx[perm] / theta[pick] did: same indices, same particles, theta changed in place."""
+    rng = np.random.default_rng(11)
+    m = 257
+    w = rng.random(m) ** 6  # uneven, unnormalised weights: many particles copied, many dropped
+    theta = rng.random((m, P.N_THETA))
+    u0, perm = rng.random(), rng.permutation(m)
+    idx = np.empty(m, dtype=np.int64)
+    low_variance_indices(w, m, u0, idx)
+    want_pick = idx[perm]
+    want = theta[want_pick]
+    pick = np.empty(m, dtype=np.int64)
+    resample_car(w, u0, perm, theta, np.empty(m, dtype=np.int64), pick, np.empty((m, P.N_THETA)))
+    np.testing.assert_array_equal(pick, want_pick)
+    np.testing.assert_array_equal(theta, want)
+    assert len(np.unique(pick)) < m, "the uneven weights duplicate some particles"

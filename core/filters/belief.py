@@ -21,7 +21,7 @@ from core import params as P
 from core.actions import legal_actions
 from core.batch import SharedBatch, step_particles
 from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
-from core.filters.kernels import resample_particles, weigh_particles
+from core.filters.kernels import resample_car, weigh_particles
 from core.settings import ModelSettings
 from core.state import State
 
@@ -47,9 +47,9 @@ class FilterSettings:
     m_aggressiveness: int = 2000
     jitter_prob: float = 0.05
     jitter_min_std: float = 0.01
-    # Propagate on numba's threads (the same numbers either way).  Off by default: on the 2-core development machine
-    # the hand-off cost more than it saved (joint update 12.3 ms on one thread, 15.8 ms on two; `lanechange bench
-    # plan` measures both), and sweeps already run one episode per core.
+    # Propagate on numba's threads (the same numbers either way).  Off by default: on the shared 2-core development
+    # machine the threads' spin-waiting cost more than the second thread saved (joint update 8.9 ms wall on one
+    # thread, 17 ms on two; `lanechange bench plan` measures both), and sweeps already run one episode per core.
     parallel: bool = False
 
 
@@ -170,7 +170,7 @@ class ParticleBelief:
         moved = self._buffer("moved", (self.m, P.N_THETA))
         for c in np.flatnonzero(tracked):
             u0 = rng.random()
-            resample_particles(self.weights[c], u0, rng.permutation(self.m), self.theta[c], idx, pick, moved)
+            resample_car(self.weights[c], u0, rng.permutation(self.m), self.theta[c], idx, pick, moved)
             self._after_resample(c, pick, rng)
         batch = step_particles(
             base.data,

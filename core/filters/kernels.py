@@ -63,7 +63,7 @@ def low_variance_indices(w: np.ndarray, m: int, u0: float, out: np.ndarray) -> N
 
 
 @kernel
-def resample_particles(
+def resample_car(
     weights: np.ndarray,
     u0: float,
     perm: np.ndarray,
