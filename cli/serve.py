@@ -35,17 +35,16 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-def _port_free(host: str, port: int) -> bool:
-    """Whether `port` can be bound on `host` now (viser would otherwise silently move to the next port)."""
-    import socket
+def _check_store(path: str) -> None:
+    """Open the job store once before serving: a corrupt file or an unwritable location is one line, exit 2
+    (jobs.store.Store runs SQLite's quick check read-only first and never modifies a corrupt file)."""
+    from cli.errors import CliError
+    from jobs.store import Store, StoreError
 
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as sock:
-        try:
-            sock.bind((host, port))
-        except OSError:
-            return False
-    return True
+    try:
+        Store(path).close()
+    except StoreError as exc:
+        raise CliError(f"--db: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
     from cli.main import CliError
     from server.app import create_app
+    from server.ports import port_free
     from server.settings import ServerSettings
 
     try:
@@ -68,15 +68,25 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--workers must be >= 1, got {settings.workers}")
     if settings.viser_port is not None and not 0 <= settings.viser_port < 65536:
         raise CliError(f"--viser-port must be in 0..65535, got {settings.viser_port}")
-    if not _port_free(settings.host, settings.port):
+    if not port_free(settings.host, settings.port):
         raise CliError(f"--port {settings.port} is already in use on {settings.host}")
-    if settings.viser_port and not _port_free(settings.host, settings.viser_port):
+    if settings.viser_port and not port_free(settings.host, settings.viser_port):
         raise CliError(f"--viser-port {settings.viser_port} is already in use on {settings.host} (0 turns viser off)")
+    if settings.start_jobs:
+        _check_store(settings.db_path)
     if not _is_loopback(settings.host) and not settings.api_key:
         print(
             f"warning: serving on {settings.host} without LANECHANGE_API_KEY: anyone who can reach it may mutate",
             file=sys.stderr,
         )
     app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, timeout_graceful_shutdown=10)
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level=args.log_level,
+        timeout_graceful_shutdown=10,
+        h11_max_incomplete_event_size=settings.max_head_bytes,  # so an over-long URL reaches the 414 (server.limits)
+        ws_max_size=settings.max_request_bytes,  # a larger WebSocket frame closes the stream (1009), never echoed
+    )
     return 0

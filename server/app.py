@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 
 from server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
 from server.episodes import router as episodes_router
+from server.limits import RequestGuard
 from server.meta import _version
 from server.meta import router as meta_router
 from server.registry import EpisodeRegistry
@@ -115,13 +116,12 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         version=_version(),
         description="Freeway lane-change POMDP: interactive episodes, planners' search trees and beliefs, sweeps.",
         lifespan=lifespan,
-        max_body_size=settings.max_request_bytes,
         docs_url=None,  # served offline by server.docs_routes
         redoc_url=None,
     )
     app.state.settings = settings
     app.state.started_at = time.time()
-    app.state.episodes = EpisodeRegistry(settings.max_live_episodes)
+    app.state.episodes = EpisodeRegistry(settings.max_live_episodes, settings.max_episode_mb * 1024 * 1024)
     app.state.store = None
     app.state.runner = None
     app.state.job_cache = {}
@@ -129,6 +129,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     errors.install(app)
     # Large JSON (scenes with trees, episode tables) goes gzipped to clients that accept it; event streams do not.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
+    # Outermost (added last): 414 / 413 before anything reads the request (server.limits; it also bounds chunked
+    # bodies, so FastAPI's own max_body_size, whose Content-Length answer is plain text, is not used).
+    app.add_middleware(RequestGuard, max_url_bytes=settings.max_url_bytes, max_body_bytes=settings.max_request_bytes)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
+import math
 from typing import Annotated, Any
 
 import numpy as np
@@ -12,9 +14,10 @@ from fastapi import APIRouter, Body, Depends, Query, Request, Response, WebSocke
 from fastapi.concurrency import run_in_threadpool
 
 from core import params as P
+from core.bounds import ConfigError, check_planner
 from core.episode import Episode, EpisodeConfig
 from server import convert
-from server.errors import ERROR_RESPONSES, ApiError, bad_field
+from server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
 from server.history import EpisodeHistory
 from server.registry import EpisodeRegistry, LiveEpisode
 from server.schemas import (
@@ -51,13 +54,13 @@ def _registry(request: Request | WebSocket) -> EpisodeRegistry:
     return request.app.state.episodes
 
 
-def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
-    """EpisodeConfig from a request, checking the planner name and the service's caps (422 naming the field)."""
-    from core import planners as core_planners
+CONFIG_FIELD_PATHS = {"iterations": "settings.iterations", "depth": "settings.depth"}
+"""Where an EpisodeConfig field sits in the request body (EpisodeCreate), for 422s that name it."""
 
-    names = tuple(core_planners.PLANNER_NAMES)
-    if body.planner not in names:
-        raise bad_field("planner", f"unknown planner {body.planner!r}; choose from {', '.join(names)}")
+
+def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
+    """EpisodeConfig from a request: the one range check (core.bounds, run by EpisodeConfig) and the service's caps,
+    each failure a 422 naming the field."""
     fields_set = body.settings.model_fields_set
     iterations = (
         body.settings.iterations if "iterations" in fields_set else min(body.settings.iterations, s.max_iterations)
@@ -67,20 +70,24 @@ def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
         raise bad_field("settings.iterations", f"at most {s.max_iterations} iterations per decision on this server")
     if depth > s.max_depth:
         raise bad_field("settings.depth", f"at most depth {s.max_depth} on this server")
-    return EpisodeConfig(
-        planner=body.planner,
-        lam=body.lam,
-        rho=body.rho,
-        plan_rho=body.plan_rho,
-        expansion=body.expansion,
-        plan_expansion=body.plan_expansion,
-        terminate_unsafe=body.terminate_unsafe,
-        seed=body.seed,
-        iterations=iterations,
-        depth=depth,
-        collect_tree=body.settings.collect_tree,
-        collect_rollouts=body.settings.collect_rollouts,
-    )
+    try:
+        check_planner(body.planner)
+        return EpisodeConfig(
+            planner=body.planner,
+            lam=body.lam,
+            rho=body.rho,
+            plan_rho=body.plan_rho,
+            expansion=body.expansion,
+            plan_expansion=body.plan_expansion,
+            terminate_unsafe=body.terminate_unsafe,
+            seed=body.seed,
+            iterations=iterations,
+            depth=depth,
+            collect_tree=body.settings.collect_tree,
+            collect_rollouts=body.settings.collect_rollouts,
+        )
+    except ConfigError as exc:
+        raise bad_field(CONFIG_FIELD_PATHS.get(exc.field, exc.field), exc.message) from None
 
 
 def episode_out(live: LiveEpisode, evicted: list[str] | None = None) -> dict[str, Any]:
@@ -207,10 +214,17 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
     async with live.lock:
         ep = live.episode
         _ensure_steppable(live)
+        steps = []
         try:
-            steps = await run_in_threadpool(_play, live, n)
+            # One step per worker-thread call, so a client that has gone away stops the planning between steps.
+            for _ in range(n):
+                if ep.done or await request.is_disconnected():
+                    break
+                steps += await run_in_threadpool(_play, live, 1)
         except StepFailed as exc:
             raise ApiError(409, f"episode {live.id!r}: {exc}") from None
+        finally:
+            await run_in_threadpool(_registry(request).account, live)
         return {
             "id": live.id,
             "steps": steps,
@@ -241,7 +255,8 @@ async def get_decision(
             record = ep.last_decision.tree
             if record and not rollouts:
                 record = {k: v for k, v in record.items() if not k.startswith("rollout")}
-            tree = await run_in_threadpool(convert.tree_out, record, max_nodes, max_depth)
+            limit = _settings(request).max_tree_bytes
+            tree = await run_in_threadpool(_tree_within, record, max_nodes, max_depth, limit)
         return {
             "id": live.id,
             "steps": ep.steps,
@@ -249,6 +264,21 @@ async def get_decision(
             "decision": summary,
             "tree": tree,
         }
+
+
+def _tree_within(tree: Any, max_nodes: int, max_depth: int | None, max_bytes: int) -> dict[str, Any] | None:
+    """TreeOut cut to max_nodes / max_depth and, when its JSON is larger than max_bytes, to fewer nodes (in
+    proportion, then halving) until it fits; `cut_to_bytes` says so (issue 10 defect 5: nodes differ in size)."""
+    out = convert.tree_out(tree, max_nodes, max_depth)
+    if out is None:
+        return None
+    size = len(json.dumps(out))
+    while size > max_bytes and out["n_nodes"] > 1:
+        n = max(1, min(out["n_nodes"] // 2, int(out["n_nodes"] * max_bytes / size)))
+        out = convert.tree_out(tree, n, max_depth)
+        size = len(json.dumps(out))
+        out["cut_to_bytes"] = max_bytes
+    return out
 
 
 @router.get("/{episode_id}/belief", response_model=BeliefOut, operation_id="getBelief")
@@ -285,6 +315,48 @@ async def _close(ws: WebSocket, code: int, status: int, detail: str) -> None:
         await ws.close(code=code, reason=detail[:120])
 
 
+STREAM_COMMANDS = ("pause", "play", "step", "stop", "interval")
+BAD_FRAME = "_bad_frame"  # internal: the reader got a frame it cannot use (binary, not JSON, not an object)
+MAX_INTERVAL_S = 60.0
+
+
+def _interval_value(raw: Any) -> float:
+    """A stream interval in [0, MAX_INTERVAL_S] seconds (finite); ValueError naming `value` otherwise."""
+    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
+        raise ValueError(f"value: the interval must be a finite number of seconds, got {echo(repr(raw))}")
+    if not 0.0 <= raw <= MAX_INTERVAL_S:
+        raise ValueError(f"value: the interval must be in [0, {MAX_INTERVAL_S:g}] seconds, got {raw}")
+    return float(raw)
+
+
+async def _read_commands(ws: WebSocket, commands: asyncio.Queue[dict]) -> None:
+    """Client frames to commands until the socket closes; a frame it cannot use becomes a BAD_FRAME command (the
+    stream answers with an error and goes on), so one bad frame never stops the reader.  Always ends with a
+    "disconnect" command, so the stream loop ends with its socket."""
+    try:
+        while True:
+            message = await ws.receive()
+            if message["type"] == "websocket.disconnect":
+                break
+            text = message.get("text")
+            if text is None:
+                await commands.put({"cmd": BAD_FRAME, "detail": "body: binary frames are not accepted; send JSON text"})
+                continue
+            try:
+                cmd = json.loads(text)
+            except ValueError:
+                await commands.put({"cmd": BAD_FRAME, "detail": 'body: not JSON; send {"cmd": ...}'})
+                continue
+            if not isinstance(cmd, dict):
+                await commands.put({"cmd": BAD_FRAME, "detail": 'body: send a JSON object {"cmd": ...}'})
+                continue
+            await commands.put(cmd)
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        commands.put_nowait({"cmd": "disconnect"})
+
+
 def _float_param(ws: WebSocket, name: str, default: float, lo: float, hi: float) -> float:
     """A float query parameter within [lo, hi] (ValueError naming it otherwise)."""
     raw = ws.query_params.get(name)
@@ -294,8 +366,8 @@ def _float_param(ws: WebSocket, name: str, default: float, lo: float, hi: float)
         v = float(raw)
     except ValueError:
         raise ValueError(f"{name}: not a number: {raw!r}") from None
-    if not lo <= v <= hi:
-        raise ValueError(f"{name}: must be in [{lo}, {hi}], got {raw}")
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name}: must be in [{lo:g}, {hi:g}], got {echo(raw)}")
     return v
 
 
@@ -319,23 +391,14 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
         await _close(ws, 4404, 404, exc.detail)
         return
     try:
-        interval = _float_param(ws, "interval", s.stream_interval, 0.0, 60.0)
+        interval = _float_param(ws, "interval", s.stream_interval, 0.0, MAX_INTERVAL_S)
         max_steps = int(_float_param(ws, "steps", 1e9, 1, 1e9))
     except ValueError as exc:
         await _close(ws, 4422, 422, str(exc))
         return
     paused = ws.query_params.get("paused", "0").lower() in ("1", "true", "yes")
     commands: asyncio.Queue[dict] = asyncio.Queue()
-
-    async def reader() -> None:
-        try:
-            while True:
-                msg = await ws.receive_json()
-                await commands.put(msg if isinstance(msg, dict) else {})
-        except (WebSocketDisconnect, RuntimeError, ValueError):
-            await commands.put({"cmd": "disconnect"})
-
-    reader_task = asyncio.create_task(reader())
+    reader_task = asyncio.create_task(_read_commands(ws, commands))
     played = 0
     try:
         async with live.lock:
@@ -362,10 +425,15 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
                     single = True
                     break
                 elif kind == "interval":
-                    with contextlib.suppress(TypeError, ValueError):
-                        interval = min(max(float(cmd.get("value")), 0.0), 60.0)
+                    try:
+                        interval = _interval_value(cmd.get("value"))
+                    except ValueError as exc:
+                        await ws.send_json({"type": "error", "status": 422, "detail": str(exc)})
+                elif kind == BAD_FRAME:
+                    await ws.send_json({"type": "error", "status": 400, "detail": cmd["detail"]})
                 else:
-                    await ws.send_json({"type": "error", "status": 422, "detail": f"cmd: unknown command {kind!r}"})
+                    detail = f"cmd: unknown command {echo(str(kind))}; send {', '.join(STREAM_COMMANDS)}"
+                    await ws.send_json({"type": "error", "status": 422, "detail": detail})
             if paused and not single:
                 continue
             try:
@@ -379,6 +447,7 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
                 try:
                     _ensure_steppable(live)
                     msg = await run_in_threadpool(_play_one, live)
+                    await run_in_threadpool(reg.account, live)
                 except (StepFailed, ApiError) as exc:
                     await _close(ws, 4409, 409, str(exc))
                     return

@@ -39,8 +39,10 @@ class ApiError(Exception):
         field: str | None = None,
         type_: str = "value_error",
         items: list[dict[str, str]] | None = None,
+        headers: dict[str, str] | None = None,
     ) -> None:
         super().__init__(detail)
+        self.headers = headers or {}
         self.status = status
         self.detail = detail
         self.field = field
@@ -62,9 +64,16 @@ def bad_field(field: str, message: str) -> ApiError:
     return ApiError(422, message, field=field)
 
 
+def echo(text: str) -> str:
+    """A client-supplied string for a message: its repr, cut short with its length said (core.bounds.short_repr)."""
+    from core.bounds import short_repr
+
+    return short_repr(text)
+
+
 def not_found(kind: str, id_: str) -> ApiError:
-    """A 404 for an unknown id."""
-    return ApiError(404, f"{kind} {id_!r} not found")
+    """A 404 for an unknown id (a long id is not echoed back whole)."""
+    return ApiError(404, f"{kind} {echo(id_)} not found")
 
 
 def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
@@ -96,7 +105,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
-        return JSONResponse(exc.body(), status_code=exc.status, headers=_auth_headers(exc.status))
+        return JSONResponse(exc.body(), status_code=exc.status, headers=exc.headers | _auth_headers(exc.status))
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -112,7 +121,11 @@ def install(app: FastAPI) -> None:
         headers = dict(exc.headers or {}) | _auth_headers(exc.status_code)
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(_allowed_methods(request))
-        return JSONResponse({"detail": detail, "errors": []}, status_code=exc.status_code, headers=headers)
+        errors: list[dict[str, str]] = []
+        if exc.status_code in (400, 413):  # the body could not be read or parsed (bad UTF-8, too deep, too large)
+            errors = [{"field": "body", "message": detail, "type": "body_invalid"}]
+            detail = f"body: {detail}"
+        return JSONResponse({"detail": detail, "errors": errors}, status_code=exc.status_code, headers=headers)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

@@ -32,16 +32,38 @@ class ServerSettings:
     views_module: str = "server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
     # Limits.
     max_live_episodes: int = 64  # least recently used episodes are evicted beyond this
+    max_episode_mb: int = 1024  # memory of all live episodes (arrays: trees, rollouts, beliefs); LRU evicted beyond
     max_iterations: int = 5000  # search iterations per decision
     max_depth: int = 100  # search depth
     max_steps_per_request: int = 100  # `n` of one step request
     max_job_episodes: int = 200_000  # episodes in one job (cells × episodes per cell)
     max_request_bytes: int = 64 * 1024
+    max_url_bytes: int = 8 * 1024  # path plus query string; longer answers 414
+    max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
+    max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
+    max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
+    recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
+    recording_cache_dir: str = ""  # empty: "recordings" next to the job store
+    retry_after_s: int = 5  # Retry-After of a 503 for a busy resource
     history_full_steps: int = 10  # a live episode keeps the full scene (tree) of this many latest steps
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
     status_cache_s: float = 0.25  # GET /api/jobs/{id} answers from a cache at most this old
+
+    def recordings_dir(self) -> Path:
+        """Where built recordings are cached."""
+        return Path(self.recording_cache_dir) if self.recording_cache_dir else Path(self.db_path).parent / "recordings"
+
+    def __post_init__(self) -> None:
+        """A service may cap the search budget below core.bounds, never above it (one limit per field)."""
+        from core.bounds import EPISODE_BOUNDS
+
+        for name, field in (("max_iterations", "iterations"), ("max_depth", "depth")):
+            b = EPISODE_BOUNDS[field]
+            value = getattr(self, name)
+            if not b.lo <= value <= b.hi:
+                raise ValueError(f"{name} must be within {b.describe()}, got {value}")
 
     def with_(self, **changes: Any) -> ServerSettings:
         """A copy with some fields replaced (None values are ignored)."""
