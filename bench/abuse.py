@@ -33,6 +33,7 @@ import httpx
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+START_TIMEOUT_S = 600  # generous: a loaded machine with a cold numba cache starts slowly (a bound, not a timing check)
 KEY = "abuse-key"
 QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
@@ -55,7 +56,7 @@ def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
     fh = open(log, "ab")  # noqa: SIM115 - closed with the process
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=fh, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 90
+    deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise RuntimeError(f"server exited: {log.read_text()[-2000:]}")

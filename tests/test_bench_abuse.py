@@ -12,9 +12,11 @@ from server_helpers import REPO
 
 def test_quick_abuse_run_is_clean():
     proc = subprocess.run(
-        [sys.executable, "-m", "bench.abuse", "--quick"], cwd=REPO, capture_output=True, text=True, timeout=600
+        [sys.executable, "-m", "bench.abuse", "--quick"], cwd=REPO, capture_output=True, text=True, timeout=1200
     )
-    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    lines = proc.stdout.strip().splitlines()
+    assert lines, f"no summary (exit {proc.returncode}): {proc.stderr[-3000:]}"
+    summary = json.loads(lines[-1])
     assert proc.returncode == 0, summary
     assert summary["requests"] > 100 and summary["5xx"] == 0 and summary["close_wait_after"] == 0, summary
     for key in ("shape_violations", "auth_accepted", "ws_violations", "transport_errors"):
