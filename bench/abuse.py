@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -32,42 +31,19 @@ from typing import Any
 import httpx
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-START_TIMEOUT_S = 600  # generous: a loaded machine with a cold numba cache starts slowly (a bound, not a timing check)
+from bench.server import free_port
+from bench.server import start_server as serve
+
 KEY = "abuse-key"
 QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
 FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45}  # the issue's probe sizes
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
     """`lanechange serve` on a free loopback port with the API key and the views on; (process, URL)."""
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("LANECHANGE_")}
-    env.update({"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"})
-    cmd = [sys.executable, "-c", "import sys; from cli.main import main; sys.exit(main())", "serve", "--port"]
-    cmd += [str(port), "--db", str(db), "--workers", "1", "--viser-port", str(_free_port()), "--log-level", "error"]
-    fh = open(log, "ab")  # noqa: SIM115 - closed with the process
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=fh, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError(f"server exited: {log.read_text()[-2000:]}")
-        try:
-            if httpx.get(url + "/health", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not start")
+    env = {"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}
+    return serve(db, log, env, ["--workers", "1", "--viser-port", str(free_port())], log_level="error")
 
 
 def rss_mb(pid: int | None) -> float | None:

@@ -14,7 +14,6 @@ import argparse
 import asyncio
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -25,38 +24,12 @@ from typing import Any
 import httpx
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from bench.server import start_server as serve
 
 
 def start_server(db: Path, workers: int, log: Path) -> tuple[subprocess.Popen, str]:
-    """`lanechange serve` on a free loopback port; returns the process and its URL once /health answers."""
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("LANECHANGE_")}
-    env.update({"LANECHANGE_START_VIEWS": "0"})
-    cmd = [sys.executable, "-c", "import sys; from cli.main import main; sys.exit(main())", "serve"]
-    cmd += ["--port", str(port), "--db", str(db), "--workers", str(workers), "--viser-port", "0"]
-    cmd += ["--log-level", "warning"]
-    fh = open(log, "ab")  # noqa: SIM115 - closed with the process
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=fh, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.time() + 90
-    while time.time() < deadline:
-        if proc.poll() is not None:
-            raise RuntimeError(f"server exited: {log.read_text()[-2000:]}")
-        try:
-            if httpx.get(url + "/health", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not start")
+    """`lanechange serve` on a free loopback port without the views; (process, URL)."""
+    return serve(db, log, {"LANECHANGE_START_VIEWS": "0"}, ["--workers", str(workers), "--viser-port", "0"])
 
 
 async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, host: str, path: str) -> int:
