@@ -1,7 +1,8 @@
 """Batch stepping (issue 2 item 5): one call advances K scenes, in parallel over cores or on one thread.
 
 Two cases, both with pre-drawn random numbers `rnd` of shape (K, C + 10) (C noise uniforms, then 10 entry normals, as
-one step of core.step.step_core consumes), so the result depends on the randoms only, never on the thread count:
+one step of core.step.step_core consumes; step_particles, whose scenes have no entries, takes the uniforms only), so
+the result depends on the randoms only, never on the thread count:
 
 * `step_shared`: K scenes that share one physical state and the ego's action but differ in the other cars'
   behaviour matrices `thetas` (K, C, 8) -- the particle filter's propagation (SPEC §6).  The neighbour tables are
@@ -20,15 +21,13 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-from numba import get_num_threads, get_parallel_chunksize, njit, prange, set_parallel_chunksize
+from numba import get_num_threads, get_parallel_chunksize, prange, set_parallel_chunksize
 
 from core import params as P
 from core.entry import try_entry
-from core.jit import FASTMATH, kernel
+from core.jit import kernel, parallel_kernel
 from core.lanes import build_tables, table_shape
 from core.step import finish_step, step_core, step_physics
-
-_parallel_kernel = njit(cache=True, error_model="numpy", fastmath=FASTMATH, parallel=True)
 
 
 class SharedBatch(NamedTuple):
@@ -153,7 +152,7 @@ def _shared_serial(
     _shared_range(s, meta, tab, n, thetas, car_major, tracked, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, K)
 
 
-@_parallel_kernel
+@parallel_kernel
 def _shared_parallel(
     s: np.ndarray,
     meta: np.ndarray,
@@ -255,7 +254,7 @@ def _independent_serial(
     _independent_range(states, metas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, states.shape[0])
 
 
-@_parallel_kernel
+@parallel_kernel
 def _independent_parallel(
     states: np.ndarray,
     metas: np.ndarray,
@@ -286,12 +285,13 @@ def _independent_parallel(
         )
 
 
-def _chunks(k: int) -> int:
-    """Work units for the parallel kernels: several per thread, at least 64 scenes each."""
+def work_chunks(k: int) -> int:
+    """Work units for the parallel kernels over k items (scenes, particles): several per thread, at least 64 items
+    each."""
     return max(1, min(k // 64, 8 * get_num_threads()))
 
 
-def _run_parallel(kernel_fn: Callable[..., None], *args: object) -> None:
+def run_parallel(kernel_fn: Callable[..., None], *args: object) -> None:
     """Call a prange kernel with dynamic scheduling (chunks of one work unit): a thread slowed by another process
     then does less of the batch instead of holding everyone up; results do not depend on the schedule."""
     old = get_parallel_chunksize()
@@ -302,10 +302,10 @@ def _run_parallel(kernel_fn: Callable[..., None], *args: object) -> None:
         set_parallel_chunksize(old)
 
 
-def _check_rnd(rnd: np.ndarray, k: int, capacity: int) -> np.ndarray:
+def _check_rnd(rnd: np.ndarray, k: int, width: int) -> np.ndarray:
     rnd = np.ascontiguousarray(rnd, dtype=np.float64)
-    if rnd.shape != (k, P.n_rand(capacity)):
-        raise ValueError(f"rnd must have shape {(k, P.n_rand(capacity))}, got {rnd.shape}")
+    if rnd.shape != (k, width):
+        raise ValueError(f"rnd must have shape {(k, width)}, got {rnd.shape}")
     return rnd
 
 
@@ -334,7 +334,7 @@ def step_shared(
     if thetas.ndim != 3 or thetas.shape[1:] != (C, P.N_THETA):
         raise ValueError(f"thetas must have shape (K, {C}, {P.N_THETA}), got {thetas.shape}")
     K = thetas.shape[0]
-    rnd = _check_rnd(rnd, K, C)
+    rnd = _check_rnd(rnd, K, P.n_rand(C))
     pv = np.array(pv, dtype=np.float64)
     pv[P.P_ENTRY] = 1.0 if entries else 0.0
     rows = P.NF if entries else P.TH0
@@ -363,7 +363,7 @@ def _shared_call(
     K = out.phys.shape[0]
     args = (s, meta, thetas, car_major, tracked, float(ego_acc), int(ego_lat), rnd, pv, *out)
     if parallel:
-        _run_parallel(_shared_parallel, *args, _chunks(K))
+        run_parallel(_shared_parallel, *args, work_chunks(K))
     else:
         _shared_serial(*args)
 
@@ -382,8 +382,8 @@ def step_particles(
     out: SharedBatch | None = None,
 ) -> SharedBatch:
     """step_shared for a particle filter (SPEC §6), read in the filter's own layout: scene k gives each car i with
-    tracked[i] its particle car_thetas[i, k] (C, K, 8), every other car its row of s.  Entries are off; the output
-    holds the next physical rows (K, TH0, C)."""
+    tracked[i] its particle car_thetas[i, k] (C, K, 8), every other car its row of s.  Entries are off, so `rnd` is
+    just the C noise uniforms of each scene (K, C); the output holds the next physical rows (K, TH0, C)."""
     s = np.ascontiguousarray(s, dtype=np.float64)
     C = s.shape[1]
     car_thetas = np.ascontiguousarray(car_thetas, dtype=np.float64)
@@ -423,13 +423,13 @@ def step_independent(
     metas = np.ascontiguousarray(metas, dtype=np.float64).reshape(K, P.N_META)
     ego_acc = np.ascontiguousarray(np.broadcast_to(ego_acc, (K,)), dtype=np.float64)
     ego_lat = np.ascontiguousarray(np.broadcast_to(ego_lat, (K,)), dtype=np.int64)
-    rnd = _check_rnd(rnd, K, C)
+    rnd = _check_rnd(rnd, K, P.n_rand(C))
     pv = np.array(pv, dtype=np.float64)
     pv[P.P_ENTRY] = 1.0 if entries else 0.0
     if out is None:
         out = IndependentBatch(np.empty_like(states), np.empty((K, P.N_META)), np.empty((K, P.N_INFO)))
     if parallel:
-        _run_parallel(_independent_parallel, states, metas, ego_acc, ego_lat, rnd, pv, *out, _chunks(K))
+        run_parallel(_independent_parallel, states, metas, ego_acc, ego_lat, rnd, pv, *out, work_chunks(K))
     else:
         _independent_serial(states, metas, ego_acc, ego_lat, rnd, pv, *out)
     return out

@@ -99,8 +99,17 @@ class _ProductionCache(FunctionCache):
             super().save_overload(sig, data)
 
 
-def kernel(fn: Callable) -> Dispatcher:
-    """Compile fn with KERNEL_OPTIONS, cached on disk (what njit(cache=True) does, with _ProductionCache)."""
-    disp = njit(**KERNEL_OPTIONS)(fn)
+def _cached(disp: Dispatcher) -> Dispatcher:
     disp._cache = _ProductionCache(disp.py_func)  # the attribute Dispatcher.enable_caching sets
     return disp
+
+
+def kernel(fn: Callable) -> Dispatcher:
+    """Compile fn with KERNEL_OPTIONS, cached on disk (what njit(cache=True) does, with _ProductionCache)."""
+    return _cached(njit(**KERNEL_OPTIONS)(fn))
+
+
+def parallel_kernel(fn: Callable) -> Dispatcher:
+    """kernel with numba's parallel=True: fn's prange loops run on numba's threads.  Each has a serial twin compiled
+    with `kernel` over the same range body, so a result never depends on the thread count."""
+    return _cached(njit(parallel=True, **KERNEL_OPTIONS)(fn))

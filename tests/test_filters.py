@@ -11,7 +11,7 @@ from core.batch import step_particles, step_shared
 from core.copula import aggressiveness
 from core.filters import AggressivenessBelief, FilterSettings, JointBelief, make_belief
 from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
-from core.filters.kernels import car_likelihood, low_variance_indices, resample_car, weigh_particles
+from core.filters.kernels import car_likelihood, resample_cars, resample_cars_parallel, weigh_particles
 from core.model import LaneChangeModel
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
@@ -137,7 +137,9 @@ def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
     tracked = b.ids >= 0
     weigh = tracked & nxt.present & (nxt.ids == obs.ids)
     rnd = b.scene_randoms(s.capacity, np.random.default_rng(9))
-    assert np.isfinite(rnd).all(), "the random vectors are fully initialised"
+    assert rnd.shape == (b.m, s.capacity) and np.isfinite(rnd).all(), "a noise uniform per car and scene"
+    np.testing.assert_array_equal(rnd, np.random.default_rng(9).random((b.m, s.capacity)))
+    step_rnd = np.hstack([rnd, np.zeros((b.m, P.N_STEP_NORMALS))])  # what step_shared and step_core take
     acc, lat = b.action_inputs(obs, a)
     batch = step_particles(obs.data, obs.meta, b.theta, tracked, acc, lat, rnd, b.pv, parallel=False)
     w = np.zeros((s.capacity, b.m))
@@ -145,12 +147,12 @@ def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
     thetas = np.broadcast_to(obs.theta, (b.m, s.capacity, P.N_THETA)).copy()  # scene m's behaviour matrix
     for c in np.flatnonzero(tracked):
         thetas[:, c] = b.theta[c]
-    shared = step_shared(obs.data, obs.meta, thetas, acc, lat, rnd, b.pv, parallel=True)
+    shared = step_shared(obs.data, obs.meta, thetas, acc, lat, step_rnd, b.pv, parallel=True)
     np.testing.assert_array_equal(shared.phys, batch.phys)
     for m in range(0, b.m, 97):
         scene = obs.copy()
         scene.data[P.TH0 :, 1:] = thetas[m, 1:].T
-        one, _ = kernel_step(scene, b.pv, acc, lat, False, rnd[m])
+        one, _ = kernel_step(scene, b.pv, acc, lat, False, step_rnd[m])
         np.testing.assert_allclose(batch.phys[m], one.data[: P.TH0], atol=1e-12, rtol=0)
         for c in np.flatnonzero(weigh):
             want = car_likelihood(
@@ -176,20 +178,38 @@ def test_parallel_propagation_gives_the_same_belief() -> None:
     np.testing.assert_array_equal(out[0][1], out[1][1])
 
 
+def low_variance_numpy(w: np.ndarray, u0: float) -> np.ndarray:
+    """Systematic resampling in numpy: the first index whose running weight reaches each of the M points
+    u0 * step, u0 * step + step, ... (accumulated as the kernel does, so the points have its bits)."""
+    m = len(w)
+    step = w.sum() / m
+    points = np.cumsum(np.r_[u0 * step, np.full(m - 1, step)])
+    return np.minimum(np.searchsorted(np.cumsum(w), points, side="left"), m - 1)
+
+
 def test_resample_kernel_equals_the_numpy_gather() -> None:
-    """resample_car picks low_variance_indices in the order of numpy's permutation and moves theta accordingly, as
-    the numpy expression idx[perm] / theta[pick] did: same indices, same particles, theta changed in place."""
+    """resample_cars picks each listed car's low-variance indices in the order of numpy's permutation and gathers its
+    particles accordingly, as the numpy expression idx[perm] / theta[pick] does: same indices, same particles, the
+    other cars' rows of the output and of pick not written; the parallel twin gives the same arrays."""
     rng = np.random.default_rng(11)
-    m = 257
-    w = rng.random(m) ** 6  # uneven, unnormalised weights: many particles copied, many dropped
-    theta = rng.random((m, P.N_THETA))
-    u0, perm = rng.random(), rng.permutation(m)
-    idx = np.empty(m, dtype=np.int64)
-    low_variance_indices(w, m, u0, idx)
-    want_pick = idx[perm]
-    want = theta[want_pick]
-    pick = np.empty(m, dtype=np.int64)
-    resample_car(w, u0, perm, theta, np.empty(m, dtype=np.int64), pick, np.empty((m, P.N_THETA)))
-    np.testing.assert_array_equal(pick, want_pick)
-    np.testing.assert_array_equal(theta, want)
-    assert len(np.unique(pick)) < m, "the uneven weights duplicate some particles"
+    C, m = 4, 257
+    w = rng.random((C, m)) ** 6  # uneven, unnormalised weights: many particles copied, many dropped
+    theta = rng.random((C, m, P.N_THETA))
+    u0 = rng.random(C)
+    perms = np.array([rng.permutation(m) for _ in range(C)])
+    cars = np.array([1, 3])
+    want = theta.copy()
+    want_pick = {}
+    for c in cars:
+        want_pick[c] = low_variance_numpy(w[c], u0[c])[perms[c]]
+        want[c] = theta[c][want_pick[c]]
+    for fn in (resample_cars, resample_cars_parallel):
+        got = np.full_like(theta, np.nan)
+        got[[0, 2]] = theta[[0, 2]]
+        pick = np.full((C, m), -1, dtype=np.int64)
+        fn(w, u0, perms, cars, theta, got, pick, np.empty((C, m), dtype=np.int64))
+        for c in cars:
+            np.testing.assert_array_equal(pick[c], want_pick[c])
+            assert len(np.unique(pick[c])) < m, "the uneven weights duplicate some particles"
+        np.testing.assert_array_equal(got, want)
+        assert (pick[[0, 2]] == -1).all()

@@ -3,7 +3,7 @@
 
 Each case runs one seeded episode at a tiny search budget and compares, exactly, the SPEC §8 record (timings left
 out), the action and reward of every step, a digest of every step's root action values and visits, and a digest of
-the final state and belief.  Regenerate (only when a change is *meant* to alter results) with
+the final state and belief (its tracked slots).  Regenerate (only when a change is *meant* to alter results) with
 ``python tests/test_golden_episodes.py``.
 """
 
@@ -62,7 +62,8 @@ def run_case(planner: str, rho: float) -> dict:
     }
     b = ep.belief
     if b is not None:
-        out["belief"] = _digest(b.theta, b.weights, b.ids)
+        tracked = b.ids >= 0  # an untracked slot's particles mean nothing (the filter reuses its buffers)
+        out["belief"] = _digest(b.theta[tracked], b.weights[tracked], b.ids)
     return out
 
 

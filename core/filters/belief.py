@@ -18,10 +18,11 @@ import numba
 import numpy as np
 
 from core import params as P
+from core import pcg64
 from core.actions import legal_actions
-from core.batch import SharedBatch, step_particles
+from core.batch import SharedBatch, run_parallel, step_particles, work_chunks
 from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
-from core.filters.kernels import resample_car, weigh_particles
+from core.filters.kernels import resample_cars, resample_cars_parallel, weigh_particles, weigh_particles_parallel
 from core.settings import ModelSettings
 from core.state import State
 
@@ -47,9 +48,9 @@ class FilterSettings:
     m_aggressiveness: int = 2000
     jitter_prob: float = 0.05
     jitter_min_std: float = 0.01
-    # Propagate on numba's threads (the same numbers either way).  Off by default: on the shared 2-core development
-    # machine the threads' spin-waiting cost more than the second thread saved (joint update 8.9 ms wall on one
-    # thread, 17 ms on two; `lanechange bench plan` measures both), and sweeps already run one episode per core.
+    # Resample, propagate and weigh on numba's threads (the same numbers either way).  Off by default: sweeps already
+    # run one episode per core, and where other processes share the cores the threads' spin-waiting costs more than
+    # the second thread saves (`lanechange bench plan` measures both; README "Performance").
     parallel: bool = False
 
 
@@ -107,6 +108,7 @@ class ParticleBelief:
         self.pv = settings.vector()
         self.pv[P.P_ENTRY] = 0.0
         self.theta = np.zeros((capacity, m, P.N_THETA))
+        self._theta_spare = np.zeros_like(self.theta)  # resampling writes here, then the two arrays trade places
         self.weights = np.zeros((capacity, m))
         self.ids = np.full(capacity, -1, dtype=np.int64)
         self._scratch: dict[str, np.ndarray] = {}
@@ -115,8 +117,17 @@ class ParticleBelief:
     def _draw_prior(self, c: int, rng: np.random.Generator) -> None:
         raise NotImplementedError
 
-    def _after_resample(self, c: int, pick: np.ndarray, rng: np.random.Generator) -> None:
-        """Hook after slot c's particles were resampled to `pick` (theta already permuted)."""
+    jitters = False
+    """Whether the filter jitters particles after resampling (SPEC §6: the aggressiveness filter), with numbers drawn
+    between one car's resampling numbers and the next car's (_draw_jitter) and applied after it (_jitter)."""
+
+    def _draw_jitter(self, rng: np.random.Generator) -> object:
+        """The random numbers _jitter will use for one car."""
+        raise NotImplementedError
+
+    def _jitter(self, c: int, pick: np.ndarray, drawn: object) -> None:
+        """Jitter slot c's particles, just resampled to `pick` (theta already moved), with what _draw_jitter drew."""
+        raise NotImplementedError
 
     def car_aggressiveness(self, c: int) -> np.ndarray:
         """Aggressiveness in [0, 1] of each of slot c's particles (M,)."""
@@ -165,13 +176,8 @@ class ParticleBelief:
         base = obs.copy()
         loose = np.flatnonzero(present & ~tracked)
         base.theta[loose[loose > 0]] = P.NORMAL
-        idx = self._buffer("idx", (self.m,), np.int64)
-        pick = self._buffer("pick", (self.m,), np.int64)
-        moved = self._buffer("moved", (self.m, P.N_THETA))
-        for c in np.flatnonzero(tracked):
-            u0 = rng.random()
-            resample_car(self.weights[c], u0, rng.permutation(self.m), self.theta[c], idx, pick, moved)
-            self._after_resample(c, pick, rng)
+        parallel = self.fs.parallel and numba.get_num_threads() > 1
+        self._resample(np.flatnonzero(tracked), rng, parallel)
         batch = step_particles(
             base.data,
             base.meta,
@@ -181,11 +187,16 @@ class ParticleBelief:
             ego_lat,
             self.scene_randoms(C, rng),
             self.pv,
-            parallel=self.fs.parallel and numba.get_num_threads() > 1,
+            parallel=parallel,
             out=self._batch_out(C),
         )
         w = self._buffer("w", (C, self.m))  # rows of cars not weighed are neither written nor read
-        weigh_particles(batch.phys, self.theta, weigh, next_obs.data, self.pv, w)
+        if parallel:
+            run_parallel(
+                weigh_particles_parallel, batch.phys, self.theta, weigh, next_obs.data, self.pv, w, work_chunks(self.m)
+            )
+        else:
+            weigh_particles(batch.phys, self.theta, weigh, next_obs.data, self.pv, w)
         for c in np.flatnonzero(weigh):
             total = w[c].sum()  # numpy's pairwise sum: the normalised weights keep their bits
             if not np.isfinite(total) or total <= 0.0:
@@ -194,13 +205,49 @@ class ParticleBelief:
                 np.divide(w[c], total, out=self.weights[c])
         self.sync(next_obs, rng)
 
+    def _resample(self, cars: np.ndarray, rng: np.random.Generator, parallel: bool) -> None:
+        """Low-variance resampling of the slots `cars`, then a random shuffle of each (SPEC §6).
+
+        The numbers are drawn car by car as the filter always drew them with numpy (u0, the permutation, then the
+        jitter's numbers), so a belief keeps its bits; without draws in between (the joint filter) they are
+        drawn in one core.pcg64 kernel, the same numbers at a third of the cost.  The resampling itself is one
+        kernel call for all cars, from theta into the spare array, and the two then trade places.
+        """
+        C, m = self.theta.shape[:2]
+        u0 = self._buffer("u0", (C,))
+        perms = self._buffer("perms", (C, m), np.int64)
+        if not self.jitters and pcg64.supports(rng):
+            with pcg64.kernel_state(rng) as st:
+                pcg64.random_and_permutations(st, cars, u0, perms)
+        else:
+            drawn = {}
+            for c in cars:
+                u0[c] = rng.random()
+                perms[c] = rng.permutation(m)
+                if self.jitters:
+                    drawn[c] = self._draw_jitter(rng)
+        pick = self._buffer("pick", (C, m), np.int64)
+        resample = resample_cars_parallel if parallel else resample_cars
+        resample(
+            self.weights, u0, perms, cars, self.theta, self._theta_spare, pick, self._buffer("idx", (C, m), np.int64)
+        )
+        kept = self.ids >= 0
+        kept[cars] = False  # tracked slots this step did not resample (none when updates chain) keep their particles
+        if kept.any():
+            self._theta_spare[kept] = self.theta[kept]
+        self.theta, self._theta_spare = self._theta_spare, self.theta
+        if self.jitters:
+            for c in cars:
+                self._jitter(c, pick[c], drawn[c])
+
     def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
-        """The M scenes' random vectors (M, n_rand(C)): C noise uniforms each (drawn scene by scene), then the entry
-        normals, zero since the filter's scenes have no entries (pv's P_ENTRY is off)."""
-        rnd = self._buffer("rnd", (self.m, P.n_rand(capacity)))
-        rnd[:, capacity:] = 0.0
-        uniforms = self._buffer("uniforms", (self.m, capacity))  # numpy draws into contiguous arrays only
-        rnd[:, :capacity] = rng.random(out=uniforms)
+        """The M scenes' noise uniforms (M, C), drawn scene by scene (the filter's scenes have no entries)."""
+        rnd = self._buffer("rnd", (self.m, capacity))
+        if pcg64.supports(rng):
+            with pcg64.kernel_state(rng) as st:
+                pcg64.random_fill(st, rnd)
+        else:
+            rng.random(out=rnd)
         return rnd
 
     def _buffer(self, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
@@ -324,15 +371,22 @@ class AggressivenessBelief(ParticleBelief):
         self.u[c] = rng.random(self.m)
         self.theta[c] = aggressiveness_to_theta(self.u[c], self.settings)
 
-    def _after_resample(self, c: int, pick: np.ndarray, rng: np.random.Generator) -> None:
+    jitters = True
+
+    def _draw_jitter(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Which particles jitter (each with jitter_prob) and their standard normal steps."""
+        hit = rng.random(self.m) < self.fs.jitter_prob
+        n = int(hit.sum())
+        return hit, (rng.standard_normal(n) if n else np.zeros(0))
+
+    def _jitter(self, c: int, pick: np.ndarray, drawn: tuple[np.ndarray, np.ndarray]) -> None:
         """Carry u along, then jitter 5% of the resampled particles by the particles' standard deviation."""
+        hit, steps = drawn
         self.u[c] = self.u[c][pick]
         u = self.u[c]
         std = max(float(u.std()), self.fs.jitter_min_std)
-        hit = rng.random(self.m) < self.fs.jitter_prob
-        n = int(hit.sum())
-        if n:
-            u[hit] = np.clip(u[hit] + std * rng.standard_normal(n), 0.0, 1.0)
+        if steps.size:
+            u[hit] = np.clip(u[hit] + std * steps, 0.0, 1.0)
             self.theta[c][hit] = aggressiveness_to_theta(u[hit], self.settings)
 
     def car_aggressiveness(self, c: int) -> np.ndarray:

@@ -1,12 +1,16 @@
 """Compiled pieces of the filter update: resampling, the SPEC §6 likelihood of propagated particle scenes, and
-particle draws for the planners (the propagation itself is core.batch.step_particles)."""
+particle draws for the planners (the propagation itself is core.batch.step_particles).
+
+The update's two passes over all cars come in a serial and a parallel twin over one range body (resampling: one
+car per work item; weighing: chunks of particles), so the belief does not depend on the number of threads."""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import prange
 
 from core import params as P
-from core.jit import kernel
+from core.jit import kernel, parallel_kernel
 
 
 @kernel
@@ -45,62 +49,102 @@ def likelihood(
 
 
 @kernel
-def low_variance_indices(w: np.ndarray, m: int, u0: float, out: np.ndarray) -> None:
-    """Systematic (low-variance) resampling of m indices from weights w (not necessarily normalised)."""
+def low_variance_row(w: np.ndarray, c: int, u0: float, out: np.ndarray) -> None:
+    """Systematic (low-variance) resampling of M indices from the weights w[c] (M,), not necessarily normalised,
+    into out[c] (the rows of whole arrays: a kernel on numba's threads must not pass slices, see resample_cars)."""
+    m = w.shape[1]
     total = 0.0
-    for i in range(w.shape[0]):
-        total += w[i]
+    for i in range(m):
+        total += w[c, i]
     step = total / m
     u = u0 * step
-    c = w[0]
+    cum = w[c, 0]
     i = 0
     for k in range(m):
-        while u > c and i < w.shape[0] - 1:
+        while u > cum and i < m - 1:
             i += 1
-            c += w[i]
-        out[k] = i
+            cum += w[c, i]
+        out[c, k] = i
         u += step
 
 
 @kernel
-def resample_car(
+def _resample_range(
     weights: np.ndarray,
-    u0: float,
-    perm: np.ndarray,
+    u0: np.ndarray,
+    perms: np.ndarray,
+    cars: np.ndarray,
     theta: np.ndarray,
-    idx: np.ndarray,
+    out: np.ndarray,
     pick: np.ndarray,
-    moved: np.ndarray,
+    idx: np.ndarray,
+    lo: int,
+    hi: int,
 ) -> None:
-    """Resample one car's particles theta (M, 8) in place (SPEC §6): low-variance indices from `weights` and u0,
-    taken in the order of `perm` (the caller draws u0 and perm with numpy, so an episode draws the same numbers as
-    ever), into pick (M,); idx (M,) and moved (M, 8) are scratch."""
-    m = theta.shape[0]
-    low_variance_indices(weights, m, u0, idx)
-    for j in range(m):  # idx is sorted: a forward read of theta
-        for q in range(P.N_THETA):
-            moved[j, q] = theta[idx[j], q]
-    for k in range(m):  # then the shuffle, out of the copy just written (in cache)
-        pick[k] = idx[perm[k]]
-        for q in range(P.N_THETA):
-            theta[k, q] = moved[perm[k], q]
+    """Slots cars[lo:hi] of resample_cars."""
+    m = theta.shape[1]
+    for j in range(lo, hi):
+        c = cars[j]
+        low_variance_row(weights, c, u0[c], idx)
+        for k in range(m):  # the low-variance picks in the order of the shuffle
+            p = idx[c, perms[c, k]]
+            pick[c, k] = p
+            for q in range(P.N_THETA):
+                out[c, k, q] = theta[c, p, q]
 
 
 @kernel
-def weigh_particles(
-    phys: np.ndarray, thetas: np.ndarray, weigh: np.ndarray, obs: np.ndarray, pv: np.ndarray, w_out: np.ndarray
+def resample_cars(
+    weights: np.ndarray,
+    u0: np.ndarray,
+    perms: np.ndarray,
+    cars: np.ndarray,
+    theta: np.ndarray,
+    out: np.ndarray,
+    pick: np.ndarray,
+    idx: np.ndarray,
 ) -> None:
-    """SPEC §6 likelihood of every particle scene: w_out[c, m] for the cars with weigh[c].
+    """Resample the particles theta[c] (M, 8) of every slot c in `cars` into out[c] (SPEC §6): low-variance
+    indices from weights[c] and u0[c], taken in the order of the permutation perms[c] (the caller draws u0 and the
+    permutations with numpy, so an episode draws the same numbers as ever); pick[c] (M,) receives the particles
+    picked, out[c, k] = theta[c, pick[c, k]].  idx (C, M) is scratch; other slots of out and pick are not written."""
+    _resample_range(weights, u0, perms, cars, theta, out, pick, idx, 0, cars.shape[0])
 
-    phys: (M, TH0, C) next physical rows of the propagated scenes (core.batch.step_particles); thetas: (C, M, 8) the
-    cars' particles (the speed density's width uses the particle's a); obs: (NF, C) the observed next state.
-    """
-    M = phys.shape[0]
+
+@parallel_kernel
+def resample_cars_parallel(
+    weights: np.ndarray,
+    u0: np.ndarray,
+    perms: np.ndarray,
+    cars: np.ndarray,
+    theta: np.ndarray,
+    out: np.ndarray,
+    pick: np.ndarray,
+    idx: np.ndarray,
+) -> None:
+    """resample_cars with the cars spread over numba's threads.  The body gets whole arrays and a car's index:
+    with array slices made in the prange loop (numba reference-counts them) this call took 8 ms instead of 0.5."""
+    for j in prange(cars.shape[0]):
+        _resample_range(weights, u0, perms, cars, theta, out, pick, idx, j, j + 1)
+
+
+@kernel
+def _weigh_range(
+    phys: np.ndarray,
+    thetas: np.ndarray,
+    weigh: np.ndarray,
+    obs: np.ndarray,
+    pv: np.ndarray,
+    w_out: np.ndarray,
+    lo: int,
+    hi: int,
+) -> None:
+    """Particles lo..hi-1 of weigh_particles."""
     C = phys.shape[2]
     gate_x = pv[P.P_GATE_X]
     dt = pv[P.P_DT]
     gamma_lane = pv[P.P_GAMMA_LANE]
-    for m in range(M):
+    for m in range(lo, hi):
         for c in range(1, C):
             if weigh[c]:
                 w_out[c, m] = likelihood(
@@ -115,6 +159,34 @@ def weigh_particles(
                     dt,
                     gamma_lane,
                 )
+
+
+@kernel
+def weigh_particles(
+    phys: np.ndarray, thetas: np.ndarray, weigh: np.ndarray, obs: np.ndarray, pv: np.ndarray, w_out: np.ndarray
+) -> None:
+    """SPEC §6 likelihood of every particle scene: w_out[c, m] for the cars with weigh[c].
+
+    phys: (M, TH0, C) next physical rows of the propagated scenes (core.batch.step_particles); thetas: (C, M, 8) the
+    cars' particles (the speed density's width uses the particle's a); obs: (NF, C) the observed next state.
+    """
+    _weigh_range(phys, thetas, weigh, obs, pv, w_out, 0, phys.shape[0])
+
+
+@parallel_kernel
+def weigh_particles_parallel(
+    phys: np.ndarray,
+    thetas: np.ndarray,
+    weigh: np.ndarray,
+    obs: np.ndarray,
+    pv: np.ndarray,
+    w_out: np.ndarray,
+    n_chunks: int,
+) -> None:
+    """weigh_particles with chunks of particles spread over numba's threads."""
+    M = phys.shape[0]
+    for k in prange(n_chunks):
+        _weigh_range(phys, thetas, weigh, obs, pv, w_out, k * M // n_chunks, (k + 1) * M // n_chunks)
 
 
 @kernel

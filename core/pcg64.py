@@ -1,0 +1,146 @@
+"""numpy's default bit generator (PCG64) continued inside kernels: the numbers a numpy Generator would draw, bit for
+bit, without a call through the bit generator's function pointer per number.
+
+The particle filter draws tens of thousands of numbers per update (SPEC §6: a low-variance offset and a shuffle per
+car, a noise uniform per car and particle scene).  numpy draws them at 10-14 ns apiece, mostly the cost of reaching
+the generator through its C interface; here the 128-bit state stays in registers (about 3 ns).  Only what the filter
+needs is reproduced, each exactly as numpy 2.x's Generator does it and checked against it in tests/test_pcg64.py:
+
+* ``rng.random()``: the top 53 bits of the next 64-bit output, times 2**-53;
+* ``rng.permutation(m)``: ``arange(m)`` shuffled by Fisher-Yates from the back, each index drawn by numpy's
+  ``random_interval`` (masked rejection sampling on 32-bit outputs, which PCG64 serves half a 64-bit output at a time
+  through its ``has_uint32`` buffer).
+
+`KernelState` moves a Generator's state into a uint64 array for the kernels and back (PCG64 only; `supports` says
+whether a Generator can be used so).  PCG64 is O'Neill's PCG XSL RR 128/64: state = state * MULTIPLIER + increment
+(mod 2**128), output = rotr64(high ^ low, high >> 58) of the new state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from core.jit import kernel
+
+_MUL_HI = np.uint64(0x2360ED051FC65DA4)
+_MUL_LO = np.uint64(0x4385DF649FCCF645)
+_WORD = (1 << 64) - 1
+_DOUBLE_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+_U0 = np.uint64(0)
+_U1 = np.uint64(1)
+_LOW32 = np.uint64(0xFFFFFFFF)
+_SHIFT_DOUBLE = np.uint64(11)
+_SHIFT_ROT = np.uint64(58)
+_SIXTY_FOUR = np.uint64(64)
+_SIXTY_THREE = np.uint64(63)
+_THIRTY_TWO = np.uint64(32)
+
+# Layout of a kernel state array (uint64): the 128-bit state and increment as (high, low) words, then PCG64's buffered
+# half output.
+ST_HI, ST_LO, INC_HI, INC_LO, HAS_UINT32, UINTEGER = range(6)
+N_STATE = 6
+
+
+@intrinsic
+def _mulhi(typingctx: object, a: types.Type, b: types.Type) -> tuple:
+    """The high 64 bits of the 128-bit product of two uint64 (one instruction on x86-64 and arm64)."""
+    sig = types.uint64(types.uint64, types.uint64)
+
+    def codegen(context: object, builder: ir.IRBuilder, signature: object, args: list) -> ir.Value:
+        wide = ir.IntType(128)
+        p = builder.mul(builder.zext(args[0], wide), builder.zext(args[1], wide))
+        return builder.trunc(builder.lshr(p, ir.Constant(wide, 64)), ir.IntType(64))
+
+    return sig, codegen
+
+
+@kernel
+def _step(hi: np.uint64, lo: np.uint64, inc_hi: np.uint64, inc_lo: np.uint64) -> tuple:
+    """One PCG64 step: the new state (hi, lo) and its 64-bit output."""
+    plo = lo * _MUL_LO
+    phi = _mulhi(lo, _MUL_LO) + lo * _MUL_HI + hi * _MUL_LO
+    nlo = plo + inc_lo
+    nhi = phi + inc_hi + (_U1 if nlo < plo else _U0)
+    x = nhi ^ nlo
+    r = nhi >> _SHIFT_ROT
+    return nhi, nlo, (x >> r) | (x << ((_SIXTY_FOUR - r) & _SIXTY_THREE))
+
+
+@kernel
+def random_fill(st: np.ndarray, out: np.ndarray) -> None:
+    """out (2-d, C-contiguous) filled as ``rng.random(out=out)`` would, advancing the state st."""
+    hi, lo, inc_hi, inc_lo = st[ST_HI], st[ST_LO], st[INC_HI], st[INC_LO]
+    flat = out.reshape(-1)
+    for i in range(flat.shape[0]):
+        hi, lo, x = _step(hi, lo, inc_hi, inc_lo)
+        flat[i] = np.float64(x >> _SHIFT_DOUBLE) * _DOUBLE_UNIT
+    st[ST_HI] = hi
+    st[ST_LO] = lo
+
+
+@kernel
+def random_and_permutations(st: np.ndarray, rows: np.ndarray, u: np.ndarray, perms: np.ndarray) -> None:
+    """For each r of `rows` in turn, ``u[r] = rng.random()`` then ``perms[r] = rng.permutation(perms.shape[1])``
+    (fewer than 2**32 elements: numpy's 32-bit path), advancing the state st."""
+    hi, lo, inc_hi, inc_lo = st[ST_HI], st[ST_LO], st[INC_HI], st[INC_LO]
+    has, buf = st[HAS_UINT32], st[UINTEGER]
+    m = perms.shape[1]
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        hi, lo, x = _step(hi, lo, inc_hi, inc_lo)
+        u[r] = np.float64(x >> _SHIFT_DOUBLE) * _DOUBLE_UNIT
+        for k in range(m):
+            perms[r, k] = k
+        for i in range(m - 1, 0, -1):
+            bound = np.uint64(i)
+            mask = bound  # the smallest all-ones mask covering the bound
+            mask |= mask >> np.uint64(1)
+            mask |= mask >> np.uint64(2)
+            mask |= mask >> np.uint64(4)
+            mask |= mask >> np.uint64(8)
+            mask |= mask >> np.uint64(16)
+            while True:
+                if has != _U0:  # the high half of the last output, kept by PCG64's next_uint32
+                    has = _U0
+                    v = buf & mask
+                else:
+                    hi, lo, x = _step(hi, lo, inc_hi, inc_lo)
+                    has = _U1
+                    buf = x >> _THIRTY_TWO
+                    v = x & _LOW32 & mask
+                if v <= bound:
+                    break
+            t = perms[r, i]
+            perms[r, i] = perms[r, v]
+            perms[r, v] = t
+    st[ST_HI] = hi
+    st[ST_LO] = lo
+    st[HAS_UINT32] = has
+    st[UINTEGER] = buf
+
+
+def supports(rng: np.random.Generator) -> bool:
+    """Whether rng's numbers can be continued here (its bit generator is numpy's PCG64, default_rng's)."""
+    return type(rng.bit_generator) is np.random.PCG64
+
+
+@contextmanager
+def kernel_state(rng: np.random.Generator) -> Iterator[np.ndarray]:
+    """rng's state as a kernel state array; on leaving the block (normally), rng continues from where the kernels
+    left it, as if it had drawn their numbers itself."""
+    if not supports(rng):
+        raise TypeError(f"core.pcg64 continues numpy's PCG64 only, not {type(rng.bit_generator).__name__}")
+    d = rng.bit_generator.state
+    s, inc = d["state"]["state"], d["state"]["inc"]
+    st = np.array([s >> 64, s & _WORD, inc >> 64, inc & _WORD, d["has_uint32"], d["uinteger"]], dtype=np.uint64)
+    yield st
+    d["state"]["state"] = (int(st[ST_HI]) << 64) | int(st[ST_LO])
+    d["has_uint32"] = int(st[HAS_UINT32])
+    d["uinteger"] = int(st[UINTEGER])
+    rng.bit_generator.state = d
