@@ -28,7 +28,7 @@ def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
     sr = pv[P.P_SQRT_RHO]
     s1 = pv[P.P_SQRT_1MRHO]
     for k in range(P.N_THETA):
-        u = phi(sr * z[0] + s1 * z[1 + k])
+        u = phi(sr * z[P.Z_COMMON] + s1 * z[P.Z_THETA + k])
         lo = pv[P.P_TH_LO + k]
         out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
 

@@ -31,6 +31,9 @@ from core.params import (
     TH0,
     V0,
     YD,
+    Z_COMMON,
+    Z_SPEED,
+    Z_THETA,
     V,
     X,
     Y,
@@ -67,7 +70,7 @@ def lane_clearance(s: np.ndarray, lane: float, back: bool, v_new: float, th: np.
 def theta_component(z: np.ndarray, pv: np.ndarray, k: int) -> float:
     """Parameter k of the car drawn from the 9 copula normals z (the k-th entry of core.copula.theta_from_normals)."""
     lo = pv[P_TH_LO + k]
-    return lo + phi(pv[P_SQRT_RHO] * z[0] + pv[P_SQRT_1MRHO] * z[1 + k]) * (pv[P_TH_HI + k] - lo)
+    return lo + phi(pv[P_SQRT_RHO] * z[Z_COMMON] + pv[P_SQRT_1MRHO] * z[Z_THETA + k]) * (pv[P_TH_HI + k] - lo)
 
 
 @kernel
@@ -87,7 +90,7 @@ def try_entry(s: np.ndarray, meta: np.ndarray, z: np.ndarray, pv: np.ndarray, th
             free = j
     if count >= pv[P_NMAX] or free < 0:
         return -1
-    v_new = max(theta_component(z, pv, V0) + pv[P_SIGMA_VEL] * z[9], 0.0)
+    v_new = max(theta_component(z, pv, V0) + pv[P_SIGMA_VEL] * z[Z_SPEED], 0.0)
     back = v_new > s[V, 0]
     n_lanes = int(pv[P_N_LANES])
     # ext[lane]: the slot of the car occupying `lane` nearest the entry end (-1: empty lane).

@@ -61,10 +61,11 @@ N_META = 4
     P_GATE_X,
     P_TERMINALS,
 ) = range(25)
-P_TH_LO = 25  # 8 values: the timid end of each parameter's range
-P_TH_HI = 33  # 8 values: the aggressive end
-P_TH_NORMAL = 41  # 8 values: the normal driver
-N_P = 49
+# Then three blocks of N_THETA values each, one entry per behaviour parameter.
+P_TH_LO = P_TERMINALS + 1  # the timid end of each parameter's range
+P_TH_HI = P_TH_LO + N_THETA  # the aggressive end
+P_TH_NORMAL = P_TH_HI + N_THETA  # the normal driver
+N_P = P_TH_NORMAL + N_THETA
 
 # Ego actions (SPEC §5): index N_LAT*i + j with acc in {-1, 0, 1}[i] and lateral in {-1, 0, +1}[j]; 9 is the brake.
 N_ACTIONS = 10
@@ -75,7 +76,10 @@ COAST_LEFT = N_LAT * 1 + 2  # acceleration 0, move left (towards the target lane
 ACTION_ACC = np.array([-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.nan])
 ACTION_LAT = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1, 0], dtype=np.int64)
 ACTION_NAMES = tuple(
-    [f"acc{int(a):+d}/{['right', 'keep', 'left'][j + 1]}" for a, j in zip(ACTION_ACC[:9], ACTION_LAT[:9], strict=True)]
+    [
+        f"acc{int(a):+d}/{['right', 'keep', 'left'][j + LAT_KEEP]}"
+        for a, j in zip(ACTION_ACC[:BRAKE], ACTION_LAT[:BRAKE], strict=True)
+    ]
     + ["brake"]
 )
 
@@ -88,7 +92,14 @@ I_REWARD, I_TERM, I_NHARD, I_UNSAFE, I_SLOW, I_MINV, I_LANE_REACHED, I_EGO_LAT, 
 N_INFO = 9
 
 
-N_STEP_NORMALS = 10
+# Layout of the standard normals one step draws after its C noise uniforms (the entering car, SPEC §3 and §4).
+Z_COMMON = 0
+"""The Gaussian copula's common normal w."""
+Z_THETA = 1
+"""Z_THETA + k: the copula's own normal e_k of behaviour parameter k (N_THETA of them)."""
+Z_SPEED = Z_THETA + N_THETA
+"""The entering car's speed noise (sigma_vel times it is added to its v0, SPEC §4)."""
+N_STEP_NORMALS = Z_SPEED + 1
 """Standard normals one step draws after its C noise uniforms: 9 copula normals and one entry-speed normal."""
 
 

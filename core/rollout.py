@@ -23,10 +23,13 @@ N_REC = 10
 
 @kernel
 def keep_lane_choice(mask: np.ndarray) -> int:
-    """Keep the lane (lateral part 0) at acceleration 0, or the largest legal lower acceleration, else brake."""
+    """Keep the lane (lateral part 0) at acceleration 0, or the largest legal lower acceleration, else brake.
+
+    Action N_LAT * i + LAT_KEEP keeps the lane at acceleration i - 1 (core.params' action layout, SPEC §5).
+    """
     for i in range(1, -1, -1):
-        if mask[3 * i + 1]:
-            return 3 * i + 1
+        if mask[P.N_LAT * i + P.LAT_KEEP]:
+            return P.N_LAT * i + P.LAT_KEEP
     return P.BRAKE
 
 

@@ -107,7 +107,7 @@ class ModelSettings:
         v[P.P_N_LANES] = self.n_lanes
         v[P.P_GAMMA_LANE] = self.gamma_lane
         v[P.P_GATE_X] = self.gate_x
-        v[P.P_TH_LO : P.P_TH_LO + 8] = lo
-        v[P.P_TH_HI : P.P_TH_HI + 8] = hi
-        v[P.P_TH_NORMAL : P.P_TH_NORMAL + 8] = P.NORMAL
+        v[P.P_TH_LO : P.P_TH_LO + P.N_THETA] = lo
+        v[P.P_TH_HI : P.P_TH_HI + P.N_THETA] = hi
+        v[P.P_TH_NORMAL : P.P_TH_NORMAL + P.N_THETA] = P.NORMAL
         return v
