@@ -15,11 +15,12 @@ from core.planners.search import (
     alloc_actions,
     alloc_nodes,
     alloc_rollouts,
-    backup,
+    alloc_walk,
+    end_walk,
     expand,
-    leaf_value,
-    link_child,
+    new_leaf,
     pick_child,
+    start_walk,
     ucb_select,
     widen,
 )
@@ -64,20 +65,12 @@ def dpw_search(
     na = 0
     nr = 0
     gamma = pv[P.P_GAMMA]
-    cur = np.empty((NF, C))
-    curm = np.empty(P.N_META)
-    rnd = np.empty(P.n_rand(C))
-    info = np.zeros(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(P.N_THETA)
-    path_a = np.empty(depth + 1, dtype=np.int64)
-    path_r = np.empty(depth + 1)
+    w = alloc_walk(NF, C, depth)
     for _ in range(iterations):
-        node = 0
-        cur[:, :] = S[0]
-        curm[:] = SM[0]
+        start_walk(nodes, w)
         if root_from_belief:
-            draw_from_belief(cur, bel_theta, bel_cdf, tracked, pv, rng, th)
+            draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rng, w.th)
+        node = 0
         d = 0
         plen = 0
         leaf = 0.0
@@ -86,7 +79,7 @@ def dpw_search(
             if nodes.n_actions[node] < 0:
                 na = expand(model, S[node], pv, node, na, nodes, acts)
             a = ucb_select(node, nodes, acts, c_ucb)
-            path_a[plen] = a
+            w.path_a[plen] = a
             if widen(a, acts, k_pw, alpha):
                 if ns >= ns_cap:
                     break
@@ -94,8 +87,8 @@ def dpw_search(
                 ns += 1
                 m_transition(
                     model,
-                    cur,
-                    curm,
+                    w.cur,
+                    w.curm,
                     acts.action[a],
                     acts.acc[a],
                     acts.lat[a],
@@ -103,30 +96,21 @@ def dpw_search(
                     rng,
                     S[j],
                     SM[j],
-                    info,
-                    work,
-                    th,
-                    rnd,
+                    w.info,
+                    w.work,
+                    w.th,
+                    w.rnd,
                 )
-                r = info[P.I_REWARD]
-                term = info[P.I_TERM] != P.TERM_NONE
-                link_child(j, a, d + 1, r, term, nodes, acts)
-                v, nr = leaf_value(model, S[j], SM[j], pv, rng, depth - d - 1, term, j, collect, ro, nr)
-                nodes.visits[j] += 1
-                nodes.value_sum[j] += v
-                path_r[plen] = r
+                leaf, nr = new_leaf(model, j, a, d, plen, depth, pv, rng, w, nodes, acts, collect, ro, nr)
                 plen += 1
-                leaf = v
                 created = True
                 break
             child = pick_child(a, nodes, acts, rng)
-            path_r[plen] = nodes.reward[child]
+            w.path_r[plen] = nodes.reward[child]
             plen += 1
             node = child
-            cur[:, :] = S[child]
-            curm[:] = SM[child]
+            w.cur[:, :] = S[child]
+            w.curm[:] = SM[child]
             d += 1
-        if not created:
-            nodes.visits[node] += 1
-        backup(plen, leaf, gamma, path_a, path_r, nodes, acts)
+        end_walk(node, created, plen, leaf, gamma, w, nodes, acts)
     return (ns, na, nr), nodes, acts, ro

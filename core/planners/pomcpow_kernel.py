@@ -16,11 +16,12 @@ from core.planners.search import (
     alloc_actions,
     alloc_nodes,
     alloc_rollouts,
-    backup,
+    alloc_walk,
+    end_walk,
     expand,
-    leaf_value,
-    link_child,
+    new_leaf,
     pick_child,
+    start_walk,
     ucb_select,
     widen,
 )
@@ -49,16 +50,28 @@ def alloc_particles(cap: int, n_nodes: int, C: int) -> Particles:
 
 
 @kernel
-def append_particle(parts: Particles, npart: int, nxt: np.ndarray, o: int) -> int:
-    """Add the behaviours of simulated state nxt as particle npart of node o; -1 when the storage is full (the
-    caller then writes the particle's weights)."""
+def add_particle(
+    model: NamedTuple, parts: Particles, npart: int, nxt: np.ndarray, o: int, O: np.ndarray, pv: np.ndarray, new: bool
+) -> int:
+    """Add the behaviours of simulated state nxt as particle npart of observation node o; returns the new particle
+    count (unchanged when the storage is full).
+
+    Each car's weight is the likelihood of o's observation O[o] given nxt (m_weight); at a node just made from nxt
+    itself (`new`) it is 1 for every present car and 0 for an empty slot.
+    """
     if npart >= parts.node.shape[0]:
-        return -1
+        return npart
     parts.theta[npart] = nxt[P.TH0 :]
     parts.node[npart] = o
     parts.next[npart] = parts.head[o]
     parts.head[o] = npart
-    return npart
+    obs = O[o]
+    for c in range(nxt.shape[1]):
+        if new:
+            parts.weight[npart, c] = 1.0 if nxt[P.PRES, c] > 0.5 else 0.0
+        else:
+            parts.weight[npart, c] = m_weight(model, nxt, obs, c, pv)
+    return npart + 1
 
 
 @kernel
@@ -134,21 +147,11 @@ def pomcpow_search(
     npart = 0
     nr = 0
     gamma = pv[P.P_GAMMA]
-    cur = np.empty((NF, C))
-    curm = np.empty(P.N_META)
-    nxt = np.empty((NF, C))
-    nxtm = np.empty(P.N_META)
-    rnd = np.empty(P.n_rand(C))
-    info = np.zeros(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(P.N_THETA)
-    path_a = np.empty(depth + 1, dtype=np.int64)
-    path_r = np.empty(depth + 1)
+    w = alloc_walk(NF, C, depth)
     for _ in range(iterations):
+        start_walk(nodes, w)
+        draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rng, w.th)
         node = 0
-        cur[:, :] = O[0]
-        curm[:] = OM[0]
-        draw_from_belief(cur, bel_theta, bel_cdf, tracked, pv, rng, th)
         d = 0
         plen = 0
         leaf = 0.0
@@ -157,46 +160,42 @@ def pomcpow_search(
             if nodes.n_actions[node] < 0:
                 na = expand(model, O[node], pv, node, na, nodes, acts)
             a = ucb_select(node, nodes, acts, c_ucb)
-            path_a[plen] = a
+            w.path_a[plen] = a
             m_transition(
-                model, cur, curm, acts.action[a], acts.acc[a], acts.lat[a], pv, rng, nxt, nxtm, info, work, th, rnd
+                model,
+                w.cur,
+                w.curm,
+                acts.action[a],
+                acts.acc[a],
+                acts.lat[a],
+                pv,
+                rng,
+                w.nxt,
+                w.nxtm,
+                w.info,
+                w.work,
+                w.th,
+                w.rnd,
             )
             if widen(a, acts, k_pw, alpha):
                 if no >= no_cap:
                     break
                 j = no
                 no += 1
-                O[j] = nxt
-                OM[j] = nxtm
-                r = info[P.I_REWARD]
-                term = info[P.I_TERM] != P.TERM_NONE
-                link_child(j, a, d + 1, r, term, nodes, acts)
-                p = append_particle(parts, npart, nxt, j)
-                if p >= 0:
-                    for c in range(C):
-                        parts.weight[p, c] = 1.0 if nxt[P.PRES, c] > 0.5 else 0.0
-                    npart += 1
-                v, nr = leaf_value(model, nxt, nxtm, pv, rng, depth - d - 1, term, j, collect, ro, nr)
-                nodes.visits[j] += 1
-                nodes.value_sum[j] += v
-                path_r[plen] = r
+                O[j] = w.nxt
+                OM[j] = w.nxtm
+                npart = add_particle(model, parts, npart, w.nxt, j, O, pv, True)
+                leaf, nr = new_leaf(model, j, a, d, plen, depth, pv, rng, w, nodes, acts, collect, ro, nr)
                 plen += 1
-                leaf = v
                 created = True
                 break
             child = pick_child(a, nodes, acts, rng)
-            p = append_particle(parts, npart, nxt, child)
-            if p >= 0:
-                for c in range(C):
-                    parts.weight[p, c] = m_weight(model, nxt, O[child], c, pv)
-                npart += 1
-            path_r[plen] = nodes.reward[child]
+            npart = add_particle(model, parts, npart, w.nxt, child, O, pv, False)
+            w.path_r[plen] = nodes.reward[child]
             plen += 1
             node = child
-            draw_from_node(child, O, parts, pv, rng, cur, th)
-            curm[:] = OM[child]
+            draw_from_node(child, O, parts, pv, rng, w.cur, w.th)
+            w.curm[:] = OM[child]
             d += 1
-        if not created:
-            nodes.visits[node] += 1
-        backup(plen, leaf, gamma, path_a, path_r, nodes, acts)
+        end_walk(node, created, plen, leaf, gamma, w, nodes, acts)
     return (no, na, nr), nodes, acts, ro, (npart, parts.theta, parts.weight, parts.node)

@@ -1,7 +1,7 @@
-"""Tree storage and everything MCTS-DPW and POMCPOW share (SPEC §7), once: named node, action and rollout arrays
-(NamedTuples numba accepts, read as ``nodes.visits[j]``, the layout of mctx's frozen ``Tree``), expansion, UCB
-selection, linking a new child, picking an existing one, valuing a new leaf, backing up a walk, and turning a
-finished search into a Decision and a tree record.
+"""Tree storage and everything MCTS-DPW and POMCPOW share (SPEC §7), once: named node, action, rollout and walk
+scratch arrays (NamedTuples numba accepts, read as ``nodes.visits[j]``, the layout of mctx's frozen ``Tree``),
+starting a walk at the root, expansion, UCB selection, linking a new child, picking an existing one, valuing a new
+leaf, ending a walk with its backup, and turning a finished search into a Decision and a tree record.
 """
 
 from __future__ import annotations
@@ -59,6 +59,38 @@ class Rollouts(NamedTuple):
     time: np.ndarray  # (n, D)
 
 
+class Walk(NamedTuple):
+    """Scratch of one search's walks from the root, allocated once per search and reused by every iteration."""
+
+    cur: np.ndarray  # (NF, C) the state the walk is at
+    curm: np.ndarray  # (N_META,) its meta vector
+    nxt: np.ndarray  # (NF, C) a simulated successor of cur (POMCPOW's; MCTS-DPW writes into the new node)
+    nxtm: np.ndarray  # (N_META,)
+    rnd: np.ndarray  # (n_rand(C),) one step's random numbers
+    info: np.ndarray  # (N_INFO,) one step's info vector
+    work: np.ndarray  # (3, C) the step kernel's work rows
+    th: np.ndarray  # (N_THETA,) a behaviour draw
+    path_a: np.ndarray  # (depth + 1,) int64, the walk's action nodes
+    path_r: np.ndarray  # (depth + 1,) the reward of each of its transitions
+
+
+@kernel
+def alloc_walk(NF: int, C: int, depth: int) -> Walk:
+    """Walk scratch for states of NF rows and C slots and walks of at most `depth` steps."""
+    return Walk(
+        np.empty((NF, C)),
+        np.empty(P.N_META),
+        np.empty((NF, C)),
+        np.empty(P.N_META),
+        np.empty(P.n_rand(C)),
+        np.zeros(P.N_INFO),
+        np.empty((3, C)),
+        np.empty(P.N_THETA),
+        np.empty(depth + 1, dtype=np.int64),
+        np.empty(depth + 1),
+    )
+
+
 @kernel
 def alloc_nodes(cap: int, NF: int, C: int) -> Nodes:
     """Storage for cap state (or observation) nodes; an unexpanded node has action count -1."""
@@ -103,6 +135,13 @@ def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
         np.full((n, d), np.nan),
         np.full((n, d), np.nan),
     )
+
+
+@kernel
+def start_walk(nodes: Nodes, w: Walk) -> None:
+    """Put a new walk at the root: the root node's state and meta into w.cur and w.curm."""
+    w.cur[:, :] = nodes.state[0]
+    w.curm[:] = nodes.meta[0]
 
 
 @kernel
@@ -198,6 +237,37 @@ def leaf_value(
 
 
 @kernel
+def new_leaf(
+    model: NamedTuple,
+    j: int,
+    a: int,
+    d: int,
+    plen: int,
+    depth: int,
+    pv: np.ndarray,
+    rng: np.random.Generator,
+    w: Walk,
+    nodes: Nodes,
+    acts: Actions,
+    collect: bool,
+    ro: Rollouts,
+    nr: int,
+) -> tuple[float, int]:
+    """End a walk at new node j, whose state (nodes.state[j], nodes.meta[j]) the transition of w.info reached from
+    the walk's node at depth d through action node a: link j under a with that reward and terminal flag, value it
+    (leaf_value, the remaining depth - d - 1 steps), count its first visit and record the reward as the walk's step
+    plen.  Returns (the leaf's value, rollouts recorded)."""
+    r = w.info[P.I_REWARD]
+    term = w.info[P.I_TERM] != P.TERM_NONE
+    link_child(j, a, d + 1, r, term, nodes, acts)
+    v, nr = leaf_value(model, nodes.state[j], nodes.meta[j], pv, rng, depth - d - 1, term, j, collect, ro, nr)
+    nodes.visits[j] += 1
+    nodes.value_sum[j] += v
+    w.path_r[plen] = r
+    return v, nr
+
+
+@kernel
 def backup(
     plen: int, leaf: float, gamma: float, path_a: np.ndarray, path_r: np.ndarray, nodes: Nodes, acts: Actions
 ) -> None:
@@ -211,6 +281,17 @@ def backup(
         sn = acts.parent[a]
         nodes.visits[sn] += 1
         nodes.value_sum[sn] += q
+
+
+@kernel
+def end_walk(
+    node: int, created: bool, plen: int, leaf: float, gamma: float, w: Walk, nodes: Nodes, acts: Actions
+) -> None:
+    """Finish a walk of plen steps that stopped at `node`: count the visit there (new_leaf counted a new leaf's)
+    and back up the leaf value along the walk."""
+    if not created:
+        nodes.visits[node] += 1
+    backup(plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)
 
 
 def belief_arrays(belief: object | None, capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
