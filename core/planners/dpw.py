@@ -67,7 +67,7 @@ def dpw_search(
     gamma = pv[P.P_GAMMA]
     w = alloc_walk(NF, C, depth)
     for _ in range(iterations):
-        start_walk(nodes, w)
+        start_walk(nodes, w.cur, w.curm)
         if root_from_belief:
             draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rng, w.th)
         node = 0
@@ -101,7 +101,9 @@ def dpw_search(
                     w.th,
                     w.rnd,
                 )
-                leaf, nr = new_leaf(model, j, a, d, plen, depth, pv, rng, w, nodes, acts, collect, ro, nr)
+                leaf, nr = new_leaf(
+                    model, j, a, d, plen, depth, pv, rng, w.info, w.path_r, nodes, acts, collect, ro, nr
+                )
                 plen += 1
                 created = True
                 break
@@ -112,5 +114,5 @@ def dpw_search(
             w.cur[:, :] = S[child]
             w.curm[:] = SM[child]
             d += 1
-        end_walk(node, created, plen, leaf, gamma, w, nodes, acts)
+        end_walk(node, created, plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)
     return (ns, na, nr), nodes, acts, ro

@@ -149,7 +149,7 @@ def pomcpow_search(
     gamma = pv[P.P_GAMMA]
     w = alloc_walk(NF, C, depth)
     for _ in range(iterations):
-        start_walk(nodes, w)
+        start_walk(nodes, w.cur, w.curm)
         draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rng, w.th)
         node = 0
         d = 0
@@ -185,7 +185,9 @@ def pomcpow_search(
                 O[j] = w.nxt
                 OM[j] = w.nxtm
                 npart = add_particle(model, parts, npart, w.nxt, j, O, pv, True)
-                leaf, nr = new_leaf(model, j, a, d, plen, depth, pv, rng, w, nodes, acts, collect, ro, nr)
+                leaf, nr = new_leaf(
+                    model, j, a, d, plen, depth, pv, rng, w.info, w.path_r, nodes, acts, collect, ro, nr
+                )
                 plen += 1
                 created = True
                 break
@@ -197,5 +199,5 @@ def pomcpow_search(
             draw_from_node(child, O, parts, pv, rng, w.cur, w.th)
             w.curm[:] = OM[child]
             d += 1
-        end_walk(node, created, plen, leaf, gamma, w, nodes, acts)
+        end_walk(node, created, plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)
     return (no, na, nr), nodes, acts, ro, (npart, parts.theta, parts.weight, parts.node)

@@ -138,10 +138,10 @@ def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
 
 
 @kernel
-def start_walk(nodes: Nodes, w: Walk) -> None:
-    """Put a new walk at the root: the root node's state and meta into w.cur and w.curm."""
-    w.cur[:, :] = nodes.state[0]
-    w.curm[:] = nodes.meta[0]
+def start_walk(nodes: Nodes, cur: np.ndarray, curm: np.ndarray) -> None:
+    """Put a new walk at the root: the root node's state and meta into cur and curm (a Walk's)."""
+    cur[:, :] = nodes.state[0]
+    curm[:] = nodes.meta[0]
 
 
 @kernel
@@ -246,24 +246,25 @@ def new_leaf(
     depth: int,
     pv: np.ndarray,
     rng: np.random.Generator,
-    w: Walk,
+    info: np.ndarray,
+    path_r: np.ndarray,
     nodes: Nodes,
     acts: Actions,
     collect: bool,
     ro: Rollouts,
     nr: int,
 ) -> tuple[float, int]:
-    """End a walk at new node j, whose state (nodes.state[j], nodes.meta[j]) the transition of w.info reached from
+    """End a walk at new node j, whose state (nodes.state[j], nodes.meta[j]) the transition of `info` reached from
     the walk's node at depth d through action node a: link j under a with that reward and terminal flag, value it
     (leaf_value, the remaining depth - d - 1 steps), count its first visit and record the reward as the walk's step
-    plen.  Returns (the leaf's value, rollouts recorded)."""
-    r = w.info[P.I_REWARD]
-    term = w.info[P.I_TERM] != P.TERM_NONE
+    plen in path_r.  Returns (the leaf's value, rollouts recorded)."""
+    r = info[P.I_REWARD]
+    term = info[P.I_TERM] != P.TERM_NONE
     link_child(j, a, d + 1, r, term, nodes, acts)
     v, nr = leaf_value(model, nodes.state[j], nodes.meta[j], pv, rng, depth - d - 1, term, j, collect, ro, nr)
     nodes.visits[j] += 1
     nodes.value_sum[j] += v
-    w.path_r[plen] = r
+    path_r[plen] = r
     return v, nr
 
 
@@ -285,13 +286,21 @@ def backup(
 
 @kernel
 def end_walk(
-    node: int, created: bool, plen: int, leaf: float, gamma: float, w: Walk, nodes: Nodes, acts: Actions
+    node: int,
+    created: bool,
+    plen: int,
+    leaf: float,
+    gamma: float,
+    path_a: np.ndarray,
+    path_r: np.ndarray,
+    nodes: Nodes,
+    acts: Actions,
 ) -> None:
     """Finish a walk of plen steps that stopped at `node`: count the visit there (new_leaf counted a new leaf's)
     and back up the leaf value along the walk."""
     if not created:
         nodes.visits[node] += 1
-    backup(plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)
+    backup(plen, leaf, gamma, path_a, path_r, nodes, acts)
 
 
 def belief_arrays(belief: object | None, capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
