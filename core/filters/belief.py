@@ -81,6 +81,8 @@ class Belief(Protocol):
 
     def car_aggressiveness(self, c: int) -> np.ndarray: ...
 
+    def shown_aggressiveness(self, c: int) -> np.ndarray: ...
+
     def car_stats(self, c: int) -> CarStats | None: ...
 
     def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]: ...
@@ -312,13 +314,14 @@ class ParticleBelief:
         th = self.theta[c]
         mean = w @ th
         std = np.sqrt(np.maximum(w @ (th - mean) ** 2, 0.0))
-        agg = self._agg01(c)
+        agg = self.shown_aggressiveness(c)
         mean_agg = float(w @ agg)
         std_agg = float(np.sqrt(max(float(w @ (agg - mean_agg) ** 2), 0.0)))
         return CarStats(int(self.ids[c]), len(w), mean, std, mean_agg, std_agg)
 
-    def _agg01(self, c: int) -> np.ndarray:
-        """Slot c's particle aggressiveness clipped to [0, 1] (NaN read as 0.5): what summaries and views show."""
+    def shown_aggressiveness(self, c: int) -> np.ndarray:
+        """Slot c's particle aggressiveness (M,) clipped to [0, 1], NaN read as 0.5: what `car_stats`, `histogram`
+        and the views (particle columns, samples) show, so a summary and the particles drawn beside it agree."""
         return np.clip(np.nan_to_num(self.car_aggressiveness(c), nan=0.5), 0.0, 1.0)
 
     def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]:
@@ -330,7 +333,7 @@ class ParticleBelief:
         if param not in HISTOGRAM_PARAMS:
             raise ValueError(f"unknown parameter {param!r}; choose from {', '.join(HISTOGRAM_PARAMS)}")
         if param == "aggressiveness":
-            values, lo, hi = (self._agg01(c) if self.tracks(c) else np.zeros(0)), 0.0, 1.0
+            values, lo, hi = (self.shown_aggressiveness(c) if self.tracks(c) else np.zeros(0)), 0.0, 1.0
         else:
             k = P.THETA_NAMES.index(param)
             a, b = (float(v[k]) for v in self.settings.theta_bounds())
