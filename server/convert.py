@@ -117,6 +117,5 @@ def _car_belief(belief: Belief, c: int, bins: int, n_sample: int, rng: np.random
         "histogram": {"edges": edges.tolist(), "weights": hist.tolist()},
     }
     if n_sample > 0:
-        agg = np.clip(np.nan_to_num(belief.car_aggressiveness(c), nan=0.5), 0.0, 1.0)
-        out["particles"] = agg[belief.sample(c, n_sample, rng)].tolist()
+        out["particles"] = belief.shown_aggressiveness(c)[belief.sample(c, n_sample, rng)].tolist()
     return out

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from core.copula import aggressiveness
+from core.filters import Belief
 from core.settings import ModelSettings
 from core.state import State
 from server.views.scene_colors import agg_colors
@@ -43,42 +43,41 @@ class ParticleSet:
 
 
 def belief_particles(
-    belief: Any, state: State, settings: ModelSettings, per_car: int = DEFAULT_PARTICLES_PER_CAR
+    belief: Belief | None, state: State, settings: ModelSettings, per_car: int = DEFAULT_PARTICLES_PER_CAR
 ) -> ParticleSet:
     """Subsample each tracked car's weighted particles (systematic resampling with a fixed offset: deterministic).
 
-    `belief` is a core.filters.Belief (its ``weights`` (C, M) and ``car_aggressiveness(c)``) or None.  Cars whose
-    filter tracks another id than the state's are skipped.
+    Everything comes from the belief protocol: which slots track the state's car (``tracks``), the posterior mean
+    and spread (``car_stats``), the cumulative weights (``cdf``) and the particles' aggressiveness as views show
+    it (``shown_aggressiveness``); `belief` may be None (no particles).  Cars whose filter tracks another id than
+    the state's are skipped.
     """
     if belief is None:
         return ParticleSet.empty()
-    ids = np.asarray(belief.ids)
-    weights = np.asarray(belief.weights)
     slots, aggs, ws = [], [], []
     car_slot, car_mean, car_std, car_true = [], [], [], []
     state_ids = state.ids
     present = state.present
     true_agg = aggressiveness(state.theta, settings)
-    for c in range(1, min(len(ids), state.capacity)):
-        if ids[c] < 0 or not present[c] or ids[c] != state_ids[c]:
+    targets = (np.arange(per_car) + 0.5) / per_car
+    cdfs: np.ndarray | None = None
+    for c in range(1, state.capacity):
+        if not present[c] or not belief.tracks(c, int(state_ids[c])):
             continue
-        w = weights[c]
-        total = float(w.sum())
-        if not np.isfinite(total) or total <= 0.0:
+        stats = belief.car_stats(c)
+        if stats is None:
             continue
-        w = w / total
-        a = np.clip(np.asarray(belief.car_aggressiveness(c), dtype=np.float64), 0.0, 1.0)
-        mean = float(w @ a)
-        std = float(np.sqrt(max(float(w @ (a - mean) ** 2), 0.0)))
-        cdf = np.cumsum(w)
+        if cdfs is None:
+            cdfs = belief.cdf()
+        cdf = cdfs[c] / cdfs[c, -1]
         cdf[-1] = 1.0
-        pick = np.searchsorted(cdf, (np.arange(per_car) + 0.5) / per_car)
+        pick = np.searchsorted(cdf, targets)
         slots.append(np.full(per_car, c, dtype=np.int64))
-        aggs.append(a[pick])
+        aggs.append(belief.shown_aggressiveness(c)[pick])
         ws.append(np.full(per_car, 1.0 / per_car))
         car_slot.append(c)
-        car_mean.append(mean)
-        car_std.append(std)
+        car_mean.append(stats.mean_aggressiveness)
+        car_std.append(stats.std_aggressiveness)
         t = float(true_agg[c])
         car_true.append(t if np.isfinite(t) else np.nan)
     if not slots:
