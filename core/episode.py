@@ -13,7 +13,7 @@ from core.filters import Belief, make_belief
 from core.model import LaneChangeModel, StepResult
 from core.planners import Decision, PlannerSettings, make_planner
 from core.planners.registry import planning_settings
-from core.record import RECORD_KEYS
+from core.record import make_record
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State
@@ -175,7 +175,7 @@ class Episode:
             "iterations": int(np.mean(self.iterations)) if self.iterations else 0,
             "depth": c.depth,
         }
-        return {k: values[k] for k in RECORD_KEYS}
+        return make_record(values)
 
 
 def run_episode(config: EpisodeConfig) -> dict[str, Any]:

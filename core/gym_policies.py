@@ -28,7 +28,8 @@ from core.filters import Belief, make_belief
 from core.gym_env import ENV_ID, FreewayEnv, core_observation, core_true_state
 from core.model import LaneChangeModel
 from core.planners import Decision, PlannerSettings, make_planner
-from core.planners.registry import PLANNER_NAMES, planning_settings
+from core.planners.registry import PLANNER_NAMES, planning_settings, variant
+from core.record import make_record
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 from core.state import State
@@ -78,9 +79,10 @@ class PlannerPolicy:
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
-        """What the env must provide: the true parameters (Omniscient), Assume normal's own pruning (SPEC §7)."""
+        """What the env must provide: the true parameters (a planner whose table row sees the true state, i.e.
+        Omniscient), Assume normal's own pruning (SPEC §7)."""
         out: dict[str, Any] = {}
-        if self.planner_name == "omniscient":
+        if variant(self.planner_name).needs_true_state:
             out["info_hidden"] = True
         lc = self.plan_model_settings(ModelSettings()).lc_follow_acc
         if lc != ModelSettings().lc_follow_acc:
@@ -157,23 +159,25 @@ def run_policy_episode(
         terminal = info["terminal"]
     s = env.settings
     pm = np.array(plan_ms)
-    return {
-        "planner": label,
-        "lam": s.lam,
-        "rho": s.rho,
-        "plan_rho": s.rho if plan_rho is None else plan_rho,
-        "expansion": s.expansion,
-        "plan_expansion": 1.0,
-        "seed": int(seed),
-        "terminal": terminal,
-        "success": terminal == "lane",
-        "steps": steps,
-        "distance": float(info["distance"]),
-        "hard_brakes": int(hard_brakes),
-        "unsafe": bool(unsafe),
-        "min_speed": float(min_speed),
-        "mean_plan_ms": float(pm.mean()),
-        "max_plan_ms": float(pm.max()),
-        "iterations": int(np.mean(iterations)),
-        "depth": int(depth),
-    }
+    return make_record(
+        {
+            "planner": label,
+            "lam": s.lam,
+            "rho": s.rho,
+            "plan_rho": s.rho if plan_rho is None else plan_rho,
+            "expansion": s.expansion,
+            "plan_expansion": getattr(policy, "plan_expansion", 1.0),  # what a PlannerPolicy plans with
+            "seed": int(seed),
+            "terminal": terminal,
+            "success": terminal == "lane",
+            "steps": steps,
+            "distance": float(info["distance"]),
+            "hard_brakes": int(hard_brakes),
+            "unsafe": bool(unsafe),
+            "min_speed": float(min_speed),
+            "mean_plan_ms": float(pm.mean()),
+            "max_plan_ms": float(pm.max()),
+            "iterations": int(np.mean(iterations)),
+            "depth": int(depth),
+        }
+    )

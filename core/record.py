@@ -3,7 +3,9 @@ columns and the server its response model (issue 12 item 4)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -38,3 +40,16 @@ EPISODE_RECORD: tuple[RecordField, ...] = (
 RECORD_KEYS: tuple[str, ...] = tuple(f.name for f in EPISODE_RECORD)
 TIMING_KEYS: tuple[str, ...] = ("mean_plan_ms", "max_plan_ms")
 """Fields that depend on the machine, not on the seed."""
+
+
+def make_record(values: Mapping[str, Any]) -> dict[str, Any]:
+    """The record from `values`: exactly EPISODE_RECORD's fields, in its order, each as its declared type.
+
+    Every producer of a record (core.episode.Episode, core.gym_policies) builds it here, so a field added to the
+    definition is one a producer must fill (KeyError naming the missing and the unknown fields otherwise).
+    """
+    missing = [k for k in RECORD_KEYS if k not in values]
+    unknown = [k for k in values if k not in RECORD_KEYS]
+    if missing or unknown:
+        raise KeyError(f"episode record: missing {missing}, unknown {unknown}")
+    return {f.name: f.type(values[f.name]) for f in EPISODE_RECORD}

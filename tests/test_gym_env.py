@@ -16,6 +16,7 @@ from core.episode import Episode, EpisodeConfig
 from core.gym_env import ENV_ID, TERMINATED, TRUNCATED, FreewayEnv, core_observation, core_true_state
 from core.gym_policies import PlannerPolicy, heuristic, random_legal, run_policy_episode
 from core.model import LaneChangeModel
+from core.record import RECORD_KEYS
 from core.settings import ModelSettings
 from core.topdown import EGO_COLOR, PIXELS_PER_M, frame_shape, render_rgb
 
@@ -135,6 +136,7 @@ def test_heuristic_trajectory_equals_episode_and_simulate(rho: float) -> None:
         assert terminated or truncated
         record = run_policy_episode(heuristic, seed, "heuristic", rho=rho, lam=1.0)
         want = ep.record()
+        assert tuple(record) == RECORD_KEYS and [type(v) for v in record.values()] == [type(v) for v in want.values()]
         for key in ("terminal", "success", "steps", "distance", "hard_brakes", "unsafe", "min_speed", "seed"):
             assert record[key] == want[key], key
         sim = simulate(ModelSettings(rho=rho, lam=1.0), "heuristic", 1, seed)
