@@ -21,6 +21,7 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
+from core.planners.registry import PLANNER_LABELS
 from jobs.aggregate import CellStats
 from jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec
 
@@ -40,15 +41,9 @@ POINT_SETS: dict[str, tuple[float, ...]] = {
 
 METRICS = ("success", "hard_brakes_per_km")
 
-# Series names of the paper's figure data -> planner names.
-PAPER_SERIES = {
-    "omniscient": "Omniscient",
-    "assume-normal": "Assume normal",
-    "naive-mdp": "Naive MDP",
-    "mean-state-mdp": "Mean state MDP",
-    "qmdp": "QMDP",
-    "pomcpow": "POMCPOW",
-}
+PAPER_SERIES = {name: PLANNER_LABELS[name] for name in PAPER_PLANNERS}
+"""Planner name -> its series in the paper's figure data, which names each series by the planner's label in the
+planner table (core.planners.registry)."""
 
 
 @cache

@@ -15,6 +15,7 @@ from typing import Any
 import matplotlib
 from matplotlib.figure import Figure
 
+from core.planners.registry import PLANNER_LABELS
 from jobs.aggregate import CellStats
 from jobs.fidelity import PAPER_SERIES, load_reference
 
@@ -32,16 +33,6 @@ PLANNER_STYLES: dict[str, dict[str, Any]] = {
     "naive-mdp-terminal": {"color": "tab:pink", "marker": "s", "linestyle": ":"},
     "heuristic": {"color": "tab:gray", "marker": "^", "linestyle": ":"},
 }
-PLANNER_LABELS = {
-    "qmdp": "QMDP",
-    "pomcpow": "POMCPOW",
-    "mean-state-mdp": "Mean state MDP",
-    "assume-normal": "Assume normal",
-    "omniscient": "Omniscient",
-    "naive-mdp": "Naive MDP",
-    "naive-mdp-terminal": "Naive MDP (terminal states)",
-    "heuristic": "Heuristic",
-}
 # Series names in the paper's reference file -> planner names.
 REFERENCE_NAMES = {series: name for name, series in PAPER_SERIES.items()}
 SCENARIOS = {
@@ -53,7 +44,8 @@ SAFE_SUCCESS = "Fraction safe and successful"
 
 
 def planner_label(name: str) -> str:
-    """The paper's name of a planner."""
+    """The display name of a planner from the planner table (the paper's for its six); a policy reference (not
+    in the table) is shown as it is."""
     return PLANNER_LABELS.get(name, name)
 
 

@@ -10,17 +10,21 @@ from dataclasses import fields
 
 import pytest
 
+from core.planners.registry import PLANNER_LABELS, variant
 from jobs.aggregate import CellStats
 from jobs.fidelity import (
+    PAPER_SERIES,
     POINT_SETS,
     Z_PASS,
     compare_cell,
+    load_reference,
     null_se,
     paper_point,
     point_specs,
     verdict,
     z_score,
 )
+from jobs.plots import planner_label
 from jobs.spec import PAPER_PLANNERS
 from jobs.store import Store
 
@@ -46,6 +50,14 @@ def test_paper_points_are_the_figure_data():
             assert 0.0 <= paper_point(planner, lam).success <= 1.0
     with pytest.raises(ValueError):
         paper_point("qmdp", 3.0)
+
+
+def test_planner_labels_come_from_the_planner_table():
+    """Plots, reports and the paper's reference series all use the table's one label per planner."""
+    assert set(load_reference()["series"]) == set(PAPER_SERIES.values())
+    assert all(PAPER_SERIES[name] == variant(name).label == planner_label(name) for name in PAPER_PLANNERS)
+    assert all(planner_label(name) == label for name, label in PLANNER_LABELS.items())
+    assert planner_label("my_module:policy") == "my_module:policy"  # a policy reference is shown as it is
 
 
 def test_z_score_is_the_difference_over_the_combined_error():

@@ -70,6 +70,7 @@ class PlannerVariant:
     """One row of the planner table."""
 
     name: str
+    label: str  # display name: the paper's for its six planners (plots, reports, the paper's reference series)
     description: str
     search: Search
     belief: BeliefRule
@@ -104,6 +105,7 @@ _WORLD = BehaviourModel()
 VARIANTS: tuple[PlannerVariant, ...] = (
     PlannerVariant(
         "omniscient",
+        "Omniscient",
         "Upper bound: MCTS-DPW on the true state with every driver's true parameters known.",
         Search.DPW,
         BeliefRule.NONE,
@@ -113,6 +115,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "assume-normal",
+        "Assume normal",
         "Overconfident baseline: MCTS-DPW with every driver assumed to be the original code's normal driver "
         "(politeness 0.6), pruning lane changes for that single driver.",
         Search.DPW,
@@ -123,6 +126,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "naive-mdp",
+        "Naive MDP",
         "Conservative baseline: MCTS-DPW on physical states, behaviours redrawn from the prior every step; its "
         "planning model has no terminal states (the original's OutcomeMDP).",
         Search.DPW,
@@ -133,6 +137,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "naive-mdp-terminal",
+        "Naive MDP (terminal states)",
         "The Naive MDP whose planning model stops at terminal states like the other planners' (not the paper's).",
         Search.DPW,
         BeliefRule.NONE,
@@ -142,6 +147,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "mean-state-mdp",
+        "Mean state MDP",
         "MCTS-DPW on the state built from each car's mean aggressiveness (aggressiveness filter).",
         Search.DPW,
         BeliefRule.AGGRESSIVENESS,
@@ -151,6 +157,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "qmdp",
+        "QMDP",
         "MCTS-DPW where each iteration starts from a full state sampled from the particle-filter belief.",
         Search.DPW,
         BeliefRule.BY_RHO,
@@ -160,6 +167,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "pomcpow",
+        "POMCPOW",
         "POMCPOW: belief-space tree with observation widening and per-car weighted behaviour particles.",
         Search.POMCPOW,
         BeliefRule.BY_RHO,
@@ -169,6 +177,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
     ),
     PlannerVariant(
         "heuristic",
+        "Heuristic",
         "No search: the heuristic rollout policy of SPEC §7.",
         Search.NONE,
         BeliefRule.NONE,
@@ -180,6 +189,7 @@ VARIANTS: tuple[PlannerVariant, ...] = (
 PLANNERS: dict[str, PlannerVariant] = {v.name: v for v in VARIANTS}
 PLANNER_NAMES = tuple(PLANNERS)
 PLANNER_DESCRIPTIONS = {v.name: v.description for v in VARIANTS}
+PLANNER_LABELS = {v.name: v.label for v in VARIANTS}
 
 
 def variant(name: str) -> PlannerVariant:
