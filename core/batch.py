@@ -91,6 +91,7 @@ def _shared_range(
     full = rows == P.NF  # full next states (behaviour rows and entries) rather than physical rows only
     acc = np.empty(C)
     dirs = np.empty(C)
+    scale = np.empty(C)
     th = np.empty((P.N_THETA, C))
     new_th = np.empty(P.N_THETA)
     rk = np.empty(rnd.shape[1])
@@ -110,7 +111,7 @@ def _shared_range(
                     th[q, i] = thetas[i, k, q]
         for j in range(rk.shape[0]):
             rk[j] = rnd[k, j]
-        n_hard = step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs)
+        n_hard = step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
         entered = -1
         if full:
             for q in range(P.N_THETA):

@@ -10,18 +10,39 @@ INF = math.inf
 
 
 @kernel
+def braking_scale(a: float, b: float) -> float:
+    """2 sqrt(a b), the IDM's scale of the approach term: one car's constant, which step_physics computes once
+    per car and scene rather than in each of the up to nine IDM evaluations that involve the car."""
+    return 2.0 * math.sqrt(a * b)
+
+
+@kernel
+def s_star_scaled(v: float, dv: float, s0: float, t_gap: float, scale: float) -> float:
+    """IDM desired gap s* = s0 + max(0, v T + v dv / scale), scale = braking_scale(a, b)."""
+    return s0 + max(0.0, v * t_gap + v * dv / scale)
+
+
+@kernel
 def s_star(v: float, dv: float, s0: float, t_gap: float, a: float, b: float) -> float:
     """IDM desired gap s* = s0 + max(0, v T + v dv / (2 sqrt(a b)))."""
-    return s0 + max(0.0, v * t_gap + v * dv / (2.0 * math.sqrt(a * b)))
+    return s_star_scaled(v, dv, s0, t_gap, braking_scale(a, b))
+
+
+@kernel
+def idm_acc_scaled(
+    v: float, v_lead: float, gap: float, v0: float, t_gap: float, s0: float, a: float, scale: float
+) -> float:
+    """idm_acc with b given as scale = braking_scale(a, b) (the same bits)."""
+    ss = s_star_scaled(v, v - v_lead, s0, t_gap, scale)
+    g = max(gap, 1e-6)
+    r = v / v0
+    return a * (1.0 - r * r * r * r - (ss / g) * (ss / g))
 
 
 @kernel
 def idm_acc(v: float, v_lead: float, gap: float, v0: float, t_gap: float, s0: float, a: float, b: float) -> float:
     """IDM acceleration with exponent 4; pass gap = free_gap and v_lead = v for no leader (SPEC §2)."""
-    ss = s_star(v, v - v_lead, s0, t_gap, a, b)
-    g = max(gap, 1e-6)
-    r = v / v0
-    return a * (1.0 - r * r * r * r - (ss / g) * (ss / g))
+    return idm_acc_scaled(v, v_lead, gap, v0, t_gap, s0, a, braking_scale(a, b))
 
 
 @kernel

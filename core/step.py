@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from core.entry import try_entry
-from core.idm import idm_acc, max_safe_acc, noisy_acc
+from core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
 from core.jit import kernel
 from core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
 from core.params import (
@@ -71,7 +71,7 @@ from core.params import (
     n_rand,
 )
 
-W_ACC, W_DIR, W_ORDER = range(3)
+W_ACC, W_DIR, W_SCALE = range(3)
 
 
 @kernel
@@ -91,12 +91,14 @@ def step_physics(
     meta2: np.ndarray,
     acc: np.ndarray,
     dirs: np.ndarray,
+    scale: np.ndarray,
 ) -> int:
     """Accelerations, MOBIL, coordination, kinematics and exits of one scene (SPEC §1–2); returns the hard brakes.
 
     Physical rows X..ID come from s, behaviour parameter k of car j from th[tb + k, j]; `tab` / `n` are
     build_tables(s).  Writes rows X..ID of `out` (not the behaviour rows), meta2, and acc / dirs (dirs[0] is the
-    ego's effective lateral direction after coordination).
+    ego's effective lateral direction after coordination); `scale` (C,) is scratch for each car's
+    idm.braking_scale.
     """
     C = s.shape[1]
     dt = pv[P_DT]
@@ -108,6 +110,7 @@ def step_physics(
     for i in range(C):
         acc[i] = 0.0
         dirs[i] = 0.0
+        scale[i] = braking_scale(th[tb + A_MAX, i], th[tb + B_COMF, i])
     # Accelerations (IDM, crash-free cap, triangular noise) and lateral decisions, both on the current state.
     first = 0 if ego_idm else 1
     for p in range(n):
@@ -127,10 +130,10 @@ def step_physics(
         if lead >= 0:
             gap = s[X, lead] - xi - l_car
             vl = s[V, lead]
-            a_idm = idm_acc(vi, vl, gap, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, th[tb + B_COMF, i])
+            a_idm = idm_acc_scaled(vi, vl, gap, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, scale[i])
             safe = max_safe_acc(gap, vi, vl, dt, b_max)
         else:
-            a_idm = idm_acc(vi, vi, free, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, th[tb + B_COMF, i])
+            a_idm = idm_acc_scaled(vi, vi, free, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, scale[i])
             safe = math.inf
         acc[i] = noisy_acc(min(a_idm, safe), safe, am, b_max, rnd[i])
         if i == 0:
@@ -154,7 +157,6 @@ def step_physics(
         v0 = th[tb + V0, i]
         tg = th[tb + T_GAP, i]
         s0 = th[tb + S0, i]
-        bc = th[tb + B_COMF, i]
         have_old = False
         old_gain = 0.0  # a_o~ - a_o, the same for both sides
         best = -math.inf
@@ -172,9 +174,9 @@ def step_physics(
                     continue
                 if max_safe_acc(gap, vi, vl, dt, b_max) < -b_max:
                     continue  # could not stop behind the new leader
-                a_c_new = idm_acc(vi, vl, gap, v0, tg, s0, am, bc)
+                a_c_new = idm_acc_scaled(vi, vl, gap, v0, tg, s0, am, scale[i])
             else:
-                a_c_new = idm_acc(vi, vi, free, v0, tg, s0, am, bc)
+                a_c_new = idm_acc_scaled(vi, vi, free, v0, tg, s0, am, scale[i])
             a_n = 0.0
             a_n_new = 0.0
             if nf >= 0:
@@ -187,14 +189,13 @@ def step_physics(
                 ftg = th[tb + T_GAP, nf]
                 fs0 = th[tb + S0, nf]
                 fa = th[tb + A_MAX, nf]
-                fb = th[tb + B_COMF, nf]
-                a_n_new = idm_acc(vf, vi, gap, fv0, ftg, fs0, fa, fb)
+                a_n_new = idm_acc_scaled(vf, vi, gap, fv0, ftg, fs0, fa, scale[nf])
                 if a_n_new < -th[tb + B_SAFE, i]:
                     continue  # the safety criterion
                 if nl >= 0:
-                    a_n = idm_acc(vf, s[V, nl], s[X, nl] - xf - l_car, fv0, ftg, fs0, fa, fb)
+                    a_n = idm_acc_scaled(vf, s[V, nl], s[X, nl] - xf - l_car, fv0, ftg, fs0, fa, scale[nf])
                 else:
-                    a_n = idm_acc(vf, vf, free, fv0, ftg, fs0, fa, fb)
+                    a_n = idm_acc_scaled(vf, vf, free, fv0, ftg, fs0, fa, scale[nf])
             if old_f >= 0 and not have_old:
                 have_old = True
                 xo = s[X, old_f]
@@ -203,12 +204,11 @@ def step_physics(
                 otg = th[tb + T_GAP, old_f]
                 os0 = th[tb + S0, old_f]
                 oa = th[tb + A_MAX, old_f]
-                ob = th[tb + B_COMF, old_f]
-                a_o = idm_acc(vo, vi, xi - xo - l_car, ov0, otg, os0, oa, ob)
+                a_o = idm_acc_scaled(vo, vi, xi - xo - l_car, ov0, otg, os0, oa, scale[old_f])
                 if lead >= 0:
-                    a_o_new = idm_acc(vo, s[V, lead], s[X, lead] - xo - l_car, ov0, otg, os0, oa, ob)
+                    a_o_new = idm_acc_scaled(vo, s[V, lead], s[X, lead] - xo - l_car, ov0, otg, os0, oa, scale[old_f])
                 else:
-                    a_o_new = idm_acc(vo, vo, free, ov0, otg, os0, oa, ob)
+                    a_o_new = idm_acc_scaled(vo, vo, free, ov0, otg, os0, oa, scale[old_f])
                 old_gain = a_o_new - a_o
             incentive = a_c_new - a_idm + th[tb + POLITE, i] * (a_n_new - a_n + old_gain)
             if incentive > best:
@@ -370,7 +370,9 @@ def step_core(
     n = build_tables(s, n_lanes, tab)
     acc = work[W_ACC]
     dirs = work[W_DIR]
-    n_hard = step_physics(s, s, TH0, tab, n, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, acc, dirs)
+    n_hard = step_physics(
+        s, s, TH0, tab, n, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, acc, dirs, work[W_SCALE]
+    )
     for f in range(TH0, s.shape[0]):
         for i in range(C):
             s2[f, i] = s[f, i]
