@@ -213,3 +213,42 @@ def test_resample_kernel_equals_the_numpy_gather() -> None:
             assert len(np.unique(pick[c])) < m, "the uneven weights duplicate some particles"
         np.testing.assert_array_equal(got, want)
         assert (pick[[0, 2]] == -1).all()
+
+
+def test_the_joint_update_draws_what_numpy_drew() -> None:
+    """The joint filter's draws come from core.pcg64 kernels; the Generator must end where numpy's own calls would
+    have left it (u0 and the permutation per resampled car, then the scenes' uniforms), and the particles must be
+    the numpy expression's: low-variance picks from the weights, in the permutation's order."""
+    model, s, streams = busy_state(seed=6)
+    b = make_belief(JOINT, model.settings, s, streams.filter)
+    a = model.heuristic(s)
+    nxt = model.step(s, a, streams.world).state.observation()
+    obs = s.observation()
+    cars = np.flatnonzero(b.ids >= 0)
+    theta, weights = b.theta.copy(), b.weights.copy()
+    twin = np.random.default_rng()
+    twin.bit_generator.state = streams.filter.bit_generator.state
+    b.update(obs, a, nxt, streams.filter)
+    for c in cars:  # what the update drew, drawn again with numpy
+        u0, perm = twin.random(), twin.permutation(b.m)
+        pick = low_variance_numpy(weights[c], u0)[perm]
+        still = b.ids[c] == obs.ids[c] and nxt.present[c]
+        if still:
+            assert np.array_equal(b.theta[c], theta[c][pick]), f"slot {c}: the numpy resampling"
+    twin.random((b.m, obs.capacity))
+    assert twin.bit_generator.state == streams.filter.bit_generator.state
+
+
+def test_other_bit_generators_take_numpy_draws() -> None:
+    """A Generator core.pcg64 cannot continue (MT19937) still updates the joint filter, through numpy's calls."""
+    model, s, streams = busy_state(seed=6)
+    rng = np.random.Generator(np.random.MT19937(6))
+    b = make_belief(JOINT, model.settings, s, rng)
+    for _ in range(3):
+        a = model.heuristic(s)
+        r = model.step(s, a, streams.world)
+        b.update(s.observation(), a, r.state.observation(), rng)
+        s = r.state
+    tracked = b.ids >= 0
+    assert tracked.any()
+    np.testing.assert_allclose(b.weights[tracked].sum(axis=1), 1.0, rtol=1e-12)
