@@ -27,6 +27,7 @@ from core import params as P
 from core.entry import try_entry
 from core.jit import kernel, parallel_kernel
 from core.lanes import build_tables, table_shape
+from core.observation import likelihood
 from core.step import finish_step, step_core, step_physics
 
 
@@ -56,14 +57,33 @@ def draw_batch_randoms(rng: np.random.Generator, k: int, capacity: int, out: np.
 
 
 @kernel
+def _tables(s: np.ndarray, pv: np.ndarray) -> tuple[np.ndarray, int]:
+    """The neighbour tables of the shared physical state (core.lanes), built once for a whole batch."""
+    n_lanes = int(pv[P.P_N_LANES])
+    rows, cols = table_shape(n_lanes, s.shape[1])
+    tab = np.empty((rows, cols), dtype=np.int64)
+    n = build_tables(s, n_lanes, tab)
+    return tab, n
+
+
+@kernel
+def _shared_theta(s: np.ndarray) -> np.ndarray:
+    """A scene's behaviour matrix (8, C), starting from the shared state's rows (the ego keeps its own)."""
+    C = s.shape[1]
+    th = np.empty((P.N_THETA, C))
+    for q in range(P.N_THETA):
+        for i in range(C):
+            th[q, i] = s[P.TH0 + q, i]
+    return th
+
+
+@kernel
 def _shared_range(
     s_in: np.ndarray,
     meta_in: np.ndarray,
     tab_in: np.ndarray,
     n: int,
     thetas: np.ndarray,
-    car_major: bool,
-    tracked: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
@@ -74,10 +94,7 @@ def _shared_range(
     lo: int,
     hi: int,
 ) -> None:
-    """Scenes lo..hi-1 of a shared-state batch (the ego keeps its own behaviour row of s).
-
-    thetas is (K, C, 8), every other car's behaviour per scene; or, car_major, (C, K, 8) read only for the cars with
-    tracked[i] (a filter's particles), the others keeping their rows of s.
+    """Scenes lo..hi-1 of a shared-state batch: scene k gives every other car its behaviour thetas[k, i] (K, C, 8).
 
     Each range works on private copies and writes results element by element: numba reference-counts arrays
     passed to calls, and counters shared between threads would serialise them.
@@ -92,23 +109,16 @@ def _shared_range(
     acc = np.empty(C)
     dirs = np.empty(C)
     scale = np.empty(C)
-    th = np.empty((P.N_THETA, C))
+    th = _shared_theta(s)
     new_th = np.empty(P.N_THETA)
     rk = np.empty(rnd.shape[1])
     o = np.empty((P.NF, C))
     om = np.empty(P.N_META)
     oi = np.empty(P.N_INFO)
-    for q in range(P.N_THETA):
-        for i in range(C):
-            th[q, i] = s[P.TH0 + q, i]
     for k in range(lo, hi):
         for i in range(1, C):
-            if not car_major:
-                for q in range(P.N_THETA):
-                    th[q, i] = thetas[k, i, q]
-            elif tracked[i]:
-                for q in range(P.N_THETA):
-                    th[q, i] = thetas[i, k, q]
+            for q in range(P.N_THETA):
+                th[q, i] = thetas[k, i, q]
         for j in range(rk.shape[0]):
             rk[j] = rnd[k, j]
         n_hard = step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
@@ -134,8 +144,6 @@ def _shared_serial(
     s: np.ndarray,
     meta: np.ndarray,
     thetas: np.ndarray,
-    car_major: bool,
-    tracked: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
@@ -145,12 +153,8 @@ def _shared_serial(
     out_info: np.ndarray,
 ) -> None:
     """Single-threaded shared-state batch step."""
-    n_lanes = int(pv[P.P_N_LANES])
-    rows, cols = table_shape(n_lanes, s.shape[1])
-    tab = np.empty((rows, cols), dtype=np.int64)
-    n = build_tables(s, n_lanes, tab)
-    K = thetas.shape[1] if car_major else thetas.shape[0]
-    _shared_range(s, meta, tab, n, thetas, car_major, tracked, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, K)
+    tab, n = _tables(s, pv)
+    _shared_range(s, meta, tab, n, thetas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, 0, thetas.shape[0])
 
 
 @parallel_kernel
@@ -158,8 +162,6 @@ def _shared_parallel(
     s: np.ndarray,
     meta: np.ndarray,
     thetas: np.ndarray,
-    car_major: bool,
-    tracked: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
@@ -170,29 +172,127 @@ def _shared_parallel(
     n_chunks: int,
 ) -> None:
     """Shared-state batch step, chunks of scenes spread over numba's threads."""
-    n_lanes = int(pv[P.P_N_LANES])
-    rows, cols = table_shape(n_lanes, s.shape[1])
-    tab = np.empty((rows, cols), dtype=np.int64)
-    n = build_tables(s, n_lanes, tab)
-    K = thetas.shape[1] if car_major else thetas.shape[0]
+    tab, n = _tables(s, pv)
+    K = thetas.shape[0]
     for c in prange(n_chunks):
-        _shared_range(
+        lo, hi = c * K // n_chunks, (c + 1) * K // n_chunks
+        _shared_range(s, meta, tab, n, thetas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, lo, hi)
+
+
+@kernel
+def _particles_range(
+    s_in: np.ndarray,
+    meta_in: np.ndarray,
+    tab_in: np.ndarray,
+    n: int,
+    theta: np.ndarray,
+    tracked: np.ndarray,
+    weigh: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv_in: np.ndarray,
+    obs: np.ndarray,
+    w_out: np.ndarray,
+    lo: int,
+    hi: int,
+) -> None:
+    """Particle scenes lo..hi-1 of step_particles (private copies as in _shared_range)."""
+    s = s_in.copy()
+    meta = meta_in.copy()
+    tab = tab_in.copy()
+    pv = pv_in.copy()
+    C = s.shape[1]
+    gate_x = pv[P.P_GATE_X]
+    dt = pv[P.P_DT]
+    gamma_lane = pv[P.P_GAMMA_LANE]
+    acc = np.empty(C)
+    dirs = np.empty(C)
+    scale = np.empty(C)
+    th = _shared_theta(s)
+    rk = np.empty(C)
+    o = np.empty((P.NF, C))
+    om = np.empty(P.N_META)
+    for k in range(lo, hi):
+        for i in range(1, C):
+            if tracked[i]:
+                for q in range(P.N_THETA):
+                    th[q, i] = theta[i, k, q]
+        for j in range(C):
+            rk[j] = rnd[k, j]
+        step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
+        for c in range(1, C):
+            if weigh[c]:
+                w_out[c, k] = likelihood(
+                    o[P.X, c],
+                    o[P.Y, c],
+                    o[P.V, c],
+                    th[P.A_MAX, c],
+                    obs[P.X, c],
+                    obs[P.Y, c],
+                    obs[P.V, c],
+                    gate_x,
+                    dt,
+                    gamma_lane,
+                )
+
+
+@kernel
+def _particles_serial(
+    s: np.ndarray,
+    meta: np.ndarray,
+    theta: np.ndarray,
+    tracked: np.ndarray,
+    weigh: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    obs: np.ndarray,
+    w_out: np.ndarray,
+) -> None:
+    """Single-threaded step_particles."""
+    tab, n = _tables(s, pv)
+    K = theta.shape[1]
+    _particles_range(s, meta, tab, n, theta, tracked, weigh, ego_acc, ego_lat, rnd, pv, obs, w_out, 0, K)
+
+
+@parallel_kernel
+def _particles_parallel(
+    s: np.ndarray,
+    meta: np.ndarray,
+    theta: np.ndarray,
+    tracked: np.ndarray,
+    weigh: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    obs: np.ndarray,
+    w_out: np.ndarray,
+    n_chunks: int,
+) -> None:
+    """step_particles, chunks of particle scenes spread over numba's threads."""
+    tab, n = _tables(s, pv)
+    K = theta.shape[1]
+    for c in prange(n_chunks):
+        lo, hi = c * K // n_chunks, (c + 1) * K // n_chunks
+        _particles_range(
             s,
             meta,
             tab,
             n,
-            thetas,
-            car_major,
+            theta,
             tracked,
+            weigh,
             ego_acc,
             ego_lat,
             rnd,
             pv,
-            out,
-            out_meta,
-            out_info,
-            c * K // n_chunks,
-            (c + 1) * K // n_chunks,
+            obs,
+            w_out,
+            lo,
+            hi,
         )
 
 
@@ -344,64 +444,59 @@ def step_shared(
     elif out.phys.shape != (K, rows, C):
         raise ValueError(f"out.phys must have shape {(K, rows, C)}, got {out.phys.shape}")
     meta = np.ascontiguousarray(meta, dtype=np.float64)
-    _shared_call(s, meta, thetas, False, np.zeros(C, dtype=np.bool_), ego_acc, ego_lat, rnd, pv, out, parallel)
-    return out
-
-
-def _shared_call(
-    s: np.ndarray,
-    meta: np.ndarray,
-    thetas: np.ndarray,
-    car_major: bool,
-    tracked: np.ndarray,
-    ego_acc: float,
-    ego_lat: int,
-    rnd: np.ndarray,
-    pv: np.ndarray,
-    out: SharedBatch,
-    parallel: bool,
-) -> None:
-    K = out.phys.shape[0]
-    args = (s, meta, thetas, car_major, tracked, float(ego_acc), int(ego_lat), rnd, pv, *out)
+    args = (s, meta, thetas, float(ego_acc), int(ego_lat), rnd, pv, *out)
     if parallel:
         run_parallel(_shared_parallel, *args, work_chunks(K))
     else:
         _shared_serial(*args)
+    return out
 
 
 def step_particles(
     s: np.ndarray,
     meta: np.ndarray,
-    car_thetas: np.ndarray,
+    theta: np.ndarray,
     tracked: np.ndarray,
+    weigh: np.ndarray,
     ego_acc: float,
     ego_lat: int,
     rnd: np.ndarray,
     pv: np.ndarray,
+    next_obs: np.ndarray,
     *,
     parallel: bool = True,
-    out: SharedBatch | None = None,
-) -> SharedBatch:
-    """step_shared for a particle filter (SPEC §6), read in the filter's own layout: scene k gives each car i with
-    tracked[i] its particle car_thetas[i, k] (C, K, 8), every other car its row of s.  Entries are off, so `rnd` is
-    just the C noise uniforms of each scene (K, C); the output holds the next physical rows (K, TH0, C)."""
+    w_out: np.ndarray | None = None,
+) -> np.ndarray:
+    """A particle filter's propagation and weighing (SPEC §6) in one pass over K particle scenes that share the
+    physical state (s, meta) and the ego's action.
+
+    Scene k gives each car i with tracked[i] its particle theta[i, k] (theta is the filter's (C, K, 8)), every other
+    car its row of s.  Entries are off, so `rnd` is each scene's C noise uniforms (K, C).  Weighing in the same pass
+    reads each scene's step while it is in cache, and no (K, TH0, C) array of next states is written.
+
+    Returns w_out (C, K): for each car c with weigh[c], the SPEC §6 likelihood of its observed next state next_obs
+    (NF, C) given scene k's step (core.observation); other rows are not written.
+    """
     s = np.ascontiguousarray(s, dtype=np.float64)
     C = s.shape[1]
-    car_thetas = np.ascontiguousarray(car_thetas, dtype=np.float64)
-    if car_thetas.ndim != 3 or car_thetas.shape[0] != C or car_thetas.shape[2] != P.N_THETA:
-        raise ValueError(f"car_thetas must have shape ({C}, K, {P.N_THETA}), got {car_thetas.shape}")
-    K = car_thetas.shape[1]
+    if theta.ndim != 3 or theta.shape[0] != C or theta.shape[2] != P.N_THETA or not theta.flags.c_contiguous:
+        raise ValueError(f"theta must be C-contiguous with shape ({C}, K, {P.N_THETA}), got {theta.shape}")
+    K = theta.shape[1]
     rnd = _check_rnd(rnd, K, C)
     pv = np.array(pv, dtype=np.float64)
     pv[P.P_ENTRY] = 0.0
-    if out is None:
-        out = SharedBatch(np.empty((K, P.TH0, C)), np.empty((K, P.N_META)), np.empty((K, P.N_INFO)))
-    elif out.phys.shape != (K, P.TH0, C):
-        raise ValueError(f"out.phys must have shape {(K, P.TH0, C)}, got {out.phys.shape}")
+    if w_out is None:
+        w_out = np.zeros((C, K))
     meta = np.ascontiguousarray(meta, dtype=np.float64)
     tracked = np.ascontiguousarray(tracked, dtype=np.bool_)
-    _shared_call(s, meta, car_thetas, True, tracked, ego_acc, ego_lat, rnd, pv, out, parallel)
-    return out
+    weigh = np.ascontiguousarray(weigh, dtype=np.bool_)
+    obs = np.ascontiguousarray(next_obs, dtype=np.float64)
+    args = (s, meta, theta, tracked, weigh, float(ego_acc), int(ego_lat), rnd, pv, obs, w_out)
+    if parallel:
+        run_parallel(_particles_parallel, *args, work_chunks(K))
+    else:
+        _particles_serial(*args)
+    return w_out
 
 
 def step_independent(

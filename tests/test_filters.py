@@ -11,8 +11,9 @@ from core.batch import step_particles, step_shared
 from core.copula import aggressiveness
 from core.filters import AggressivenessBelief, FilterSettings, JointBelief, make_belief
 from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
-from core.filters.kernels import car_likelihood, resample_cars, resample_cars_parallel, weigh_particles
+from core.filters.kernels import resample_cars, resample_cars_parallel
 from core.model import LaneChangeModel
+from core.observation import car_likelihood
 from core.rng import EpisodeStreams
 from core.settings import ModelSettings
 
@@ -127,39 +128,44 @@ def test_unknown_filter_kind_is_refused() -> None:
 
 @pytest.mark.parametrize("kind", [JOINT, AGGRESSIVENESS])
 def test_batch_propagation_equals_the_per_particle_path(kind: str) -> None:
-    """The update's one core.batch.step_particles call gives each particle scene what step_shared and step_core give
+    """The update's one core.batch.step_particles pass gives each particle scene what step_shared and step_core give
     it alone, on the same random numbers, and so the same SPEC §6 weights."""
     model, s, streams = busy_state(seed=3, rho=0.5)
     b = make_belief(kind, model.settings, s, streams.filter)
     a = model.heuristic(s)
     nxt = model.step(s, a, streams.world).state.observation()
     obs = s.observation()
+    C = s.capacity
     tracked = b.ids >= 0
     weigh = tracked & nxt.present & (nxt.ids == obs.ids)
-    rnd = b.scene_randoms(s.capacity, np.random.default_rng(9))
-    assert rnd.shape == (b.m, s.capacity) and np.isfinite(rnd).all(), "a noise uniform per car and scene"
-    np.testing.assert_array_equal(rnd, np.random.default_rng(9).random((b.m, s.capacity)))
+    rnd = b.scene_randoms(C, np.random.default_rng(9))
+    assert rnd.shape == (b.m, C) and np.isfinite(rnd).all(), "a noise uniform per car and scene"
+    np.testing.assert_array_equal(rnd, np.random.default_rng(9).random((b.m, C)))
     step_rnd = np.hstack([rnd, np.zeros((b.m, P.N_STEP_NORMALS))])  # what step_shared and step_core take
     acc, lat = b.action_inputs(obs, a)
-    batch = step_particles(obs.data, obs.meta, b.theta, tracked, acc, lat, rnd, b.pv, parallel=False)
-    w = np.zeros((s.capacity, b.m))
-    weigh_particles(batch.phys, b.theta, weigh, nxt.data, b.pv, w)
-    thetas = np.broadcast_to(obs.theta, (b.m, s.capacity, P.N_THETA)).copy()  # scene m's behaviour matrix
+    args = (obs.data, obs.meta, b.theta, tracked, weigh, acc, lat, rnd, b.pv, nxt.data)
+    w = step_particles(*args, parallel=False)
+    thetas = np.broadcast_to(obs.theta, (b.m, C, P.N_THETA)).copy()  # scene m's behaviour matrix
     for c in np.flatnonzero(tracked):
         thetas[:, c] = b.theta[c]
     shared = step_shared(obs.data, obs.meta, thetas, acc, lat, step_rnd, b.pv, parallel=True)
-    np.testing.assert_array_equal(shared.phys, batch.phys)
+    for c in np.flatnonzero(weigh):  # the weights of step_shared's scenes, exactly
+        x_obs, y_obs, v_obs = nxt.data[[P.X, P.Y, P.V], c]
+        for m in range(b.m):
+            x, y, v = shared.phys[m, [P.X, P.Y, P.V], c]
+            assert w[c, m] == car_likelihood(x, y, v, thetas[m, c, P.A_MAX], x_obs, y_obs, v_obs, b.pv)
     for m in range(0, b.m, 97):
         scene = obs.copy()
         scene.data[P.TH0 :, 1:] = thetas[m, 1:].T
         one, _ = kernel_step(scene, b.pv, acc, lat, False, step_rnd[m])
-        np.testing.assert_allclose(batch.phys[m], one.data[: P.TH0], atol=1e-12, rtol=0)
+        np.testing.assert_allclose(shared.phys[m], one.data[: P.TH0], atol=1e-12, rtol=0)
         for c in np.flatnonzero(weigh):
             want = car_likelihood(
                 one.x[c], one.y[c], one.v[c], thetas[m, c, P.A_MAX], nxt.x[c], nxt.y[c], nxt.v[c], b.pv
             )
             assert w[c, m] == pytest.approx(want, rel=1e-9, abs=1e-12)
     assert (w[weigh] > 0).any(), "some particles explain the observed step"
+    np.testing.assert_array_equal(step_particles(*args, parallel=True)[weigh], w[weigh])  # on all threads too
 
 
 def test_parallel_propagation_gives_the_same_belief() -> None:

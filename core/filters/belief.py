@@ -20,9 +20,9 @@ import numpy as np
 from core import params as P
 from core import pcg64
 from core.actions import legal_actions
-from core.batch import SharedBatch, run_parallel, step_particles, work_chunks
+from core.batch import step_particles
 from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
-from core.filters.kernels import resample_cars, resample_cars_parallel, weigh_particles, weigh_particles_parallel
+from core.filters.kernels import resample_cars, resample_cars_parallel
 from core.settings import ModelSettings
 from core.state import State
 
@@ -162,8 +162,8 @@ class ParticleBelief:
     def update(self, obs: State, action: int, next_obs: State, rng: np.random.Generator) -> None:
         """Resample, propagate jointly through the simulator, weigh by the observed step (SPEC §6).
 
-        The M particle scenes step in one core.batch.step_particles call (step_shared in the filter's layout), on
-        numba's threads with FilterSettings.parallel (the result does not depend on their number).
+        The M particle scenes step and are weighed in one core.batch.step_particles pass, on numba's threads with
+        FilterSettings.parallel (the result does not depend on their number).
 
         Every car of `obs` with a filter moves with its particles; a car without one (none in normal use) moves as
         the normal driver.  Cars still in `next_obs` are weighed; departed cars are dropped and new ones get the
@@ -180,25 +180,20 @@ class ParticleBelief:
         base.theta[loose[loose > 0]] = P.NORMAL
         parallel = self.fs.parallel and numba.get_num_threads() > 1
         self._resample(np.flatnonzero(tracked), rng, parallel)
-        batch = step_particles(
+        w = step_particles(
             base.data,
             base.meta,
             self.theta,
             tracked,
+            weigh,
             ego_acc,
             ego_lat,
             self.scene_randoms(C, rng),
             self.pv,
+            next_obs.data,
             parallel=parallel,
-            out=self._batch_out(C),
+            w_out=self._buffer("w", (C, self.m)),  # rows of cars not weighed are neither written nor read
         )
-        w = self._buffer("w", (C, self.m))  # rows of cars not weighed are neither written nor read
-        if parallel:
-            run_parallel(
-                weigh_particles_parallel, batch.phys, self.theta, weigh, next_obs.data, self.pv, w, work_chunks(self.m)
-            )
-        else:
-            weigh_particles(batch.phys, self.theta, weigh, next_obs.data, self.pv, w)
         for c in np.flatnonzero(weigh):
             total = w[c].sum()  # numpy's pairwise sum: the normalised weights keep their bits
             if not np.isfinite(total) or total <= 0.0:
@@ -208,21 +203,22 @@ class ParticleBelief:
         self.sync(next_obs, rng)
 
     def _resample(self, cars: np.ndarray, rng: np.random.Generator, parallel: bool) -> None:
-        """Low-variance resampling of the slots `cars`, then a random shuffle of each (SPEC §6).
+        """Low-variance resampling of the slots `cars`, then a random shuffle of each (SPEC §6), then the jitter of a
+        jittering filter.  The particles are resampled into the spare array (car by car: one car's particles fit in a
+        core's cache, where the random reads of the gather are cheap), which then becomes theta.
 
         The numbers are drawn car by car as the filter always drew them with numpy (u0, the permutation, then the
-        jitter's numbers), so a belief keeps its bits; without draws in between (the joint filter) they are
-        drawn in one core.pcg64 kernel, the same numbers at a third of the cost.  The resampling itself is one
-        kernel call for all cars, from theta into the spare array, and the two then trade places.
+        jitter's numbers), so a belief keeps its bits; without draws in between (the joint filter) they are drawn
+        in one core.pcg64 kernel, the same numbers at a third of the cost.
         """
         C, m = self.theta.shape[:2]
         u0 = self._buffer("u0", (C,))
         perms = self._buffer("perms", (C, m), np.int64)
+        drawn = {}
         if not self.jitters and pcg64.supports(rng):
             with pcg64.kernel_state(rng) as st:
                 pcg64.random_and_permutations(st, cars, u0, perms)
         else:
-            drawn = {}
             for c in cars:
                 u0[c] = rng.random()
                 perms[c] = rng.permutation(m)
@@ -238,9 +234,8 @@ class ParticleBelief:
         if kept.any():
             self._theta_spare[kept] = self.theta[kept]
         self.theta, self._theta_spare = self._theta_spare, self.theta
-        if self.jitters:
-            for c in cars:
-                self._jitter(c, pick[c], drawn[c])
+        for c in drawn:
+            self._jitter(c, pick[c], drawn[c])
 
     def scene_randoms(self, capacity: int, rng: np.random.Generator) -> np.ndarray:
         """The M scenes' noise uniforms (M, C), drawn scene by scene (the filter's scenes have no entries)."""
@@ -258,13 +253,6 @@ class ParticleBelief:
         if buf is None or buf.shape != shape or buf.dtype != dtype:
             buf = self._scratch[name] = np.empty(shape, dtype=dtype)
         return buf
-
-    def _batch_out(self, capacity: int) -> SharedBatch:
-        return SharedBatch(
-            self._buffer("phys", (self.m, P.TH0, capacity)),
-            self._buffer("meta", (self.m, P.N_META)),
-            self._buffer("info", (self.m, P.N_INFO)),
-        )
 
     def cdf(self) -> np.ndarray:
         """Per-slot cumulative weights (C, M), for drawing particles in the planners."""

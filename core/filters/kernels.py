@@ -1,8 +1,6 @@
-"""Compiled pieces of the filter update: resampling, the SPEC §6 likelihood of propagated particle scenes, and
-particle draws for the planners (the propagation itself is core.batch.step_particles).
-
-The update's two passes over all cars come in a serial and a parallel twin over one range body (resampling: one
-car per work item; weighing: chunks of particles), so the belief does not depend on the number of threads."""
+"""Compiled pieces of the filter update: resampling (a serial and a parallel twin over one range body, one car per
+work item, so the belief does not depend on the number of threads), and particle draws for the planners.  The
+propagation and the weighing are one pass of core.batch.step_particles, the likelihood core.observation's."""
 
 from __future__ import annotations
 
@@ -14,44 +12,9 @@ from core.jit import kernel, parallel_kernel
 
 
 @kernel
-def car_likelihood(
-    x_pred: float, y_pred: float, v_pred: float, a_p: float, x_obs: float, y_obs: float, v_obs: float, pv: np.ndarray
-) -> float:
-    """Triangular speed density with half-width a_p dt / 2, wrong-lane factor and x gate (SPEC §6)."""
-    return likelihood(x_pred, y_pred, v_pred, a_p, x_obs, y_obs, v_obs, pv[P.P_GATE_X], pv[P.P_DT], pv[P.P_GAMMA_LANE])
-
-
-@kernel
-def likelihood(
-    x_pred: float,
-    y_pred: float,
-    v_pred: float,
-    a_p: float,
-    x_obs: float,
-    y_obs: float,
-    v_obs: float,
-    gate_x: float,
-    dt: float,
-    gamma_lane: float,
-) -> float:
-    """car_likelihood with the settings as scalars: numba passes an array argument at a cost that, once per
-    particle and car, took three quarters of the likelihood pass."""
-    if abs(x_pred - x_obs) >= gate_x:
-        return 0.0
-    dy = abs(y_pred - y_obs)
-    if dy >= 1.0 - 1e-9:
-        return 0.0
-    h = a_p * dt / 2.0
-    w = max(0.0, h - abs(v_obs - v_pred)) / (h * h)
-    if dy > 1e-6:
-        w *= gamma_lane
-    return w
-
-
-@kernel
 def low_variance_row(w: np.ndarray, c: int, u0: float, out: np.ndarray) -> None:
     """Systematic (low-variance) resampling of M indices from the weights w[c] (M,), not necessarily normalised,
-    into out[c] (the rows of whole arrays: a kernel on numba's threads must not pass slices, see resample_cars)."""
+    into out[c]."""
     m = w.shape[1]
     total = 0.0
     for i in range(m):
@@ -126,67 +89,6 @@ def resample_cars_parallel(
     with array slices made in the prange loop (numba reference-counts them) this call took 8 ms instead of 0.5."""
     for j in prange(cars.shape[0]):
         _resample_range(weights, u0, perms, cars, theta, out, pick, idx, j, j + 1)
-
-
-@kernel
-def _weigh_range(
-    phys: np.ndarray,
-    thetas: np.ndarray,
-    weigh: np.ndarray,
-    obs: np.ndarray,
-    pv: np.ndarray,
-    w_out: np.ndarray,
-    lo: int,
-    hi: int,
-) -> None:
-    """Particles lo..hi-1 of weigh_particles."""
-    C = phys.shape[2]
-    gate_x = pv[P.P_GATE_X]
-    dt = pv[P.P_DT]
-    gamma_lane = pv[P.P_GAMMA_LANE]
-    for m in range(lo, hi):
-        for c in range(1, C):
-            if weigh[c]:
-                w_out[c, m] = likelihood(
-                    phys[m, P.X, c],
-                    phys[m, P.Y, c],
-                    phys[m, P.V, c],
-                    thetas[c, m, P.A_MAX],
-                    obs[P.X, c],
-                    obs[P.Y, c],
-                    obs[P.V, c],
-                    gate_x,
-                    dt,
-                    gamma_lane,
-                )
-
-
-@kernel
-def weigh_particles(
-    phys: np.ndarray, thetas: np.ndarray, weigh: np.ndarray, obs: np.ndarray, pv: np.ndarray, w_out: np.ndarray
-) -> None:
-    """SPEC §6 likelihood of every particle scene: w_out[c, m] for the cars with weigh[c].
-
-    phys: (M, TH0, C) next physical rows of the propagated scenes (core.batch.step_particles); thetas: (C, M, 8) the
-    cars' particles (the speed density's width uses the particle's a); obs: (NF, C) the observed next state.
-    """
-    _weigh_range(phys, thetas, weigh, obs, pv, w_out, 0, phys.shape[0])
-
-
-@parallel_kernel
-def weigh_particles_parallel(
-    phys: np.ndarray,
-    thetas: np.ndarray,
-    weigh: np.ndarray,
-    obs: np.ndarray,
-    pv: np.ndarray,
-    w_out: np.ndarray,
-    n_chunks: int,
-) -> None:
-    """weigh_particles with chunks of particles spread over numba's threads."""
-    M = phys.shape[0]
-    for k in prange(n_chunks):
-        _weigh_range(phys, thetas, weigh, obs, pv, w_out, k * M // n_chunks, (k + 1) * M // n_chunks)
 
 
 @kernel

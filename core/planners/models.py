@@ -19,9 +19,9 @@ from numba.extending import overload
 
 from core import params as P
 from core.actions import legal_actions
-from core.filters.kernels import car_likelihood
 from core.jit import KERNEL_OPTIONS
 from core.model import FreewayModel
+from core.observation import car_likelihood
 from core.planners.common import redraw_all, rollout
 from core.step import draw_step_randoms, step_core
 
