@@ -6,8 +6,9 @@ several repetitions (the least disturbed by other processes):
 - rollout_step_us: µs per scene step inside a compiled heuristic rollout (policy, random draws, step with entry and
   exits) from scenes that start with 10 other cars;
 - python_step_us: µs per `LaneChangeModel.step` called from Python on such a scene;
-- batch5000_ms_1thread / batch5000_ms_all_threads: ms per particle-filter batch step (core.batch.step_shared,
-  K = 5000 behaviour matrices on one 10-car scene), single-threaded and on all of numba's threads;
+- batch5000_ms_1thread / batch5000_ms_all_threads: ms per shared-state batch step (core.batch.step_shared,
+  K = 5000 behaviour matrices on one 10-car scene), single-threaded and on all of numba's threads (the filter's own
+  pass, core.batch.step_particles with its weighing, is in `bench plan`'s filter updates);
 - oracle_step_us: µs per step of the pure-Python oracle (core.testing.reference) on the same scene;
 - speedup_vs_oracle: oracle_step_us / python_step_us (both a single step called from Python);
 - heuristic_episode_ms: ms per whole heuristic-policy episode: seeding, the 200-step warm-up and the episode;
