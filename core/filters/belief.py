@@ -50,7 +50,7 @@ class FilterSettings:
     jitter_min_std: float = 0.01
     # Resample, propagate and weigh on numba's threads (the same numbers either way).  Off by default: sweeps already
     # run one episode per core, and where other processes share the cores the threads' spin-waiting costs more than
-    # the second thread saves (`lanechange bench plan` measures both; README "Performance").
+    # the second thread saves (`lanechange bench plan` measures both; README, "`lanechange bench plan`").
     parallel: bool = False
 
 
