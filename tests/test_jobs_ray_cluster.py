@@ -34,7 +34,9 @@ from jobs.store import RECORD_KEYS, Store
 ray = pytest.importorskip("ray")
 psutil = pytest.importorskip("psutil")
 
-SPEC = {"planners": ["qmdp"], "lams": [1.0], "rhos": [0.0, 1.0], "episodes": 10, "seed": 31, "iterations": 20,
+# 40 episodes: on a loaded machine the worker node's first episode came after the head had stored 19 of 20, too late
+# to be killed mid-sweep; twice the sweep gives the worker node twice the time to join.
+SPEC = {"planners": ["qmdp"], "lams": [1.0], "rhos": [0.0, 1.0], "episodes": 20, "seed": 31, "iterations": 20,
         "depth": 10}  # fmt: skip
 TIMING = {"mean_plan_ms", "max_plan_ms"}
 NODE_UP_S = 90.0  # bounded waits: a node that is not up by then fails the test
