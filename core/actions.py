@@ -11,6 +11,7 @@ from core.jit import kernel
 from core.lanes import at_centre, occupies
 from core.params import (
     BRAKE,
+    COAST_KEEP,
     COAST_LEFT,
     LAT_KEEP,
     N_ACTIONS,
@@ -166,10 +167,12 @@ def heuristic_choice(s: np.ndarray, pv: np.ndarray, mask: np.ndarray) -> int:
     """Heuristic rollout policy (SPEC §7, the original's `Simple`) given the legal-action mask.
 
     A move towards the target lane at acceleration 0 when it is legal (a start at a lane centre, a continuation
-    between lanes); otherwise lateral part 0 (between lanes: a pause) with the wanted acceleration capped.
+    between lanes; in the target lane itself, direction 0, keeping the lane); otherwise lateral part 0 (between
+    lanes: a pause) with the wanted acceleration capped.
     """
-    if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 and mask[COAST_LEFT]:
-        return COAST_LEFT
+    first = COAST_LEFT if s[Y, 0] < pv[P_TARGET_LANE] - 1e-9 else COAST_KEEP
+    if mask[first]:
+        return first
     for i in range(heuristic_start(s), -1, -1):
         if mask[N_LAT * i + LAT_KEEP]:
             return N_LAT * i + LAT_KEEP
@@ -184,7 +187,10 @@ def heuristic_pick(s: np.ndarray, pv: np.ndarray) -> tuple[int, float, int]:
     """
     ms_now = ego_safe_acc_now(s, pv)
     y = s[Y, 0]
-    if y < pv[P_TARGET_LANE] - 1e-9 and 0.0 < ms_now:
+    if y >= pv[P_TARGET_LANE] - 1e-9:
+        if 0.0 < ms_now:  # SPEC §7: in the target lane the first choice is (0, 0), keeping the lane
+            return COAST_KEEP, 0.0, 0
+    elif 0.0 < ms_now:
         if between_lanes(s):
             return COAST_LEFT, 0.0, 1
         if y + 1.0 <= pv[P_N_LANES]:

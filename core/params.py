@@ -73,6 +73,7 @@ N_LAT = 3  # lateral choices per acceleration: right, keep, left
 LAT_KEEP = 1  # j of "keep the lane"
 BRAKE = 9
 COAST_LEFT = N_LAT * 1 + 2  # acceleration 0, move left (towards the target lane): the heuristic's lane change
+COAST_KEEP = N_LAT * 1 + LAT_KEEP  # acceleration 0, keep the lane: the heuristic's first choice in the target lane
 ACTION_ACC = np.array([-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.nan])
 ACTION_LAT = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1, 0], dtype=np.int64)
 ACTION_NAMES = tuple(

@@ -77,6 +77,23 @@ def test_heuristic_pauses_between_lanes_when_it_cannot_continue():
     assert lat[a] == 0
 
 
+def test_heuristic_keeps_the_target_lane_at_acc_zero_when_it_may():
+    """SPEC §7: in the target lane the first choice is (0, 0) (direction sign(target - y) = 0), taken whenever it
+    is legal, even with a car behind (where the sweep would pick +1); when acc 0 is pruned the sweep decides."""
+    from core.actions import heuristic_pick
+
+    model = LaneChangeModel(SETTINGS)
+    free = make_state(SETTINGS, [dict(x=20.0, y=4.0, v=30.0)], ego=dict(y=4.0, v=30.0))
+    assert model.heuristic(free) == P.COAST_KEEP == reference_heuristic(free.data, PV)
+    assert heuristic_pick(free.data, PV) == (P.COAST_KEEP, 0.0, 0)
+    blocked = make_state(SETTINGS, [dict(x=SETTINGS.ego_x + 6.0, y=4.0, v=18.0)], ego=dict(y=4.0, v=30.0))
+    mask, acc, lat = model.actions(blocked)
+    assert not mask[P.COAST_KEEP]
+    a = model.heuristic(blocked)
+    assert a == reference_heuristic(blocked.data, PV) and a in (1, P.BRAKE) and lat[a] == 0
+    assert heuristic_pick(blocked.data, PV) == (a, acc[a], 0)
+
+
 @pytest.mark.parametrize("rho", [0.0, 1.0])
 def test_every_lane_change_in_episodes_lasts_two_steps(rho):
     """Track every car by id over heuristic episodes: half-lane positions last one step, moves are half lanes."""

@@ -575,8 +575,9 @@ def reference_heuristic(s: np.ndarray, pv: np.ndarray) -> int:
     """The heuristic rollout policy of SPEC §7 on top of reference_legal_actions."""
     mask, _, _ = reference_legal_actions(s, pv)
     y, x_e = float(s[P.Y, 0]), float(s[P.X, 0])
-    towards_target = 3 * 1 + (LEFT + 1)  # (acc 0, left): a start at a centre, a continuation between lanes
-    if y < pv[P.P_TARGET_LANE] and mask[towards_target]:
+    # (acc 0, sign(target - y)): a start at a centre, a continuation between lanes, (0, 0) in the target lane
+    towards_target = 3 * 1 + (LEFT + 1) if y < pv[P.P_TARGET_LANE] else 3 * 1 + (KEEP + 1)
+    if mask[towards_target]:
         return towards_target
     lanes = {math.floor(y), math.ceil(y)}
     ahead, behind = math.inf, math.inf
