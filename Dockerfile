@@ -40,6 +40,7 @@ print('\n'.join(p['build-system']['requires'] + p['project']['dependencies'] + p
 # 2. The sources, installed without resolving dependencies again (editable, so static/ and the numba cache live in
 #    /app, as in a checkout).  An edit to the sources rebuilds only from here.
 COPY --chown=lanechange:lanechange README.md ./
+COPY --chown=lanechange:lanechange lanechange ./lanechange
 COPY --chown=lanechange:lanechange core ./core
 COPY --chown=lanechange:lanechange jobs ./jobs
 COPY --chown=lanechange:lanechange server ./server

@@ -12,7 +12,7 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
-	$(BIN)/python -m server.warmup  # compile the numba kernels into this machine's on-disk cache once
+	$(BIN)/python -m lanechange.server.warmup  # compile the numba kernels into this machine's on-disk cache once
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -1,6 +1,6 @@
 """Bounded loopback abuse run of the HTTP service: the probes of issue 10 replayed against a live server.
 
-    python -m bench.abuse [--quick] [--url URL]
+    python -m lanechange.bench.abuse [--quick] [--url URL]
 
 Starts `lanechange serve` on a free loopback port with a temporary store, an API key and the views on (or uses
 --url, a loopback server started with LANECHANGE_API_KEY=abuse-key), then, while a poller measures GET /health,
@@ -31,8 +31,8 @@ from typing import Any
 import httpx
 import numpy as np
 
-from bench.server import free_port
-from bench.server import start_server as serve
+from lanechange.bench.server import free_port
+from lanechange.bench.server import start_server as serve
 
 KEY = "abuse-key"
 QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
@@ -100,7 +100,7 @@ class Tally:
 
 def bad_requests(c: httpx.Client, t: Tally, repeat: int) -> None:
     """Malformed and out-of-range bodies, URLs and ids against every endpoint family."""
-    from core.bounds import EPISODE_BOUNDS
+    from lanechange.core.bounds import EPISODE_BOUNDS
 
     auth = {"X-API-Key": KEY}
     js = {**auth, "content-type": "application/json"}
@@ -338,14 +338,14 @@ def failed(summary: dict[str, Any]) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.abuse", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m lanechange.bench.abuse", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="the short form the test suite runs")
     p.add_argument("--url", default=None, help="a running loopback server (default: start one)")
     args = p.parse_args(argv)
     sizes = QUICK if args.quick else FULL
     if args.url:
         if httpx.URL(args.url).host not in ("127.0.0.1", "localhost"):
-            print("bench.abuse: error: --url must be a loopback address", file=sys.stderr)
+            print("lanechange.bench.abuse: error: --url must be a loopback address", file=sys.stderr)
             return 2
         summary = run(args.url, None, sizes)
     else:

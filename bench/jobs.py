@@ -32,7 +32,7 @@ def _rss_mb(pid: int | str = "self") -> float:
 
 
 def _spec(episodes_per_cell: int, seed: int) -> Any:
-    from jobs.spec import parse_spec
+    from lanechange.jobs.spec import parse_spec
 
     return parse_spec(
         {"planners": ["heuristic"], "lams": [1.0, 2.0], "rhos": [0.0, 1.0], "episodes": episodes_per_cell, "seed": seed}
@@ -66,9 +66,9 @@ def _throughput(runner: Any, workers: int, episodes: int, seed: int) -> dict[str
 
 def _scaling(episodes: int, repeats: int, tmp: Path) -> list[dict[str, Any]]:
     """Alternate 1-worker and 2-worker jobs (warm pools) `repeats` times, so a change in machine load hits both."""
-    from jobs.executors import LocalExecutor
-    from jobs.runner import JobRunner
-    from jobs.store import Store
+    from lanechange.jobs.executors import LocalExecutor
+    from lanechange.jobs.runner import JobRunner
+    from lanechange.jobs.store import Store
 
     store = Store(tmp / "throughput.sqlite")
     pools = {w: LocalExecutor(w) for w in (1, 2)}
@@ -93,8 +93,8 @@ def _own_cpu() -> float:
 
 def _store_micro(tmp: Path, n: int = 10_000, batch: int = 500) -> float:
     """Seconds per episode to store results in runner-sized batches."""
-    from core.episode import EpisodeConfig, run_episode
-    from jobs.store import Store
+    from lanechange.core.episode import EpisodeConfig, run_episode
+    from lanechange.jobs.store import Store
 
     store = Store(tmp / "micro.sqlite")
     spec = _spec(n // 4, 0)
@@ -108,9 +108,9 @@ def _store_micro(tmp: Path, n: int = 10_000, batch: int = 500) -> float:
 
 
 def _memory(episodes: int, workers: int, tmp: Path) -> dict[str, Any]:
-    from jobs.executors import LocalExecutor
-    from jobs.runner import JobRunner
-    from jobs.store import Store
+    from lanechange.jobs.executors import LocalExecutor
+    from lanechange.jobs.runner import JobRunner
+    from lanechange.jobs.store import Store
 
     store = Store(tmp / "memory.sqlite")
     samples: list[tuple[int, float]] = []
@@ -196,6 +196,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(prog="python -m bench.jobs", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m lanechange.bench.jobs", description=__doc__)
     add_arguments(parser)
     sys.exit(run(parser.parse_args()))

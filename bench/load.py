@@ -1,6 +1,7 @@
 """Bounded loopback load test of the HTTP service: many concurrent clients poll a job's status while a sweep runs.
 
-    python -m bench.load [--clients 200] [--duration 10] [--interval 0] [--episodes 300] [--workers 1] [--url URL]
+    python -m lanechange.bench.load [--clients 200] [--duration 10] [--interval 0] [--episodes 300]
+        [--workers 1] [--url URL]
 
 Starts `lanechange serve` on a free loopback port with a temporary store (unless --url names a running server),
 submits a sweep, then runs `clients` concurrent pollers of GET /api/jobs/{id} (every 10th request GET /health) for
@@ -24,7 +25,7 @@ from typing import Any
 import httpx
 import numpy as np
 
-from bench.server import start_server as serve
+from lanechange.bench.server import start_server as serve
 
 
 def start_server(db: Path, workers: int, log: Path) -> tuple[subprocess.Popen, str]:
@@ -110,7 +111,7 @@ async def run_load(url: str, job_id: int, clients: int, duration: float, interva
 
 def main(argv: list[str] | None = None) -> int:
     """Parse flags, start (or use) a server, submit a sweep, load it, print one JSON object."""
-    p = argparse.ArgumentParser(prog="python -m bench.load", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m lanechange.bench.load", description=__doc__.split("\n\n")[0])
     p.add_argument("--clients", type=int, default=200, help="concurrent pollers (default 200)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds of load (default 10)")
     p.add_argument(

@@ -9,12 +9,12 @@ from typing import Any
 import numba
 import numpy as np
 
-from core.episode import Episode, EpisodeConfig
-from core.filters import FilterSettings, make_belief
-from core.filters.belief import AGGRESSIVENESS, JOINT
-from core.model import LaneChangeModel
-from core.planners import PlannerSettings, make_planner
-from core.settings import ModelSettings
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.filters import FilterSettings, make_belief
+from lanechange.core.filters.belief import AGGRESSIVENESS, JOINT
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.planners import PlannerSettings, make_planner
+from lanechange.core.settings import ModelSettings
 
 SEARCH_PLANNERS = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
 
@@ -34,7 +34,7 @@ def decision_times(name: str, seeds: int, iterations: int, depth: int, rho: floa
 
 def dense_decisions(scenes: int, iterations: int, depth: int) -> dict[str, dict[str, float]]:
     """Median ms per decision in crowded scenes with 10 other cars (beliefs from the prior), for context."""
-    from bench.sim import dense_scene
+    from lanechange.bench.sim import dense_scene
 
     out = {}
     for name in SEARCH_PLANNERS:
@@ -62,7 +62,7 @@ def filter_ms(kind: str, repeats: int, parallel: bool = False) -> tuple[float, f
     first update, which also allocates the belief's scratch arrays, is not counted.  The CPU time (process_time, all
     threads together) is what the update costs where other processes share the cores and stretch the wall time.
     """
-    from bench.sim import dense_scene
+    from lanechange.bench.sim import dense_scene
 
     st = ModelSettings(rho=0.0 if kind == JOINT else 1.0)
     model = LaneChangeModel(st)

@@ -30,7 +30,7 @@ def start_server(
     port = free_port()
     child_env = {k: v for k, v in os.environ.items() if not k.startswith("LANECHANGE_")}
     child_env.update(env)
-    cmd = [sys.executable, "-c", "import sys; from cli.main import main; sys.exit(main())", "serve"]
+    cmd = [sys.executable, "-c", "import sys; from lanechange.cli.main import main; sys.exit(main())", "serve"]
     cmd += ["--port", str(port), "--db", str(db), *args, "--log-level", log_level]
     fh = open(log, "ab")  # noqa: SIM115 - closed with the process
     proc = subprocess.Popen(cmd, cwd=REPO, env=child_env, stdout=fh, stderr=subprocess.STDOUT)

@@ -29,19 +29,19 @@ from typing import Any
 import numba
 import numpy as np
 
-from core import params as P
-from core.actions import heuristic_pick
-from core.batch import draw_batch_randoms, step_shared
-from core.copula import sample_theta
-from core.jit import kernel
-from core.model import LaneChangeModel
-from core.rng import EpisodeStreams
-from core.rollout import POLICY_HEURISTIC, run_policy_episode
-from core.scene import initial_state
-from core.settings import ModelSettings
-from core.state import State
-from core.step import draw_step_randoms, step_core
-from core.testing.reference import reference_step
+from lanechange.core import params as P
+from lanechange.core.actions import heuristic_pick
+from lanechange.core.batch import draw_batch_randoms, step_shared
+from lanechange.core.copula import sample_theta
+from lanechange.core.jit import kernel
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.rollout import POLICY_HEURISTIC, run_policy_episode
+from lanechange.core.scene import initial_state
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.core.step import draw_step_randoms, step_core
+from lanechange.core.testing.reference import reference_step
 
 PEER_SCRIPT = Path(__file__).resolve().with_name("peer_highway_env.py")
 TARGETS = {

@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from cli.main import CliError
+from lanechange.cli.main import CliError
 
 WHICH = ("sim", "plan", "jobs")
 
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"unknown benchmark {args.which!r} (choose from {', '.join(WHICH)})")
     if args.peer is not None and args.which != "sim":
         raise CliError("--peer applies to `bench sim` only")
-    name = f"bench.{args.which}"
+    name = f"lanechange.bench.{args.which}"
     try:
         mod = importlib.import_module(name)
     except ModuleNotFoundError as exc:

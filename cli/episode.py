@@ -26,8 +26,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def validate(args: argparse.Namespace) -> None:
     """One-line errors for bad episode values (exit code 2): the planner and every bounded field the command has
     (the one range definition, core.bounds)."""
-    from cli.errors import check_flags, flag_error
-    from core.bounds import EPISODE_BOUNDS, ConfigError, check_planner
+    from lanechange.cli.errors import check_flags, flag_error
+    from lanechange.core.bounds import EPISODE_BOUNDS, ConfigError, check_planner
 
     try:
         check_planner(args.planner)
@@ -38,7 +38,7 @@ def validate(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     validate(args)
-    from core.episode import Episode, EpisodeConfig
+    from lanechange.core.episode import Episode, EpisodeConfig
 
     cfg = EpisodeConfig(
         planner=args.planner,

@@ -1,4 +1,4 @@
-"""The CLI's one error type, in its own module so `python -m cli.main` and the subcommands share one class."""
+"""The CLI's one error type, in its own module so `lanechange` and the subcommands share one class."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ def flag_error(exc: Any) -> CliError:
 
 def check_flags(args: Any, fields: tuple[str, ...]) -> None:
     """Check the named episode fields of parsed arguments against core.bounds (CliError naming the flag)."""
-    from core.bounds import ConfigError, check_value
+    from lanechange.core.bounds import ConfigError, check_value
 
     for field in fields:
         value = getattr(args, field, None)

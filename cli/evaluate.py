@@ -4,8 +4,8 @@ Each ``--policy package.module:callable`` is one planner of a custom grid (its c
 callable``, jobs.policy); episode k of every cell uses seed ``seed + k``, the seeds every planner's sweep uses, so
 the stored per-episode records, the aggregates, ``lanechange report`` plots and tables put the policy beside the six
 planners (``lanechange report --job SWEEP --job EVAL``).  The paper's planners are policies too
-(``core.gym_policies:pomcpow`` ...; ``--iterations``/``--depth`` set their budget).  Re-running the same command
-resumes the same job.
+(``lanechange.core.gym_policies:pomcpow`` ...; ``--iterations``/``--depth`` set their budget).  Re-running the same
+command resumes the same job.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import json
 import sys
 from typing import Any
 
-from cli.main import CliError
-from cli.sweep import add_runner_args, make_runner, open_store, result_object, run_to_end
+from lanechange.cli.main import CliError
+from lanechange.cli.sweep import add_runner_args, make_runner, open_store, result_object, run_to_end
 
 METRICS = (  # (label, CellStats value, CellStats standard error or radius)
     ("success", "success_fraction", "success_fraction_se"),
@@ -39,7 +39,7 @@ def add_parser(sub: Any) -> None:
         action="append",
         required=True,
         metavar="MODULE:CALLABLE",
-        help="a policy obs, info -> action (repeatable); e.g. core.gym_policies:heuristic",
+        help="a policy obs, info -> action (repeatable); e.g. lanechange.core.gym_policies:heuristic",
     )
     p.add_argument("--lams", default="1", help="comma-separated λ values (default 1)")
     p.add_argument("--rhos", default="0,0.75,1", help="comma-separated world ρ values (default 0,0.75,1)")
@@ -57,8 +57,8 @@ def spec_from_args(args: argparse.Namespace) -> Any:
     """Check each policy loads (one-line CliError otherwise) and validate the grid (naming the bad field)."""
     from pydantic import ValidationError
 
-    from jobs.policy import PolicyError, load_policy, policy_name
-    from jobs.spec import parse_spec, spec_error_message
+    from lanechange.jobs.policy import PolicyError, load_policy, policy_name
+    from lanechange.jobs.spec import parse_spec, spec_error_message
 
     names = []
     for ref in args.policy:
@@ -102,7 +102,7 @@ def table(cells: list[Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Submit (or resume) the evaluation job, run it to the end, print the table (or --json) and the report."""
-    from jobs.aggregate import aggregate_job
+    from lanechange.jobs.aggregate import aggregate_job
 
     spec = spec_from_args(args)
     store = open_store(args)
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     job = run_to_end(args, store, runner, job_id, label="evaluate")
     obj = result_object(store, job)
     if args.out is not None:
-        from jobs.report import write_report
+        from lanechange.jobs.report import write_report
 
         try:
             obj["report"] = write_report(store, [job_id], args.out)

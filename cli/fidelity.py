@@ -12,13 +12,13 @@ import argparse
 import json
 from typing import Any
 
-from cli.errors import CliError
-from cli.sweep import add_runner_args, make_runner, open_store, run_to_end
+from lanechange.cli.errors import CliError
+from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_to_end
 
 
 def add_parser(sub: Any) -> None:
     """Register `fidelity`."""
-    from jobs.fidelity import DEFAULT_EPISODES, DEFAULT_SEED, POINT_SETS
+    from lanechange.jobs.fidelity import DEFAULT_EPISODES, DEFAULT_SEED, POINT_SETS
 
     p = sub.add_parser("fidelity", help="check the planners against the paper's numbers", description=__doc__)
     p.add_argument(
@@ -43,9 +43,9 @@ def run(args: argparse.Namespace) -> int:
     """Run (or resume) one job per λ of the point set, then print the comparison."""
     from pydantic import ValidationError
 
-    from jobs.aggregate import aggregate_job
-    from jobs.fidelity import compare_cell, format_table, point_specs, verdict
-    from jobs.spec import spec_error_message
+    from lanechange.jobs.aggregate import aggregate_job
+    from lanechange.jobs.fidelity import compare_cell, format_table, point_specs, verdict
+    from lanechange.jobs.spec import spec_error_message
 
     try:
         specs = point_specs(

@@ -7,8 +7,8 @@ import datetime as dt
 import json
 from typing import Any
 
-from cli.main import CliError
-from cli.sweep import add_runner_args, add_store_arg, make_runner, open_store, print_result, run_to_end
+from lanechange.cli.main import CliError
+from lanechange.cli.sweep import add_runner_args, add_store_arg, make_runner, open_store, print_result, run_to_end
 
 
 def add_parser(sub: Any) -> None:
@@ -77,8 +77,8 @@ def run_list(args: argparse.Namespace) -> int:
 
 def run_show(args: argparse.Namespace) -> int:
     """Print one job with its cells."""
-    from jobs.aggregate import aggregate_job, cell_summary
-    from jobs.report import summary_table
+    from lanechange.jobs.aggregate import aggregate_job, cell_summary
+    from lanechange.jobs.report import summary_table
 
     store = open_store(args)
     job = _get(store, args.job_id)

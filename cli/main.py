@@ -6,20 +6,20 @@ import argparse
 import importlib
 import sys
 
-from cli.errors import CliError
+from lanechange.cli.errors import CliError
 
 # Subcommand name -> module in this package.  Each module defines add_parser(subparsers) and run(args) -> int.
 SUBCOMMANDS = {
-    "simulate": "cli.simulate",
-    "episode": "cli.episode",
-    "sweep": "cli.sweep",
-    "fidelity": "cli.fidelity",
-    "jobs": "cli.jobs",
-    "report": "cli.report",
-    "serve": "cli.serve",
-    "record": "cli.record",
-    "evaluate": "cli.evaluate",
-    "bench": "cli.bench",
+    "simulate": "lanechange.cli.simulate",
+    "episode": "lanechange.cli.episode",
+    "sweep": "lanechange.cli.sweep",
+    "fidelity": "lanechange.cli.fidelity",
+    "jobs": "lanechange.cli.jobs",
+    "report": "lanechange.cli.report",
+    "serve": "lanechange.cli.serve",
+    "record": "lanechange.cli.record",
+    "evaluate": "lanechange.cli.evaluate",
+    "bench": "lanechange.cli.bench",
 }
 
 

@@ -47,10 +47,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cli.episode import validate
-    from cli.main import CliError
-    from core.episode import Episode, EpisodeConfig
-    from server.views.recording import EpisodeRecorder, record_episode
+    from lanechange.cli.episode import validate
+    from lanechange.cli.main import CliError
+    from lanechange.core.episode import Episode, EpisodeConfig
+    from lanechange.server.views.recording import EpisodeRecorder, record_episode
 
     validate(args)
     if args.max_steps is not None and args.max_steps < 0:

@@ -6,8 +6,8 @@ import argparse
 import json
 from typing import Any
 
-from cli.main import CliError
-from cli.sweep import add_store_arg, open_store
+from lanechange.cli.main import CliError
+from lanechange.cli.sweep import add_store_arg, open_store
 
 
 def add_parser(sub: Any) -> None:
@@ -48,7 +48,7 @@ def _job_ids(args: argparse.Namespace, store: Any) -> list[int]:
 
 def run(args: argparse.Namespace) -> int:
     """Write the report."""
-    from jobs.report import write_report
+    from lanechange.jobs.report import write_report
 
     store = open_store(args)
     ids = _job_ids(args, store)

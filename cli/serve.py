@@ -38,8 +38,8 @@ def _is_loopback(host: str) -> bool:
 def _check_store(path: str) -> None:
     """Open the job store once before serving: a corrupt file or an unwritable location is one line, exit 2
     (jobs.store.Store runs SQLite's quick check read-only first and never modifies a corrupt file)."""
-    from cli.errors import CliError
-    from jobs.store import Store, StoreError
+    from lanechange.cli.errors import CliError
+    from lanechange.jobs.store import Store, StoreError
 
     try:
         Store(path).close()
@@ -51,10 +51,10 @@ def run(args: argparse.Namespace) -> int:
     """Build the settings, then serve until interrupted (graceful shutdown re-queues unfinished work)."""
     import uvicorn
 
-    from cli.main import CliError
-    from server.app import create_app
-    from server.ports import port_free
-    from server.settings import ServerSettings
+    from lanechange.cli.main import CliError
+    from lanechange.server.app import create_app
+    from lanechange.server.ports import port_free
+    from lanechange.server.settings import ServerSettings
 
     try:
         settings = ServerSettings.from_env(

@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from cli.errors import check_flags
-from cli.main import CliError
-from core import params as P
-from core.rng import EpisodeStreams
-from core.rollout import (
+from lanechange.cli.errors import check_flags
+from lanechange.cli.main import CliError
+from lanechange.core import params as P
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.rollout import (
     N_REC,
     POLICIES,
     R_CRASH,
@@ -34,8 +34,8 @@ from core.rollout import (
     R_UNSAFE,
     run_policy_episode,
 )
-from core.scene import initial_state
-from core.settings import ModelSettings
+from lanechange.core.scene import initial_state
+from lanechange.core.settings import ModelSettings
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

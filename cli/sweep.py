@@ -11,7 +11,7 @@ import sys
 import time
 from typing import Any
 
-from cli.main import CliError
+from lanechange.cli.main import CliError
 
 SPEC_FLAGS = ("study", "planners", "lams", "rhos", "plan_rhos", "expansions", "episodes", "seed", "iterations", "depth")
 
@@ -57,7 +57,7 @@ def spec_from_args(args: argparse.Namespace) -> Any:
     """Validate the spec flags; raise CliError naming the bad field."""
     from pydantic import ValidationError
 
-    from jobs.spec import parse_spec, spec_error_message
+    from lanechange.jobs.spec import parse_spec, spec_error_message
 
     data = {k: getattr(args, k, None) for k in SPEC_FLAGS}
     try:
@@ -68,7 +68,7 @@ def spec_from_args(args: argparse.Namespace) -> Any:
 
 def open_store(args: argparse.Namespace) -> Any:
     """The Store at --db."""
-    from jobs.store import Store, StoreError
+    from lanechange.jobs.store import Store, StoreError
 
     try:
         return Store(args.db)
@@ -78,8 +78,8 @@ def open_store(args: argparse.Namespace) -> Any:
 
 def make_runner(args: argparse.Namespace, store: Any) -> Any:
     """A JobRunner for the executor flags."""
-    from jobs.executors import make_executor
-    from jobs.runner import JobRunner
+    from lanechange.jobs.executors import make_executor
+    from lanechange.jobs.runner import JobRunner
 
     if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers must be >= 1, got {args.workers}")
@@ -128,7 +128,7 @@ def run_to_end(
     args: argparse.Namespace, store: Any, runner: Any, job_id: int, label: str | None = None
 ) -> dict[str, Any]:
     """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar (`label` names it)."""
-    from jobs.runner import TERMINAL, JobBusyError
+    from lanechange.jobs.runner import TERMINAL, JobBusyError
 
     job = store.get_job(job_id)
     desc = f"job {job_id}" if label is None else f"job {job_id} ({label})"
@@ -155,7 +155,7 @@ def run_to_end(
 def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
     """The --json object: job_id, status, episodes (rows stored), failed, ran, total, nodes (episodes this run
     finished per node: Ray node ids, or the host name) and the cells' aggregates."""
-    from jobs.aggregate import aggregate_job, cell_summary
+    from lanechange.jobs.aggregate import aggregate_job, cell_summary
 
     return {
         "job_id": job["id"],
@@ -176,8 +176,8 @@ def print_result(args: argparse.Namespace, store: Any, job: dict[str, Any]) -> i
     if args.json:
         print(json.dumps(obj))
     else:
-        from jobs.aggregate import aggregate_job
-        from jobs.report import summary_table
+        from lanechange.jobs.aggregate import aggregate_job
+        from lanechange.jobs.report import summary_table
 
         print(summary_table(aggregate_job(store, job["id"])))
         tail = f", {obj['failed']} raised" if obj["failed"] else ""

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from core.idm import max_safe_acc
-from core.jit import kernel
-from core.lanes import at_centre, occupies
-from core.params import (
+from lanechange.core.idm import max_safe_acc
+from lanechange.core.jit import kernel
+from lanechange.core.lanes import at_centre, occupies
+from lanechange.core.params import (
     BRAKE,
     COAST_KEEP,
     COAST_LEFT,

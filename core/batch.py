@@ -23,12 +23,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import get_num_threads, get_parallel_chunksize, prange, set_parallel_chunksize
 
-from core import params as P
-from core.entry import try_entry
-from core.jit import kernel, parallel_kernel
-from core.lanes import build_tables, table_shape
-from core.observation import likelihood
-from core.step import finish_step, step_core, step_physics
+from lanechange.core import params as P
+from lanechange.core.entry import try_entry
+from lanechange.core.jit import kernel, parallel_kernel
+from lanechange.core.lanes import build_tables, table_shape
+from lanechange.core.observation import likelihood
+from lanechange.core.step import finish_step, step_core, step_physics
 
 
 class SharedBatch(NamedTuple):

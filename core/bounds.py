@@ -89,7 +89,7 @@ def short_repr(value: Any) -> str:
 
 def check_planner(name: Any) -> str:
     """A planner name this build knows (core.planners.PLANNER_NAMES)."""
-    from core.planners import PLANNER_NAMES
+    from lanechange.core.planners import PLANNER_NAMES
 
     if name not in PLANNER_NAMES:
         raise ConfigError("planner", f"unknown planner {short_repr(name)}; choose from {', '.join(PLANNER_NAMES)}")

@@ -7,9 +7,9 @@ import math
 import numpy as np
 from scipy.special import ndtr
 
-from core import params as P
-from core.jit import kernel
-from core.settings import ModelSettings
+from lanechange.core import params as P
+from lanechange.core.jit import kernel
+from lanechange.core.settings import ModelSettings
 
 
 @kernel

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from core.copula import phi, theta_from_normals
-from core.idm import s_star
-from core.jit import kernel
-from core.lanes import occupies
-from core.params import (
+from lanechange.core.copula import phi, theta_from_normals
+from lanechange.core.idm import s_star
+from lanechange.core.jit import kernel
+from lanechange.core.lanes import occupies
+from lanechange.core.params import (
     A_MAX,
     B_COMF,
     ID,

@@ -7,16 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from core import params as P
-from core.bounds import check_episode
-from core.filters import Belief, make_belief
-from core.model import LaneChangeModel, StepResult
-from core.planners import Decision, PlannerSettings, make_planner
-from core.planners.registry import planning_settings
-from core.record import make_record
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.bounds import check_episode
+from lanechange.core.filters import Belief, make_belief
+from lanechange.core.model import LaneChangeModel, StepResult
+from lanechange.core.planners import Decision, PlannerSettings, make_planner
+from lanechange.core.planners.registry import planning_settings
+from lanechange.core.record import make_record
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """The freeway lane-change world as a Gymnasium environment, ``lanechange/Freeway-v0`` (SPEC §1–5).
 
-``import core.gym_env`` registers the id (Gymnasium 1.x no longer loads entry-point plugins, so the registration
-runs when this module is imported; ``gymnasium.make("core.gym_env:lanechange/Freeway-v0")`` imports it for you):
+``import lanechange`` registers the id (Gymnasium 1.x no longer loads entry-point plugins, so the package registers
+it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:Freeway-v0")`` imports it for you):
 
     env = gymnasium.make("lanechange/Freeway-v0", lam=1.0, rho=0.75, expansion=1.0, terminate_unsafe=False,
                          render_mode=None | "rgb_array", illegal_action="raise" | "brake", info_hidden=False)
@@ -37,14 +37,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from core import params as P
-from core.model import LaneChangeModel
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
-from core.state import State
-from core.topdown import render_rgb
+from lanechange import ENV_ID  # noqa: F401  (re-exported: the package registers it, lanechange/__init__.py)
+from lanechange.core import params as P
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.core.topdown import render_rgb
 
-ENV_ID = "lanechange/Freeway-v0"
 OBS_FIELDS = ("x", "y", "v", "ydot", "present")
 TERMINATED = ("lane", "distance", "brake", "speed")  # SPEC §5 terminal reasons that end the MDP
 TRUNCATED = ("steps",)  # the step cap: a time limit, not a state of the task
@@ -213,12 +213,3 @@ def core_true_state(info: dict[str, Any]) -> State:
     present = s.present
     s.theta[present] = np.asarray(info["theta"])[present]
     return s
-
-
-def register_envs() -> None:
-    """Register ``lanechange/Freeway-v0`` (idempotent). No TimeLimit: the SPEC's step cap is the world's own."""
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="core.gym_env:FreewayEnv", disable_env_checker=False)
-
-
-register_envs()

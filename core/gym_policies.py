@@ -24,15 +24,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from core.filters import Belief, make_belief
-from core.gym_env import ENV_ID, FreewayEnv, core_observation, core_true_state
-from core.model import LaneChangeModel
-from core.planners import Decision, PlannerSettings, make_planner
-from core.planners.registry import PLANNER_NAMES, planning_settings, variant
-from core.record import make_record
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core.filters import Belief, make_belief
+from lanechange.core.gym_env import ENV_ID, FreewayEnv, core_observation, core_true_state
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.planners import Decision, PlannerSettings, make_planner
+from lanechange.core.planners.registry import PLANNER_NAMES, planning_settings, variant
+from lanechange.core.record import make_record
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 Policy = Callable[[np.ndarray, dict[str, Any]], int]
 

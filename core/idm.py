@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from core.jit import kernel
+from lanechange.core.jit import kernel
 
 INF = math.inf
 

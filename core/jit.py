@@ -75,7 +75,7 @@ numba.config.CACHE_DIR = str(_DIR)
 FASTMATH = False
 
 KERNEL_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=FASTMATH)
-"""numba options of every kernel, and of the model overloads compiled into them (core.planners.models)."""
+"""numba options of every kernel, and of the model overloads compiled into them (lanechange.core.planners.models)."""
 
 
 def is_test_only(sig: tuple) -> bool:

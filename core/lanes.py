@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from core.jit import kernel
-from core.params import PRES, X, Y
+from lanechange.core.jit import kernel
+from lanechange.core.params import PRES, X, Y
 
 
 @kernel

@@ -6,13 +6,13 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from core import params as P
-from core.actions import heuristic_action, legal_actions
-from core.jit import kernel
-from core.scene import initial_state
-from core.settings import ModelSettings
-from core.state import State
-from core.step import step_core
+from lanechange.core import params as P
+from lanechange.core.actions import heuristic_action, legal_actions
+from lanechange.core.jit import kernel
+from lanechange.core.scene import initial_state
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.core.step import step_core
 
 
 class FreewayModel(NamedTuple):

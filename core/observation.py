@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core import params as P
-from core.jit import kernel
+from lanechange.core import params as P
+from lanechange.core.jit import kernel
 
 
 @kernel

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.jit import kernel
+from lanechange.core.jit import kernel
 
 # Behaviour parameter indices (SPEC §2 table order).
 V0, T_GAP, S0, A_MAX, B_COMF, POLITE, B_SAFE, A_THR = range(8)

@@ -26,7 +26,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from core.jit import kernel
+from lanechange.core.jit import kernel
 
 _MUL_HI = np.uint64(0x2360ED051FC65DA4)
 _MUL_LO = np.uint64(0x4385DF649FCCF645)
@@ -135,7 +135,7 @@ def kernel_state(rng: np.random.Generator) -> Iterator[np.ndarray]:
     """rng's state as a kernel state array; on leaving the block (normally), rng continues from where the kernels
     left it, as if it had drawn their numbers itself."""
     if not supports(rng):
-        raise TypeError(f"core.pcg64 continues numpy's PCG64 only, not {type(rng.bit_generator).__name__}")
+        raise TypeError(f"lanechange.core.pcg64 continues numpy's PCG64 only, not {type(rng.bit_generator).__name__}")
     d = rng.bit_generator.state
     s, inc = d["state"]["state"], d["state"]["inc"]
     st = np.array([s >> 64, s & _WORD, inc >> 64, inc & _WORD, d["has_uint32"], d["uinteger"]], dtype=np.uint64)

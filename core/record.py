@@ -18,7 +18,7 @@ class RecordField:
 
 
 EPISODE_RECORD: tuple[RecordField, ...] = (
-    RecordField("planner", str, "planner name (core.planners.PLANNER_NAMES)"),
+    RecordField("planner", str, "planner name (lanechange.core.planners.PLANNER_NAMES)"),
     RecordField("lam", float, "λ, the safety weight of the reward"),
     RecordField("rho", float, "world (simulation) correlation ρ_sim"),
     RecordField("plan_rho", float, "planning correlation ρ_plan"),

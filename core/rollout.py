@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from core import params as P
-from core.actions import heuristic_choice, legal_actions
-from core.jit import kernel
-from core.lanes import at_centre
-from core.step import draw_step_randoms, step_core
+from lanechange.core import params as P
+from lanechange.core.actions import heuristic_choice, legal_actions
+from lanechange.core.jit import kernel
+from lanechange.core.lanes import at_centre
+from lanechange.core.step import draw_step_randoms, step_core
 
 POLICY_HEURISTIC = 0
 POLICY_KEEP_LANE = 1

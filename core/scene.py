@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from core import params as P
-from core.jit import kernel
-from core.settings import ModelSettings
-from core.state import State
-from core.step import draw_step_randoms, step_core
+from lanechange.core import params as P
+from lanechange.core.jit import kernel
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.core.step import draw_step_randoms, step_core
 
 
 @kernel

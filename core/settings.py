@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from core import params as P
+from lanechange.core import params as P
 
 LC_FOLLOW_FACTOR = 1.5
 """SPEC §5: a lane-change start must leave each follower able to stop at 1.5 x the largest IDM a of Θ."""

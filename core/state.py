@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core import params as P
-from core.settings import ModelSettings
+from lanechange.core import params as P
+from lanechange.core.settings import ModelSettings
 
 
 @dataclass

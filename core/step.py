@@ -12,11 +12,11 @@ import math
 
 import numpy as np
 
-from core.entry import try_entry
-from core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
-from core.jit import kernel
-from core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
-from core.params import (
+from lanechange.core.entry import try_entry
+from lanechange.core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
+from lanechange.core.jit import kernel
+from lanechange.core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
+from lanechange.core.params import (
     A_MAX,
     A_THR,
     B_COMF,

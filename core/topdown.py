@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.copula import aggressiveness
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core.copula import aggressiveness
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 LANE_WIDTH = 4.0  # metres, drawing only (SPEC §1)
 CAR_WIDTH = 2.0

@@ -2,7 +2,7 @@
 
 Public API (imported lazily, so worker processes start without numba loaded)::
 
-    from jobs import JobSpec, Store, JobRunner, LocalExecutor, RayExecutor, aggregate_job
+    from lanechange.jobs import JobSpec, Store, JobRunner, LocalExecutor, RayExecutor, aggregate_job
 """
 
 from __future__ import annotations
@@ -11,26 +11,26 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "JobSpec": "jobs.spec",
-    "Cell": "jobs.spec",
-    "PRESETS": "jobs.spec",
-    "PAPER_PLANNERS": "jobs.spec",
-    "parse_spec": "jobs.spec",
-    "spec_error_message": "jobs.spec",
-    "Store": "jobs.store",
-    "StoreError": "jobs.store",
-    "Executor": "jobs.executors",
-    "LocalExecutor": "jobs.executors",
-    "RayExecutor": "jobs.executors",
-    "InlineExecutor": "jobs.executors",
-    "make_executor": "jobs.executors",
-    "JobRunner": "jobs.runner",
-    "JobProgress": "jobs.runner",
-    "JobBusyError": "jobs.runner",
-    "CellStats": "jobs.aggregate",
-    "aggregate_job": "jobs.aggregate",
-    "aggregate_records": "jobs.aggregate",
-    "write_report": "jobs.report",
+    "JobSpec": "lanechange.jobs.spec",
+    "Cell": "lanechange.jobs.spec",
+    "PRESETS": "lanechange.jobs.spec",
+    "PAPER_PLANNERS": "lanechange.jobs.spec",
+    "parse_spec": "lanechange.jobs.spec",
+    "spec_error_message": "lanechange.jobs.spec",
+    "Store": "lanechange.jobs.store",
+    "StoreError": "lanechange.jobs.store",
+    "Executor": "lanechange.jobs.executors",
+    "LocalExecutor": "lanechange.jobs.executors",
+    "RayExecutor": "lanechange.jobs.executors",
+    "InlineExecutor": "lanechange.jobs.executors",
+    "make_executor": "lanechange.jobs.executors",
+    "JobRunner": "lanechange.jobs.runner",
+    "JobProgress": "lanechange.jobs.runner",
+    "JobBusyError": "lanechange.jobs.runner",
+    "CellStats": "lanechange.jobs.aggregate",
+    "aggregate_job": "lanechange.jobs.aggregate",
+    "aggregate_records": "lanechange.jobs.aggregate",
+    "write_report": "lanechange.jobs.report",
 }
 
 __all__ = sorted(_EXPORTS)

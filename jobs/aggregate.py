@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from jobs.store import Store
+from lanechange.jobs.store import Store
 
 HOEFFDING_DELTA = 0.32  # 1 - 0.68
 

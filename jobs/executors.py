@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable
 from typing import Any
 
-from jobs.worker import EpisodeOutcome, EpisodeTask, init_worker, run_batch
+from lanechange.jobs.worker import EpisodeOutcome, EpisodeTask, init_worker, run_batch
 
 BatchResult = list[EpisodeOutcome] | BaseException
 """A finished batch: its outcomes, or the exception that lost the whole batch (a crashed worker)."""

@@ -21,9 +21,9 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
-from core.planners.registry import PLANNER_LABELS
-from jobs.aggregate import CellStats
-from jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec
+from lanechange.core.planners.registry import PLANNER_LABELS
+from lanechange.jobs.aggregate import CellStats
+from lanechange.jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec
 
 Z_PASS = 3.0
 """A point passes when its |z| is at most this (the issue's threshold: 3 combined standard errors)."""
@@ -49,7 +49,7 @@ planner table (core.planners.registry)."""
 @cache
 def load_reference() -> dict[str, Any]:
     """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners (package data)."""
-    text = resources.files("jobs").joinpath("paper_scenario2_brakes_per_km.json").read_text()
+    text = resources.files("lanechange.jobs").joinpath("paper_scenario2_brakes_per_km.json").read_text()
     return json.loads(text)
 
 

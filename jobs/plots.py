@@ -15,9 +15,9 @@ from typing import Any
 import matplotlib
 from matplotlib.figure import Figure
 
-from core.planners.registry import PLANNER_LABELS
-from jobs.aggregate import CellStats
-from jobs.fidelity import PAPER_SERIES, load_reference
+from lanechange.core.planners.registry import PLANNER_LABELS
+from lanechange.jobs.aggregate import CellStats
+from lanechange.jobs.fidelity import PAPER_SERIES, load_reference
 
 # Figures are built with the object-oriented API (no pyplot state), so threads may build them concurrently;
 # they are drawn by whatever backend savefig picks (Agg for PNG, the SVG backend for SVG).

@@ -75,7 +75,7 @@ def load_policy(name: str, iterations: int | None = None, depth: int | None = No
 
 def run_policy_config(config: dict[str, Any]) -> dict[str, Any]:
     """Run one episode of a policy cell (an EpisodeTask's config, jobs.spec.JobSpec.episode_config fields)."""
-    from core.gym_policies import run_policy_episode
+    from lanechange.core.gym_policies import run_policy_episode
 
     policy = load_policy(config["planner"], int(config["iterations"]), int(config["depth"]))
     return run_policy_episode(

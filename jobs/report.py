@@ -6,9 +6,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from jobs.aggregate import CellStats, aggregate_job, write_cells
-from jobs.plots import figures_for_job, planner_label, save_figure
-from jobs.store import Store
+from lanechange.jobs.aggregate import CellStats, aggregate_job, write_cells
+from lanechange.jobs.plots import figures_for_job, planner_label, save_figure
+from lanechange.jobs.store import Store
 
 
 def _pm(v: float | None, e: float | None, digits: int = 3) -> str:

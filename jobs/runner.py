@@ -25,11 +25,11 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from jobs.executors import Executor, make_executor
-from jobs.policy import is_policy
-from jobs.spec import Cell, JobSpec, known_planners, parse_spec
-from jobs.store import Store, new_owner
-from jobs.worker import EpisodeOutcome, EpisodeTask
+from lanechange.jobs.executors import Executor, make_executor
+from lanechange.jobs.policy import is_policy
+from lanechange.jobs.spec import Cell, JobSpec, known_planners, parse_spec
+from lanechange.jobs.store import Store, new_owner
+from lanechange.jobs.worker import EpisodeOutcome, EpisodeTask
 
 log = logging.getLogger(__name__)
 

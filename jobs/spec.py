@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from core.bounds import SEED_MAX, ConfigError, check_value, short_repr
-from jobs.policy import is_policy
+from lanechange.core.bounds import SEED_MAX, ConfigError, check_value, short_repr
+from lanechange.jobs.policy import is_policy
 
 if TYPE_CHECKING:
-    from core.episode import EpisodeConfig
+    from lanechange.core.episode import EpisodeConfig
 
 PAPER_PLANNERS: tuple[str, ...] = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
 STUDIES: tuple[str, ...] = ("pareto", "correlation", "correlation-robustness", "domain-robustness", "custom")
@@ -85,7 +85,7 @@ def known_planners(context: dict[str, Any] | None = None) -> tuple[str, ...]:
     """Planner names accepted now: core.planners.PLANNER_NAMES, read at validation time."""
     if context and context.get("known_planners") is not None:
         return tuple(context["known_planners"])
-    from core.planners import PLANNER_NAMES
+    from lanechange.core.planners import PLANNER_NAMES
 
     return tuple(PLANNER_NAMES)
 
@@ -128,7 +128,7 @@ GRID_FIELDS = {"lams": "lam", "rhos": "rho", "plan_rhos": "plan_rho", "expansion
 
 
 def _checked(name: str, field: str, value: Any) -> float | int:
-    """core.bounds.check_value, its error naming the spec field `name` (a ValueError for pydantic)."""
+    """lanechange.core.bounds.check_value, its error naming the spec field `name` (a ValueError for pydantic)."""
     try:
         return check_value(field, value)
     except ConfigError as exc:
@@ -256,7 +256,7 @@ class JobSpec(BaseModel):
 
     def episode_config(self, cell: Cell, episode: int) -> EpisodeConfig:
         """The closed-loop configuration of episode `episode` (0-based) of `cell`."""
-        from core.episode import EpisodeConfig
+        from lanechange.core.episode import EpisodeConfig
 
         return EpisodeConfig(
             planner=cell.planner,

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from core.record import EPISODE_RECORD, RECORD_KEYS
-from jobs.spec import JobSpec
+from lanechange.core.record import EPISODE_RECORD, RECORD_KEYS
+from lanechange.jobs.spec import JobSpec
 
 SCHEMA_VERSION = 2
 STATUSES = ("queued", "running", "done", "failed", "cancelled")

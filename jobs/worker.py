@@ -83,9 +83,9 @@ def _fault_seeds() -> set[int]:
 
 def run_task(task: EpisodeTask) -> EpisodeOutcome:
     """Run one episode; an exception becomes an outcome with its traceback."""
-    from core.episode import EpisodeConfig, run_episode
-    from jobs.policy import is_policy, run_policy_config
-    from jobs.store import validate_record
+    from lanechange.core.episode import EpisodeConfig, run_episode
+    from lanechange.jobs.policy import is_policy, run_policy_config
+    from lanechange.jobs.store import validate_record
 
     seed = int(task.config.get("seed", 0))
     t0, c0 = time.perf_counter(), time.process_time()

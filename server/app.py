@@ -1,6 +1,6 @@
 """The FastAPI app: routers, limits, error handlers, CORS, the static UI and the lifespan (store, runner, views).
 
-Run with ``lanechange serve`` or ``uvicorn --factory server.app:create_app``.
+Run with ``lanechange serve`` or ``uvicorn --factory lanechange.server.app:create_app``.
 """
 
 from __future__ import annotations
@@ -20,14 +20,14 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
-from server.episodes import router as episodes_router
-from server.limits import RequestGuard
-from server.meta import _version
-from server.meta import router as meta_router
-from server.registry import EpisodeRegistry
-from server.settings import ServerSettings
-from server.warmup import WarmUp
+from lanechange.server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
+from lanechange.server.episodes import router as episodes_router
+from lanechange.server.limits import RequestGuard
+from lanechange.server.meta import _version
+from lanechange.server.meta import router as meta_router
+from lanechange.server.registry import EpisodeRegistry
+from lanechange.server.settings import ServerSettings
+from lanechange.server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
 GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from core import params as P
-from core.copula import aggressiveness
-from core.filters import Belief
-from core.filters.belief import HISTOGRAM_PARAMS
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness
+from lanechange.core.filters import Belief
+from lanechange.core.filters.belief import HISTOGRAM_PARAMS
+from lanechange.core.state import State
 
 NO_BELIEF = "this planner keeps no belief"
 NOT_TRACKED = "no particles yet: the car just entered (its belief is the prior)"

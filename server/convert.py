@@ -8,13 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from core import params as P
-from core.copula import aggressiveness
-from core.episode import Episode, EpisodeConfig, StepRecord
-from core.filters import Belief
-from core.planners.tree import tree_to_json
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness
+from lanechange.core.episode import Episode, EpisodeConfig, StepRecord
+from lanechange.core.filters import Belief
+from lanechange.core.planners.tree import tree_to_json
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 
 def finite(x: Any) -> float | None:

@@ -13,14 +13,14 @@ import numpy as np
 from fastapi import APIRouter, Body, Depends, Query, Request, Response, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
 
-from core import params as P
-from core.bounds import ConfigError, check_planner
-from core.episode import Episode, EpisodeConfig
-from server import convert
-from server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
-from server.history import EpisodeHistory
-from server.registry import EpisodeRegistry, LiveEpisode
-from server.schemas import (
+from lanechange.core import params as P
+from lanechange.core.bounds import ConfigError, check_planner
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.server import convert
+from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
+from lanechange.server.history import EpisodeHistory
+from lanechange.server.registry import EpisodeRegistry, LiveEpisode
+from lanechange.server.schemas import (
     DEPTH_MAX,
     BeliefOut,
     DecisionOut,
@@ -30,8 +30,8 @@ from server.schemas import (
     StepRequest,
     StepsOut,
 )
-from server.security import API_KEY_HEADER, key_ok, require_api_key
-from server.settings import ServerSettings
+from lanechange.server.security import API_KEY_HEADER, key_ok, require_api_key
+from lanechange.server.settings import ServerSettings
 
 log = logging.getLogger("lanechange.server")
 router = APIRouter(prefix="/api/episodes", tags=["episodes"], responses=ERROR_RESPONSES)

@@ -10,7 +10,7 @@ from fastapi.exceptions import RequestValidationError, WebSocketRequestValidatio
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from server.schemas import ErrorOut
+from lanechange.server.schemas import ErrorOut
 
 log = logging.getLogger("lanechange.server")
 
@@ -66,7 +66,7 @@ def bad_field(field: str, message: str) -> ApiError:
 
 def echo(text: str) -> str:
     """A client-supplied string for a message: its repr, cut short with its length said (core.bounds.short_repr)."""
-    from core.bounds import short_repr
+    from lanechange.core.bounds import short_repr
 
     return short_repr(text)
 

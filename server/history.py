@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from core.episode import Episode
-from core.state import State
-from server import convert
-from server.belief_params import car_parameters
-from server.views.scene import DEFAULT_PARTICLES_PER_CAR, ParticleSet, Scene, belief_particles, build_scene
+from lanechange.core.episode import Episode
+from lanechange.core.state import State
+from lanechange.server import convert
+from lanechange.server.belief_params import car_parameters
+from lanechange.server.views.scene import DEFAULT_PARTICLES_PER_CAR, ParticleSet, Scene, belief_particles, build_scene
 
 BELIEF_BINS = 20  # the histogram bins a step's belief summary keeps (the inspector's default)
 SCENE_SEGMENTS = 12_000  # tree and rollout segments of a kept full scene

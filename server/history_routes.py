@@ -13,12 +13,12 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from pydantic import Field
 
-from core import params as P
-from core.planners.tree import KIND_ACTION
-from server.errors import ERROR_RESPONSES, ApiError
-from server.registry import LiveEpisode
-from server.schemas import BeliefOut, DecisionSummaryOut, Out
-from server.views.scene_road import lane_to_m
+from lanechange.core import params as P
+from lanechange.core.planners.tree import KIND_ACTION
+from lanechange.server.errors import ERROR_RESPONSES, ApiError
+from lanechange.server.registry import LiveEpisode
+from lanechange.server.schemas import BeliefOut, DecisionSummaryOut, Out
+from lanechange.server.views.scene_road import lane_to_m
 
 router = APIRouter(prefix="/api/episodes", tags=["history"], responses=ERROR_RESPONSES)
 STEP = Path(ge=0, le=10**6, description="the step (0: the initial scene; k: after k steps)")

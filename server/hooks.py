@@ -1,6 +1,6 @@
 """Extension points for the live views (viser, rerun recordings): an optional module the app picks up by name.
 
-The module named by ``ServerSettings.views_module`` (default ``server.views``), when importable, may define
+The module named by ``ServerSettings.views_module`` (default ``lanechange.server.views``), when importable, may define
 
 - ``router``: a FastAPI ``APIRouter`` included in the app (e.g. ``GET /api/episodes/{id}/recording.rrd``; reach live
   episodes through ``request.app.state.episodes.get(id)`` and hold ``live.lock`` while reading them);

@@ -14,9 +14,9 @@ from fastapi import APIRouter, Path, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import Field
 
-from server.errors import ERROR_RESPONSES, not_found
-from server.job_routes import MUTATING, _clean, _get_job, _progress, _store, job_out
-from server.schemas import JobOut, Out, Strict
+from lanechange.server.errors import ERROR_RESPONSES, not_found
+from lanechange.server.job_routes import MUTATING, _clean, _get_job, _progress, _store, job_out
+from lanechange.server.schemas import JobOut, Out, Strict
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=ERROR_RESPONSES)
 CELL = Path(ge=0, le=10**9, description="cell index (GET /api/jobs/{id}/cells)")
@@ -102,7 +102,7 @@ async def get_job_episode_recording(
     """The rerun recording of a stored job episode, replayed from its configuration (404 until it has run); cached,
     capped and keyed like every recording (server.views.recording_response).  The store keeps only the mean and
     maximum planning time of a job episode, so its recording shows the replay's per-step times."""
-    from server.views import recording_response
+    from lanechange.server.views import recording_response
 
     job, config, row = await _episode(request, job_id, cell, episode)
     if row is None:

@@ -22,11 +22,11 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 from pydantic import ValidationError
 
-from server import plots
-from server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
-from server.schemas import CellsOut, EpisodeRowsOut, JobCreate, JobErrorsOut, JobListOut, JobOut, PlotListOut
-from server.security import require_api_key
-from server.settings import ServerSettings
+from lanechange.server import plots
+from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
+from lanechange.server.schemas import CellsOut, EpisodeRowsOut, JobCreate, JobErrorsOut, JobListOut, JobOut, PlotListOut
+from lanechange.server.security import require_api_key
+from lanechange.server.settings import ServerSettings
 
 log = logging.getLogger("lanechange.server")
 
@@ -60,8 +60,8 @@ CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"application/
 # ---------------------------------------------------------------------------------------------------------- lifespan
 def start_jobs(app: FastAPI, settings: ServerSettings) -> None:
     """Open the store (created on first use), re-queue interrupted jobs and start the runner thread."""
-    from jobs.runner import JobRunner
-    from jobs.store import Store
+    from lanechange.jobs.runner import JobRunner
+    from lanechange.jobs.store import Store
 
     store = Store(settings.db_path)
     runner = JobRunner(store, backend=settings.job_backend, workers=settings.workers, ray_address=settings.ray_address)
@@ -200,7 +200,7 @@ def _clean(v: Any) -> Any:
 async def submit_job(body: JobCreate, request: Request, response: Response) -> dict:
     """Queue a sweep; an identical spec with an unfinished job resumes that job instead (200, resumed: true), and
     one whose job finished returns that job (200, existing: true) unless `force` is set."""
-    from jobs.spec import JobSpec, parse_spec
+    from lanechange.jobs.spec import JobSpec, parse_spec
 
     s = request.app.state.settings
     data = body.model_dump(exclude_none=True, exclude={"force"})
@@ -294,7 +294,7 @@ async def get_cells(job_id: str, request: Request, format: Literal["json", "csv"
 
     `hard_brakes_per_km` is the paper's mean of the episodes' rates 1000 * hard_brakes / distance (m);
     `hard_brakes_per_km_total` is the ratio of totals (all hard brakes / all km driven)."""
-    from jobs.aggregate import aggregate_job, cells_to_csv
+    from lanechange.jobs.aggregate import aggregate_job, cells_to_csv
 
     job = await _get_job(request, job_id)
     cells = await run_in_threadpool(aggregate_job, _store(request), int(job["id"]))
@@ -323,7 +323,7 @@ async def get_episodes(
 ) -> Any:
     """Stored episode rows with every SPEC §8 field (JSON pages, or the whole table as CSV), filtered and sorted;
     `total` counts the rows that match the filters."""
-    from jobs.store import RECORD_KEYS
+    from lanechange.jobs.store import RECORD_KEYS
 
     job = await _get_job(request, job_id)
     store = _store(request)

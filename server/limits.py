@@ -19,7 +19,7 @@ Scope = dict[str, Any]
 
 class BodyTooLarge(HTTPException):
     """A chunked body grew past the limit while the app read it: an HTTP 413 (an HTTPException, so FastAPI's body
-    parsing passes it on instead of turning it into a 400; server.errors gives it the ErrorOut shape)."""
+    parsing passes it on instead of turning it into a 400; lanechange.server.errors gives it the ErrorOut shape)."""
 
     def __init__(self, limit: int) -> None:
         super().__init__(413, f"the body is larger than {limit} bytes, the maximum on this server")

@@ -8,8 +8,8 @@ from importlib import metadata
 
 from fastapi import APIRouter, Request
 
-from core import params as P
-from server.schemas import HealthOut, PlannersOut, PresetsOut, ScenariosOut
+from lanechange.core import params as P
+from lanechange.server.schemas import HealthOut, PlannersOut, PresetsOut, ScenariosOut
 
 router = APIRouter()
 
@@ -63,8 +63,8 @@ async def health(request: Request) -> dict:
 @router.get("/api/planners", response_model=PlannersOut, tags=["meta"], operation_id="listPlanners")
 async def planners(request: Request) -> dict:
     """Planner names, descriptions, default search settings and the service's limits."""
-    from core import planners as core_planners
-    from core.planners.registry import VARIANTS
+    from lanechange.core import planners as core_planners
+    from lanechange.core.planners.registry import VARIANTS
 
     s = request.app.state.settings
     defaults = asdict(core_planners.PlannerSettings())
@@ -116,7 +116,7 @@ async def scenarios() -> dict:
 @router.get("/api/presets", response_model=PresetsOut, tags=["meta"], operation_id="listPresets")
 async def presets() -> dict:
     """The study presets (jobs.spec.PRESETS, their one home) and the defaults of a job's other fields."""
-    from jobs.spec import PRESETS, JobSpec
+    from lanechange.jobs.spec import PRESETS, JobSpec
 
     defaults = {k: int(JobSpec.model_fields[k].default) for k in ("episodes", "seed", "iterations", "depth")}
     return {"presets": [{"study": k, **v} for k, v in PRESETS.items()], "defaults": defaults}

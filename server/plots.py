@@ -25,8 +25,8 @@ class _Plot:
 
 def _figures(store: Any, job: dict[str, Any]) -> dict[str, _Plot]:
     """The job's figures by stem (built once per job version); call with _LOCK held."""
-    from jobs.aggregate import aggregate_job
-    from jobs.plots import figures_for_job
+    from lanechange.jobs.aggregate import aggregate_job
+    from lanechange.jobs.plots import figures_for_job
 
     key = (int(job["id"]), float(job.get("updated_at") or 0.0))
     plots = _CACHE.get(key)

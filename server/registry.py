@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from core.episode import Episode
-from server.errors import not_found
+from lanechange.core.episode import Episode
+from lanechange.server.errors import not_found
 
 SIZE_DEPTH = 8
 """How deep episode_nbytes follows attributes (Episode -> decision -> tree dict -> arrays is four levels)."""

@@ -6,8 +6,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from core.bounds import EPISODE_BOUNDS
-from core.record import EPISODE_RECORD
+from lanechange.core.bounds import EPISODE_BOUNDS
+from lanechange.core.record import EPISODE_RECORD
 
 # Static schema bounds come from the one range definition (core.bounds); the configurable (usually tighter) limits
 # of ServerSettings are checked per request.

@@ -7,7 +7,7 @@ import hmac
 from fastapi import Request, Security
 from fastapi.security import APIKeyHeader
 
-from server.errors import ApiError
+from lanechange.server.errors import ApiError
 
 API_KEY_HEADER = "X-API-Key"
 _header = APIKeyHeader(

@@ -29,7 +29,9 @@ class ServerSettings:
     start_jobs: bool = True  # start the job runner in the lifespan
     start_views: bool = True  # start the optional viser / recording views in the lifespan
     warm_up: bool = True  # compile / load the numba kernels in the background at start-up (server.warmup)
-    views_module: str = "server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
+    views_module: str = (
+        "lanechange.server.views"  # optional module with `router` and `start(app, settings)` (server.hooks)
+    )
     # Limits.
     max_live_episodes: int = 64  # least recently used episodes are evicted beyond this
     max_episode_mb: int = 1024  # memory of all live episodes (arrays: trees, rollouts, beliefs); LRU evicted beyond
@@ -57,7 +59,7 @@ class ServerSettings:
 
     def __post_init__(self) -> None:
         """A service may cap the search budget below core.bounds, never above it (one limit per field)."""
-        from core.bounds import EPISODE_BOUNDS
+        from lanechange.core.bounds import EPISODE_BOUNDS
 
         for name, field in (("max_iterations", "iterations"), ("max_depth", "depth")):
             b = EPISODE_BOUNDS[field]

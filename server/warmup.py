@@ -2,7 +2,7 @@
 kernel the planners, filters and simulator use, so no user request waits for compilation and no planning time
 counts it (SPEC §8's mean / max planning time per decision are the planner's, not the compiler's).
 
-``make install`` runs ``python -m server.warmup`` once per machine (the cache is per CPU, LIBRARY-NOTES);
+``make install`` runs ``python -m lanechange.server.warmup`` once per machine (the cache is per CPU, LIBRARY-NOTES);
 ``lanechange serve`` runs :class:`WarmUp` in a background thread at start-up, ``GET /health`` reports ``warming``
 until it is done, and an episode step waits for it (``WarmUp.wait``) instead of compiling inside its plan time.
 """
@@ -22,8 +22,8 @@ WARM_DEPTH = 3
 
 def warm(planners: tuple[str, ...] | None = None) -> float:
     """Run one step of a tiny episode with each planner (all by default); returns the seconds it took."""
-    from core.episode import Episode, EpisodeConfig
-    from core.planners import PLANNER_NAMES
+    from lanechange.core.episode import Episode, EpisodeConfig
+    from lanechange.core.planners import PLANNER_NAMES
 
     t0 = time.perf_counter()
     for name in planners or tuple(PLANNER_NAMES):
@@ -74,7 +74,7 @@ class WarmUp:
 
 
 def main() -> int:
-    """`python -m server.warmup`: warm the on-disk numba cache of this machine and say how long it took."""
+    """`python -m lanechange.server.warmup`: warm the on-disk numba cache of this machine and say how long it took."""
     print(f"numba kernels warm ({warm():.1f} s)", file=sys.stderr)
     return 0
 

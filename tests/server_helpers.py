@@ -15,7 +15,7 @@ from pathlib import Path
 
 import httpx
 
-from server.settings import ServerSettings
+from lanechange.server.settings import ServerSettings
 
 REPO = Path(__file__).resolve().parents[1]
 FAST = {"iterations": 20, "depth": 10}  # a tiny search budget for tests

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from core import params as P
-from core.settings import ModelSettings
-from core.state import State
-from core.step import step_core
+from lanechange.core import params as P
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.core.step import step_core
 
 
 def make_state(settings: ModelSettings, cars: list[dict], ego: dict | None = None) -> State:
@@ -85,7 +85,7 @@ def overlapping_pairs(st: State, l_car: float = 4.0, width_lanes: float = 0.5) -
 
 def random_scene(settings: ModelSettings, rng: np.random.Generator) -> State:
     """A random, not necessarily calm, scene: up to N_max cars (some mid-change) with no two boxes touching."""
-    from core.copula import sample_theta
+    from lanechange.core.copula import sample_theta
 
     n = int(rng.integers(1, settings.n_max + 1))
     ego_y = float(rng.integers(1, settings.n_lanes + 1))

@@ -1,4 +1,4 @@
-"""The short form of `python -m bench.abuse` (issue 10): the probes replayed against a live loopback server find no
+"""The short form of `bench.abuse` (issue 10): the probes replayed against a live loopback server find no
 5xx, no error body without the ErrorOut shape, no bad key accepted, no WebSocket violation and no leaked socket."""
 
 from __future__ import annotations
@@ -12,7 +12,11 @@ from server_helpers import REPO
 
 def test_quick_abuse_run_is_clean():
     proc = subprocess.run(
-        [sys.executable, "-m", "bench.abuse", "--quick"], cwd=REPO, capture_output=True, text=True, timeout=1200
+        [sys.executable, "-m", "lanechange.bench.abuse", "--quick"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=1200,
     )
     lines = proc.stdout.strip().splitlines()
     assert lines, f"no summary (exit {proc.returncode}): {proc.stderr[-3000:]}"

@@ -10,9 +10,9 @@ from dataclasses import fields
 
 import pytest
 
-from core.planners.registry import PLANNER_LABELS, variant
-from jobs.aggregate import CellStats
-from jobs.fidelity import (
+from lanechange.core.planners.registry import PLANNER_LABELS, variant
+from lanechange.jobs.aggregate import CellStats
+from lanechange.jobs.fidelity import (
     PAPER_SERIES,
     POINT_SETS,
     Z_PASS,
@@ -24,9 +24,9 @@ from jobs.fidelity import (
     verdict,
     z_score,
 )
-from jobs.plots import planner_label
-from jobs.spec import PAPER_PLANNERS
-from jobs.store import Store
+from lanechange.jobs.plots import planner_label
+from lanechange.jobs.spec import PAPER_PLANNERS
+from lanechange.jobs.store import Store
 
 
 def cell(planner: str = "qmdp", lam: float = 1.0, n: int = 300, **values: float | None) -> CellStats:
@@ -115,7 +115,7 @@ def test_point_sets_are_jobs_per_lambda_and_quick_is_part_of_scenario2():
 
 def lanechange(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, timeout=600, check=False
+        [sys.executable, "-m", "lanechange.cli.main", *args], capture_output=True, text=True, timeout=600, check=False
     )
 
 

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step
 
-from core import params as P
-from core.batch import step_particles, step_shared
-from core.copula import aggressiveness
-from core.filters import AggressivenessBelief, FilterSettings, JointBelief, make_belief
-from core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
-from core.filters.kernels import resample_cars, resample_cars_parallel
-from core.model import LaneChangeModel
-from core.observation import car_likelihood
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
+from lanechange.core import params as P
+from lanechange.core.batch import step_particles, step_shared
+from lanechange.core.copula import aggressiveness
+from lanechange.core.filters import AggressivenessBelief, FilterSettings, JointBelief, make_belief
+from lanechange.core.filters.belief import AGGRESSIVENESS, HISTOGRAM_PARAMS, JOINT
+from lanechange.core.filters.kernels import resample_cars, resample_cars_parallel
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.observation import car_likelihood
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
 
 
 def busy_state(seed: int = 5, rho: float = 0.0):

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.episode import Episode, EpisodeConfig
+from lanechange.core.episode import Episode, EpisodeConfig
 
 GOLDEN = Path(__file__).with_name("data") / "golden_episodes.json"
 TIMING_KEYS = ("mean_plan_ms", "max_plan_ms")

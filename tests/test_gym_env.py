@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from cli.simulate import simulate
-from core import params as P
-from core.episode import Episode, EpisodeConfig
-from core.gym_env import ENV_ID, TERMINATED, TRUNCATED, FreewayEnv, core_observation, core_true_state
-from core.gym_policies import PlannerPolicy, heuristic, random_legal, run_policy_episode
-from core.model import LaneChangeModel
-from core.record import RECORD_KEYS
-from core.settings import ModelSettings
-from core.topdown import EGO_COLOR, PIXELS_PER_M, frame_shape, render_rgb
+from lanechange.cli.simulate import simulate
+from lanechange.core import params as P
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.gym_env import ENV_ID, TERMINATED, TRUNCATED, FreewayEnv, core_observation, core_true_state
+from lanechange.core.gym_policies import PlannerPolicy, heuristic, random_legal, run_policy_episode
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.record import RECORD_KEYS
+from lanechange.core.settings import ModelSettings
+from lanechange.core.topdown import EGO_COLOR, PIXELS_PER_M, frame_shape, render_rgb
 
 SEEDS = range(5)
 
@@ -38,7 +38,7 @@ def test_check_env_passes(info_hidden: bool) -> None:
 
 
 def test_module_qualified_id_registers_on_make() -> None:
-    env = gym.make(f"core.gym_env:{ENV_ID}")
+    env = gym.make("lanechange:Freeway-v0")
     assert isinstance(env.unwrapped, FreewayEnv)
 
 
@@ -173,8 +173,8 @@ def test_render_rgb_array_draws_the_scene() -> None:
 
 def test_render_colours_are_the_views_scene() -> None:
     """The views draw with core.topdown's colours and road geometry (one home; core may not import server)."""
-    import core.topdown as top
-    from server.views import scene_colors, scene_road
+    import lanechange.core.topdown as top
+    from lanechange.server.views import scene_colors, scene_road
 
     for name in ("EGO_COLOR", "TIMID_COLOR", "AGGRESSIVE_COLOR", "UNKNOWN_COLOR", "agg_colors"):
         assert getattr(top, name) is getattr(scene_colors, name), name

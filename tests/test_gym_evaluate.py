@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from cli.main import main
-from core import params as P
-from core.gym_policies import run_policy_episode
-from jobs.policy import PolicyError, load_policy
-from jobs.spec import parse_spec
-from jobs.store import Store
+from lanechange.cli.main import main
+from lanechange.core import params as P
+from lanechange.core.gym_policies import run_policy_episode
+from lanechange.jobs.policy import PolicyError, load_policy
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import Store
 
 KEEP = 4  # acc 0, keep lane
 MODULE = Path(__file__).stem  # pytest puts tests/ on sys.path; spawned workers inherit it
@@ -93,7 +93,9 @@ def test_evaluate_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 def test_heuristic_policy_rows_equal_the_heuristic_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     db = tmp_path / "jobs.sqlite"
     grid = ["--lams", "1,4", "--rhos", "0.75", "--episodes", "4", "--seed", "7", "--workers", "1", "--db", str(db)]
-    ev = run_json(capsys, ["evaluate", "--policy", "core.gym_policies:heuristic", *grid, "--json", "--quiet"])
+    ev = run_json(
+        capsys, ["evaluate", "--policy", "lanechange.core.gym_policies:heuristic", *grid, "--json", "--quiet"]
+    )
     sw = run_json(capsys, ["sweep", "--planners", "heuristic", *grid, "--json", "--quiet"])
     a, b = rows(db, ev["job_id"]), rows(db, sw["job_id"])
     assert len(a) == len(b) == 8
@@ -109,12 +111,12 @@ def test_heuristic_policy_rows_equal_the_heuristic_sweep(tmp_path: Path, capsys:
         == 0
     )
     summary = (out / "summary.md").read_text()
-    assert "policy:core.gym_policies:heuristic" in summary and "| Heuristic |" in summary
+    assert "policy:lanechange.core.gym_policies:heuristic" in summary and "| Heuristic |" in summary
     assert list(out.glob("pareto_unsafe_*.svg"))  # two λ: the Pareto front, the policy and the planner on it
 
 
 def test_planner_policy_gets_the_jobs_budget() -> None:
-    policy = load_policy("core.gym_policies:pomcpow", iterations=25, depth=5)
+    policy = load_policy("lanechange.core.gym_policies:pomcpow", iterations=25, depth=5)
     assert policy.settings.iterations == 25 and policy.settings.depth == 5
 
 
@@ -136,7 +138,9 @@ def test_bad_references_fail_in_one_line(ref: str, message: str, capsys: pytest.
 
 
 def test_bad_grid_names_the_field(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["evaluate", "--policy", "core.gym_policies:heuristic", "--rhos", "2", "--db", "x.sqlite"]) == 2
+    assert (
+        main(["evaluate", "--policy", "lanechange.core.gym_policies:heuristic", "--rhos", "2", "--db", "x.sqlite"]) == 2
+    )
     assert "rhos" in capsys.readouterr().err
 
 
@@ -176,7 +180,7 @@ def test_the_service_answers_422_for_a_policy_name(tmp_path: Path) -> None:
     from fastapi.testclient import TestClient
     from server_helpers import make_settings
 
-    from server.app import create_app
+    from lanechange.server.app import create_app
 
     with TestClient(create_app(make_settings(tmp_path))) as client:
         r = client.post("/api/jobs", json={"planners": [f"policy:{MODULE}:keep_or_brake"], "episodes": 1})

@@ -12,13 +12,13 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import REPO, make_settings
 
-from core.bounds import EPISODE_BOUNDS, ConfigError, check_value
-from core.episode import EpisodeConfig, run_episode
-from jobs.runner import JobRunner
-from jobs.spec import parse_spec
-from jobs.store import RecordError, Store, validate_record
-from jobs.worker import EpisodeTask, run_task
-from server.app import create_app
+from lanechange.core.bounds import EPISODE_BOUNDS, ConfigError, check_value
+from lanechange.core.episode import EpisodeConfig, run_episode
+from lanechange.jobs.runner import JobRunner
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import RecordError, Store, validate_record
+from lanechange.jobs.worker import EpisodeTask, run_task
+from lanechange.server.app import create_app
 
 ABSURD = {
     "lam": 1e308,

@@ -8,9 +8,9 @@ import json
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
 
-from core.episode import Episode, EpisodeConfig
-from server.app import create_app
-from server.registry import episode_nbytes
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.server.app import create_app
+from lanechange.server.registry import episode_nbytes
 
 HEAVY = {"planner": "pomcpow", "settings": {"iterations": 1000, "depth": 40, "collect_rollouts": True}}
 

@@ -7,7 +7,7 @@ import socket
 import pytest
 from server_helpers import LiveServer, free_port
 
-from server.ports import port_free
+from lanechange.server.ports import port_free
 
 
 def time_wait_port() -> int:

@@ -10,8 +10,8 @@ import sys
 import pytest
 from server_helpers import REPO
 
-from jobs.spec import parse_spec
-from jobs.store import Store, StoreError, quick_check
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import Store, StoreError, quick_check
 
 
 def digest(path) -> str:

@@ -8,13 +8,13 @@ import time
 import pytest
 from server_helpers import free_port
 
-from core.episode import EpisodeConfig
+from lanechange.core.episode import EpisodeConfig
 
 viser = pytest.importorskip("viser")
 msgpack = pytest.importorskip("msgspec.msgpack")
 from websockets.sync.client import connect  # noqa: E402
 
-from server.views.viser_view import ViserView  # noqa: E402
+from lanechange.server.views.viser_view import ViserView  # noqa: E402
 
 KEY = "viser-key"
 

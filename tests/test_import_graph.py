@@ -12,8 +12,8 @@ import json
 import subprocess
 import sys
 
-PRODUCTION_PACKAGES = ("core", "jobs", "server", "cli")
-ORACLES = "core.testing"
+PRODUCTION_PACKAGES = ("lanechange.core", "lanechange.jobs", "lanechange.server", "lanechange.cli")
+ORACLES = "lanechange.core.testing"
 
 # Run in a fresh interpreter: walk the packages' folders with pkgutil.iter_modules (pkgutil.walk_packages would
 # import core.testing itself to look inside it), import every module found, report what was walked and loaded.
@@ -50,14 +50,24 @@ def _import_all(packages: tuple[str, ...]) -> tuple[list[str], set[str]]:
 def test_production_never_imports_the_oracles() -> None:
     walked, loaded = _import_all(PRODUCTION_PACKAGES)
     # The walk reached the modules the CLI and the server load lazily, not only the entry points.
-    assert {"core.episode", "jobs.runner", "server.app", "server.views.scene", "cli.main", "cli.simulate"} <= set(
-        walked
-    )
+    assert {
+        "lanechange.core.episode",
+        "lanechange.jobs.runner",
+        "lanechange.server.app",
+        "lanechange.server.views.scene",
+        "lanechange.cli.main",
+        "lanechange.cli.simulate",
+    } <= set(walked)
     assert not [m for m in walked if m.startswith(ORACLES)]
     assert not {m for m in loaded if m == ORACLES or m.startswith(ORACLES + ".")}
 
 
 def test_core_imports_no_outer_layer() -> None:
-    walked, loaded = _import_all(("core",))
-    assert {"core.episode", "core.batch", "core.planners.pomcpow", "core.filters.belief"} <= set(walked)
-    assert not {m for m in loaded if m.split(".")[0] in ("jobs", "server", "cli")}
+    walked, loaded = _import_all(("lanechange.core",))
+    assert {
+        "lanechange.core.episode",
+        "lanechange.core.batch",
+        "lanechange.core.planners.pomcpow",
+        "lanechange.core.filters.belief",
+    } <= set(walked)
+    assert not {m for m in loaded if m.split(".")[:2] in (["lanechange", p] for p in ("jobs", "server", "cli"))}

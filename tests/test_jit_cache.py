@@ -6,7 +6,7 @@ import os
 import time
 from pathlib import Path
 
-from core import jit
+from lanechange.core import jit
 
 
 def test_cache_dir_is_keyed_by_core_sources(monkeypatch, tmp_path: Path) -> None:
@@ -44,13 +44,13 @@ def test_cache_key_leaves_out_the_oracles(monkeypatch, tmp_path: Path) -> None:
 _EPISODES = """
 import json, sys
 import numpy as np
-from core.episode import EpisodeConfig, run_episode
-from core.planners.dpw import dpw_search
-from core.planners.pomcpow_kernel import pomcpow_search
+from lanechange.core.episode import EpisodeConfig, run_episode
+from lanechange.core.planners.dpw import dpw_search
+from lanechange.core.planners.pomcpow_kernel import pomcpow_search
 TIMING = {"mean_plan_ms", "max_plan_ms", "elapsed_s"}
 if sys.argv[1] == "with-toys":  # a test process: the chain MDP is solved with the same search kernel
-    from core.planners import PlannerSettings, make_planner
-    from core.testing.toy import ChainMDP
+    from lanechange.core.planners import PlannerSettings, make_planner
+    from lanechange.core.testing.toy import ChainMDP
     chain = ChainMDP()
     rng = np.random.default_rng(0)
     make_planner("omniscient", chain, PlannerSettings(iterations=10, depth=2)).plan(chain.initial_state(rng), None, rng)
@@ -64,7 +64,7 @@ print(json.dumps({
     "episodes": out,
     "hits": sum(sum(d.stats.cache_hits.values()) for d in searches),
     "misses": sum(sum(d.stats.cache_misses.values()) for d in searches),
-    "testing": sorted(m for m in sys.modules if m.startswith("core.testing")),
+    "testing": sorted(m for m in sys.modules if m.startswith("lanechange.core.testing")),
 }))
 """
 
@@ -99,8 +99,8 @@ def test_only_test_types_stay_out_of_the_cache() -> None:
     """is_test_only tells a signature on a core/testing model type from a production one."""
     from numba import typeof
 
-    from core.model import FreewayModel
-    from core.testing.toy import ChainModel, TigerModel
+    from lanechange.core.model import FreewayModel
+    from lanechange.core.testing.toy import ChainModel, TigerModel
 
     assert not jit.is_test_only((typeof(FreewayModel(True)), typeof(1.0)))
     assert jit.is_test_only((typeof(ChainModel()), typeof(1.0)))

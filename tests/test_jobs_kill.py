@@ -10,8 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from cli.main import main
-from jobs.store import Store
+from lanechange.cli.main import main
+from lanechange.jobs.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 GRID = ["--planners", "heuristic", "--lams", "1,2", "--rhos", "0,1", "--seed", "5"]
@@ -19,7 +19,7 @@ GRID = ["--planners", "heuristic", "--lams", "1,2", "--rhos", "0,1", "--seed", "
 
 def sweep(db: Path, episodes: int) -> subprocess.Popen:
     """`lanechange sweep` in its own process group (so the test can kill everything it started)."""
-    cmd = [sys.executable, "-m", "cli.main", "sweep", *GRID, "--episodes", str(episodes), "--workers", "2"]
+    cmd = [sys.executable, "-m", "lanechange.cli.main", "sweep", *GRID, "--episodes", str(episodes), "--workers", "2"]
     cmd += ["--db", str(db), "--json", "--quiet"]
     return subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True

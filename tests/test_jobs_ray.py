@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from jobs.executors import LocalExecutor, RayExecutor
-from jobs.runner import JobRunner
-from jobs.spec import parse_spec
-from jobs.store import RECORD_KEYS, Store
+from lanechange.jobs.executors import LocalExecutor, RayExecutor
+from lanechange.jobs.runner import JobRunner
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import RECORD_KEYS, Store
 
 ray = pytest.importorskip("ray")
 

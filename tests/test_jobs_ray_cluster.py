@@ -26,10 +26,10 @@ from pathlib import Path
 
 import pytest
 
-from jobs.executors import InlineExecutor
-from jobs.runner import JobRunner
-from jobs.spec import parse_spec
-from jobs.store import RECORD_KEYS, Store
+from lanechange.jobs.executors import InlineExecutor
+from lanechange.jobs.runner import JobRunner
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import RECORD_KEYS, Store
 
 ray = pytest.importorskip("ray")
 psutil = pytest.importorskip("psutil")

@@ -9,8 +9,8 @@ import re
 
 import pytest
 
-from cli.main import main
-from jobs.aggregate import (
+from lanechange.cli.main import main
+from lanechange.jobs.aggregate import (
     CELL_COLUMNS,
     CellStats,
     aggregate_job,
@@ -20,7 +20,7 @@ from jobs.aggregate import (
     hoeffding_radius,
     mean_se,
 )
-from jobs.plots import (
+from lanechange.jobs.plots import (
     correlation_figure,
     correlation_robustness_figure,
     curve_gids,
@@ -29,8 +29,8 @@ from jobs.plots import (
     pareto_figure,
     save_figure,
 )
-from jobs.spec import parse_spec
-from jobs.store import Store
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import Store
 
 
 def rec(success: bool, unsafe: bool, hb: int, dist: float, **kw) -> dict:

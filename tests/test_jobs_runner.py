@@ -7,12 +7,12 @@ import time
 
 import pytest
 
-from core.episode import run_episode
-from jobs.executors import InlineExecutor, LocalExecutor
-from jobs.runner import JobRunner
-from jobs.spec import parse_spec
-from jobs.store import RECORD_KEYS, Store
-from jobs.worker import FAULT_SEEDS_ENV, worker_info
+from lanechange.core.episode import run_episode
+from lanechange.jobs.executors import InlineExecutor, LocalExecutor
+from lanechange.jobs.runner import JobRunner
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import RECORD_KEYS, Store
+from lanechange.jobs.worker import FAULT_SEEDS_ENV, worker_info
 
 TINY = {"planners": ["heuristic"], "lams": [1.0, 2.0], "rhos": [0.0, 1.0], "episodes": 5, "seed": 11}
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from pydantic import ValidationError
 
-from cli.main import main
-from jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec, spec_error_message
+from lanechange.cli.main import main
+from lanechange.jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec, spec_error_message
 
 PAPER = {"known_planners": PAPER_PLANNERS}  # presets name the paper planners; validate them without running any
 

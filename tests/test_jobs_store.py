@@ -9,9 +9,9 @@ import textwrap
 
 import pytest
 
-from core.episode import run_episode
-from jobs.spec import parse_spec
-from jobs.store import RECORD_KEYS, SCHEMA_VERSION, Store, StoreError, new_owner
+from lanechange.core.episode import run_episode
+from lanechange.jobs.spec import parse_spec
+from lanechange.jobs.store import RECORD_KEYS, SCHEMA_VERSION, Store, StoreError, new_owner
 
 SPEC = {"planners": ["heuristic"], "lams": [1.0, 2.0], "rhos": [0.0, 1.0], "episodes": 3, "seed": 7}
 
@@ -118,8 +118,8 @@ def test_status_claim_cancel_and_interrupted_jobs(tmp_path):
 WRITER = textwrap.dedent(
     """
     import sys, time
-    from jobs.store import Store
-    from core.episode import run_episode, EpisodeConfig
+    from lanechange.jobs.store import Store
+    from lanechange.core.episode import run_episode, EpisodeConfig
     path, job_id, first, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
     store = Store(path)
     rec = run_episode(EpisodeConfig(planner="heuristic", seed=0))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import pcg64
+from lanechange.core import pcg64
 
 
 def _warm_up_buffer(rng: np.random.Generator, k: int) -> None:

@@ -5,20 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import params as P
-from core.copula import aggressiveness
-from core.episode import Episode, EpisodeConfig
-from core.filters import make_belief
-from core.filters.belief import AGGRESSIVENESS, JOINT
-from core.model import FreewayModel, LaneChangeModel
-from core.planners import PLANNER_NAMES, PlannerSettings, make_planner
-from core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
-from core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
-from core.state import State
-from core.testing import toy
-from core.testing.toy import ChainMDP, TigerPOMDP
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.filters import make_belief
+from lanechange.core.filters.belief import AGGRESSIVENESS, JOINT
+from lanechange.core.model import FreewayModel, LaneChangeModel
+from lanechange.core.planners import PLANNER_NAMES, PlannerSettings, make_planner
+from lanechange.core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
+from lanechange.core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.core.testing import toy
+from lanechange.core.testing.toy import ChainMDP, TigerPOMDP
 
 SEARCH = ("omniscient", "assume-normal", "naive-mdp", "naive-mdp-terminal", "mean-state-mdp", "qmdp", "pomcpow")
 SMALL = dict(iterations=60, depth=12)
@@ -285,7 +285,7 @@ def test_planner_prior_draws_follow_theta(rho: float) -> None:
     """draw_theta (the planners' prior draws) has uniform marginals and, at ρ = 1, one common aggressiveness."""
     from scipy.stats import kstest
 
-    from core.copula import draw_theta, theta_to_u
+    from lanechange.core.copula import draw_theta, theta_to_u
 
     st = ModelSettings(rho=rho)
     pv = st.vector()
@@ -306,7 +306,7 @@ def test_planner_prior_draws_follow_theta(rho: float) -> None:
 
 def test_fast_heuristic_matches_pruned_heuristic() -> None:
     """The rollout's heuristic_pick equals heuristic_choice over the full legal mask, state after state."""
-    from core.actions import heuristic_pick
+    from lanechange.core.actions import heuristic_pick
 
     checked = 0
     for seed in range(6):

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from core.episode import Episode, EpisodeConfig
-from core.record import EPISODE_RECORD, RECORD_KEYS, make_record
-from jobs.store import EPISODE_FIELDS, Store
-from server.schemas import EpisodeRecordOut
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.record import EPISODE_RECORD, RECORD_KEYS, make_record
+from lanechange.jobs.store import EPISODE_FIELDS, Store
+from lanechange.server.schemas import EpisodeRecordOut
 
 
 def test_episode_store_and_schema_share_the_record_definition(tmp_path: Path) -> None:

@@ -12,10 +12,10 @@ from fastapi.testclient import TestClient
 from server_helpers import FAST, make_settings
 from starlette.websockets import WebSocketDisconnect
 
-from core import params as P
-from core.episode import Episode
-from core.planners import PLANNER_NAMES
-from server.app import create_app
+from lanechange.core import params as P
+from lanechange.core.episode import Episode
+from lanechange.core.planners import PLANNER_NAMES
+from lanechange.server.app import create_app
 
 
 @pytest.fixture
@@ -72,7 +72,7 @@ def test_scenarios_table(client):
 
 def test_presets_are_the_job_specs(client):
     """GET /api/presets serves jobs.spec.PRESETS; a job created from a preset gets exactly that grid."""
-    from jobs.spec import PRESETS, JobSpec
+    from lanechange.jobs.spec import PRESETS, JobSpec
 
     body = client.get("/api/presets").json()
     assert [p["study"] for p in body["presets"]] == list(PRESETS)

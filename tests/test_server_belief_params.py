@@ -9,13 +9,13 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
 
-from core import params as P
-from core.copula import aggressiveness
-from core.episode import Episode, EpisodeConfig
-from core.filters.belief import HISTOGRAM_PARAMS
-from server.app import create_app
-from server.belief_params import car_parameters
-from server.views.scene import belief_particles
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.filters.belief import HISTOGRAM_PARAMS
+from lanechange.server.app import create_app
+from lanechange.server.belief_params import car_parameters
+from lanechange.server.views.scene import belief_particles
 
 STEPS = 3
 BINS = 20  # server.history.BELIEF_BINS: what a step's summaries keep

@@ -8,7 +8,7 @@ import shlex
 import tomllib
 from pathlib import Path
 
-from cli.main import build_parser
+from lanechange.cli.main import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
 DOCKERFILE = (REPO / "Dockerfile").read_text()

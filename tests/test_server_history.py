@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
 
-from server.app import create_app
+from lanechange.server.app import create_app
 
 KEEP = 3
 BODY = {"planner": "pomcpow", "seed": 4, "settings": {"iterations": 30, "depth": 8, "collect_rollouts": True}}

@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
 
-from server.app import create_app
+from lanechange.server.app import create_app
 
 # At λ = 0 (no termination on unsafe: terminate_unsafe follows the study, custom here) the omniscient planner's
 # episodes are mostly unsafe and successful, the heuristic's mostly safe and failed: two cells of 8 with both sides.

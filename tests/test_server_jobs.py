@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
 
-from server.app import create_app
+from lanechange.server.app import create_app
 
 TINY = {"planners": ["heuristic"], "lams": [1.0, 2.0], "episodes": 3}
 SLOW = {"planners": ["qmdp"], "lams": [1.0], "episodes": 20, "iterations": 100, "depth": 10}  # seconds per episode

@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import make_settings
 
-from server.app import create_app
+from lanechange.server.app import create_app
 
 KB = 1024
 # The inspector's episode (static/js/inspector.js): the default 1000 iterations, rollouts kept, 12,000 segments.

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from cli.main import main
-from server.settings import ServerSettings
+from lanechange.cli.main import main
+from lanechange.server.settings import ServerSettings
 
 
 def test_defaults_are_safe():
@@ -72,7 +72,7 @@ def test_serve_refuses_a_port_in_use(flag, capsys):
 @pytest.mark.parametrize("changes", [{"max_iterations": 10**7}, {"max_iterations": 0}, {"max_depth": 5000}])
 def test_service_caps_stay_within_core_bounds(changes):
     """A service may lower the search budget's limit, never raise it above core.bounds (one limit per field)."""
-    from server.settings import ServerSettings
+    from lanechange.server.settings import ServerSettings
 
     with pytest.raises(ValueError, match="must be within"):
         ServerSettings(**changes)

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, random_scene
 
-from bench.sim import dense_scene
-from core import params as P
-from core.batch import draw_batch_randoms, step_independent, step_shared
-from core.copula import sample_theta
-from core.settings import ModelSettings
-from core.testing.reference import reference_step
+from lanechange.bench.sim import dense_scene
+from lanechange.core import params as P
+from lanechange.core.batch import draw_batch_randoms, step_independent, step_shared
+from lanechange.core.copula import sample_theta
+from lanechange.core.settings import ModelSettings
+from lanechange.core.testing.reference import reference_step
 
 SETTINGS = ModelSettings(rho=0.75)
 PV = SETTINGS.vector()

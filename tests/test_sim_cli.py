@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from cli.main import main
+from lanechange.cli.main import main
 
 SIM_KEYS = {
     "episodes",

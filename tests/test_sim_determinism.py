@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import params as P
-from core.model import LaneChangeModel
-from core.rng import STREAMS, EpisodeStreams
-from core.rollout import POLICY_HEURISTIC, R_DIST, R_NHARD, R_STEPS, R_TERM, run_policy_episode
-from core.scene import initial_state
-from core.settings import ModelSettings
-from core.step import draw_step_randoms
+from lanechange.core import params as P
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.rng import STREAMS, EpisodeStreams
+from lanechange.core.rollout import POLICY_HEURISTIC, R_DIST, R_NHARD, R_STEPS, R_TERM, run_policy_episode
+from lanechange.core.scene import initial_state
+from lanechange.core.settings import ModelSettings
+from lanechange.core.step import draw_step_randoms
 
 
 def trajectory(model: LaneChangeModel, seed: int, policy: str = "heuristic") -> list[np.ndarray]:

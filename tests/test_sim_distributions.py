@@ -7,9 +7,9 @@ import pytest
 from scipy import stats
 from scipy.special import ndtri
 
-from core import params as P
-from core.copula import aggressiveness, sample_theta, sample_u, theta_from_normals, theta_to_u, u_to_theta
-from core.settings import ModelSettings
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness, sample_theta, sample_u, theta_from_normals, theta_to_u, u_to_theta
+from lanechange.core.settings import ModelSettings
 
 N = 20_000
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, make_state
 
-from core import params as P
-from core.copula import theta_from_normals
-from core.model import LaneChangeModel
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
+from lanechange.core import params as P
+from lanechange.core.copula import theta_from_normals
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
 
 SETTINGS = ModelSettings()
 PV = SETTINGS.vector()

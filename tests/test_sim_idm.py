@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, make_state, no_entry
 
-from core import params as P
-from core.idm import idm_acc, max_safe_acc, noisy_acc, s_star, triangular
-from core.settings import ModelSettings
+from lanechange.core import params as P
+from lanechange.core.idm import idm_acc, max_safe_acc, noisy_acc, s_star, triangular
+from lanechange.core.settings import ModelSettings
 
 # The table's normal column (v0 = 33.3 here to keep the hand arithmetic short).
 V0, T, S0, A, B = 33.3, 1.5, 2.0, 1.4, 2.0

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, make_state, no_entry
 
-from core import params as P
-from core.model import LaneChangeModel
-from core.rng import EpisodeStreams
-from core.settings import ModelSettings
-from core.testing.reference import reference_heuristic, reference_legal_actions
+from lanechange.core import params as P
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.settings import ModelSettings
+from lanechange.core.testing.reference import reference_heuristic, reference_legal_actions
 
 SETTINGS = ModelSettings()
 PV = no_entry(SETTINGS)
@@ -80,7 +80,7 @@ def test_heuristic_pauses_between_lanes_when_it_cannot_continue():
 def test_heuristic_keeps_the_target_lane_at_acc_zero_when_it_may():
     """SPEC §7: in the target lane the first choice is (0, 0) (direction sign(target - y) = 0), taken whenever it
     is legal, even with a car behind (where the sweep would pick +1); when acc 0 is pruned the sweep decides."""
-    from core.actions import heuristic_pick
+    from lanechange.core.actions import heuristic_pick
 
     model = LaneChangeModel(SETTINGS)
     free = make_state(SETTINGS, [dict(x=20.0, y=4.0, v=30.0)], ego=dict(y=4.0, v=30.0))

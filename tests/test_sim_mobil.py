@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, make_state, no_entry, theta_with
 
-from core import params as P
-from core.settings import ModelSettings
-from core.testing import reference as R
+from lanechange.core import params as P
+from lanechange.core.settings import ModelSettings
+from lanechange.core.testing import reference as R
 
 SETTINGS = ModelSettings()
 PV = no_entry(SETTINGS)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, random_scene, step_randoms
 
-from core import params as P
-from core.model import LaneChangeModel
-from core.scene import initial_state
-from core.settings import ModelSettings
-from core.testing.reference import reference_heuristic, reference_legal_actions, reference_step
+from lanechange.core import params as P
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.scene import initial_state
+from lanechange.core.settings import ModelSettings
+from lanechange.core.testing.reference import reference_heuristic, reference_legal_actions, reference_step
 
 TOL = dict(atol=1e-9, rtol=0.0)
 

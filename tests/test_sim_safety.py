@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, overlapping_pairs
 
-from core import params as P
-from core.model import LaneChangeModel
-from core.rng import EpisodeStreams
-from core.rollout import POLICY_HEURISTIC, R_CRASH, R_REVERSAL, R_STEPS, R_TERM, run_policy_episode
-from core.scene import initial_state
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.rng import EpisodeStreams
+from lanechange.core.rollout import POLICY_HEURISTIC, R_CRASH, R_REVERSAL, R_STEPS, R_TERM, run_policy_episode
+from lanechange.core.scene import initial_state
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from sim_helpers import kernel_step, make_state, no_entry, theta_with
 
-from core import params as P
-from core.model import LaneChangeModel
-from core.settings import ModelSettings
-from core.testing.reference import reference_step
+from lanechange.core import params as P
+from lanechange.core.model import LaneChangeModel
+from lanechange.core.settings import ModelSettings
+from lanechange.core.testing.reference import reference_step
 
 SETTINGS = ModelSettings()
 DT = SETTINGS.dt

@@ -376,7 +376,7 @@ def test_jobs_can_be_labelled_and_deleted(server, page):
 
 def test_jobs_form_presets_come_from_the_server(server, page):
     """The jobs form fills a study's grid from GET /api/presets (jobs/spec.py), not from a copy in the UI."""
-    from jobs.spec import PRESETS
+    from lanechange.jobs.spec import PRESETS
 
     page.goto(server.url + "/#/jobs")
     page.wait_for_function("document.querySelector('#job-form') !== null")

@@ -11,9 +11,9 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import free_port, make_settings
 
-from cli.main import main as cli_main
-from server.app import create_app
-from server.views.recording import ENTITY_PATHS, EpisodeRecorder, record_episode
+from lanechange.cli.main import main as cli_main
+from lanechange.server.app import create_app
+from lanechange.server.views.recording import ENTITY_PATHS, EpisodeRecorder, record_episode
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
@@ -70,7 +70,7 @@ def test_record_cli_rejects_bad_arguments(tmp_path, capsys):
 
 
 def test_file_and_live_grpc_sinks_together(tmp_path):
-    from core.episode import Episode, EpisodeConfig
+    from lanechange.core.episode import Episode, EpisodeConfig
 
     out = tmp_path / "live.rrd"
     rec = EpisodeRecorder(out, grpc_port=free_port())
@@ -137,8 +137,8 @@ def _texts(path: Path) -> list[str]:
 
 def test_replay_matches_the_live_episode(tmp_path):
     """The service replays an episode from its seed; keeping the tree and rollouts must not change its actions."""
-    from core.episode import Episode, EpisodeConfig
-    from server.views.recording import episode_rrd_bytes
+    from lanechange.core.episode import Episode, EpisodeConfig
+    from lanechange.server.views.recording import episode_rrd_bytes
 
     config = EpisodeConfig(planner="qmdp", seed=5, iterations=40, collect_tree=False, collect_rollouts=False)
     live = Episode(config)
@@ -153,8 +153,8 @@ def test_replay_matches_the_live_episode(tmp_path):
 
 def test_recording_shows_the_original_runs_plan_times(tmp_path):
     """Plan times in a recording come from the run it replays (issue 10 defect 4), not from the replay."""
-    from core.episode import EpisodeConfig
-    from server.views.recording import episode_rrd_bytes
+    from lanechange.core.episode import EpisodeConfig
+    from lanechange.server.views.recording import episode_rrd_bytes
 
     config = EpisodeConfig(planner="qmdp", seed=5, iterations=40)
     original = [1234.5, 2345.5, 3456.5]

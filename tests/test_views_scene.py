@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from core import params as P
-from core.episode import Episode, EpisodeConfig
-from core.planners.tree import KIND_ACTION, KIND_STATE
-from server.views.scene import (
+from lanechange.core import params as P
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.planners.tree import KIND_ACTION, KIND_STATE
+from lanechange.server.views.scene import (
     EGO_COLOR,
     EGO_TREE_COLOR,
     LANE_WIDTH,

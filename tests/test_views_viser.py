@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from server_helpers import free_port
 
-from core.episode import EpisodeConfig
-from server.views.viser_view import PortInUseError, ViserView, check_port_free
+from lanechange.core.episode import EpisodeConfig
+from lanechange.server.views.viser_view import PortInUseError, ViserView, check_port_free
 
 pytest.importorskip("viser")
 
@@ -120,7 +120,7 @@ def test_follows_an_episode_created_in_the_inspector(tmp_path):
     from fastapi.testclient import TestClient
     from server_helpers import make_settings
 
-    from server.app import create_app
+    from lanechange.server.app import create_app
 
     settings = make_settings(tmp_path, start_views=True, viser_port=free_port())
     with TestClient(create_app(settings)) as c:

@@ -1,6 +1,6 @@
 """Per-car particle filters over the hidden behaviour parameters (SPEC §6)."""
 
-from core.filters.belief import (
+from lanechange.core.filters.belief import (
     AggressivenessBelief,
     Belief,
     BeliefKind,

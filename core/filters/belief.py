@@ -17,14 +17,14 @@ from typing import Protocol
 import numba
 import numpy as np
 
-from core import params as P
-from core import pcg64
-from core.actions import legal_actions
-from core.batch import step_particles
-from core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
-from core.filters.kernels import resample_cars, resample_cars_parallel
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core import pcg64
+from lanechange.core.actions import legal_actions
+from lanechange.core.batch import step_particles
+from lanechange.core.copula import aggressiveness, aggressiveness_to_theta, sample_u, u_to_theta
+from lanechange.core.filters.kernels import resample_cars, resample_cars_parallel
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 
 class BeliefKind(StrEnum):

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from core import params as P
-from core.jit import kernel, parallel_kernel
+from lanechange.core import params as P
+from lanechange.core.jit import kernel, parallel_kernel
 
 
 @kernel

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from core.planners.base import Decision, Planner, PlannerSettings
-from core.planners.registry import PLANNER_DESCRIPTIONS, PLANNER_NAMES, make_planner
+from lanechange.core.planners.base import Decision, Planner, PlannerSettings
+from lanechange.core.planners.registry import PLANNER_DESCRIPTIONS, PLANNER_NAMES, make_planner
 
 __all__ = ["Decision", "Planner", "PlannerSettings", "PLANNER_DESCRIPTIONS", "PLANNER_NAMES", "make_planner"]

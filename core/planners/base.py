@@ -7,8 +7,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from core import params as P
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.state import State
 
 
 @dataclass(frozen=True)

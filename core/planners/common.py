@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from core import params as P
-from core.actions import heuristic_pick
-from core.copula import draw_theta
-from core.filters.kernels import sample_index
-from core.jit import kernel
-from core.step import draw_step_randoms, step_core
+from lanechange.core import params as P
+from lanechange.core.actions import heuristic_pick
+from lanechange.core.copula import draw_theta
+from lanechange.core.filters.kernels import sample_index
+from lanechange.core.jit import kernel
+from lanechange.core.step import draw_step_randoms, step_core
 
 
 @kernel

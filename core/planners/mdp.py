@@ -6,15 +6,15 @@ import time
 
 import numpy as np
 
-from core import params as P
-from core.copula import aggressiveness_to_theta, theta_to_u
-from core.filters.belief import Belief
-from core.model import Model
-from core.planners.base import Decision, PlannerSettings
-from core.planners.dpw import dpw_search
-from core.planners.registry import PlannerVariant, Root
-from core.planners.search import belief_arrays, make_decision, tree_record
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness_to_theta, theta_to_u
+from lanechange.core.filters.belief import Belief
+from lanechange.core.model import Model
+from lanechange.core.planners.base import Decision, PlannerSettings
+from lanechange.core.planners.dpw import dpw_search
+from lanechange.core.planners.registry import PlannerVariant, Root
+from lanechange.core.planners.search import belief_arrays, make_decision, tree_record
+from lanechange.core.state import State
 
 
 class DPWPlanner:

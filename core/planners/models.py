@@ -17,13 +17,13 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from core import params as P
-from core.actions import legal_actions
-from core.jit import KERNEL_OPTIONS
-from core.model import FreewayModel
-from core.observation import car_likelihood
-from core.planners.common import redraw_all, rollout
-from core.step import draw_step_randoms, step_core
+from lanechange.core import params as P
+from lanechange.core.actions import legal_actions
+from lanechange.core.jit import KERNEL_OPTIONS
+from lanechange.core.model import FreewayModel
+from lanechange.core.observation import car_likelihood
+from lanechange.core.planners.common import redraw_all, rollout
+from lanechange.core.step import draw_step_randoms, step_core
 
 
 def is_model(model: types.Type, cls: type) -> bool:

@@ -6,14 +6,14 @@ import time
 
 import numpy as np
 
-from core.copula import theta_to_u
-from core.filters.belief import Belief
-from core.model import Model
-from core.planners.base import Decision, PlannerSettings
-from core.planners.pomcpow_kernel import pomcpow_search
-from core.planners.registry import PlannerVariant
-from core.planners.search import belief_arrays, make_decision, tree_record
-from core.state import State
+from lanechange.core.copula import theta_to_u
+from lanechange.core.filters.belief import Belief
+from lanechange.core.model import Model
+from lanechange.core.planners.base import Decision, PlannerSettings
+from lanechange.core.planners.pomcpow_kernel import pomcpow_search
+from lanechange.core.planners.registry import PlannerVariant
+from lanechange.core.planners.search import belief_arrays, make_decision, tree_record
+from lanechange.core.state import State
 
 PARTICLES_PER_ITERATION = 8
 """Particle storage of a search per iteration: a walk appends one particle at each observation node it passes

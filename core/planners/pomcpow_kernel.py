@@ -7,12 +7,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core import params as P
-from core.copula import draw_theta
-from core.jit import kernel
-from core.planners.common import draw_from_belief
-from core.planners.models import m_transition, m_weight
-from core.planners.search import (
+from lanechange.core import params as P
+from lanechange.core.copula import draw_theta
+from lanechange.core.jit import kernel
+from lanechange.core.planners.common import draw_from_belief
+from lanechange.core.planners.models import m_transition, m_weight
+from lanechange.core.planners.search import (
     alloc_actions,
     alloc_nodes,
     alloc_rollouts,

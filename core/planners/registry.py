@@ -14,12 +14,12 @@ from enum import Enum
 
 import numpy as np
 
-from core import params as P
-from core.filters.belief import AGGRESSIVENESS, JOINT, BeliefKind
-from core.model import Model
-from core.planners.base import Decision, Planner, PlannerSettings
-from core.settings import LC_FOLLOW_FACTOR, ModelSettings
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.filters.belief import AGGRESSIVENESS, JOINT, BeliefKind
+from lanechange.core.model import Model
+from lanechange.core.planners.base import Decision, Planner, PlannerSettings
+from lanechange.core.settings import LC_FOLLOW_FACTOR, ModelSettings
+from lanechange.core.state import State
 
 
 class Search(Enum):
@@ -227,9 +227,9 @@ def make_planner(name: str, model: Model, settings: PlannerSettings) -> Planner:
     if spec.search is Search.NONE:
         return HeuristicPlanner(spec, model)
     if spec.search is Search.POMCPOW:
-        from core.planners.pomcpow import POMCPOWPlanner
+        from lanechange.core.planners.pomcpow import POMCPOWPlanner
 
         return POMCPOWPlanner(spec, model, settings)
-    from core.planners.mdp import DPWPlanner
+    from lanechange.core.planners.mdp import DPWPlanner
 
     return DPWPlanner(spec, model, settings)

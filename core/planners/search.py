@@ -12,11 +12,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core import params as P
-from core.jit import kernel
-from core.planners.base import Decision
-from core.planners.models import m_legal, m_rollout
-from core.planners.tree import assemble_tree, rollout_fields
+from lanechange.core import params as P
+from lanechange.core.jit import kernel
+from lanechange.core.planners.base import Decision
+from lanechange.core.planners.models import m_legal, m_rollout
+from lanechange.core.planners.tree import assemble_tree, rollout_fields
 
 
 class Nodes(NamedTuple):

@@ -84,7 +84,7 @@ def assemble_tree(
     agg: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """Flat tree record from a search's node arrays: state nodes keep ids 0..ns-1, action node i becomes ns + i."""
-    from core import params as P
+    from lanechange.core import params as P
 
     n = ns + na
     C = S.shape[2]

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core import params as P
+from lanechange.core import params as P
 
 LEFT = 1
 RIGHT = -1

@@ -22,12 +22,12 @@ import numpy as np
 from numba import njit
 from numba.extending import overload
 
-from core import params as P
-from core.jit import KERNEL_OPTIONS
-from core.model import StepResult
-from core.planners.models import is_model, m_legal, m_rollout, m_transition, m_weight
-from core.settings import ModelSettings
-from core.state import State
+from lanechange.core import params as P
+from lanechange.core.jit import KERNEL_OPTIONS
+from lanechange.core.model import StepResult
+from lanechange.core.planners.models import is_model, m_legal, m_rollout, m_transition, m_weight
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
 
 CHAIN_A, CHAIN_B, CHAIN_C, CHAIN_END = 0.0, 1.0, 2.0, 3.0
 CHAIN_ACTIONS = 2  # actions 0 and 1 in every state

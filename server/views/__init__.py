@@ -22,7 +22,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 
-from server.views.scene_belief import DEFAULT_PARTICLES_PER_CAR
+from lanechange.server.views.scene_belief import DEFAULT_PARTICLES_PER_CAR
 
 log = logging.getLogger("lanechange.views")
 
@@ -35,7 +35,7 @@ def start(app: Any, settings: Any):
     app.state.viser = None
     if not port:
         return None
-    from server.views.viser_view import ViserView
+    from lanechange.server.views.viser_view import ViserView
 
     view = ViserView(
         getattr(settings, "host", "127.0.0.1"),
@@ -74,7 +74,7 @@ async def episode_scene(
 ) -> JSONResponse:
     """The scene description of the episode now: cars, road, the last decision's tree in the ego-speed frame (with the
     cars where it was planned, ``ghost_center``), value circles and belief particles, as plain arrays in metres."""
-    from server.views.scene import build_scene
+    from lanechange.server.views.scene import build_scene
 
     live = _registry(request).get(episode_id)
     async with live.lock:
@@ -131,9 +131,9 @@ async def recording_response(
     from disk when built before (no key needed), else built once for all concurrent requests, which needs the API
     key when one is set (401) and a free build slot (503 with Retry-After).  Every recording route goes through
     here (issue 10, defect 4)."""
-    from server.errors import ApiError
-    from server.security import API_KEY_HEADER, key_ok, request_key
-    from server.views.recording import BuildsBusy, RecordingCache, episode_rrd_bytes
+    from lanechange.server.errors import ApiError
+    from lanechange.server.security import API_KEY_HEADER, key_ok, request_key
+    from lanechange.server.views.recording import BuildsBusy, RecordingCache, episode_rrd_bytes
 
     settings = request.app.state.settings
     cache = _recording_cache(request.app)
@@ -156,7 +156,7 @@ async def recording_response(
 
 def _recording_cache(app: Any) -> Any:
     """The app's recording cache (created on first use from its settings)."""
-    from server.views.recording import RecordingCache
+    from lanechange.server.views.recording import RecordingCache
 
     cache = getattr(app.state, "recordings", None)
     if cache is None:
@@ -184,7 +184,7 @@ async def rerun_redirect(request: Request) -> RedirectResponse:
 @router.get("/rerun/{name:path}", include_in_schema=False)
 async def rerun_web_viewer(name: str) -> Response:
     """rerun's web viewer (index.html, re_viewer.js, re_viewer_bg.wasm…) from the installed wheel."""
-    from server.views.recording import WEB_VIEWER_FILES, web_viewer_dir
+    from lanechange.server.views.recording import WEB_VIEWER_FILES, web_viewer_dir
 
     name = name or "index.html"
     if name not in WEB_VIEWER_FILES:

@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from core import params as P
-from server.views.scene import Scene, final_scene, step_with_scene
+from lanechange.core import params as P
+from lanechange.server.views.scene import Scene, final_scene, step_with_scene
 
 log = logging.getLogger(__name__)
 
@@ -348,7 +348,7 @@ def episode_rrd_bytes(
     `plan_ms` are the live episode's planning times, shown instead of the replay's.  The replay collects the tree
     and rollouts, so the recording shows the search even if the live episode did not.
     """
-    from core.episode import Episode
+    from lanechange.core.episode import Episode
 
     ep = Episode(recording_config(config))
     recorder = EpisodeRecorder(memory=True, name=_describe(config))

@@ -30,11 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from core import params as P
-from core.copula import aggressiveness
-from core.settings import ModelSettings
-from core.state import State
-from server.views.scene_belief import (
+from lanechange.core import params as P
+from lanechange.core.copula import aggressiveness
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.server.views.scene_belief import (
     DEFAULT_PARTICLES_PER_CAR,
     PARTICLE_BASE_Z,
     PARTICLE_HEIGHT,
@@ -42,9 +42,9 @@ from server.views.scene_belief import (
     belief_particles,
     place_particles,
 )
-from server.views.scene_colors import EGO_COLOR, EGO_TREE_COLOR, agg_colors, value_colors
-from server.views.scene_road import CAR_WIDTH, LANE_WIDTH, lane_to_m, road_geometry
-from server.views.scene_tree import (
+from lanechange.server.views.scene_colors import EGO_COLOR, EGO_TREE_COLOR, agg_colors, value_colors
+from lanechange.server.views.scene_road import CAR_WIDTH, LANE_WIDTH, lane_to_m, road_geometry
+from lanechange.server.views.scene_tree import (
     SEG_ROLLOUT_EGO,
     SEG_ROLLOUT_OTHER,
     SEG_TREE_EGO,

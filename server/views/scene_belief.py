@@ -6,12 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.copula import aggressiveness
-from core.filters import Belief
-from core.settings import ModelSettings
-from core.state import State
-from server.views.scene_colors import agg_colors
-from server.views.scene_road import CAR_WIDTH, lane_to_m
+from lanechange.core.copula import aggressiveness
+from lanechange.core.filters import Belief
+from lanechange.core.settings import ModelSettings
+from lanechange.core.state import State
+from lanechange.server.views.scene_colors import agg_colors
+from lanechange.server.views.scene_road import CAR_WIDTH, lane_to_m
 
 PARTICLE_BASE_Z = 2.5  # particle columns start this high above a car (metres) ...
 PARTICLE_HEIGHT = 6.0  # ... and aggressiveness 1 sits this much higher

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.topdown import AGGRESSIVE_COLOR, EGO_COLOR, TIMID_COLOR, UNKNOWN_COLOR, agg_colors
+from lanechange.core.topdown import AGGRESSIVE_COLOR, EGO_COLOR, TIMID_COLOR, UNKNOWN_COLOR, agg_colors
 
 __all__ = [
     "AGGRESSIVE_COLOR",

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.settings import ModelSettings
-from core.topdown import CAR_WIDTH, DASH_LENGTH, DASH_PERIOD, LANE_WIDTH, lane_to_m
+from lanechange.core.settings import ModelSettings
+from lanechange.core.topdown import CAR_WIDTH, DASH_LENGTH, DASH_PERIOD, LANE_WIDTH, lane_to_m
 
 __all__ = ["CAR_WIDTH", "DASH_LENGTH", "DASH_PERIOD", "LANE_WIDTH", "ROAD_MARGIN", "lane_to_m", "road_geometry"]
 

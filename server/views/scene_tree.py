@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core import params as P
-from core.planners.tree import KIND_ACTION, KIND_STATE
-from server.views.scene_colors import EGO_TREE_COLOR, agg_colors, value_colors
-from server.views.scene_road import lane_to_m
+from lanechange.core import params as P
+from lanechange.core.planners.tree import KIND_ACTION, KIND_STATE
+from lanechange.server.views.scene_colors import EGO_TREE_COLOR, agg_colors, value_colors
+from lanechange.server.views.scene_road import lane_to_m
 
 # Segment kinds (TreeDrawing.seg_kind).
 SEG_TREE_EGO, SEG_TREE_OTHER, SEG_ROLLOUT_EGO, SEG_ROLLOUT_OTHER = range(4)

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from core.bounds import EPISODE_BOUNDS
-from core.episode import Episode, EpisodeConfig
-from core.settings import ModelSettings
-from server.ports import port_free
-from server.security import key_ok
-from server.views.scene import (
+from lanechange.core.bounds import EPISODE_BOUNDS
+from lanechange.core.episode import Episode, EpisodeConfig
+from lanechange.core.settings import ModelSettings
+from lanechange.server.ports import port_free
+from lanechange.server.security import key_ok
+from lanechange.server.views.scene import (
     CAR_WIDTH,
     LANE_WIDTH,
     PARTICLE_BASE_Z,
@@ -70,7 +70,7 @@ def check_port_free(host: str, port: int) -> None:
 
 
 def _default_planner() -> str:
-    from core.planners import PLANNER_NAMES
+    from lanechange.core.planners import PLANNER_NAMES
 
     return "pomcpow" if "pomcpow" in PLANNER_NAMES else PLANNER_NAMES[0]
 
@@ -529,7 +529,7 @@ class ViserView:
     def _build_controls(self, gui: Any) -> dict[str, Any]:
         """Episode, playback and layer controls on `gui` (the shared panel or one client's); callbacks only queue
         commands, with every value clamped to the server's limits first (a raw client can send anything)."""
-        from core.planners import PLANNER_NAMES
+        from lanechange.core.planners import PLANNER_NAMES
 
         c = self.config
         lam, seed = EPISODE_BOUNDS["lam"], EPISODE_BOUNDS["seed"]
@@ -580,7 +580,7 @@ class ViserView:
     def config_from(self, g: dict[str, Any]) -> EpisodeConfig:
         """The episode config a panel asks for, every value clamped into the server's limits (core.bounds and
         max_iterations): viser does not enforce a number input's min / max on values a client sends."""
-        from core.planners import PLANNER_NAMES
+        from lanechange.core.planners import PLANNER_NAMES
 
         planner = g["planner"].value
         b = EPISODE_BOUNDS
