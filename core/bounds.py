@@ -47,6 +47,13 @@ EPISODE_BOUNDS: dict[str, Bound] = {
 }
 
 
+ENV_BOUNDS: dict[str, Bound] = {
+    "lc_follow_acc": Bound(0.0, 1e3, meaning="lane-change follower deceleration threshold, m/s² (SPEC §5, §7)"),
+}
+"""The Gymnasium environment's numeric arguments that are not episode fields (core.gym_env; its λ, ρ and f are
+checked as the episode fields above)."""
+
+
 class ConfigError(ValueError):
     """A configuration value out of its bounds; `field` is the EpisodeConfig field name, `message` says why."""
 
@@ -56,9 +63,9 @@ class ConfigError(ValueError):
         self.message = message
 
 
-def check_value(field: str, value: Any) -> float | int:
-    """`value` checked against EPISODE_BOUNDS[field] (a number, finite, whole where required, within bounds)."""
-    bound = EPISODE_BOUNDS[field]
+def check_value(field: str, value: Any, bounds: dict[str, Bound] = EPISODE_BOUNDS) -> float | int:
+    """`value` checked against bounds[field] (a number, finite, whole where required, within bounds)."""
+    bound = bounds[field]
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ConfigError(field, f"must be a number, got {short_repr(value)}")
     if isinstance(value, numbers.Integral):

@@ -1,20 +1,34 @@
-"""The freeway lane-change world as a Gymnasium environment, ``lanechange/Freeway-v0`` (SPEC §1–5).
+"""The freeway lane-change world as a Gymnasium environment, ``lanechange/Freeway-v0`` (SPEC §1–5, issues 11, 18).
 
 ``import lanechange`` registers the id (Gymnasium 1.x no longer loads entry-point plugins, so the package registers
 it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:Freeway-v0")`` imports it for you):
 
     env = gymnasium.make("lanechange/Freeway-v0", lam=1.0, rho=0.75, expansion=1.0, terminate_unsafe=False,
-                         render_mode=None | "rgb_array", illegal_action="raise" | "brake", info_hidden=False)
+                         render_mode=None | "rgb_array", illegal_action="nearest" | "brake" | "raise",
+                         info_hidden=False, observation="absolute" | "kinematics")
+    env = gymnasium.make("lanechange/Freeway-v0", config={"lam": 2.0, "observation": "kinematics"})
 
-- **Observation**: what the planners see, the physical state (SPEC §6: the behaviour parameters are hidden), as a
-  ``float32`` Box of shape ``(N_max + 1, 5)``: one row per slot (slot 0 the ego at ``x = 50``), columns
-  ``x, y, v, ydot, present``; an empty slot is all zeros.  The same observation as a ``core.state.State`` (theta
-  NaN, with car ids, distance and time: what ``core``'s planners and filters take) is
-  ``core_observation(info)``, rebuilt from the plain arrays in ``info["core"]``.
+- **Arguments**: the keyword arguments above, or the same keys in one ``config`` dict (highway-env's habit); a key
+  given both ways must have the same value both times.  Every value is checked where it enters (issue 18 D7):
+  λ, ρ and f by ``core.bounds`` as the episode fields they are, ``lc_follow_acc`` by ``core.bounds.ENV_BOUNDS``,
+  the choices and flags here; a bad one raises ``core.bounds.ConfigError`` (a ``ValueError``) naming the argument.
+  ``env.unwrapped.config`` is the resolved dict (DEFAULTS with what was given).
+- **Observation** (``core.gym_observations``): ``"absolute"`` (the default) is what the planners see, the physical
+  state (SPEC §6: the behaviour parameters are hidden), a ``float32`` Box of shape ``(N_max + 1, 5)``: one row per
+  slot (slot 0 the ego at ``x = 50``), columns ``x, y, v, ydot, present``, an empty slot all zeros.
+  ``"kinematics"`` is highway-env's Kinematics convention: ``presence, x, y, vx, vy``, ego-relative, rows sorted by
+  distance to the ego, scaled and clipped into a Box whose bounds are true.  The observation as a
+  ``core.state.State`` (theta NaN, with car ids, distance and time: what ``core``'s planners and filters take) is
+  ``core_observation(info)``, rebuilt from the plain arrays in ``info["core"]``, whichever the observation type.
 - **Action**: ``Discrete(10)``, SPEC §5's nine ``(acc, ydot)`` pairs then the brake.  ``action_masks()`` (the
-  sb3-contrib ``MaskablePPO`` convention) and ``info["action_mask"]`` give the legal ones (SPEC §5 pruning); an
-  illegal action raises ``ValueError``, or with ``illegal_action="brake"`` becomes the brake (always legal) and
-  ``info["illegal_action"]`` is True.
+  sb3-contrib ``MaskablePPO`` convention) and ``info["action_mask"]`` give the legal ones (SPEC §5 pruning).  Every
+  action of the space is accepted (issue 18 D1): with ``illegal_action="nearest"`` (the default) an illegal action
+  becomes the legal action nearest to it and never bolder (``nearest_legal``: the same lateral part with the largest
+  legal acceleration not above the asked one; else, as highway-env does with an unavailable lane change, keeping
+  the lane (lateral part 0) with the largest legal acceleration not above the asked one; else the brake, which is
+  always legal).  ``illegal_action="brake"`` substitutes the brake, ``illegal_action="raise"`` raises
+  ``ValueError`` naming the legal ones.  ``info["illegal_action"]`` is True when the asked action was substituted,
+  ``info["requested_action"]`` is the one asked and ``info["action"]`` the one applied.
 - **Reward, termination**: SPEC §5's, unchanged: ``+1`` on entering the target lane, ``-λ`` on a transition with a
   hard brake or a too-slow car; ``terminated`` for ``lane``, ``distance``, ``brake``, ``speed``; ``truncated`` for
   the step cap (``steps``).  ``info`` carries ``terminal`` (the reason, ``""`` while running), ``hard_brakes`` and
@@ -24,6 +38,9 @@ it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:F
   simulate`` do (``core.rng.EpisodeStreams``: the scene stream builds the initial scene, the world stream drives
   every step, one fixed draw count per step whatever the action), so an agent meets the same scenes and world
   noise as every planner (common random numbers).  ``reset()`` without a seed draws one from ``np_random``.
+- **Copies** (issue 18 item 3): ``copy.deepcopy`` and pickle give an env whose future equals the original's on the
+  same actions (its world's random views are re-bound, ``LaneChangeModel.__setstate__``), so a tree search may copy
+  the env as it copies highway-env's.
 - **Oracle baselines**: ``info_hidden=True`` adds ``info["theta"]`` (the ``(N_max + 1, 8)`` behaviour matrix, 0 in
   empty slots); ``core_true_state(info)`` is the full state.
 - ``render_mode="rgb_array"`` draws the scene top-down (``core.topdown``: ego green, others blue to red).
@@ -31,6 +48,7 @@ it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:F
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -39,59 +57,138 @@ from gymnasium import spaces
 
 from lanechange import ENV_ID  # noqa: F401  (re-exported: the package registers it, lanechange/__init__.py)
 from lanechange.core import params as P
+from lanechange.core.bounds import ENV_BOUNDS, ConfigError, check_value, short_repr
+from lanechange.core.gym_observations import OBSERVATIONS, observation_space, observe
 from lanechange.core.model import LaneChangeModel
 from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
 from lanechange.core.topdown import render_rgb
 
-OBS_FIELDS = ("x", "y", "v", "ydot", "present")
 TERMINATED = ("lane", "distance", "brake", "speed")  # SPEC §5 terminal reasons that end the MDP
 TRUNCATED = ("steps",)  # the step cap: a time limit, not a state of the task
-ILLEGAL_ACTIONS = ("raise", "brake")
+ILLEGAL_ACTIONS = ("nearest", "brake", "raise")
+RENDER_MODES = ("rgb_array",)
 SEED_BOUND = 2**31  # reset() without a seed draws the episode seed below this from np_random
+DEFAULTS: dict[str, Any] = {
+    "lam": 1.0,
+    "rho": 0.75,
+    "expansion": 1.0,
+    "terminate_unsafe": False,
+    "render_mode": None,
+    "illegal_action": "nearest",
+    "info_hidden": False,
+    "observation": "absolute",
+    "lc_follow_acc": None,
+}
+"""Every env argument with its default; ``config`` takes the same keys (see the module docstring)."""
+
+
+def _substitutes(action: int) -> tuple[int, ...]:
+    """The actions `nearest_legal` tries for `action`, best first: the asked lateral part, then keeping the lane,
+    each from the asked acceleration down; the brake last (always legal, SPEC §5)."""
+    acc = P.ACTION_ACC[action]
+    lats = dict.fromkeys((int(P.ACTION_LAT[action]), int(P.ACTION_LAT[P.COAST_KEEP])))
+    order: list[int] = []
+    for lat in lats:
+        same = [b for b in range(P.BRAKE) if P.ACTION_LAT[b] == lat and P.ACTION_ACC[b] <= acc]
+        order += sorted(same, key=lambda b: -P.ACTION_ACC[b])
+    return (*order, P.BRAKE)
+
+
+SUBSTITUTES = tuple(_substitutes(a) for a in range(P.BRAKE)) + ((P.BRAKE,),)
+"""SUBSTITUTES[a]: the candidates for action a in nearest_legal's order of preference."""
+
+
+def nearest_legal(action: int, mask: np.ndarray) -> int:
+    """The legal action nearest to `action` and never bolder (`action` itself when legal): the same lateral part
+    with the largest legal acceleration not above the asked one, else keeping the lane with the largest legal
+    acceleration not above the asked one, else the brake (issue 18 D1)."""
+    return next(b for b in SUBSTITUTES[action] if mask[b])
+
+
+def resolve_config(config: Mapping[str, Any] | None, given: dict[str, Any]) -> dict[str, Any]:
+    """DEFAULTS overlaid with `config` and the keyword arguments `given` (None: not given), every value checked.
+
+    A key in both must have the same value; an unknown key or a bad value raises ConfigError naming it."""
+    if config is None:
+        config = {}
+    if not isinstance(config, Mapping):
+        raise ConfigError("config", f"must be a dict of env arguments, got {short_repr(config)}")
+    for key in config:
+        if key not in DEFAULTS:
+            raise ConfigError(str(key), f"unknown env argument; choose from {', '.join(DEFAULTS)}")
+    out = dict(DEFAULTS)
+    for key in DEFAULTS:
+        arg, conf = given.get(key), config.get(key)
+        if arg is not None and key in config and conf != arg:
+            raise ConfigError(key, f"given both as an argument ({short_repr(arg)}) and in config ({short_repr(conf)})")
+        value = arg if arg is not None else config.get(key, DEFAULTS[key])
+        out[key] = _check_argument(key, value)
+    return out
+
+
+def _check_argument(key: str, value: Any) -> Any:
+    """One env argument checked (the numbers by core.bounds); the value the env keeps."""
+    if key in ("lam", "rho", "expansion"):
+        return check_value(key, value)
+    if key == "lc_follow_acc":
+        return None if value is None else check_value(key, value, ENV_BOUNDS)
+    if key in ("terminate_unsafe", "info_hidden"):
+        if not isinstance(value, bool | np.bool_):
+            raise ConfigError(key, f"must be True or False, got {short_repr(value)}")
+        return bool(value)
+    choices = {"render_mode": (None, *RENDER_MODES), "illegal_action": ILLEGAL_ACTIONS, "observation": OBSERVATIONS}
+    if value not in choices[key]:
+        raise ConfigError(key, f"must be one of {', '.join(map(repr, choices[key]))}, got {short_repr(value)}")
+    return value
 
 
 class FreewayEnv(gym.Env[np.ndarray, np.int64]):
     """SPEC §1–5's world behind the Gymnasium API (see the module docstring for the spaces and `info`)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / ModelSettings().dt}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 1.0 / ModelSettings().dt}
 
     def __init__(
         self,
-        lam: float = 1.0,
-        rho: float = 0.75,
-        expansion: float = 1.0,
-        terminate_unsafe: bool = False,
+        config: Mapping[str, Any] | None = None,
+        *,
+        lam: float | None = None,
+        rho: float | None = None,
+        expansion: float | None = None,
+        terminate_unsafe: bool | None = None,
         render_mode: str | None = None,
-        illegal_action: str = "raise",
-        info_hidden: bool = False,
+        illegal_action: str | None = None,
+        info_hidden: bool | None = None,
+        observation: str | None = None,
         lc_follow_acc: float | None = None,
     ) -> None:
-        """`lc_follow_acc` overrides SPEC §5's lane-change follower threshold (3.0): the Assume-normal planner's
-        world prunes with its own 2.1 (SPEC §7, core.gym_policies); leave it None otherwise."""
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if illegal_action not in ILLEGAL_ACTIONS:
-            raise ValueError(f"illegal_action must be 'raise' or 'brake', got {illegal_action!r}")
-        settings = ModelSettings(lam=float(lam), rho=float(rho), expansion=float(expansion))
-        settings = settings.with_(terminate_unsafe=bool(terminate_unsafe))
-        if lc_follow_acc is not None:
-            settings = settings.with_(lc_follow_acc=float(lc_follow_acc))
+        """Arguments as DEFAULTS lists them (None: the default, or config's value). `lc_follow_acc` overrides SPEC
+        §5's lane-change follower threshold (3.0): the Assume-normal planner's world prunes with its own 2.1 (SPEC
+        §7, core.gym_policies); leave it None otherwise."""
+        given = {
+            "lam": lam,
+            "rho": rho,
+            "expansion": expansion,
+            "terminate_unsafe": terminate_unsafe,
+            "render_mode": render_mode,
+            "illegal_action": illegal_action,
+            "info_hidden": info_hidden,
+            "observation": observation,
+            "lc_follow_acc": lc_follow_acc,
+        }
+        self.config = resolve_config(config, given)
+        cfg = self.config
+        settings = ModelSettings(lam=cfg["lam"], rho=cfg["rho"], expansion=cfg["expansion"])
+        settings = settings.with_(terminate_unsafe=cfg["terminate_unsafe"])
+        if cfg["lc_follow_acc"] is not None:
+            settings = settings.with_(lc_follow_acc=cfg["lc_follow_acc"])
         self.world = LaneChangeModel(settings)
-        self.render_mode = render_mode
-        self.illegal_action = illegal_action
-        self.info_hidden = bool(info_hidden)
-        c = settings.capacity
-        lo = np.zeros((c, len(OBS_FIELDS)), dtype=np.float32)
-        hi = np.empty_like(lo)
-        hi[:, 0] = settings.scene_length
-        hi[:, 1] = settings.n_lanes
-        hi[:, 2] = np.inf
-        hi[:, 3] = settings.ydot_lc
-        hi[:, 4] = 1.0
-        lo[:, 3] = -settings.ydot_lc
-        self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        self.render_mode = cfg["render_mode"]
+        self.illegal_action = cfg["illegal_action"]
+        self.info_hidden = cfg["info_hidden"]
+        self.observation = cfg["observation"]
+        self.observation_space = observation_space(self.observation, settings)
         self.action_space = spaces.Discrete(P.N_ACTIONS)
         self.state: State | None = None
         self.seed_used: int | None = None
@@ -106,42 +203,43 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start episode `seed` (the same scene and world noise as `lanechange episode --seed seed`)."""
+        if seed is not None:
+            seed = int(check_value("seed", seed))
         super().reset(seed=seed)
-        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(SEED_BOUND))
-        if episode_seed < 0:
-            raise ValueError(f"seed must be >= 0, got {episode_seed}")
+        episode_seed = seed if seed is not None else int(self.np_random.integers(SEED_BOUND))
         self.seed_used = episode_seed
         self._streams = EpisodeStreams.from_seed(episode_seed)
         self.state = self.world.initial_state(self._streams.scene)
         self._done = False
         self._mask = self.world.actions(self.state)[0]
-        info = self._info(-1, 0.0, 0, False, "", False)
+        info = self._info(-1, -1, 0.0, 0, False, "")
         info["settings"] = self.settings
         return self._observe(), info
 
     def step(self, action: int | np.integer) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Apply `action` (raises on an illegal one unless illegal_action="brake") and step the world once."""
+        """Apply `action`, an illegal one substituted as `illegal_action` says (module docstring), and step the
+        world once."""
         if self.state is None or self._streams is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
             raise RuntimeError("the episode is over; call reset()")
-        a = int(action)
-        if not 0 <= a < P.N_ACTIONS:
-            raise ValueError(f"action must be an integer in [0, {P.N_ACTIONS}), got {action!r}")
-        illegal = not bool(self._mask[a])
-        if illegal:
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an integer in [0, {P.N_ACTIONS}), got {short_repr(action)}")
+        asked = int(action)
+        a = asked
+        if not self._mask[a]:
             if self.illegal_action == "raise":
                 legal = ", ".join(f"{k} {P.ACTION_NAMES[k]}" for k in np.flatnonzero(self._mask))
                 raise ValueError(
                     f"action {a} ({P.ACTION_NAMES[a]}) is not legal in this state (SPEC §5 pruning); legal: {legal} "
-                    "(env.action_masks(), info['action_mask']; or make the env with illegal_action='brake')"
+                    "(env.action_masks(), info['action_mask']; or make the env with illegal_action='nearest')"
                 )
-            a = P.BRAKE
+            a = P.BRAKE if self.illegal_action == "brake" else nearest_legal(a, self._mask)
         res = self.world.step(self.state, a, self._streams.world)
         self.state = res.state
         self._done = bool(res.terminal)
         self._mask = self.world.actions(self.state)[0]
-        info = self._info(a, res.min_speed, res.hard_brakes, res.unsafe, res.terminal, illegal)
+        info = self._info(asked, a, res.min_speed, res.hard_brakes, res.unsafe, res.terminal)
         terminated = res.terminal in TERMINATED
         truncated = res.terminal in TRUNCATED
         return self._observe(), float(res.reward), terminated, truncated, info
@@ -158,25 +256,18 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
 
     def _observe(self) -> np.ndarray:
         assert self.state is not None
-        s = self.state
-        out = np.zeros(self.observation_space.shape, dtype=np.float32)
-        p = s.present
-        out[p, 0] = s.x[p]
-        out[p, 1] = s.y[p]
-        out[p, 2] = s.v[p]
-        out[p, 3] = s.ydot[p]
-        out[p, 4] = 1.0
-        return out
+        return observe(self.observation, self.state, self.settings)
 
     def _info(
-        self, action: int, min_speed: float, hard_brakes: int, unsafe: bool, terminal: str, illegal: bool
+        self, requested: int, action: int, min_speed: float, hard_brakes: int, unsafe: bool, terminal: str
     ) -> dict[str, Any]:
         assert self.state is not None
         s = self.state
         info: dict[str, Any] = {
             "action_mask": self._mask.copy(),
             "action": int(action),  # applied on the transition that led here (-1 after reset)
-            "illegal_action": bool(illegal),
+            "requested_action": int(requested),  # the one step() was given (-1 after reset)
+            "illegal_action": requested != action,
             "terminal": terminal,
             "hard_brakes": int(hard_brakes),
             "unsafe": bool(unsafe),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -69,10 +69,27 @@ class LaneChangeModel:
         self.pv = self.settings.vector()
         c = self.settings.capacity
         self._rnd = np.empty(P.n_rand(c))
-        self._rnd_u = self._rnd[:c]  # views the numpy draws fill (same stream as core.step.draw_step_randoms)
-        self._rnd_z = self._rnd[c:]
+        self._bind_random_views()
         self._info = np.empty(P.N_INFO)
         self._scratch = np.empty((4, max(c, P.N_THETA)))  # step_core's work rows (3, C) and its theta scratch
+
+    def _bind_random_views(self) -> None:
+        """Point the views the numpy draws fill (same stream as core.step.draw_step_randoms) into `_rnd`."""
+        c = self.settings.capacity
+        self._rnd_u = self._rnd[:c]
+        self._rnd_z = self._rnd[c:]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What a pickle or ``copy.deepcopy`` keeps: everything but the views into `_rnd`, which a copy would turn
+        into detached arrays, so the copy's steps read stale randoms (issue 18 item 3); __setstate__ re-binds them."""
+        state = self.__dict__.copy()
+        del state["_rnd_u"], state["_rnd_z"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restore a pickled or copied model, its random views bound into its own `_rnd` again."""
+        self.__dict__.update(state)
+        self._bind_random_views()
 
     @property
     def gamma(self) -> float:

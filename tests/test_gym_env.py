@@ -1,8 +1,11 @@
-"""The Gymnasium environment (issue 11 §2): checker, spaces, masks, SPEC §5 semantics, common random numbers with
+"""The Gymnasium environment (issue 11 §2, issue 18 items 2 and 3): checker, spaces, masks, illegal-action
+substitutes, config, argument bounds, both observation types, copies, SPEC §5 semantics, common random numbers with
 Episode and `lanechange simulate`, the planners as policies, rendering."""
 
 from __future__ import annotations
 
+import copy
+import pickle
 import warnings
 
 import gymnasium as gym
@@ -12,11 +15,23 @@ from gymnasium.utils.env_checker import check_env
 
 from lanechange.cli.simulate import simulate
 from lanechange.core import params as P
+from lanechange.core.bounds import ConfigError
 from lanechange.core.episode import Episode, EpisodeConfig
-from lanechange.core.gym_env import ENV_ID, TERMINATED, TRUNCATED, FreewayEnv, core_observation, core_true_state
+from lanechange.core.gym_env import (
+    DEFAULTS,
+    ENV_ID,
+    TERMINATED,
+    TRUNCATED,
+    FreewayEnv,
+    core_observation,
+    core_true_state,
+    nearest_legal,
+)
+from lanechange.core.gym_observations import SPEED_SCALE
 from lanechange.core.gym_policies import PlannerPolicy, heuristic, random_legal, run_policy_episode
 from lanechange.core.model import LaneChangeModel
 from lanechange.core.record import RECORD_KEYS
+from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.topdown import EGO_COLOR, PIXELS_PER_M, frame_shape, render_rgb
 
@@ -27,10 +42,12 @@ def same_state(a, b) -> bool:
     return np.array_equal(a.data, b.data, equal_nan=True) and np.array_equal(a.meta, b.meta)
 
 
-@pytest.mark.parametrize("info_hidden", [False, True])
-def test_check_env_passes(info_hidden: bool) -> None:
-    # check_env samples actions without the mask, so the checked env turns illegal actions into the brake.
-    env = gym.make(ENV_ID, rho=0.75, render_mode="rgb_array", illegal_action="brake", info_hidden=info_hidden)
+@pytest.mark.parametrize(
+    "kwargs", [{}, {"info_hidden": True, "render_mode": "rgb_array"}, {"observation": "kinematics"}], ids=str
+)
+def test_check_env_passes(kwargs: dict) -> None:
+    """Gymnasium's checker samples actions without the mask: the default env accepts every one (issue 18 D1)."""
+    env = gym.make(ENV_ID, **kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         check_env(env.unwrapped)
@@ -86,24 +103,221 @@ def test_terminate_unsafe_ends_on_brake_or_speed() -> None:
     pytest.fail(f"no brake/speed terminal in 40 random-policy episodes: {seen}")
 
 
-def test_illegal_action_raises_or_brakes() -> None:
-    env = gym.make(ENV_ID, rho=0.0)
+def test_illegal_action_raises_brakes_or_gets_the_nearest_legal() -> None:
+    env = gym.make(ENV_ID, rho=0.0, illegal_action="raise")
     obs, info = env.reset(seed=1)
     illegal = int(np.flatnonzero(~info["action_mask"])[0])
     with pytest.raises(ValueError, match=f"action {illegal} .* is not legal"):
         env.step(illegal)
     with pytest.raises(ValueError, match="integer in"):
         env.step(10)
-    braking = gym.make(ENV_ID, rho=0.0, illegal_action="brake")
-    twin = gym.make(ENV_ID, rho=0.0)
-    braking.reset(seed=1)
-    twin.reset(seed=1)
-    obs_b, r_b, *_, info_b = braking.step(illegal)
-    obs_t, r_t, *_, info_t = twin.step(P.BRAKE)
-    assert info_b["illegal_action"] and info_b["action"] == P.BRAKE and not info_t["illegal_action"]
-    assert np.array_equal(obs_b, obs_t) and r_b == r_t
+    for mode, substitute in (("brake", P.BRAKE), ("nearest", nearest_legal(illegal, info["action_mask"]))):
+        subst = gym.make(ENV_ID, rho=0.0, illegal_action=mode)
+        twin = gym.make(ENV_ID, rho=0.0)
+        subst.reset(seed=1)
+        twin.reset(seed=1)
+        obs_s, r_s, *_, info_s = subst.step(illegal)
+        obs_t, r_t, *_, info_t = twin.step(substitute)
+        assert info_s["illegal_action"] and info_s["action"] == substitute and info_s["requested_action"] == illegal
+        assert not info_t["illegal_action"] and info_t["requested_action"] == info_t["action"] == substitute
+        assert np.array_equal(obs_s, obs_t) and r_s == r_t
     with pytest.raises(ValueError, match="illegal_action"):
         gym.make(ENV_ID, illegal_action="ignore")
+
+
+def test_nearest_legal_is_the_documented_substitute() -> None:
+    """Over every mask (the brake always legal): the asked action when legal; else the same lateral part with the
+    largest legal acceleration not above the asked one; else keeping the lane likewise; else the brake."""
+    keep = P.ACTION_LAT[P.COAST_KEEP]
+    for bits in range(2**P.BRAKE):
+        mask = np.array([(bits >> k) & 1 for k in range(P.BRAKE)] + [1], dtype=np.bool_)
+        for a in range(P.N_ACTIONS):
+            got = nearest_legal(a, mask)
+            if mask[a]:
+                assert got == a
+                continue
+            want = P.BRAKE
+            for lat in (P.ACTION_LAT[a], keep):
+                ok = [b for b in range(P.BRAKE) if mask[b] and P.ACTION_LAT[b] == lat]
+                ok = [b for b in ok if P.ACTION_ACC[b] <= P.ACTION_ACC[a]]
+                if ok:
+                    want = max(ok, key=lambda b: P.ACTION_ACC[b])
+                    break
+            assert got == want, (bits, a)
+
+
+def test_the_default_env_accepts_every_action_of_its_space() -> None:
+    """action_space.sample() episodes crashed at step 0 (issue 18 D1); now each illegal sample is substituted."""
+    env = gym.make(ENV_ID)
+    env.action_space.seed(0)
+    substituted = 0
+    for seed in SEEDS:
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            mask = info["action_mask"]
+            a = int(env.action_space.sample())
+            obs, _, terminated, truncated, info = env.step(a)
+            assert info["requested_action"] == a and info["action"] == nearest_legal(a, mask)
+            assert info["illegal_action"] == (not mask[a]) and mask[info["action"]]
+            substituted += info["illegal_action"]
+            done = terminated or truncated
+    assert substituted > 0
+
+
+def kinematics_to_rows(obs: np.ndarray, settings: ModelSettings) -> np.ndarray:
+    """The cars of a kinematics observation back in the world's units (x, y, v, ydot), ego first."""
+    p = obs[:, 0] > 0.5
+    span = settings.n_lanes - 1.0
+    ego = obs[0]
+    x0, y0, v0 = settings.ego_x, 1.0 + ego[2] * span, ego[3] * SPEED_SCALE
+    rows = np.column_stack(
+        [x0 + obs[:, 1] * settings.scene_length, y0 + obs[:, 2] * span, v0 + obs[:, 3] * SPEED_SCALE, obs[:, 4]]
+    )
+    rows[0] = (x0, y0, v0, ego[4] * settings.ydot_lc)
+    rows[1:, 3] *= settings.ydot_lc
+    return rows[p]
+
+
+def test_kinematics_observation_is_ego_relative_sorted_and_bounded() -> None:
+    kin = gym.make(ENV_ID, config={"observation": "kinematics"})
+    absolute = gym.make(ENV_ID)
+    space = kin.observation_space
+    assert space.shape == (11, 5) and np.all(space.low[:, 0] == 0) and np.all(space.low[:, 1:] == -1)
+    assert np.all(space.high == 1)
+    settings = kin.unwrapped.settings
+    for seed in SEEDS:
+        obs_k, info = kin.reset(seed=seed)
+        obs_a, _ = absolute.reset(seed=seed)
+        done = False
+        while not done:
+            assert space.contains(obs_k)
+            present = obs_k[:, 0] > 0.5
+            n = int(present.sum())
+            assert present[:n].all() and not present[n:].any() and not obs_k[n:].any()  # cars first, then zeros
+            dist = np.abs(obs_k[1:n, 1])
+            assert np.all(np.diff(dist) >= 0)  # sorted by distance to the ego
+            cars = kinematics_to_rows(obs_k, settings)
+            want = obs_a[obs_a[:, 4] > 0.5, :4]
+            assert len(cars) == len(want)
+            np.testing.assert_allclose(cars[0], want[0], atol=1e-4)  # the ego's own row
+            np.testing.assert_allclose(
+                cars[np.lexsort(cars.T[::-1])], want[np.lexsort(want.T[::-1])], atol=1e-4
+            )  # the same cars
+            a = random_legal(obs_k, info)
+            obs_k, _, terminated, truncated, info = kin.step(a)
+            obs_a, *_ = absolute.step(a)
+            done = terminated or truncated
+
+
+def test_config_takes_the_keyword_arguments_keys() -> None:
+    by_config = gym.make(ENV_ID, config={"lam": 2.0, "rho": 0.0, "terminate_unsafe": True, "info_hidden": True})
+    by_kwargs = gym.make(ENV_ID, lam=2.0, rho=0.0, terminate_unsafe=True, info_hidden=True)
+    both = gym.make(ENV_ID, config={"lam": 2.0, "rho": 0.0}, lam=2, terminate_unsafe=True, info_hidden=True)
+    for env in (by_config, both):
+        assert env.unwrapped.settings == by_kwargs.unwrapped.settings
+        assert env.unwrapped.config == by_kwargs.unwrapped.config
+    assert by_config.unwrapped.config == {
+        **DEFAULTS,
+        "lam": 2.0,
+        "rho": 0.0,
+        "terminate_unsafe": True,
+        "info_hidden": True,
+    }
+    assert "theta" in by_config.reset(seed=0)[1]
+    with pytest.raises(ConfigError, match=r"lam: given both as an argument \(3\.0\) and in config \(2\.0\)"):
+        gym.make(ENV_ID, config={"lam": 2.0}, lam=3.0)
+    with pytest.raises(ConfigError, match="speed: unknown env argument"):
+        gym.make(ENV_ID, config={"speed": 1})
+    with pytest.raises(ConfigError, match="config: must be a dict"):
+        gym.make(ENV_ID, config=[("lam", 1.0)])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"lam": -1}, r"lam: must be in \[0, 1e\+06\], got -1"),
+        ({"lam": float("nan")}, "lam: must be a finite number, got nan"),
+        ({"expansion": 1e300}, r"expansion: must be in \[0.01, 10\], got 1e\+300"),
+        ({"rho": 1.5}, r"rho: must be in \[0, 1\]"),
+        ({"lam": "1"}, "lam: must be a number"),
+        ({"config": {"expansion": float("inf")}}, "expansion: must be a finite number"),
+        ({"lc_follow_acc": -2.1}, "lc_follow_acc: must be in"),
+        ({"terminate_unsafe": 1}, "terminate_unsafe: must be True or False"),
+        ({"observation": "pixels"}, "observation: must be one of 'absolute', 'kinematics'"),
+        ({"config": {"render_mode": "human"}}, "render_mode: must be one of None, 'rgb_array'"),
+    ],
+)
+def test_every_argument_goes_through_the_bounds(kwargs: dict, message: str) -> None:
+    """issue 18 D7: λ = -1 rewarded unsafe transitions, λ = NaN gave NaN rewards, f = 1e300 put inf in obs."""
+    with pytest.raises(ConfigError, match=message):
+        gym.make(ENV_ID, **kwargs)
+
+
+def test_reset_seed_goes_through_the_bounds() -> None:
+    env = gym.make(ENV_ID)
+    for seed in (-1, 2**63, 1.5):
+        with pytest.raises(ConfigError, match="seed: must be"):
+            env.reset(seed=seed)
+
+
+def same_future(a: gym.Env, b: gym.Env, actions: list[int]) -> None:
+    """Step `a` through all of `actions`, then `b`: the obs, rewards, ends and infos are exactly equal."""
+    runs = []
+    for env in (a, b):
+        runs.append([env.step(act) for act in actions])
+    for step_a, step_b in zip(*runs, strict=True):
+        obs_a, r_a, term_a, trunc_a, info_a = step_a
+        obs_b, r_b, term_b, trunc_b, info_b = step_b
+        assert np.array_equal(obs_a, obs_b) and (r_a, term_a, trunc_a) == (r_b, term_b, trunc_b)
+        assert infos_equal(info_a, info_b)
+
+
+def infos_equal(a: object, b: object) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(infos_equal(a[k], b[k]) for k in a)
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and np.array_equal(a, b, equal_nan=True)
+    return a == b
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+@pytest.mark.parametrize("wrapped", [True, False])
+def test_copies_of_the_env_have_the_same_future(how: str, wrapped: bool) -> None:
+    """issue 18 D2: a copy's world stream and random views stay its own, so its future is the original's."""
+    copier = copy.deepcopy if how == "deepcopy" else (lambda e: pickle.loads(pickle.dumps(e)))
+    env = gym.make(ENV_ID, info_hidden=True)
+    env = env if wrapped else env.unwrapped
+    obs, info = env.reset(seed=4)
+    for _ in range(3):
+        obs, *_, info = env.step(random_legal(obs, info))
+    twin = copier(env)
+    actions = [P.COAST_LEFT, P.COAST_KEEP, 8, 0, P.COAST_LEFT, P.BRAKE]  # illegal ones are substituted alike
+    same_future(env, twin, actions)
+    fresh = copier(gym.make(ENV_ID))  # a copy made before reset resets like the original
+    assert np.array_equal(fresh.reset(seed=4)[0], gym.make(ENV_ID).reset(seed=4)[0])
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_copies_of_the_model_step_like_the_original(how: str) -> None:
+    copier = copy.deepcopy if how == "deepcopy" else (lambda e: pickle.loads(pickle.dumps(e)))
+    model = LaneChangeModel(ModelSettings(rho=0.75))
+    streams = EpisodeStreams.from_seed(5)
+    state = model.initial_state(streams.scene)
+    model.step(state, P.BRAKE, copy.deepcopy(streams.world))  # the model's buffers hold a past step's randoms
+    twin = copier(model)
+    assert np.shares_memory(twin._rnd_u, twin._rnd) and np.shares_memory(twin._rnd_z, twin._rnd)
+    rngs = [copy.deepcopy(streams.world), copy.deepcopy(streams.world)]
+    states = [state, state.copy()]
+    for _ in range(10):
+        results = []
+        for k, m in enumerate((model, twin)):
+            a = m.heuristic(states[k])
+            results.append(m.step(states[k], a, rngs[k]))
+            states[k] = results[-1].state
+        assert same_state(*states) and results[0][1:] == results[1][1:]
+        if results[0].terminal:
+            break
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.75, 1.0])
