@@ -6,6 +6,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from sb3_contrib import MaskablePPO
 from sb3_contrib.common.maskable.utils import get_action_masks
 from stable_baselines3 import PPO
@@ -17,6 +18,16 @@ from lanechange.core.gym_env import ENV_ID
 TRAIN_STEPS = 2048  # "a few thousand steps": four rollouts of ROLLOUT steps
 ROLLOUT = 512
 PPO_ARGS = {"n_steps": ROLLOUT, "batch_size": 128, "n_epochs": 2, "seed": 0, "device": "cpu"}
+TORCH_THREADS = 1  # the networks are tiny: on 2 shared cores one thread trains 2-3x faster than torch's default
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """torch's intra-op threads for these tests only (restored after)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(TORCH_THREADS)
+    yield
+    torch.set_num_threads(before)
 
 
 @pytest.mark.parametrize("config", [{}, {"observation": "kinematics"}])
