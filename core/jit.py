@@ -7,21 +7,43 @@ oracles and the toy problems, which no production kernel depends on) is left out
 for a type defined there (a toy problem's model, core.testing.toy) is never written to the cache either: it would go
 stale unnoticed when core/testing/ changes, and a production process loading the kernel's cache index would import
 core/testing/ to unpickle its signature (issue 12 item 5).
+
+The folder is chosen in our kernels' own cache (_ProjectLocator), never through numba's process-wide settings: a
+user's NUMBA_CACHE_DIR and their own ``@njit(cache=True)`` kernels are left alone (issue 18 item 4).  Its root is
+LANECHANGE_NUMBA_CACHE, else ``.numba-cache`` beside the package's folders, else (that folder not writable, e.g. a
+read-only site-packages) the user's cache folder (platformdirs), said in one log line.  Inside the root the layout
+is ``<source hash>/<folder under core>/``, independent of where the package is installed, so a checkout, a wheel
+installed elsewhere and a Docker layer with the same core/ sources share one cache.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import logging
 import os
 from collections.abc import Callable
 from pathlib import Path
 
-import numba
 from numba import njit
-from numba.core.caching import FunctionCache
+from numba.core.caching import (
+    CompileResultCacheImpl,
+    FunctionCache,
+    _CacheLocator,
+    _SourceFileBackedLocatorMixin,
+)
 from numba.core.dispatcher import Dispatcher
+from platformdirs import user_cache_dir
+
+log = logging.getLogger(__name__)
 
 _CORE = Path(__file__).resolve().parent
+CACHE_ENV = "LANECHANGE_NUMBA_CACHE"
+"""Environment variable: the root folder of the project's numba cache (README "Numba cache")."""
+CACHE_FOLDER = ".numba-cache"
+"""The cache root's name beside the package's folders (a checkout's root, or site-packages/lanechange/)."""
+APP_NAME = "lanechange"
+"""platformdirs' application name of the user-cache fallback."""
 
 
 _NOT_KEYED = ("testing",)
@@ -40,11 +62,41 @@ def _source_hash() -> str:
     return h.hexdigest()[:16]
 
 
+def _writable(folder: Path) -> bool:
+    """Whether folder exists or can be made, and a file can be written in it (what numba's locators check)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError:
+        return False
+    return True
+
+
+def choose_root(preferred: Path, fallback: Path) -> Path:
+    """preferred when writable, else fallback, with one log line saying where the cache went and why."""
+    if _writable(preferred):
+        return preferred
+    log.warning("numba cache: %s is not writable; caching the kernels in %s instead", preferred, fallback)
+    return fallback
+
+
 def cache_dir() -> Path:
-    """Numba cache folder for the current sources (LANECHANGE_NUMBA_CACHE overrides the root)."""
-    root = os.environ.get("LANECHANGE_NUMBA_CACHE")
-    base = Path(root) if root else _CORE.parent / ".numba-cache"
-    return base / _source_hash()
+    """Numba cache folder for the current sources: ``<root>/<source hash>`` (root: see the module docstring)."""
+    return _cache_dir(os.environ.get(CACHE_ENV) or None)
+
+
+@functools.cache
+def _cache_dir(env_root: str | None) -> Path:
+    """cache_dir for one LANECHANGE_NUMBA_CACHE value, chosen (logged, stale siblings pruned) once per process."""
+    if env_root is not None:
+        root = Path(env_root)
+    else:
+        root = choose_root(_CORE.parent / CACHE_FOLDER, Path(user_cache_dir(APP_NAME)) / "numba")
+    current = root / _source_hash()
+    prune_stale(current)
+    return current
 
 
 def prune_stale(current: Path, keep_s: float = 86400.0) -> None:
@@ -63,10 +115,6 @@ def prune_stale(current: Path, keep_s: float = 86400.0) -> None:
         except OSError:
             continue
 
-
-_DIR = cache_dir()
-prune_stale(_DIR)
-numba.config.CACHE_DIR = str(_DIR)
 
 # No fast math at all: with 'reassoc'/'contract'/'afn' a kernel loaded from numba's on-disk cache computed other bits
 # than the same kernel compiled in the running process (measured: the same QMDP episode, seed 40002, took 34 steps
@@ -87,9 +135,32 @@ def is_test_only(sig: tuple) -> bool:
     return False
 
 
+class _ProjectLocator(_SourceFileBackedLocatorMixin, _CacheLocator):
+    """Where one kernel's cache files go: cache_dir() / the kernel's folder under core/ (numba checks each index
+    against a hash of the kernel's own source file, the mixin's source stamp)."""
+
+    def __init__(self, py_func: Callable, py_file: str) -> None:
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        folder = Path(py_file).resolve().parent
+        sub = folder.relative_to(_CORE) if folder.is_relative_to(_CORE) else Path(folder.name)
+        self._cache_path = str(cache_dir() / sub)
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+
+class _ProjectCacheImpl(CompileResultCacheImpl):
+    """numba's serialisation of a compiled kernel, located by _ProjectLocator only."""
+
+    _locator_classes = [_ProjectLocator]
+
+
 class _ProductionCache(FunctionCache):
-    """numba's on-disk cache of one kernel, for the production signatures only (is_test_only: compiled in the
-    process, never stored or loaded)."""
+    """numba's on-disk cache of one kernel in the project's folder, for the production signatures only
+    (is_test_only: compiled in the process, never stored or loaded)."""
+
+    _impl_class = _ProjectCacheImpl
 
     def load_overload(self, sig: tuple, target_context: object) -> object | None:
         return None if is_test_only(sig) else super().load_overload(sig, target_context)
@@ -99,8 +170,14 @@ class _ProductionCache(FunctionCache):
             super().save_overload(sig, data)
 
 
+KERNELS: list[Dispatcher] = []
+"""Every kernel made by `kernel` / `parallel_kernel`, in definition order (the warm-up's coverage test reads their
+numba cache statistics)."""
+
+
 def _cached(disp: Dispatcher) -> Dispatcher:
     disp._cache = _ProductionCache(disp.py_func)  # the attribute Dispatcher.enable_caching sets
+    KERNELS.append(disp)
     return disp
 
 

@@ -1,10 +1,18 @@
-"""Warm the numba kernels: one tiny episode step per planner compiles (or loads from numba's on-disk cache) every
-kernel the planners, filters and simulator use, so no user request waits for compilation and no planning time
-counts it (SPEC §8's mean / max planning time per decision are the planner's, not the compiler's).
+"""Warm the numba kernels: every kernel the service, the planners, the filters and the Gymnasium env use is compiled
+(or loaded from numba's on-disk cache) once, in named groups, so no user request waits for compilation and no
+planning time counts it (SPEC §8's mean / max planning time per decision are the planner's, not the compiler's).
 
-``make install`` runs ``python -m lanechange.server.warmup`` once per machine (the cache is per CPU, LIBRARY-NOTES);
-``lanechange serve`` runs :class:`WarmUp` in a background thread at start-up, ``GET /health`` reports ``warming``
-until it is done, and an episode step waits for it (``WarmUp.wait``) instead of compiling inside its plan time.
+The groups (issue 18 item 6, issue 21 item 6): ``simulator`` (the world, the heuristic's ``actions.
+heuristic_action``, the observation, the env's reset / step / render), then one per planner: a tiny episode at
+ρ = 0 and ρ = 1 (the joint and the aggressiveness filter, SPEC §6), keeping its tree and rollouts as the service
+does.  tests/test_jit_cache.py checks that a fresh process running every planner, filter and the env after a
+warm-up compiles nothing.
+
+``lanechange serve`` runs :class:`WarmUp` in a background thread: the server listens and the UI loads at once;
+``GET /api/warmup`` (and ``/health``'s ``warming``) say which group is compiling, how many are done and an ETA;
+creating an episode whose planner is not warm yet answers 503 with Retry-After and a message naming the warm-up
+(an episode that exists was created warm, so its steps never wait).  ``python -m lanechange.server.warmup`` warms
+a machine's cache in the foreground (the Docker image's build does, README "Docker").
 """
 
 from __future__ import annotations
@@ -13,40 +21,109 @@ import logging
 import sys
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 log = logging.getLogger("lanechange.server")
 
 WARM_ITERATIONS = 4  # a search this small still reaches every kernel
 WARM_DEPTH = 3
+WARM_STEPS = 2  # episode steps per warm-up episode: the second plans on a belief already updated once
+WARM_RHOS = (0.0, 1.0)  # the joint filter (ρ < 1) and the aggressiveness filter (ρ = 1) of SPEC §6
+SIMULATOR = "simulator"
+"""The group every planner needs first: the world, the heuristic, the observation and the Gymnasium env."""
+NOMINAL_S = {SIMULATOR: 60.0, "omniscient": 80.0, "mean-state-mdp": 27.0, "pomcpow": 49.0}
+"""Cold-compile seconds of the groups, measured on this project's busy 2-core machine (220 s in all; the first DPW
+planner, omniscient, compiles the search the other DPW planners reuse, and mean-state-mdp the filters); a group not
+named here: DEFAULT_NOMINAL_S.  The ETA scales them by how fast the groups done so far went, so it adapts to the
+machine and to a warm cache (a few seconds in all)."""
+DEFAULT_NOMINAL_S = 2.0
+RETRY_AFTER_MIN_S = 1
+"""The smallest Retry-After (seconds) of a 503 during the warm-up."""
 
 
-def warm(planners: tuple[str, ...] | None = None) -> float:
-    """Run one step of a tiny episode with each planner (all by default); returns the seconds it took."""
+def warm_simulator() -> None:
+    """The world, the heuristic policy (core.actions.heuristic_action), the observation, and the env's reset, step
+    and render."""
     from lanechange.core.episode import Episode, EpisodeConfig
+    from lanechange.core.gym_env import FreewayEnv
+    from lanechange.core.gym_policies import random_legal
+
+    for rho in WARM_RHOS:
+        ep = Episode(EpisodeConfig(planner="heuristic", rho=rho))
+        for _ in range(WARM_STEPS):
+            ep.step()
+    env = FreewayEnv(render_mode="rgb_array")
+    obs, info = env.reset(seed=0)
+    for _ in range(WARM_STEPS):
+        obs, _, _, _, info = env.step(random_legal(obs, info))
+    env.render()
+    env.close()
+
+
+def warm_planner(name: str) -> None:
+    """A tiny episode of planner `name` at each of WARM_RHOS, keeping its tree and rollouts (what the service asks)."""
+    from lanechange.core.episode import Episode, EpisodeConfig
+
+    for rho in WARM_RHOS:
+        cfg = EpisodeConfig(
+            planner=name,
+            rho=rho,
+            iterations=WARM_ITERATIONS,
+            depth=WARM_DEPTH,
+            collect_tree=True,
+            collect_rollouts=True,
+        )
+        ep = Episode(cfg)
+        for _ in range(WARM_STEPS):
+            if not ep.done:
+                ep.step()
+
+
+def groups() -> list[tuple[str, Callable[[], None]]]:
+    """(name, work) of every warm-up group, simulator first."""
     from lanechange.core.planners import PLANNER_NAMES
 
+    out: list[tuple[str, Callable[[], None]]] = [(SIMULATOR, warm_simulator)]
+    out += [(name, lambda name=name: warm_planner(name)) for name in PLANNER_NAMES if name != "heuristic"]
+    return out
+
+
+def warm() -> float:
+    """Run every group in this thread; returns the seconds it took."""
     t0 = time.perf_counter()
-    for name in planners or tuple(PLANNER_NAMES):
-        cfg = EpisodeConfig(
-            planner=name, iterations=WARM_ITERATIONS, depth=WARM_DEPTH, collect_tree=True, collect_rollouts=True
-        )
-        Episode(cfg).step()
+    for _, work in groups():
+        work()
     return time.perf_counter() - t0
 
 
-class WarmUp:
-    """:func:`warm` in a daemon thread; `done` is set when it has finished (or failed: the kernels then compile on
-    first use, as they would without it)."""
+@dataclass
+class Group:
+    """One warm-up group's progress."""
 
-    def __init__(self) -> None:
+    name: str
+    state: str = "pending"  # pending, running, done
+    seconds: float | None = None
+
+
+class WarmUp:
+    """The warm-up groups in a daemon thread, with their progress (`status`); `done` is set when all have finished
+    (or one failed: the kernels then compile on first use, as they would without a warm-up)."""
+
+    def __init__(self, work: list[tuple[str, Callable[[], None]]] | None = None) -> None:
         self.done = threading.Event()
         self.seconds: float | None = None
         self.error: str | None = None
+        self._work = work
+        self._groups: list[Group] = [] if work is None else [Group(n) for n, _ in work]
+        self._started: float | None = None
+        self._lock = threading.Lock()
 
     @classmethod
     def finished(cls) -> WarmUp:
         """A warm-up that has nothing to do (the server runs with warm-up off)."""
-        w = cls()
+        w = cls([])
         w.done.set()
         return w
 
@@ -55,12 +132,22 @@ class WarmUp:
         return self
 
     def _run(self) -> None:
+        t0 = time.perf_counter()
         try:
-            self.seconds = warm()
+            work = self._work if self._work is not None else groups()
+            with self._lock:
+                self._groups = [Group(n) for n, _ in work]
+                self._started = t0
+            for group, (_, fn) in zip(self._groups, work, strict=True):
+                group.state = "running"
+                g0 = time.perf_counter()
+                fn()
+                group.seconds, group.state = time.perf_counter() - g0, "done"
+            self.seconds = time.perf_counter() - t0
             log.info("planners warmed up in %.1f s", self.seconds)
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
-            log.exception("warming up the planners failed")
+            log.exception("warming up the planners failed; kernels compile on first use")
         finally:
             self.done.set()
 
@@ -71,6 +158,62 @@ class WarmUp:
     def wait(self) -> None:
         """Block (a worker thread) until the warm-up has finished."""
         self.done.wait()
+
+    def ready(self, planner: str) -> bool:
+        """Whether an episode of `planner` can start without compiling: the warm-up is over (or failed), or both the
+        simulator group and the planner's own group are done."""
+        if self.done.is_set():
+            return True
+        with self._lock:
+            states = {g.name: g.state for g in self._groups}
+        return states.get(SIMULATOR) == "done" and states.get(planner, "done") == "done"
+
+    def eta_s(self) -> float | None:
+        """Seconds left: the remaining groups' NOMINAL_S, scaled by the measured / nominal time of the groups done
+        (None before the thread has listed its groups, 0 when over)."""
+        if self.done.is_set():
+            return 0.0
+        with self._lock:
+            gs = list(self._groups)
+            started = self._started
+        if started is None:
+            return None
+        nominal = {g.name: NOMINAL_S.get(g.name, DEFAULT_NOMINAL_S) for g in gs}
+        done = [g for g in gs if g.state == "done"]
+        spent = sum(g.seconds or 0.0 for g in done)
+        scale = spent / sum(nominal[g.name] for g in done) if done else 1.0
+        running = [g for g in gs if g.state == "running"]
+        into = time.perf_counter() - started - spent  # seconds spent in the running group so far
+        left = sum(nominal[g.name] for g in gs if g.state != "done") * scale
+        return max(left - into, 0.0) if running else left
+
+    def status(self) -> dict[str, Any]:
+        """GET /api/warmup: ready, the group compiling, counts, ETA, the planners ready, each group's state."""
+        with self._lock:
+            gs = [Group(g.name, g.state, g.seconds) for g in self._groups]
+        running = next((g.name for g in gs if g.state == "running"), None)
+        from lanechange.core.planners import PLANNER_NAMES
+
+        eta = self.eta_s()
+        return {
+            "ready": self.done.is_set(),
+            "current": running,
+            "done": sum(g.state == "done" for g in gs),
+            "total": len(gs),
+            "eta_s": None if eta is None else round(eta, 1),
+            "seconds": None if self.seconds is None else round(self.seconds, 2),
+            "error": self.error,
+            "planners_ready": [p for p in PLANNER_NAMES if self.ready(p)],
+            "groups": [
+                {"name": g.name, "state": g.state, "seconds": None if g.seconds is None else round(g.seconds, 2)}
+                for g in gs
+            ],
+        }
+
+    def retry_after_s(self) -> int:
+        """Retry-After of a 503 while warming: the ETA, at least RETRY_AFTER_MIN_S."""
+        eta = self.eta_s()
+        return max(RETRY_AFTER_MIN_S, round(eta) if eta is not None else RETRY_AFTER_MIN_S)
 
 
 def main() -> int:

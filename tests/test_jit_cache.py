@@ -105,3 +105,137 @@ def test_only_test_types_stay_out_of_the_cache() -> None:
     assert not jit.is_test_only((typeof(FreewayModel(True)), typeof(1.0)))
     assert jit.is_test_only((typeof(ChainModel()), typeof(1.0)))
     assert jit.is_test_only((typeof(1.0), typeof(TigerModel())))
+
+
+_USER_AND_OURS = """
+import json, sys
+from pathlib import Path
+import numba
+sys.path.insert(0, sys.argv[1])
+import lanechange.core.gym_env  # noqa: F401  (imports most of the kernels)
+from lanechange.core import jit
+from lanechange.core.idm import braking_scale
+import user_kernels
+before = numba.config.CACHE_DIR
+braking_scale(1.5, 2.0)  # one of ours, compiled into the project's cache
+user_kernels.plus_one(1.0)  # the user's own cache=True kernel
+print(json.dumps({"config": numba.config.CACHE_DIR, "before": before, "ours": str(jit.cache_dir())}))
+"""
+
+
+def test_numba_settings_and_user_kernels_untouched(tmp_path: Path) -> None:
+    """Importing the project changes no process-wide numba setting: a user's NUMBA_CACHE_DIR stays, their own
+    cache=True kernel is cached there, and ours go to LANECHANGE_NUMBA_CACHE (issue 18 item 4)."""
+    import json
+    import subprocess
+    import sys
+
+    user, ours, src = tmp_path / "user-cache", tmp_path / "our-cache", tmp_path / "src"
+    src.mkdir()
+    (src / "user_kernels.py").write_text(
+        "from numba import njit\n\n\n@njit(cache=True)\ndef plus_one(x):\n    return x + 1.0\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(user), "LANECHANGE_NUMBA_CACHE": str(ours)}
+    done = subprocess.run(
+        [sys.executable, "-c", _USER_AND_OURS, str(src)], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["config"] == out["before"] == str(user)
+    user_files = {p.name for p in user.rglob("*.nbi")}
+    our_files = {p.name for p in ours.rglob("*.nbi")}
+    assert any(n.startswith("user_kernels.plus_one") for n in user_files)
+    assert not any(n.startswith("user_kernels") for n in our_files)
+    assert any(n.startswith("idm.braking_scale") for n in our_files)
+    assert not any(n.startswith("idm.") for n in user_files)
+    assert Path(out["ours"]).parent == ours
+    assert not (src / "__pycache__").exists() or not any((src / "__pycache__").glob("*.nbi"))
+
+
+def test_an_unwritable_package_folder_falls_back_to_the_user_cache(tmp_path: Path, caplog) -> None:
+    """Where the folder beside the package cannot be written (a read-only site-packages), the cache goes to the
+    fallback (the user's cache folder, platformdirs), and one log line says where."""
+    import logging
+
+    blocked = tmp_path / "site-packages"
+    blocked.write_text("a file, so no folder can be made under it")  # unwritable even for root
+    fallback = tmp_path / "user-cache"
+    with caplog.at_level(logging.WARNING, logger=jit.__name__):
+        assert jit.choose_root(blocked / jit.CACHE_FOLDER, fallback) == fallback
+        assert jit.choose_root(tmp_path / "writable", fallback) == tmp_path / "writable"
+    (record,) = caplog.records
+    assert str(fallback) in record.getMessage() and str(blocked) in record.getMessage()
+
+
+def test_the_default_fallback_is_the_platform_user_cache(monkeypatch, tmp_path: Path) -> None:
+    """No LANECHANGE_NUMBA_CACHE and an unwritable package folder: platformdirs' user cache folder of lanechange."""
+    monkeypatch.delenv(jit.CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    blocked = tmp_path / "pkg"
+    blocked.write_text("")
+    monkeypatch.setattr(jit, "_CORE", blocked / "core")
+    monkeypatch.setattr(jit, "_source_hash", lambda: "0" * 16)
+    jit._cache_dir.cache_clear()
+    try:
+        assert jit.cache_dir() == tmp_path / "xdg" / jit.APP_NAME / "numba" / ("0" * 16)
+    finally:
+        jit._cache_dir.cache_clear()
+
+
+_SIGNATURES = """
+import json, sys
+from lanechange.core import jit
+mode = sys.argv[1]
+if mode == "warm":
+    from lanechange.server.warmup import warm
+    warm()
+else:  # every planner, filter and the env, as the service, the job workers and the RL users run them
+    from lanechange.core.episode import Episode, EpisodeConfig, run_episode
+    from lanechange.core.gym_env import FreewayEnv
+    from lanechange.core.gym_policies import PlannerPolicy, random_legal
+    from lanechange.core.planners import PLANNER_NAMES
+    for name in PLANNER_NAMES:
+        for rho in (0.0, 0.75, 1.0):
+            for tree in (True, False):
+                cfg = EpisodeConfig(planner=name, rho=rho, seed=3, iterations=6, depth=4, collect_tree=tree,
+                                    collect_rollouts=tree, terminate_unsafe=not tree)
+                ep = Episode(cfg)
+                for _ in range(3):
+                    if not ep.done:
+                        ep.step()
+        policy = PlannerPolicy(name, iterations=6, depth=4)
+        env = FreewayEnv(**policy.env_kwargs)
+        obs, info = env.reset(seed=5)
+        for _ in range(3):
+            obs, _, _, _, info = env.step(policy(obs, info))
+    env = FreewayEnv(render_mode="rgb_array")
+    obs, info = env.reset(seed=1)
+    for _ in range(5):
+        obs, _, _, _, info = env.step(random_legal(obs, info))
+    env.render()
+names = {d: f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in jit.KERNELS}
+print(json.dumps({
+    "signatures": sorted(f"{names[d]}{s}" for d in jit.KERNELS for s in d.signatures),
+    "misses": {names[d]: sum(d.stats.cache_misses.values()) for d in jit.KERNELS if d.stats.cache_misses},
+}))
+"""
+
+
+def test_after_a_warm_up_a_fresh_process_compiles_nothing() -> None:
+    """The warm-up (server.warmup) covers every kernel: a second process running every planner at ρ 0, 0.75 and 1
+    (both filters), with and without trees, through Episode and through the env's PlannerPolicy, plus the env with
+    rendering, loads all it needs from the cache and compiles nothing, and calls no kernel signature the warm-up did
+    not (issue 18 item 6)."""
+    import json
+    import subprocess
+    import sys
+
+    runs = {}
+    for mode in ("warm", "use"):
+        done = subprocess.run(
+            [sys.executable, "-c", _SIGNATURES, mode], capture_output=True, text=True, timeout=900, env=os.environ
+        )
+        assert done.returncode == 0, done.stderr
+        runs[mode] = json.loads(done.stdout.strip().splitlines()[-1])
+    assert runs["use"]["misses"] == {}
+    assert set(runs["use"]["signatures"]) <= set(runs["warm"]["signatures"])
