@@ -12,11 +12,11 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
-	$(BIN)/python -m lanechange.server.warmup  # compile the numba kernels into this machine's on-disk cache once
 	touch $(STAMP)
 
 install: $(STAMP)
 
+# The server listens at once; it compiles the numba kernels in the background (GET /api/warmup, README "Cold start").
 serve: $(STAMP)
 	$(BIN)/lanechange serve
 

@@ -20,7 +20,15 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from lanechange.server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
+from lanechange.server import (
+    docs_routes,
+    errors,
+    history_routes,
+    hooks,
+    job_episode_routes,
+    job_routes,
+    warmup_routes,
+)
 from lanechange.server.episodes import router as episodes_router
 from lanechange.server.limits import RequestGuard
 from lanechange.server.meta import _version
@@ -92,7 +100,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.started_at = time.time()
-        # 0. The numba kernels warm in the background; /health says "warming" and steps wait until it is done.
+        # 0. The numba kernels warm in a background thread while the server already listens and serves the UI;
+        #    GET /api/warmup reports its progress, and an episode of a planner not warm yet answers 503 (server.warmup).
         if settings.warm_up:
             app.state.warmup = WarmUp().start()
         # 1. The durable store, interrupted jobs re-queued, and the job runner (server.job_routes).
@@ -141,6 +150,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         )
     docs_routes.install(app)
     app.include_router(meta_router)
+    app.include_router(warmup_routes.router)
     app.include_router(history_routes.router)
     app.include_router(episodes_router)
     app.include_router(job_routes.router)

@@ -32,6 +32,7 @@ from lanechange.server.schemas import (
 )
 from lanechange.server.security import API_KEY_HEADER, key_ok, require_api_key
 from lanechange.server.settings import ServerSettings
+from lanechange.server.warmup_routes import WARMING_RESPONSE, wait_ready
 
 log = logging.getLogger("lanechange.server")
 router = APIRouter(prefix="/api/episodes", tags=["episodes"], responses=ERROR_RESPONSES)
@@ -156,12 +157,12 @@ def _ensure_steppable(live: LiveEpisode) -> None:
     response_model=EpisodeOut,
     dependencies=MUTATING,
     operation_id="createEpisode",
-    responses={201: {"description": "The new episode", "links": EPISODE_LINKS}},
+    responses={201: {"description": "The new episode", "links": EPISODE_LINKS}, 503: WARMING_RESPONSE},
 )
 async def create_episode(body: EpisodeCreate, request: Request) -> dict:
     """Start an episode (its initial scene is simulated off the event loop); evicts the LRU episode when full."""
     config = build_config(body, _settings(request))
-    await run_in_threadpool(request.app.state.warmup.wait)  # compile once, outside any planning time
+    await wait_ready(request.app.state.warmup, config.planner)  # its kernels compile first (server.warmup_routes)
     try:
         episode = await run_in_threadpool(Episode, config)
     except ValueError as exc:  # a planner or model setting the core rejects
@@ -210,7 +211,6 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
     if n > limit:
         raise bad_field("n", f"at most {limit} steps per request on this server")
     live = _registry(request).get(episode_id)
-    await run_in_threadpool(request.app.state.warmup.wait)  # compile once, outside any planning time
     async with live.lock:
         ep = live.episode
         _ensure_steppable(live)
