@@ -16,7 +16,7 @@ import sys
 from typing import Any
 
 from lanechange.cli.main import CliError
-from lanechange.cli.sweep import add_runner_args, make_runner, open_store, result_object, run_to_end
+from lanechange.cli.sweep import add_runner_args, exit_code, make_runner, open_store, result_object, run_to_end
 
 METRICS = (  # (label, CellStats value, CellStats standard error or radius)
     ("success", "success_fraction", "success_fraction_se"),
@@ -127,4 +127,4 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {job['error']}", file=sys.stderr)
         if args.out is not None:
             print(f"report: {obj['report']['summary']}")
-    return 0 if job["status"] == "done" else 1
+    return exit_code(args, job)

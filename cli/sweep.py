@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import time
 from typing import Any
@@ -152,6 +153,26 @@ def run_to_end(
     return job
 
 
+def errors_command(args: argparse.Namespace, job_id: int) -> str:
+    """The command that prints a job's failed episodes with their tracebacks (with this run's --db, if given)."""
+    db = f" --db {shlex.quote(str(args.db))}" if args.db is not None else ""
+    return f"lanechange jobs show {job_id} --errors{db}"
+
+
+def exit_code(args: argparse.Namespace, job: dict[str, Any]) -> int:
+    """0 iff the job is done with no raised episode; else 1, the last line (stderr with --json, whose stdout is
+    the one JSON object) naming the command that shows the errors (issue 18 item 5)."""
+    if job["status"] == "done" and not job["episodes_failed"]:
+        return 0
+    if job["episodes_failed"]:
+        n = job["episodes_failed"]
+        print(
+            f"{n} episode{'s' if n != 1 else ''} raised: `{errors_command(args, job['id'])}` shows the errors",
+            file=sys.stderr if args.json else sys.stdout,
+        )
+    return 1
+
+
 def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
     """The --json object: job_id, status, episodes (rows stored), failed, ran, total, nodes (episodes this run
     finished per node: Ray node ids, or the host name) and the cells' aggregates."""
@@ -171,7 +192,7 @@ def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
 
 
 def print_result(args: argparse.Namespace, store: Any, job: dict[str, Any]) -> int:
-    """Print the job's outcome (JSON or a table); exit code 0 iff done."""
+    """Print the job's outcome (JSON or a table); the exit code of `exit_code`."""
     obj = result_object(store, job)
     if args.json:
         print(json.dumps(obj))
@@ -184,7 +205,7 @@ def print_result(args: argparse.Namespace, store: Any, job: dict[str, Any]) -> i
         print(f"job {job['id']}: {job['status']} ({obj['episodes']}/{obj['total']} episodes{tail})")
         if job["error"]:
             print(f"  {job['error']}")
-    return 0 if job["status"] == "done" else 1
+    return exit_code(args, job)
 
 
 def run(args: argparse.Namespace) -> int:
