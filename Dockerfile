@@ -37,26 +37,24 @@ print('\n'.join(p['build-system']['requires'] + p['project']['dependencies'] + p
     && .venv/bin/pip install --quiet -r /tmp/requirements.txt \
     && rm /tmp/requirements.txt
 
-# 2. The sources, installed without resolving dependencies again (editable, so static/ and the numba cache live in
-#    /app, as in a checkout).  An edit to the sources rebuilds only from here.
-COPY --chown=lanechange:lanechange README.md ./
+# 2. Warm the numba cache (.numba-cache/, keyed by core's source hash) so the service starts warm: every kernel the
+#    service, planners, filters and Gymnasium env use (python -m lanechange.server.warmup; issue 18 item 6).  Only
+#    what the warm-up needs is copied first (the package root, core/, and server/warmup.py, which imports nothing
+#    else of server/), run from the source folders without an install, so an edit outside core/ reuses this layer.
 COPY --chown=lanechange:lanechange lanechange ./lanechange
 COPY --chown=lanechange:lanechange core ./core
+COPY --chown=lanechange:lanechange server/__init__.py server/warmup.py ./server/
+RUN PYTHONPATH=/app .venv/bin/python -m lanechange.server.warmup
+
+# 3. The other sources, installed without resolving dependencies again (editable, so static/ and the numba cache
+#    live in /app, as in a checkout).  An edit outside core/ rebuilds only from here.
+COPY --chown=lanechange:lanechange README.md ./
 COPY --chown=lanechange:lanechange jobs ./jobs
 COPY --chown=lanechange:lanechange server ./server
 COPY --chown=lanechange:lanechange cli ./cli
 COPY --chown=lanechange:lanechange bench ./bench
 COPY --chown=lanechange:lanechange static ./static
 RUN .venv/bin/pip install --quiet --no-deps --no-build-isolation -e .
-
-# 3. Warm the numba cache (.numba-cache/, keyed by core's source hash) so the first request does not compile:
-#    the simulator kernels, then one short episode of each search planner (MDP, QMDP, POMCPOW, aggressiveness filter).
-RUN .venv/bin/lanechange simulate --policy heuristic --rho 0 --episodes 1 --seed 0 --json \
-    && for planner in omniscient qmdp pomcpow; do \
-         .venv/bin/lanechange episode --planner "$planner" --rho 0.75 --iterations 20 --depth 5 --json > /dev/null; \
-       done \
-    && .venv/bin/lanechange episode --planner mean-state-mdp --rho 1 --iterations 20 --depth 5 --json > /dev/null \
-    && .venv/bin/lanechange episode --planner pomcpow --rho 1 --iterations 20 --depth 5 --json > /dev/null
 
 # In a container the service must listen on every interface for -p to reach it; publish the ports on
 # 127.0.0.1 (as above) or set LANECHANGE_API_KEY before exposing them further.
@@ -67,8 +65,10 @@ ENV LANECHANGE_HOST=0.0.0.0 \
 VOLUME ["/app/data"]
 EXPOSE 8000 8080
 
-HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
-    CMD [".venv/bin/python", "-c", "import os, sys, urllib.request; port = os.environ.get('LANECHANGE_PORT', '8000'); r = urllib.request.urlopen(f'http://127.0.0.1:{port}/health', timeout=4); sys.exit(r.status != 200)"]
+# Healthy once /health answers and the start-up warm-up is over (`warming` false; with the cache warmed above it
+# only loads the kernels, a few seconds).  --start-interval: probed every 2 s while starting, not every 30 s.
+HEALTHCHECK --interval=30s --timeout=5s --start-period=300s --start-interval=2s --retries=3 \
+    CMD [".venv/bin/python", "-c", "import json, os, sys, urllib.request; port = os.environ.get('LANECHANGE_PORT', '8000'); r = urllib.request.urlopen(f'http://127.0.0.1:{port}/health', timeout=4); sys.exit(r.status != 200 or json.load(r)['warming'])"]
 
 # What `make serve` runs (without make in between, so `docker stop`'s SIGTERM reaches uvicorn: graceful shutdown
 # re-queues a running job, which resumes on the next start).

@@ -1,11 +1,12 @@
 """`make docker-check`: build the image with docker or podman, run it on loopback and check it end to end (issue 11).
 
-Steps: build (timed; podman with ``--format docker`` so the HEALTHCHECK is kept), image size, run it with an API
-key on a fresh volume, ``/health`` (time to first answer), a keyed episode create and two steps (the first step's
-latency), a 401 without the key, a tiny job to the end, a longer job running when the container is stopped (a
-graceful stop: exit code 0, the job back in the queue), a new container on the same volume (the job resumes and
-finishes with no episode lost or stored twice).  Prints one JSON object; exit code 0 when every check passes, 1
-when one fails, 2 when no container engine works (one line).
+Steps: build (timed; podman with ``--format docker`` so the HEALTHCHECK is kept), image size, the base's registry
+digest (or its local image id: registry_digest), run it with an API key on a fresh volume, ``/health`` (time to the
+first answer with the warm-up over), the engine's HEALTHCHECK status turning healthy, a keyed episode create and two
+steps (the first step's latency), a 401 without the key, a tiny job to the end, a longer job running when the
+container is stopped (a graceful stop: exit code 0, the job back in the queue), a new container on the same volume
+(the job resumes and finishes with no episode lost or stored twice).  Prints one JSON object; exit code 0 when every
+check passes, 1 when one fails, 2 when no container engine works (one line).
 
 Standard library only, so it runs with the system python3 before any set-up.  Everything listens on 127.0.0.1.
 Settings (environment): DOCKER_CHECK_ENGINE (docker / podman; default the first that works),
@@ -17,10 +18,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -36,6 +39,15 @@ JOB_TIMEOUT_S = 300.0
 TINY_JOB = {"planners": ["heuristic"], "lams": [1.0], "rhos": [0.0], "episodes": 4, "seed": 0}
 LONG_JOB = {"planners": ["qmdp"], "lams": [1.0], "rhos": [0.0], "episodes": 40, "seed": 100, "iterations": 1000}
 EPISODE = {"planner": "pomcpow", "lam": 1.0, "rho": 0.75, "seed": 3}  # the SPEC §7 budget: 1000 iterations
+
+
+START_INTERVAL = "start-interval"
+"""The HEALTHCHECK flag (Docker 25+) that older builders refuse."""
+
+
+def without_start_interval(dockerfile: str) -> str:
+    """The Dockerfile with HEALTHCHECK's --start-interval=... removed (for a builder that refuses it)."""
+    return re.sub(r"\s--start-interval=\S+", "", dockerfile)
 
 
 class CheckError(RuntimeError):
@@ -120,11 +132,12 @@ class Container:
         self.url = f"http://127.0.0.1:{self.port}"
 
     def wait_healthy(self) -> float:
-        """Seconds from `run` to the first 200 from /health."""
+        """Seconds from `run` to the first 200 from /health that says the warm-up is over (what the image's
+        HEALTHCHECK waits for: healthy only once warm)."""
         while time.monotonic() - self.started < HEALTH_TIMEOUT_S:
             try:
-                status, _ = http("GET", self.url + "/health", timeout=2)
-                if status == 200:
+                status, body = http("GET", self.url + "/health", timeout=2)
+                if status == 200 and isinstance(body, dict) and not body.get("warming", False):
                     return time.monotonic() - self.started
             except OSError:
                 pass
@@ -132,7 +145,12 @@ class Container:
             if state in ("exited", "dead"):
                 raise CheckError(f"the container {state}: {self.logs()}")
             time.sleep(0.2)
-        raise CheckError(f"/health did not answer within {HEALTH_TIMEOUT_S:.0f} s: {self.logs()}")
+        raise CheckError(f"/health did not answer warm within {HEALTH_TIMEOUT_S:.0f} s: {self.logs()}")
+
+    def engine_health(self) -> str:
+        """The engine's own health status of the container (healthy / starting / unhealthy; empty if none)."""
+        res = sh(self.engine, "inspect", "--format", "{{.State.Health.Status}}", self.name, check=False)
+        return res.stdout.strip()
 
     def stop(self) -> tuple[float, int]:
         """(seconds `stop` took, the container's exit code)."""
@@ -163,15 +181,32 @@ def wait_job(url: str, job_id: int, until: tuple[str, ...], min_done: int = 0) -
     raise CheckError(f"job {job_id} did not reach {until} within {JOB_TIMEOUT_S:.0f} s")
 
 
+LOCAL_REPOSITORY = "localhost/"
+"""podman's repository of images made locally (import, load, build): their "digests" are of a local manifest."""
+
+
+def registry_digest(repo_digests: list[str] | None, image_id: str) -> str:
+    """The base's registry digest (``repo@sha256:...``) when it was pulled from a registry, else its image id marked
+    as local.  An imported or loaded base has no registry digest: docker lists none (``[]``, or ``null``), podman
+    lists only ``localhost/...@sha256:`` ones, the digests of its own local manifest, which no registry serves."""
+    pulled = [d for d in repo_digests or [] if "@sha256:" in d and not d.startswith(LOCAL_REPOSITORY)]
+    return pulled[0] if pulled else f"id {image_id} (local image, no registry digest)"
+
+
 def image_facts(engine: str, image: str) -> tuple[float, str | None]:
-    """(image size in MB, the base image's repository digest or image id)."""
+    """(image size in MB, the base image's registry digest or local image id; None when the base is not found under
+    its name or podman's local name for it)."""
     size = float(sh(engine, "image", "inspect", "--format", "{{.Size}}", image).stdout.strip()) / 1e6
-    res = sh(engine, "image", "inspect", "--format", "{{json .RepoDigests}} {{.Id}}", BASE_IMAGE, check=False)
-    if res.returncode != 0:
-        return size, None
-    digests, _, image_id = res.stdout.strip().partition(" ")
-    listed = json.loads(digests) if digests.startswith("[") else []
-    return size, (listed[0] if listed else f"id {image_id} (local image, no registry digest)")
+    for name in (BASE_IMAGE, LOCAL_REPOSITORY + BASE_IMAGE):
+        res = sh(engine, "image", "inspect", "--format", "{{json .RepoDigests}}|{{.Id}}", name, check=False)
+        if res.returncode == 0:
+            digests, _, image_id = res.stdout.strip().partition("|")
+            try:
+                listed = json.loads(digests)
+            except ValueError:
+                listed = None
+            return size, registry_digest(listed if isinstance(listed, list) else None, image_id)
+    return size, None
 
 
 def run_checks(engine: str) -> dict[str, Any]:
@@ -184,7 +219,19 @@ def run_checks(engine: str) -> dict[str, Any]:
     if engine == "podman":
         build += ["--format", "docker", "--network=host"]
     t0 = time.monotonic()
-    sh(*build, str(REPO))
+    try:
+        sh(*build, str(REPO))
+        summary["start_interval"] = True
+    except CheckError as exc:
+        if START_INTERVAL not in str(exc):
+            raise
+        # An older builder (podman / buildah before containers/podman#21701's fix, Docker before 25) refuses the
+        # flag: build the same Dockerfile without it, and say so in the summary.
+        with tempfile.TemporaryDirectory() as tmp:
+            dockerfile = Path(tmp) / "Dockerfile"
+            dockerfile.write_text(without_start_interval((REPO / "Dockerfile").read_text()))
+            sh(*build, "-f", str(dockerfile), str(REPO))
+        summary["start_interval"] = False
     summary["build_s"] = round(time.monotonic() - t0, 1)
     summary["image_mb"], summary["base_digest"] = image_facts(engine, tag)
     summary["image_mb"] = round(summary["image_mb"], 1)
@@ -196,6 +243,12 @@ def run_checks(engine: str) -> dict[str, Any]:
         summary["health_s"] = round(first.wait_healthy(), 2)
         url = first.url
         results["health"] = True
+        t_engine = time.monotonic()
+        while first.engine_health() == "starting" and time.monotonic() - t_engine < HEALTH_TIMEOUT_S:
+            time.sleep(0.5)  # the HEALTHCHECK probes every 2 s (--start-interval) while starting
+        summary["engine_health"] = first.engine_health()
+        summary["engine_healthy_s"] = round(time.monotonic() - first.started, 2)
+        results["engine_healthy"] = summary["engine_health"] == "healthy"
         status, ep = http("POST", url + "/api/episodes", EPISODE, key=API_KEY)
         results["episode_create_with_key"] = status == 201
         if status == 201:

@@ -8,8 +8,6 @@ import shlex
 import tomllib
 from pathlib import Path
 
-from lanechange.cli.main import build_parser
-
 REPO = Path(__file__).resolve().parents[1]
 DOCKERFILE = (REPO / "Dockerfile").read_text()
 MAKEFILE = (REPO / "Makefile").read_text()
@@ -76,13 +74,81 @@ def test_dependencies_first_then_sources_without_deps():
     assert all("==" in req for req in project["dependencies"])  # pinned
 
 
+def _warm_i(ins: list[tuple[str, str]]) -> int:
+    return next(i for i, (w, a) in enumerate(ins) if w == "RUN" and "lanechange.server.warmup" in a)
+
+
 def test_portable_numba_cache_for_warm_up_and_service():
     """NUMBA_CPU_NAME=generic is set before the warm-up and stays for CMD, so the cache is valid on any CPU."""
     ins = _instructions()
     env_i = next(i for i, (w, a) in enumerate(ins) if w == "ENV" and "NUMBA_CPU_NAME=generic" in a)
-    warm_i = next(i for i, (w, a) in enumerate(ins) if w == "RUN" and "lanechange simulate" in a)
-    assert env_i < warm_i
+    assert env_i < _warm_i(ins)
     assert not any("NUMBA_CPU_NAME" in a for w, a in ins[env_i + 1 :] if w in ("ENV", "RUN", "CMD"))
+
+
+def test_only_core_and_the_warm_up_come_before_the_warm_up_layer():
+    """An edit outside core/ (and server/warmup.py) reuses the warm-up layer: before it, only the dependency layer,
+    the package root, core/ and server/warmup.py are copied; everything else after (issue 18 item 6)."""
+    ins = _instructions()
+    warm_i = _warm_i(ins)
+    before = [shlex.split(a) for w, a in ins[:warm_i] if w == "COPY"]
+    sources = {src for args in before for src in args[1:-1] if not src.startswith("--")}
+    assert sources == {"pyproject.toml", "lanechange", "core", "server/__init__.py", "server/warmup.py"}
+    after = {shlex.split(a)[1] for w, a in ins[warm_i:] if w == "COPY"}
+    assert {"jobs", "server", "cli", "bench", "static"} <= after
+
+
+def test_the_warm_up_runs_from_core_and_its_own_module_alone(tmp_path: Path):
+    """What the warm-up layer has (lanechange/, core/, server/__init__.py, server/warmup.py) is enough to import the
+    warm-up and list its groups: it imports nothing else of the project."""
+    import shutil
+    import subprocess
+    import sys
+
+    for folder in ("lanechange", "core"):
+        shutil.copytree(REPO / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "server").mkdir()
+    for name in ("__init__.py", "warmup.py"):
+        shutil.copy(REPO / "server" / name, tmp_path / "server" / name)
+    probe = "import lanechange.server.warmup as w; print(w.__file__); print(len(w.groups()))"
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(tmp_path), "LANECHANGE_NUMBA_CACHE": str(tmp_path / "cache")}
+    res = subprocess.run(
+        [sys.executable, "-c", probe], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode == 0, res.stderr
+    where, count = res.stdout.split()
+    assert Path(where).is_relative_to(tmp_path) and int(count) > 1
+
+
+def test_healthy_only_after_the_warm_up():
+    """The HEALTHCHECK probes every 2 s while starting (--start-interval) and fails while /health says `warming`."""
+    (health,) = [a for w, a in _instructions() if w == "HEALTHCHECK"]
+    assert re.search(r"--start-interval=\d+s", health) and re.search(r"--start-period=\d+s", health)
+    assert "/health" in health and "['warming']" in health
+
+
+def _docker_check():
+    """scripts/docker_check.py as a module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docker_check", REPO / "scripts" / "docker_check.py")
+    dc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(dc)
+    return dc
+
+
+def test_registry_digest_fallback_for_an_imported_base():
+    """docker_check's base_digest: a pulled base gives its registry digest; an imported or loaded one (docker: no
+    RepoDigests, `[]` or `null`; podman: only a localhost/ digest of its local manifest) gives its image id."""
+    dc = _docker_check()
+    pulled = "docker.io/library/python@sha256:" + "a" * 64
+    assert dc.registry_digest([pulled], "sha256:1") == pulled
+    assert dc.registry_digest(["localhost/python@sha256:" + "b" * 64, pulled], "sha256:1") == pulled
+    for imported in ([], None, ["localhost/python@sha256:" + "b" * 64]):
+        assert dc.registry_digest(imported, "sha256:1") == "id sha256:1 (local image, no registry digest)"
+    plain = dc.without_start_interval(DOCKERFILE)  # what it builds where a builder refuses --start-interval
+    assert "--start-interval=" not in plain and "HEALTHCHECK --interval" in plain
+    assert plain.count("--start-period=") == 1
 
 
 def test_cmd_is_what_make_serve_runs():
@@ -116,11 +182,7 @@ def test_copied_paths_exist():
                 assert (REPO / src).exists(), src
 
 
-def test_warm_up_commands_parse():
-    """Each `lanechange ...` warm-up command of the image is accepted by the CLI parser."""
-    runs = " ".join(arg for word, arg in _instructions() if word == "RUN")
-    commands = re.findall(r"\.venv/bin/lanechange ([^&;>]+)", runs)
-    assert any(c.startswith("simulate") for c in commands) and any(c.startswith("episode") for c in commands)
-    parser = build_parser()
-    for c in commands:
-        parser.parse_args(shlex.split(c.replace('"$planner"', "qmdp")))
+def test_make_install_does_not_compile_before_serving():
+    """`make serve` on a fresh clone serves at once: the install step no longer runs the warm-up (issue 21 item 6)."""
+    install = MAKEFILE[MAKEFILE.index("$(STAMP): pyproject.toml") : MAKEFILE.index("install: $(STAMP)")]
+    assert "pip install" in install and "warmup" not in install
