@@ -6,6 +6,9 @@ import argparse
 import json
 import sys
 
+from lanechange.cli.search_flags import add_unvisited_arg
+from lanechange.core.bounds import UNVISITED_INF
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("episode", help="run one closed-loop planning episode")
@@ -19,6 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, default=1000, help="search iterations per decision")
     p.add_argument("--depth", type=int, default=40, help="search depth (tree plus rollout)")
     p.add_argument("--seed", type=int, default=0)
+    add_unvisited_arg(p, UNVISITED_INF)
     p.add_argument("--json", action="store_true", help="print the record as one JSON object")
     p.set_defaults(func=run)
 
@@ -51,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         iterations=args.iterations,
         depth=args.depth,
+        unvisited=args.unvisited,
     )
     ep = Episode(cfg)
     if args.json:

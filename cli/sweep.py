@@ -12,8 +12,21 @@ import time
 from typing import Any
 
 from lanechange.cli.main import CliError
+from lanechange.cli.search_flags import add_unvisited_arg
 
-SPEC_FLAGS = ("study", "planners", "lams", "rhos", "plan_rhos", "expansions", "episodes", "seed", "iterations", "depth")
+SPEC_FLAGS = (
+    "study",
+    "planners",
+    "lams",
+    "rhos",
+    "plan_rhos",
+    "expansions",
+    "episodes",
+    "seed",
+    "iterations",
+    "depth",
+    "unvisited",
+)
 
 
 def add_store_arg(p: argparse.ArgumentParser) -> None:
@@ -49,6 +62,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="base seed: episode k uses seed + k (default 0)")
     p.add_argument("--iterations", type=int, default=None, help="search iterations per decision (default 1000)")
     p.add_argument("--depth", type=int, default=None, help="search depth (default 40)")
+    add_unvisited_arg(p, None)
     add_runner_args(p)
     p.set_defaults(func=run)
 

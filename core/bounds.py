@@ -47,6 +47,14 @@ EPISODE_BOUNDS: dict[str, Bound] = {
 }
 
 
+UNVISITED_INF = "inf"
+UNVISITED_ORIGINAL = "original"
+UNVISITED_RULES = (UNVISITED_INF, UNVISITED_ORIGINAL)
+"""How the searches' UCB scores an unvisited action (the ``unvisited`` setting): "inf", SPEC §7's +inf; "original",
+the original code's (core.planners.search.ucb_select_original: its initial q of 0 while log(total visits) <= 0),
+issue 22 item 6."""
+
+
 class ConfigError(ValueError):
     """A configuration value out of its bounds; `field` is the EpisodeConfig field name, `message` says why."""
 
@@ -104,6 +112,13 @@ def check_episode(values: dict[str, Any]) -> None:
     for field in EPISODE_BOUNDS:
         if values.get(field) is not None:
             check_value(field, values[field])
+
+
+def check_unvisited(value: Any) -> str:
+    """`value` checked against UNVISITED_RULES (ConfigError naming the field ``unvisited``)."""
+    if value not in UNVISITED_RULES:
+        raise ConfigError("unvisited", f"must be one of {', '.join(UNVISITED_RULES)}, got {short_repr(value)}")
+    return str(value)
 
 
 def _num(v: float) -> str:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from lanechange.core import params as P
-from lanechange.core.bounds import check_episode
+from lanechange.core.bounds import UNVISITED_INF, check_episode, check_unvisited
 from lanechange.core.filters import Belief, make_belief
 from lanechange.core.model import LaneChangeModel, StepResult
 from lanechange.core.planners import Decision, PlannerSettings, make_planner
@@ -35,10 +35,12 @@ class EpisodeConfig:
     depth: int = 40
     collect_tree: bool = False
     collect_rollouts: bool = False
+    unvisited: str = UNVISITED_INF  # UCB of an unvisited action (core.bounds.UNVISITED_RULES)
 
     def __post_init__(self) -> None:
         """Refuse values outside the one range definition (core.bounds; ConfigError naming the field)."""
         check_episode(asdict(self))
+        check_unvisited(self.unvisited)
 
     def world_settings(self) -> ModelSettings:
         return ModelSettings(
@@ -57,6 +59,7 @@ class EpisodeConfig:
             depth=self.depth,
             collect_tree=self.collect_tree,
             collect_rollouts=self.collect_rollouts,
+            unvisited=self.unvisited,
         )
 
 

@@ -83,6 +83,13 @@ ACTION_NAMES = tuple(
     ]
     + ["brake"]
 )
+N_ACC = BRAKE // N_LAT  # acceleration choices: -1, 0, +1
+ORIGINAL_ACTION_ORDER = np.array([N_LAT * i + j for j in range(N_LAT) for i in range(N_ACC)] + [BRAKE], dtype=np.int64)
+"""Our action indices in the original's order (Multilane.jl ``NoCrashActionSpace``: ``Iterators.product(accels,
+lane_changes)`` varies the acceleration fastest within each lateral group right, keep, left; the brake last):
+acc-1/right, acc+0/right, acc+1/right, acc-1/keep, ..., acc+1/left, brake."""
+ORIGINAL_RANK = np.argsort(ORIGINAL_ACTION_ORDER)
+"""ORIGINAL_RANK[k]: the position of our action k in the original's order (the search's tie-break, SPEC §7)."""
 
 # Terminal codes (SPEC §5).
 TERM_NONE, TERM_DISTANCE, TERM_LANE, TERM_STEPS, TERM_BRAKE, TERM_SPEED = range(6)

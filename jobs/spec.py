@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from lanechange.core.bounds import SEED_MAX, ConfigError, check_value, short_repr
+from lanechange.core.bounds import SEED_MAX, UNVISITED_INF, ConfigError, check_unvisited, check_value, short_repr
 from lanechange.jobs.policy import is_policy
 
 if TYPE_CHECKING:
@@ -141,6 +141,10 @@ def _float_list(value: Any) -> Any:
     return value
 
 
+HASH_NEUTRAL = ("unvisited",)
+"""Spec fields added after jobs were stored: at their default they are not part of the canonical JSON or the hash."""
+
+
 class JobSpec(BaseModel):
     """A sweep: a study preset (whose grid fills every field left out) or a custom grid."""
 
@@ -158,6 +162,10 @@ class JobSpec(BaseModel):
     seed: int = Field(0, description="base seed: episode k of every cell uses seed + k")
     iterations: int = Field(1000, description="search iterations per decision")
     depth: int = Field(40, description="search depth")
+    unvisited: str = Field(
+        UNVISITED_INF,
+        description="UCB of an unvisited action: inf (SPEC §7) or original (the original code's, issue 22 item 6)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -219,6 +227,14 @@ class JobSpec(BaseModel):
     def _check_scalar(cls, value: int, info: ValidationInfo) -> int:
         return int(_checked(info.field_name, info.field_name, value))
 
+    @field_validator("unvisited")
+    @classmethod
+    def _check_unvisited(cls, value: str) -> str:
+        try:
+            return check_unvisited(value)
+        except ConfigError as exc:
+            raise ValueError(exc.message) from None
+
     @model_validator(mode="after")
     def _check_size(self, info: ValidationInfo) -> JobSpec:
         last_seed = self.seed + self.episodes - 1
@@ -271,11 +287,17 @@ class JobSpec(BaseModel):
             depth=self.depth,
             collect_tree=False,
             collect_rollouts=False,
+            unvisited=self.unvisited,
         )
 
     def canonical_json(self) -> str:
-        """Deterministic JSON of the fully resolved spec (what is stored and hashed)."""
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """Deterministic JSON of the fully resolved spec (what is stored and hashed).  A field added later
+        (HASH_NEUTRAL) is left out at its default, so the specs stored before it keep their hash."""
+        data = self.model_dump(mode="json")
+        for name in HASH_NEUTRAL:
+            if data[name] == type(self).model_fields[name].default:
+                del data[name]
+        return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
     def spec_hash(self) -> str:
         """SHA-256 of canonical_json(): identical specs share it."""

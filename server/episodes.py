@@ -85,6 +85,7 @@ def build_config(body: EpisodeCreate, s: ServerSettings) -> EpisodeConfig:
             depth=depth,
             collect_tree=body.settings.collect_tree,
             collect_rollouts=body.settings.collect_rollouts,
+            unvisited=body.settings.unvisited,
         )
     except ConfigError as exc:
         raise bad_field(CONFIG_FIELD_PATHS.get(exc.field, exc.field), exc.message) from None

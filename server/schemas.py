@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from lanechange.core.bounds import EPISODE_BOUNDS
+from lanechange.core.bounds import EPISODE_BOUNDS, UNVISITED_INF, UNVISITED_RULES
 from lanechange.core.record import EPISODE_RECORD
 
 # Static schema bounds come from the one range definition (core.bounds); the configurable (usually tighter) limits
@@ -18,6 +18,9 @@ STEPS_MAX = 10_000
 SERVER_CAPPED = ("iterations", "depth")
 """Fields whose upper limit is the service's own (ServerSettings.max_iterations / max_depth, never above core.bounds):
 the route checks it with one message and OpenAPI shows it as the maximum, so a client meets one limit, not two."""
+
+
+UNVISITED_HELP = "UCB of an unvisited action: inf (SPEC §7) or original (the original code's rule, issue 22 item 6)"
 
 
 def bounded(field: str, default: Any, description: str | None = None) -> Any:
@@ -155,6 +158,7 @@ class PlannerSettingsIn(Strict):
     depth: int = bounded("depth", 40)
     collect_tree: bool = Field(True, description="keep each decision's search tree for GET .../decision")
     collect_rollouts: bool = Field(False, description="also keep the rollout trajectories")
+    unvisited: Literal[UNVISITED_RULES] = Field(UNVISITED_INF, description=UNVISITED_HELP)
 
 
 class EpisodeCreate(Strict):
@@ -214,6 +218,7 @@ class EpisodeConfigOut(Out):
     depth: int
     collect_tree: bool
     collect_rollouts: bool
+    unvisited: str
 
 
 class _RecordBase(Out):
@@ -376,6 +381,7 @@ class JobCreate(Strict):
     seed: int | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
     iterations: int | None = bounded("iterations", None)
     depth: int | None = bounded("depth", None)
+    unvisited: Literal[UNVISITED_RULES] | None = Field(None, description=f"{UNVISITED_HELP} (default inf)")
     force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
 
 

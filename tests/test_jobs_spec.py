@@ -66,6 +66,19 @@ def test_hash_is_stable_and_distinguishes_specs():
     assert JobSpec.model_validate_json(a.canonical_json()) == a
 
 
+def test_unvisited_setting_reaches_the_episodes_and_leaves_default_hashes_alone():
+    """Issue 22 item 6: the default ("inf") is not in the canonical JSON, so specs stored before the setting existed
+    keep their hash; "original" is a different job and reaches every episode's configuration."""
+    plain = parse_spec({"planners": ["heuristic"]})
+    assert "unvisited" not in plain.canonical_json()
+    assert parse_spec({"planners": ["heuristic"], "unvisited": "inf"}).spec_hash() == plain.spec_hash()
+    orig = parse_spec({"planners": ["heuristic"], "unvisited": "original"})
+    assert orig.spec_hash() != plain.spec_hash()
+    assert JobSpec.model_validate_json(orig.canonical_json()) == orig
+    assert orig.episode_config(orig.cells()[0], 0).unvisited == "original"
+    assert plain.episode_config(plain.cells()[0], 0).unvisited == "inf"
+
+
 @pytest.mark.parametrize(
     ("data", "field", "text"),
     [
@@ -88,6 +101,7 @@ def test_hash_is_stable_and_distinguishes_specs():
         ({"study": "nope"}, "study", "Input should be"),
         ({"lams": "a,b"}, "lams", "valid number"),
         ({"bogus": 1}, "bogus", "Extra inputs"),
+        ({"unvisited": "zero"}, "unvisited", "must be one of inf, original"),
     ],
 )
 def test_validation_errors_name_the_field(data, field, text):

@@ -124,7 +124,10 @@ def test_create_episode(client):
     ego = body["state"]["cars"][0]
     assert ego["ego"] and ego["x"] == 50.0 and ego["y"] == 1.0
     assert all(0 <= c["aggressiveness"] <= 1 for c in body["state"]["cars"])
-    assert body["record"]["steps"] == 0
+    assert body["record"]["steps"] == 0 and body["config"]["unvisited"] == "inf"
+    original = make(client, planner="omniscient", settings={**FAST, "unvisited": "original"})
+    assert original["config"]["unvisited"] == "original"
+    assert client.post(f"/api/episodes/{original['id']}/step", json={"n": 1}).status_code == 200
     # Same seed, same initial scene (common random numbers).
     again = make(client, planner="heuristic", lam=2.0, rho=0.75, seed=7)
     assert again["state"] == body["state"] and again["id"] != body["id"]
@@ -148,6 +151,7 @@ def test_create_episode(client):
         ({"settings": {"iterations": 5001}}, "settings.iterations"),
         ({"settings": {"depth": 101}}, "settings.depth"),
         ({"settings": {"bogus": 1}}, "settings.bogus"),
+        ({"settings": {"unvisited": "zero"}}, "settings.unvisited"),
         ({"bogus": 1}, "bogus"),
     ],
 )

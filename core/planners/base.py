@@ -8,12 +8,14 @@ from typing import Any, Protocol
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core.bounds import UNVISITED_INF, check_unvisited
 from lanechange.core.state import State
 
 
 @dataclass(frozen=True)
 class PlannerSettings:
-    """Search budget and exploration constants shared by every search planner (SPEC §7)."""
+    """Search budget and exploration constants shared by every search planner (SPEC §7), and the UCB rule for
+    unvisited actions (core.bounds.UNVISITED_RULES)."""
 
     iterations: int = 1000
     depth: int = 40
@@ -22,8 +24,10 @@ class PlannerSettings:
     alpha: float = 0.1
     collect_tree: bool = True
     collect_rollouts: bool = False
+    unvisited: str = UNVISITED_INF
 
     def __post_init__(self) -> None:
+        check_unvisited(self.unvisited)
         if self.iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {self.iterations}")
         if self.depth < 1:

@@ -36,6 +36,7 @@ def dpw_search(
     iterations: int,
     depth: int,
     c_ucb: float,
+    original_ucb: bool,
     k_pw: float,
     alpha: float,
     root_from_belief: bool,
@@ -44,7 +45,8 @@ def dpw_search(
     tracked: np.ndarray,
     collect: bool,
 ):
-    """Run MCTS-DPW from the root; returns ((states, actions, rollouts) counts, Nodes, Actions, Rollouts).
+    """Run MCTS-DPW from the root (UCB with c_ucb, the original's rule for unvisited actions when original_ucb:
+    search.ucb_select); returns ((states, actions, rollouts) counts, Nodes, Actions, Rollouts).
 
     At an action node a new child state is sampled while #children <= k N^alpha, otherwise an existing child is
     picked uniformly at random; every legal action is expanded at once and new leaves are valued by a rollout.
@@ -78,7 +80,7 @@ def dpw_search(
         while not nodes.terminal[node] and d < depth:
             if nodes.n_actions[node] < 0:
                 na = expand(model, S[node], pv, node, na, nodes, acts)
-            a = ucb_select(node, nodes, acts, c_ucb)
+            a = ucb_select(node, nodes, acts, c_ucb, original_ucb)
             w.path_a[plen] = a
             if widen(a, acts, k_pw, alpha):
                 if ns >= ns_cap:

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core.bounds import UNVISITED_ORIGINAL
 from lanechange.core.copula import aggressiveness_to_theta, theta_to_u
 from lanechange.core.filters.belief import Belief
 from lanechange.core.model import Model
@@ -61,6 +62,7 @@ class DPWPlanner:
             st.iterations,
             st.depth,
             st.c,
+            st.unvisited == UNVISITED_ORIGINAL,
             st.k,
             st.alpha,
             from_belief,

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from lanechange.core.bounds import UNVISITED_ORIGINAL
 from lanechange.core.copula import theta_to_u
 from lanechange.core.filters.belief import Belief
 from lanechange.core.model import Model
@@ -45,6 +46,7 @@ class POMCPOWPlanner:
             st.iterations,
             st.depth,
             st.c,
+            st.unvisited == UNVISITED_ORIGINAL,
             st.k,
             st.alpha,
             bt,

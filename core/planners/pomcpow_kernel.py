@@ -117,6 +117,7 @@ def pomcpow_search(
     iterations: int,
     depth: int,
     c_ucb: float,
+    original_ucb: bool,
     k_pw: float,
     alpha: float,
     bel_theta: np.ndarray,
@@ -125,7 +126,8 @@ def pomcpow_search(
     collect: bool,
     particle_cap: int,
 ):
-    """Run POMCPOW from the filter belief at the root; returns counts, Nodes, Actions, Rollouts and the particles
+    """Run POMCPOW from the filter belief at the root (UCB with c_ucb, the original's rule for unvisited actions
+    when original_ucb: search.ucb_select); returns counts, Nodes, Actions, Rollouts and the particles
     (count, theta, weights, node).
 
     A new observation child is made while #children <= k N(ha)^alpha; otherwise a uniformly chosen child gets the
@@ -159,7 +161,7 @@ def pomcpow_search(
         while not nodes.terminal[node] and d < depth:
             if nodes.n_actions[node] < 0:
                 na = expand(model, O[node], pv, node, na, nodes, acts)
-            a = ucb_select(node, nodes, acts, c_ucb)
+            a = ucb_select(node, nodes, acts, c_ucb, original_ucb)
             w.path_a[plen] = a
             m_transition(
                 model,

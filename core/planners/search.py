@@ -166,8 +166,11 @@ def expand(model: NamedTuple, s: np.ndarray, pv: np.ndarray, node: int, na: int,
 
 
 @kernel
-def ucb_select(node: int, nodes: Nodes, acts: Actions, c: float) -> int:
-    """UCB1 over the node's action children; an unvisited action has UCB +inf (the first one is taken)."""
+def ucb_select(node: int, nodes: Nodes, acts: Actions, c: float, original: bool) -> int:
+    """UCB1 over the node's action children.  By default (SPEC §7) an unvisited action has UCB +inf (the first
+    one is taken); with `original` the original's rule instead (ucb_select_original)."""
+    if original:
+        return ucb_select_original(node, nodes, acts, c)
     start = nodes.first_action[node]
     best = start
     best_v = -math.inf
@@ -179,6 +182,40 @@ def ucb_select(node: int, nodes: Nodes, acts: Actions, c: float) -> int:
         if v > best_v:
             best_v = v
             best = a
+    return best
+
+
+@kernel
+def ucb_select_original(node: int, nodes: Nodes, acts: Actions, c: float) -> int:
+    """UCB1 as the original computes it (MCTS.jl's DPW, Multilane.jl's qbmcts.jl, POMCPOW.jl's MaxUCB):
+    ``ltn = log(total_n)`` with total_n the sum of the node's action visits, and while ``ltn <= 0`` (the node's
+    first two selections) an unvisited action scores its initial q, 0, not +inf; with c = 0 every action scores
+    its q (MCTS.jl).  Afterwards an unvisited action scores +inf (``c sqrt(ltn / 0)``).  Children are compared in
+    the original's action order (core.params.ORIGINAL_RANK) and a tie keeps the first in that order (POMCPOW.jl's
+    MaxUCB breaks ties at random; here they never draw, so the search's random stream is the default's).
+    Issue 22 item 6."""
+    start = nodes.first_action[node]
+    stop = start + nodes.n_actions[node]
+    total_n = 0
+    for a in range(start, stop):
+        total_n += acts.visits[a]
+    ltn = math.log(total_n) if total_n > 0 else -math.inf
+    best = start
+    best_v = -math.inf
+    best_rank = P.N_ACTIONS
+    for a in range(start, stop):
+        n = acts.visits[a]
+        if (ltn <= 0.0 and n == 0) or c == 0.0:
+            v = acts.q[a]
+        elif n == 0:
+            v = math.inf
+        else:
+            v = acts.q[a] + c * math.sqrt(ltn / n)
+        rank = P.ORIGINAL_RANK[acts.action[a]]
+        if v > best_v or (v == best_v and rank < best_rank):
+            best_v = v
+            best = a
+            best_rank = rank
     return best
 
 
