@@ -1,9 +1,11 @@
-"""`lanechange fidelity`: run a named set of the paper's points on the job queue and compare each with the paper.
+"""`lanechange fidelity`: run the cells of a set of published points on the job queue and compare each with them.
 
-Per point (planner, λ, ρ = 1) and metric (success, hard brakes per km as the mean of per-episode rates) it prints
-this project's value, the paper's, both standard errors, z = difference / combined standard error and a verdict
-(|z| <= 3), then the overall verdict.  Exit code 0 when every point passes, 1 when any fails, 2 on bad input.
-Re-running resumes: finished episodes are kept in the job store, and `--points scenario2` reuses what `quick` ran.
+The points are the paper's Scenario 2 (`--points scenario2`, the default, or its λ ∈ {1, 4} part, `quick`) or any
+reference file (`--reference FILE`, JSON or CSV, one row per point: jobs.reference).  Per point and metric it prints
+this project's value, the reference's, both standard errors, z = difference / combined standard error and a verdict
+(|z| <= 3), then the overall verdict.  Exit code 0 when every point passes, 1 when any fails, 2 on bad input (a bad
+reference file: one line naming the row and the field).  Re-running resumes: finished episodes are kept in the job
+store, and a point set or file reuses the jobs of any other that shares its cells.
 """
 
 from __future__ import annotations
@@ -18,14 +20,24 @@ from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_t
 
 def add_parser(sub: Any) -> None:
     """Register `fidelity`."""
-    from lanechange.jobs.fidelity import DEFAULT_EPISODES, DEFAULT_SEED, POINT_SETS
+    from lanechange.jobs.fidelity import DEFAULT_EPISODES, DEFAULT_SEED
+    from lanechange.jobs.reference import POINT_SETS
 
     p = sub.add_parser("fidelity", help="check the planners against the paper's numbers", description=__doc__)
-    p.add_argument(
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
         "--points",
-        default="scenario2",
+        default=None,
         choices=tuple(POINT_SETS),
-        help="scenario2: λ in {0.5, 1, 2, 4, 8}; quick: λ in {1, 4} (all six planners, ρ = 1; default scenario2)",
+        help="the packaged paper points: scenario2, λ in {0.5, 1, 2, 4, 8}; quick, λ in {1, 4} (all six planners, "
+        "ρ = 1; default scenario2)",
+    )
+    src.add_argument(
+        "--reference",
+        metavar="FILE",
+        default=None,
+        help="a reference file instead (.json or .csv, one row per point: planner, lam, rho, [plan_rho, expansion, "
+        "terminate_unsafe,] metric, value, se and/or n)",
     )
     p.add_argument(
         "--episodes", type=int, default=DEFAULT_EPISODES, help=f"episodes per point (default {DEFAULT_EPISODES})"
@@ -39,36 +51,64 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+DEFAULT_POINTS = "scenario2"
+
+
+def load_points(args: argparse.Namespace) -> Any:
+    """The Reference of --reference FILE or --points NAME (CliError, one line, for a bad file)."""
+    from lanechange.jobs.reference import ReferenceError, point_set, read_reference
+
+    if args.reference is None:
+        return point_set(args.points or DEFAULT_POINTS)
+    try:
+        return read_reference(args.reference)
+    except ReferenceError as exc:
+        raise CliError(f"--reference: {exc}") from None
+
+
+def job_label(spec: Any) -> str:
+    """The progress bar's name of a point job: its λ, and ρ / ρ_plan / f where they leave Scenario 2's."""
+    label = f"λ = {spec.lams[0]:g}"
+    if spec.rhos != [1.0] or spec.plan_rhos is not None or spec.expansions != [1.0]:
+        plan = spec.rhos if spec.plan_rhos is None else spec.plan_rhos
+        label += f", ρ = {spec.rhos[0]:g}, ρ_plan = {plan[0]:g}, f = {spec.expansions[0]:g}"
+    return label
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run (or resume) one job per λ of the point set, then print the comparison."""
+    """Run (or resume) one job per (λ, ρ, ρ_plan, f) of the points, then print the comparison."""
     from pydantic import ValidationError
 
     from lanechange.jobs.aggregate import aggregate_job
-    from lanechange.jobs.fidelity import compare_cell, format_table, point_specs, verdict
+    from lanechange.jobs.fidelity import compare, format_table, verdict
+    from lanechange.jobs.reference import job_specs
     from lanechange.jobs.spec import spec_error_message
 
+    reference = load_points(args)
     try:
-        specs = point_specs(
-            args.points, episodes=args.episodes, iterations=args.iterations, depth=args.depth, seed=args.seed
+        specs = job_specs(
+            reference, episodes=args.episodes, iterations=args.iterations, depth=args.depth, seed=args.seed
         )
     except ValidationError as exc:
         raise CliError(spec_error_message(exc)) from None
     store = open_store(args)
     jobs = []
     for spec in specs:
-        done = store.find_done(spec.spec_hash())  # a point already measured is read back, never run again
+        done = store.find_done(spec.spec_hash())  # a cell already measured is read back, never run again
         if done is not None:
             jobs.append(done)
             continue
         runner = make_runner(args, store)
         job_id = runner.submit(spec)
-        jobs.append(run_to_end(args, store, runner, job_id, f"λ = {spec.lams[0]:g}"))
-    rows = [row for job in jobs for cell in aggregate_job(store, job["id"]) for row in compare_cell(cell)]
+        jobs.append(run_to_end(args, store, runner, job_id, job_label(spec)))
+    rows = compare([cell for job in jobs for cell in aggregate_job(store, job["id"])], reference)
     overall = verdict(rows)
     incomplete = [job["id"] for job in jobs if job["status"] != "done"]
     if args.json:
         out = {
-            "points": args.points,
+            "points": None if args.reference else args.points or DEFAULT_POINTS,
+            "reference": args.reference,
+            "source": reference.source,
             "episodes": args.episodes,
             "iterations": args.iterations,
             "depth": args.depth,
@@ -83,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_table(rows))
         word = "PASS" if overall["passed"] else "FAIL"
         good = overall["n_points"] - overall["n_failed"]
-        print(f"fidelity {args.points}: {word} ({good}/{overall['n_points']} points pass)")
+        print(f"fidelity {reference.name}: {word} ({good}/{overall['n_points']} points pass)")
         if incomplete:
             print(f"jobs not finished: {', '.join(map(str, incomplete))} (re-run to resume)")
     return 0 if overall["passed"] and not incomplete else 1

@@ -116,6 +116,61 @@ class CellStats:
 CELL_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(CellStats))
 
 
+@dataclass(frozen=True)
+class Metric:
+    """A per-cell metric by the name published tables (and `lanechange fidelity --reference`) use: the CellStats
+    fields of its value and standard error, whether it is a fraction of episodes, and its short table label."""
+
+    name: str
+    value: str
+    se: str
+    fraction: bool
+    label: str
+    meaning: str
+
+
+METRICS: dict[str, Metric] = {
+    m.name: m
+    for m in (
+        Metric("success", "success_fraction", "success_fraction_se", True, "success", "fraction successful"),
+        Metric(
+            "safe_success",
+            "safe_success_fraction",
+            "safe_success_fraction_se",
+            True,
+            "safe+ok",
+            "fraction successful without a safety violation",
+        ),
+        Metric(
+            "hard_brakes_per_km",
+            "hard_brakes_per_km",
+            "hard_brakes_per_km_se",
+            False,
+            "brk/km",
+            "hard brakes per km, the mean of per-episode rates",
+        ),
+        Metric("unsafe", "unsafe_fraction", "unsafe_fraction_se", True, "unsafe", "fraction with a safety violation"),
+        # The record's success is exactly "the episode ended in the target lane" (terminal 'lane', SPEC §8), so the
+        # λ = 0 studies' lane-reached fraction is the same aggregate under the name their figures use.
+        Metric(
+            "lane_reached",
+            "success_fraction",
+            "success_fraction_se",
+            True,
+            "lane",
+            "fraction that reached the target lane",
+        ),
+    )
+}
+"""The one home of the metric names (issue 22 item 4)."""
+
+
+def metric_value(cell: CellStats, metric: str) -> tuple[float | None, float | None]:
+    """(value, standard error) of a METRICS entry in a cell."""
+    m = METRICS[metric]
+    return getattr(cell, m.value), getattr(cell, m.se)
+
+
 def stats_from_sums(s: dict[str, Any], job_id: int | None = None, study: str = "") -> CellStats:
     """CellStats from the per-cell sums of Store.cell_sums() (n, success, unsafe, safe_success, hb, hb2, km, ...,
     hbr = Σ per-episode rate, hbr2 = Σ rate²)."""

@@ -1,29 +1,24 @@
-"""The check against the paper (`lanechange fidelity`): named sets of the paper's points, run on the job queue and
-compared with the paper's values by z-score.
+"""The check against published numbers (`lanechange fidelity`): reference points (jobs.reference: the paper's
+Scenario 2 figure data, packaged, or any file in that format) compared with this project's cells by z-score.
 
-A point is (planner, λ, ρ) and a metric, success fraction or hard brakes per km (SPEC §8: the mean of per-episode
-rates, the paper's definition).  The paper's values and their standard errors are the Scenario 2 (ρ = 1) figure
-data shipped as package data (``jobs/paper_scenario2_brakes_per_km.json``, 5000 episodes a point).  For each point
+A point is a study cell (planner, λ, ρ, ρ_plan, f) and a metric (jobs.aggregate.METRICS).  For each
 
-    z = (ours - paper) / sqrt(se_ours² + se_paper²)
+    z = (ours - reference) / sqrt(se_ours² + se_reference²)
 
 and the point passes when |z| <= Z_PASS.  Every point is reported, failing ones included; the run passes only when
-every point does.  Each λ of a set is one job of the six planners (cells of a custom grid), so a later, larger set
-resumes the episodes a smaller one already ran (`quick` is a subset of `scenario2`).
+every point does.  The cells are measured on the job queue, one job per (λ, ρ, ρ_plan, f) (jobs.reference.job_specs),
+so a later, larger set resumes the episodes a smaller one already ran (`quick` is a subset of `scenario2`).
 """
 
 from __future__ import annotations
 
-import json
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
-from functools import cache
-from importlib import resources
 from typing import Any
 
-from lanechange.core.planners.registry import PLANNER_LABELS
-from lanechange.jobs.aggregate import CellStats
-from lanechange.jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec
+from lanechange.jobs.aggregate import METRICS, CellStats, fraction_se, metric_value
+from lanechange.jobs.reference import Reference, ReferencePoint
 
 Z_PASS = 3.0
 """A point passes when its |z| is at most this (the issue's threshold: 3 combined standard errors)."""
@@ -32,69 +27,8 @@ DEFAULT_EPISODES = 300
 DEFAULT_SEED = 40001
 """Episode k of every point uses seed DEFAULT_SEED + k (common random numbers across planners and λ)."""
 
-SCENARIO2_RHO = 1.0
-POINT_SETS: dict[str, tuple[float, ...]] = {
-    "scenario2": (0.5, 1.0, 2.0, 4.0, 8.0),
-    "quick": (1.0, 4.0),
-}
-"""Named point sets: the λ values of the paper's Scenario 2 curve, all six planners, ρ = 1."""
-
-METRICS = ("success", "hard_brakes_per_km")
-
-PAPER_SERIES = {name: PLANNER_LABELS[name] for name in PAPER_PLANNERS}
-"""Planner name -> its series in the paper's figure data, which names each series by the planner's label in the
-planner table (core.planners.registry)."""
-
-
-@cache
-def load_reference() -> dict[str, Any]:
-    """The paper's Scenario 2 (ρ = 1) success vs hard-brakes-per-km curve for the six planners (package data)."""
-    text = resources.files("lanechange.jobs").joinpath("paper_scenario2_brakes_per_km.json").read_text()
-    return json.loads(text)
-
-
-@dataclass(frozen=True)
-class PaperPoint:
-    """The paper's value of one (planner, λ) of Scenario 2: means and standard errors of both metrics."""
-
-    planner: str
-    lam: float
-    n: int
-    success: float
-    success_se: float
-    hard_brakes_per_km: float
-    hard_brakes_per_km_se: float
-
-
-def paper_point(planner: str, lam: float) -> PaperPoint:
-    """The paper's Scenario 2 point of `planner` at `lam` (KeyError for a planner or λ the figure lacks)."""
-    ref = load_reference()
-    row = ref["series"][PAPER_SERIES[planner]][list(ref["lambda_order"]).index(lam)]
-    # columns: hard_brakes_per_km, fraction_successful, se_x, se_x, se_y, se_y
-    return PaperPoint(planner, lam, int(ref["episodes_per_point"]), row[1], row[4], row[0], row[2])
-
-
-def point_specs(
-    points: str, *, episodes: int = DEFAULT_EPISODES, iterations: int = 1000, depth: int = 40, seed: int = DEFAULT_SEED
-) -> list[JobSpec]:
-    """One job spec per λ of the named point set: the six planners at ρ = 1 (ValueError for an unknown set)."""
-    if points not in POINT_SETS:
-        raise ValueError(f"unknown point set {points!r}; choose from {', '.join(POINT_SETS)}")
-    return [
-        parse_spec(
-            {
-                "study": "custom",
-                "planners": list(PAPER_PLANNERS),
-                "lams": [lam],
-                "rhos": [SCENARIO2_RHO],
-                "episodes": episodes,
-                "seed": seed,
-                "iterations": iterations,
-                "depth": depth,
-            }
-        )
-        for lam in POINT_SETS[points]
-    ]
+SCENARIO2_CELL = {"rho": 1.0, "expansion": 1.0}
+"""Scenario 2's cell coordinates: the table shows a ρ / ρ_plan / f column only where some point leaves them."""
 
 
 def null_se(n: int, paper_se: float, paper_n: int) -> float:
@@ -114,11 +48,15 @@ def z_score(value: float, se: float | None, paper: float, paper_se: float) -> fl
 
 @dataclass(frozen=True)
 class FidelityRow:
-    """One point and metric: this project's value and the paper's, both standard errors, z and the verdict."""
+    """One point and metric: this project's value and the reference's (``paper``: the published value, whichever
+    the source), both standard errors, z and the verdict."""
 
     planner: str
     lam: float
     rho: float
+    plan_rho: float
+    expansion: float
+    terminate_unsafe: bool
     metric: str
     n: int
     value: float | None
@@ -126,7 +64,7 @@ class FidelityRow:
     se_used: float | None
     paper: float
     paper_se: float
-    paper_n: int
+    paper_n: int | None
     z: float | None
     passed: bool
 
@@ -137,48 +75,60 @@ class FidelityRow:
         return d
 
 
-def compare_cell(cell: CellStats) -> list[FidelityRow]:
-    """The success and hard-brakes-per-km rows of one Scenario 2 cell against the paper.
+def null_se_of(point: ReferencePoint, n: int) -> float:
+    """The spread z uses where this project's sample of n episodes shows no variation: the reference's
+    per-episode spread at n (null_se) when it gives its n; else, for a fraction, the binomial SE of the reference's
+    value at n; else (a mean without n) nothing beyond the reference's own standard error (0)."""
+    if point.n is not None:
+        return null_se(n, point.se, point.n)
+    if METRICS[point.metric].fraction:
+        return fraction_se(point.value * n, n) or 0.0
+    return 0.0
 
-    A cell without episodes has value None and fails (nothing was measured there).  Where the sample shows no
+
+def compare_point(cell: CellStats | None, point: ReferencePoint) -> FidelityRow:
+    """This project's cell against one reference point.
+
+    A cell without episodes (or not measured at all: None) has value None and fails.  Where the sample shows no
     variation at all (every episode successful, or no hard brake in any episode) its standard error of 0 says
-    nothing about the spread; z then uses ``null_se``, the spread the paper's distribution would give at this n,
-    reported as ``se_used`` (otherwise ``se_used == se``).
+    nothing about the spread; z then uses ``null_se_of``, reported as ``se_used`` (otherwise ``se_used == se``).
     """
-    ref = paper_point(cell.planner, cell.lam)
-    ours = {
-        "success": (cell.success_fraction, cell.success_fraction_se),
-        "hard_brakes_per_km": (cell.hard_brakes_per_km, cell.hard_brakes_per_km_se),
-    }
-    theirs = {
-        "success": (ref.success, ref.success_se),
-        "hard_brakes_per_km": (ref.hard_brakes_per_km, ref.hard_brakes_per_km_se),
-    }
-    rows = []
-    for metric in METRICS:
-        value, se = ours[metric]
-        paper, paper_se = theirs[metric]
-        se_used = se if se else (null_se(cell.n, paper_se, ref.n) if cell.n > 1 else None)
-        z = None if value is None or se_used is None else z_score(value, se_used, paper, paper_se)
-        passed = z is not None and abs(z) <= Z_PASS
-        rows.append(
-            FidelityRow(
-                cell.planner,
-                cell.lam,
-                cell.rho_sim,
-                metric,
-                cell.n,
-                value,
-                se,
-                se_used,
-                paper,
-                paper_se,
-                ref.n,
-                z,
-                passed,
-            )
-        )
-    return rows
+    n = cell.n if cell is not None else 0
+    value, se = metric_value(cell, point.metric) if cell is not None else (None, None)
+    se_used = se if se else (null_se_of(point, n) if n > 1 else None)
+    z = None if value is None or se_used is None else z_score(value, se_used, point.value, point.se)
+    return FidelityRow(
+        point.planner,
+        point.lam,
+        point.rho,
+        point.plan_rho,
+        point.expansion,
+        point.terminate_unsafe,
+        point.metric,
+        n,
+        value,
+        se,
+        se_used,
+        point.value,
+        point.se,
+        point.n,
+        z,
+        z is not None and abs(z) <= Z_PASS,
+    )
+
+
+def compare(cells: Iterable[CellStats], reference: Reference) -> list[FidelityRow]:
+    """One row per reference point, in the reference's order, each against the cell of its (planner, λ, ρ, ρ_plan,
+    f) among `cells` (a point whose cell is not among them fails, unmeasured)."""
+    by_key = {c.key(): c for c in cells}
+    return [compare_point(by_key.get(p.cell_key()), p) for p in reference.points]
+
+
+def _off_scenario2(r: FidelityRow) -> str:
+    """ " ρ=… ρ_plan=… f=…" for a row off Scenario 2's cell, else ""."""
+    if r.rho == SCENARIO2_CELL["rho"] and r.plan_rho == r.rho and r.expansion == SCENARIO2_CELL["expansion"]:
+        return ""
+    return f" ρ={r.rho:g} ρ_plan={r.plan_rho:g} f={r.expansion:g}"
 
 
 def verdict(rows: list[FidelityRow]) -> dict[str, Any]:
@@ -188,24 +138,37 @@ def verdict(rows: list[FidelityRow]) -> dict[str, Any]:
         "passed": bool(rows) and not failed,
         "n_points": len(rows),
         "n_failed": len(failed),
-        "failing": [f"{r.planner} λ={r.lam:g} {r.metric}" for r in failed],
+        "failing": [f"{r.planner} λ={r.lam:g}{_off_scenario2(r)} {r.metric}" for r in failed],
     }
+
+
+def _cell_columns(rows: list[FidelityRow]) -> list[tuple[str, str]]:
+    """(header, FidelityRow field) of the ρ, ρ_plan and f columns some row needs (off Scenario 2's cell)."""
+    out = []
+    if any(r.rho != SCENARIO2_CELL["rho"] for r in rows):
+        out.append(("ρ", "rho"))
+    if any(r.plan_rho != r.rho for r in rows):
+        out.append(("ρ_plan", "plan_rho"))
+    if any(r.expansion != SCENARIO2_CELL["expansion"] for r in rows):
+        out.append(("f", "expansion"))
+    return out
 
 
 def format_table(rows: list[FidelityRow]) -> str:
     """A fixed-width table, one line per point and metric, failing lines marked."""
+    extra = _cell_columns(rows)
     head = (
-        f"{'planner':<15} {'λ':>4} {'metric':<8} {'n':>5} {'ours':>7} {'± se':>6} "
-        f"{'paper':>7} {'± se':>6} {'z':>6}  verdict"
+        f"{'planner':<15} {'λ':>4} {''.join(f'{h:>7}' for h, _ in extra)}{' ' if extra else ''}{'metric':<8} "
+        f"{'n':>5} {'ours':>7} {'± se':>6} {'paper':>7} {'± se':>6} {'z':>6}  verdict"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
-        metric = "success" if r.metric == "success" else "brk/km"
+        cols = "".join(f"{getattr(r, f):>7g}" for _, f in extra) + (" " if extra else "")
         val = "—" if r.value is None else f"{r.value:.3f}"
         se = "—" if r.se is None else f"{r.se:.3f}"
         z = "—" if r.z is None else f"{r.z:+.1f}"
         lines.append(
-            f"{r.planner:<15} {r.lam:>4g} {metric:<8} {r.n:>5} {val:>7} {se:>6} "
+            f"{r.planner:<15} {r.lam:>4g} {cols}{METRICS[r.metric].label:<8} {r.n:>5} {val:>7} {se:>6} "
             f"{r.paper:>7.3f} {r.paper_se:>6.3f} {z:>6}  {'pass' if r.passed else 'FAIL'}"
         )
     return "\n".join(lines)

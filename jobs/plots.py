@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 
 from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.jobs.aggregate import CellStats
-from lanechange.jobs.fidelity import PAPER_SERIES, load_reference
+from lanechange.jobs.reference import curves, packaged_reference
 
 # Figures are built with the object-oriented API (no pyplot state), so threads may build them concurrently;
 # they are drawn by whatever backend savefig picks (Agg for PNG, the SVG backend for SVG).
@@ -33,8 +33,6 @@ PLANNER_STYLES: dict[str, dict[str, Any]] = {
     "naive-mdp-terminal": {"color": "tab:pink", "marker": "s", "linestyle": ":"},
     "heuristic": {"color": "tab:gray", "marker": "^", "linestyle": ":"},
 }
-# Series names in the paper's reference file -> planner names.
-REFERENCE_NAMES = {series: name for name, series in PAPER_SERIES.items()}
 SCENARIOS = {
     0.0: "Scenario 1: Uncorrelated",
     1.0: "Scenario 2: Fully Correlated",
@@ -136,9 +134,8 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
             style=planner_style(planner),
         )
     if metric == "brakes" and reference and rho == 1.0:
-        ref = load_reference()
-        for series, pts in ref["series"].items():
-            planner = REFERENCE_NAMES.get(series, series)
+        ref = packaged_reference()
+        for planner, pts in curves(ref, "hard_brakes_per_km", "success", rho).items():
             st = planner_style(planner)
             (line,) = ax.plot(
                 [p[0] for p in pts],
@@ -152,7 +149,7 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
                 label="_nolegend_",
             )
             line.set_gid(f"reference-{planner}")
-        n_ref = ref.get("episodes_per_point", 5000)
+        n_ref = max(p.n or 0 for p in ref.points)
         ax.plot([], [], linestyle="--", color="gray", alpha=0.5, label=f"paper, ρ = 1 ({n_ref} ep./point, faint)")
     ax.set_xlabel(
         {

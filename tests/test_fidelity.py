@@ -10,23 +10,25 @@ from dataclasses import fields
 
 import pytest
 
-from lanechange.core.planners.registry import PLANNER_LABELS, variant
+from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.jobs.aggregate import CellStats
-from lanechange.jobs.fidelity import (
-    PAPER_SERIES,
-    POINT_SETS,
-    Z_PASS,
-    compare_cell,
-    load_reference,
-    null_se,
-    paper_point,
-    point_specs,
-    verdict,
-    z_score,
-)
+from lanechange.jobs.fidelity import Z_PASS, FidelityRow, compare_point, null_se, verdict, z_score
 from lanechange.jobs.plots import planner_label
+from lanechange.jobs.reference import POINT_SETS, ReferencePoint, curves, job_specs, point_set
 from lanechange.jobs.spec import PAPER_PLANNERS
 from lanechange.jobs.store import Store
+
+SCENARIO2_LAMS = (0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def paper_point(planner: str, lam: float, metric: str = "success") -> ReferencePoint:
+    """The packaged Scenario 2 point of (planner, λ, metric) (StopIteration when the figure lacks it)."""
+    return next(p for p in point_set("scenario2").points if (p.planner, p.lam, p.metric) == (planner, lam, metric))
+
+
+def compare_cell(c: CellStats) -> list[FidelityRow]:
+    """The success and hard-brakes-per-km rows of a Scenario 2 cell, as the command compares them."""
+    return [compare_point(c, paper_point(c.planner, c.lam, m)) for m in ("success", "hard_brakes_per_km")]
 
 
 def cell(planner: str = "qmdp", lam: float = 1.0, n: int = 300, **values: float | None) -> CellStats:
@@ -41,23 +43,26 @@ def cell(planner: str = "qmdp", lam: float = 1.0, n: int = 300, **values: float 
 
 
 def test_paper_points_are_the_figure_data():
-    p = paper_point("qmdp", 1.0)
-    assert (p.n, p.success, p.hard_brakes_per_km) == (5000, 0.947, pytest.approx(0.031232783596988736))
-    assert p.success_se == pytest.approx(math.sqrt(0.947 * 0.053 / 5000), rel=0.01)  # a binomial SE
-    assert paper_point("naive-mdp", 8.0).success < paper_point("naive-mdp", 0.5).success  # the trade-off
-    for planner in PAPER_PLANNERS:
-        for lam in POINT_SETS["scenario2"]:
-            assert 0.0 <= paper_point(planner, lam).success <= 1.0
-    with pytest.raises(ValueError):
+    p, brakes = paper_point("qmdp", 1.0), paper_point("qmdp", 1.0, "hard_brakes_per_km")
+    assert (p.n, p.value, brakes.value) == (5000, 0.947, 0.031232783596988736)
+    assert p.se == pytest.approx(math.sqrt(0.947 * 0.053 / 5000), rel=0.01)  # a binomial SE
+    assert paper_point("naive-mdp", 8.0).value < paper_point("naive-mdp", 0.5).value  # the trade-off
+    ref = point_set("scenario2")
+    assert len(ref.points) == 2 * len(PAPER_PLANNERS) * len(SCENARIO2_LAMS)
+    assert {(p.planner, p.lam) for p in ref.points} == {(pl, lam) for pl in PAPER_PLANNERS for lam in SCENARIO2_LAMS}
+    assert all(0.0 <= p.value <= 1.0 for p in ref.points if p.metric == "success")
+    assert all(p.rho == p.plan_rho == 1.0 and p.expansion == 1.0 and not p.terminate_unsafe for p in ref.points)
+    with pytest.raises(StopIteration):
         paper_point("qmdp", 3.0)
 
 
 def test_planner_labels_come_from_the_planner_table():
-    """Plots, reports and the paper's reference series all use the table's one label per planner."""
-    assert set(load_reference()["series"]) == set(PAPER_SERIES.values())
-    assert all(PAPER_SERIES[name] == variant(name).label == planner_label(name) for name in PAPER_PLANNERS)
+    """Plots and reports use the table's one label per planner; the paper's curves are the packaged points."""
     assert all(planner_label(name) == label for name, label in PLANNER_LABELS.items())
     assert planner_label("my_module:policy") == "my_module:policy"  # a policy reference is shown as it is
+    curve = curves(point_set("scenario2"), "hard_brakes_per_km", "success", 1.0)
+    assert set(curve) == set(PAPER_PLANNERS) and all(len(c) == len(SCENARIO2_LAMS) for c in curve.values())
+    assert curve["qmdp"][1] == (0.031232783596988736, 0.947)  # λ order
 
 
 def test_z_score_is_the_difference_over_the_combined_error():
@@ -68,16 +73,16 @@ def test_z_score_is_the_difference_over_the_combined_error():
 
 
 def test_a_point_four_standard_errors_away_fails_and_two_away_passes():
-    ref = paper_point("pomcpow", 4.0)
+    ref, brakes = paper_point("pomcpow", 4.0), paper_point("pomcpow", 4.0, "hard_brakes_per_km")
     se = 0.02
-    combined = math.hypot(se, ref.success_se)
+    combined = math.hypot(se, ref.se)
     far = cell(
-        "pomcpow", 4.0, success_fraction=ref.success + 4 * combined, success_fraction_se=se,
-        hard_brakes_per_km=ref.hard_brakes_per_km, hard_brakes_per_km_se=0.01,
+        "pomcpow", 4.0, success_fraction=ref.value + 4 * combined, success_fraction_se=se,
+        hard_brakes_per_km=brakes.value, hard_brakes_per_km_se=0.01,
     )  # fmt: skip
     near = cell(
-        "pomcpow", 4.0, success_fraction=ref.success - 2 * combined, success_fraction_se=se,
-        hard_brakes_per_km=ref.hard_brakes_per_km, hard_brakes_per_km_se=0.01,
+        "pomcpow", 4.0, success_fraction=ref.value - 2 * combined, success_fraction_se=se,
+        hard_brakes_per_km=brakes.value, hard_brakes_per_km_se=0.01,
     )  # fmt: skip
     f_success, f_brakes = compare_cell(far)
     assert f_success.metric == "success" and f_success.z == pytest.approx(4.0) and not f_success.passed
@@ -91,26 +96,30 @@ def test_a_point_four_standard_errors_away_fails_and_two_away_passes():
 
 def test_a_sample_without_variation_is_judged_with_the_papers_spread():
     """No hard brake in 300 episodes has a sample SE of 0; z then uses the paper's per-episode spread at n = 300."""
-    ref = paper_point("omniscient", 1.0)
+    ref, ref_brakes = paper_point("omniscient", 1.0), paper_point("omniscient", 1.0, "hard_brakes_per_km")
     c = cell("omniscient", 1.0, success_fraction=1.0, success_fraction_se=0.0, hard_brakes_per_km=0.0,
              hard_brakes_per_km_se=0.0)  # fmt: skip
     success, brakes = compare_cell(c)
-    assert brakes.se == 0.0 and brakes.se_used == pytest.approx(null_se(300, ref.hard_brakes_per_km_se, 5000))
-    assert brakes.z == pytest.approx(-ref.hard_brakes_per_km / math.hypot(brakes.se_used, ref.hard_brakes_per_km_se))
-    assert success.se_used == pytest.approx(null_se(300, ref.success_se, 5000))
+    assert brakes.se == 0.0 and brakes.se_used == pytest.approx(null_se(300, ref_brakes.se, 5000))
+    assert brakes.z == pytest.approx(-ref_brakes.value / math.hypot(brakes.se_used, ref_brakes.se))
+    assert success.se_used == pytest.approx(null_se(300, ref.se, 5000))
     empty = cell("omniscient", 1.0, n=0)
     assert all(not r.passed and r.value is None and r.z is None for r in compare_cell(empty))
 
 
 def test_point_sets_are_jobs_per_lambda_and_quick_is_part_of_scenario2():
-    full = point_specs("scenario2")
-    quick = point_specs("quick")
-    assert [s.lams for s in full] == [[lam] for lam in POINT_SETS["scenario2"]]
+    budget = dict(episodes=300, iterations=1000, depth=40, seed=40001)
+    full = job_specs(point_set("scenario2"), **budget)
+    quick = job_specs(point_set("quick"), **budget)
+    assert [s.lams for s in full] == [[lam] for lam in SCENARIO2_LAMS]
     assert all(s.planners == list(PAPER_PLANNERS) and s.rhos == [1.0] and s.episodes == 300 for s in full)
+    assert [s.lams for s in quick] == [[lam] for lam in POINT_SETS["quick"]]
     hashes = {s.spec_hash() for s in full}
     assert {s.spec_hash() for s in quick} <= hashes  # `scenario2` resumes what `quick` ran
+    # The jobs `lanechange fidelity` ran before the reference format are the same jobs (stores keep their results).
+    assert full[1].spec_hash() == "c841b79f1ae27b72018ed58de7653d54238307235c35c8350dee745ed7ca2ecb"
     with pytest.raises(ValueError, match="unknown point set"):
-        point_specs("nope")
+        point_set("nope")
 
 
 def lanechange(*args: str) -> subprocess.CompletedProcess:
