@@ -10,8 +10,8 @@ core/testing/ to unpickle its signature (issue 12 item 5).
 
 The folder is chosen in our kernels' own cache (_ProjectLocator), never through numba's process-wide settings: a
 user's NUMBA_CACHE_DIR and their own ``@njit(cache=True)`` kernels are left alone (issue 18 item 4).  Its root is
-LANECHANGE_NUMBA_CACHE, else ``.numba-cache`` beside the package's folders, else (that folder not writable, e.g. a
-read-only site-packages) the user's cache folder (platformdirs), said in one log line.  Inside the root the layout
+LANECHANGE_NUMBA_CACHE, else ``.numba-cache`` beside the package's folders; when that cannot be written (e.g. a
+read-only site-packages), the user's cache folder (platformdirs), said in one log line.  Inside the root the layout
 is ``<source hash>/<folder under core>/``, independent of where the package is installed, so a checkout, a wheel
 installed elsewhere and a Docker layer with the same core/ sources share one cache.
 """
@@ -90,10 +90,8 @@ def cache_dir() -> Path:
 @functools.cache
 def _cache_dir(env_root: str | None) -> Path:
     """cache_dir for one LANECHANGE_NUMBA_CACHE value, chosen (logged, stale siblings pruned) once per process."""
-    if env_root is not None:
-        root = Path(env_root)
-    else:
-        root = choose_root(_CORE.parent / CACHE_FOLDER, Path(user_cache_dir(APP_NAME)) / "numba")
+    preferred = Path(env_root) if env_root is not None else _CORE.parent / CACHE_FOLDER
+    root = choose_root(preferred, Path(user_cache_dir(APP_NAME)) / "numba")
     current = root / _source_hash()
     prune_stale(current)
     return current

@@ -10,9 +10,10 @@ warm-up compiles nothing.
 
 ``lanechange serve`` runs :class:`WarmUp` in a background thread: the server listens and the UI loads at once;
 ``GET /api/warmup`` (and ``/health``'s ``warming``) say which group is compiling, how many are done and an ETA;
-creating an episode whose planner is not warm yet answers 503 with Retry-After and a message naming the warm-up
-(an episode that exists was created warm, so its steps never wait).  ``python -m lanechange.server.warmup`` warms
-a machine's cache in the foreground (the Docker image's build does, README "Docker").
+creating an episode whose planner is not warm yet waits for it (server.warmup_routes: 503 with Retry-After naming
+the warm-up past its bound); an episode that exists was created warm, so its steps never wait.
+``python -m lanechange.server.warmup`` warms a machine's cache in the foreground (the Docker image's build does,
+README "Docker").
 """
 
 from __future__ import annotations
@@ -161,7 +162,7 @@ class WarmUp:
 
     def ready(self, planner: str) -> bool:
         """Whether an episode of `planner` can start without compiling: the warm-up is over (or failed), or both the
-        simulator group and the planner's own group are done."""
+        simulator group and the planner's own group are done (the heuristic has none: the simulator's covers it)."""
         if self.done.is_set():
             return True
         with self._lock:
@@ -169,12 +170,12 @@ class WarmUp:
         return states.get(SIMULATOR) == "done" and states.get(planner, "done") == "done"
 
     def eta_s(self) -> float | None:
-        """Seconds left: the remaining groups' NOMINAL_S, scaled by the measured / nominal time of the groups done
-        (None before the thread has listed its groups, 0 when over)."""
+        """Seconds left: the NOMINAL_S of the groups not done, scaled by the measured / nominal time of the groups
+        done, less the time already spent in the running one (None before the groups are listed, 0 when over)."""
         if self.done.is_set():
             return 0.0
         with self._lock:
-            gs = list(self._groups)
+            gs = [Group(g.name, g.state, g.seconds) for g in self._groups]
             started = self._started
         if started is None:
             return None
@@ -182,18 +183,18 @@ class WarmUp:
         done = [g for g in gs if g.state == "done"]
         spent = sum(g.seconds or 0.0 for g in done)
         scale = spent / sum(nominal[g.name] for g in done) if done else 1.0
+        pending = sum(nominal[g.name] for g in gs if g.state == "pending") * scale
         running = [g for g in gs if g.state == "running"]
         into = time.perf_counter() - started - spent  # seconds spent in the running group so far
-        left = sum(nominal[g.name] for g in gs if g.state != "done") * scale
-        return max(left - into, 0.0) if running else left
+        return pending + sum(max(nominal[g.name] * scale - into, 0.0) for g in running)
 
     def status(self) -> dict[str, Any]:
         """GET /api/warmup: ready, the group compiling, counts, ETA, the planners ready, each group's state."""
+        from lanechange.core.planners import PLANNER_NAMES
+
         with self._lock:
             gs = [Group(g.name, g.state, g.seconds) for g in self._groups]
         running = next((g.name for g in gs if g.state == "running"), None)
-        from lanechange.core.planners import PLANNER_NAMES
-
         eta = self.eta_s()
         return {
             "ready": self.done.is_set(),
