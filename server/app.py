@@ -20,7 +20,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-from lanechange.server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
+from lanechange.server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes, security
 from lanechange.server.episodes import router as episodes_router
 from lanechange.server.limits import RequestGuard
 from lanechange.server.meta import _version
@@ -141,9 +141,11 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         )
     docs_routes.install(app)
     app.include_router(meta_router)
+    app.include_router(security.router)
     app.include_router(history_routes.router)
     app.include_router(episodes_router)
     app.include_router(job_routes.router)
+    app.include_router(job_routes.plots_router)
     app.include_router(job_episode_routes.router)
     router = getattr(views, "router", None)
     if router is not None:

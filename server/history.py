@@ -19,7 +19,14 @@ from lanechange.core.episode import Episode
 from lanechange.core.state import State
 from lanechange.server import convert
 from lanechange.server.belief_params import car_parameters
-from lanechange.server.views.scene import DEFAULT_PARTICLES_PER_CAR, ParticleSet, Scene, belief_particles, build_scene
+from lanechange.server.views.scene import (
+    DEFAULT_PARTICLES_PER_CAR,
+    ParticleSet,
+    Scene,
+    belief_particles,
+    build_scene,
+    car_label,
+)
 
 BELIEF_BINS = 20  # the histogram bins a step's belief summary keeps (the inspector's default)
 SCENE_SEGMENTS = 12_000  # tree and rollout segments of a kept full scene
@@ -68,11 +75,15 @@ class EpisodeHistory:
             "ego_speed": float(ep.state.v[0]),
             "ego_lane": float(ep.state.y[0]),
             "decision": None,
+            "hard_brake_cars": [],
+            "slow_cars": [],
         }
         if step_record is not None:
             d = convert.step_out(step_record, ep)
             summary.update({key: d[key] for key in ("action", "action_name", "reward", "hard_brakes", "unsafe")})
             summary["decision"] = convert.decision_summary(ep)
+            if self.steps:
+                summary.update(unsafe_cars(self.steps[-1].state, ep.state, settings))
         belief = convert.belief_out(ep, BELIEF_BINS, 0, np.random.default_rng(k))
         params = [car_parameters(ep.belief, ep.state, int(c), BELIEF_BINS) for c in ep.state.others()]
         self.steps.append(HistoryStep(k, ep.state.copy(), ps, summary, belief, params))
@@ -111,6 +122,21 @@ class EpisodeHistory:
     def summaries(self) -> list[dict[str, Any]]:
         """Every step's summary, with whether its tree is still kept."""
         return [{**h.summary, "has_tree": h.step in self._scenes} for h in self.steps]
+
+
+def unsafe_cars(before: State, after: State, settings: Any) -> dict[str, list[str]]:
+    """The cars that made a step unsafe (SPEC §5), named as on the scene ("ego", "#3"): `hard_brake_cars` slowed
+    harder than b_hard over the step (the same car in the same slot, present before and after), `slow_cars` end it
+    below v_slow.  The step record keeps only their counts; the inspector's time-series names the cars (issue 21
+    item 4)."""
+    same = before.present & after.present & (before.ids == after.ids)
+    braked = same & ((after.v - before.v) / settings.dt < -settings.b_hard)
+    slow = after.present & (after.v < settings.v_slow)
+    ids = after.ids
+    return {
+        "hard_brake_cars": [car_label(int(i), int(ids[i])) for i in np.flatnonzero(braked)],
+        "slow_cars": [car_label(int(i), int(ids[i])) for i in np.flatnonzero(slow)],
+    }
 
 
 def _lean_tree(tree: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

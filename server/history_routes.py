@@ -38,6 +38,8 @@ class HistoryStepOut(Out):
     ego_speed: float
     ego_lane: float
     decision: DecisionSummaryOut | None = Field(description="the decision (planned one step earlier) that chose it")
+    hard_brake_cars: list[str] = Field(description='the cars that braked hard on this step ("ego", "#3"; SPEC §5)')
+    slow_cars: list[str] = Field(description="the cars below the too-slow speed after this step (SPEC §5)")
     has_tree: bool = Field(description="whether the step's full scene with the search tree is still kept")
 
 

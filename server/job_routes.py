@@ -24,13 +24,23 @@ from pydantic import ValidationError
 
 from lanechange.server import plots
 from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
-from lanechange.server.schemas import CellsOut, EpisodeRowsOut, JobCreate, JobErrorsOut, JobListOut, JobOut, PlotListOut
+from lanechange.server.schemas import (
+    CellsOut,
+    EpisodeRowsOut,
+    JobCreate,
+    JobErrorsOut,
+    JobListOut,
+    JobOut,
+    PlotListOut,
+    PlotReferenceOut,
+)
 from lanechange.server.security import require_api_key
 from lanechange.server.settings import ServerSettings
 
 log = logging.getLogger("lanechange.server")
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=ERROR_RESPONSES)
+plots_router = APIRouter(prefix="/api/plots", tags=["jobs"], responses=ERROR_RESPONSES)
 MUTATING = [Depends(require_api_key)]
 TERMINAL = ("done", "failed", "cancelled")
 STATUSES = ("queued", "running", "done", "failed", "cancelled")
@@ -43,6 +53,10 @@ JOB_LINKS = {
 EPISODE_SORT_KEYS = (
     "cell",
     "episode",
+    "planner",
+    "lam",
+    "rho",
+    "success",
     "seed",
     "terminal",
     "steps",
@@ -54,6 +68,7 @@ EPISODE_SORT_KEYS = (
     "max_plan_ms",
     "elapsed_s",
 )
+PLANNER_NAME_MAX = 64  # characters of a planner filter (every planner name is far shorter)
 CSV_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {"application/json": {}, "text/csv": {}}}}
 
 
@@ -309,6 +324,7 @@ async def get_episodes(
     request: Request,
     format: Literal["json", "csv"] = Query("json"),
     cell: int | None = Query(None, ge=0, le=10**9, description="only this cell"),
+    planner: str | None = Query(None, max_length=PLANNER_NAME_MAX, description="only this planner's episodes"),
     unsafe: bool | None = Query(
         None, description="only episodes with (true) or without (false) a hard brake or a too-slow car"
     ),
@@ -329,7 +345,8 @@ async def get_episodes(
     store = _store(request)
     jid = int(job["id"])
     columns = ["job_id", "cell", "episode", *RECORD_KEYS, "elapsed_s", "run"]
-    where = {k: v for k, v in (("unsafe", unsafe), ("success", success), ("terminal", terminal)) if v is not None}
+    filters = (("planner", planner), ("unsafe", unsafe), ("success", success), ("terminal", terminal))
+    where = {k: v for k, v in filters if v is not None}
     query = {"where": where, "sort": sort, "descending": order == "desc"}
     if format == "csv":
 
@@ -365,6 +382,13 @@ async def get_plot_list(job_id: str, request: Request) -> dict:
         "id": int(job["id"]),
         "plots": [{"name": n, "title": t, "svg": f"{base}/{n}.svg", "png": f"{base}/{n}.png"} for n, t in names],
     }
+
+
+@plots_router.get("/reference", response_model=PlotReferenceOut, operation_id="getPlotReference")
+async def get_plot_reference() -> dict:
+    """The paper's Scenario 2 curves (success against hard brakes per km, per planner) and each planner's plot
+    style: what the browser's interactive plots overlay and colour by."""
+    return await run_in_threadpool(plots.reference_curves)
 
 
 async def _plot(request: Request, job_id: str, name: str, fmt: str) -> Response:

@@ -67,3 +67,45 @@ def render_plot(store: Any, job: dict[str, Any], name: str, fmt: str) -> bytes |
             plot.figure.savefig(buf, format=fmt, bbox_inches="tight", **({"dpi": 150} if fmt == "png" else {}))
             plot.rendered[fmt] = buf.getvalue()
         return plot.rendered[fmt]
+
+
+def reference_curves() -> dict[str, Any]:
+    """The paper's Scenario 2 curves (jobs.fidelity.load_reference) by planner name, with each planner's figure
+    style, as schemas.PlotReferenceOut: the browser draws them as a toggle on its own plots (issue 21 item 2)."""
+    from matplotlib.colors import to_hex
+
+    from lanechange.core.planners.registry import PLANNER_LABELS
+    from lanechange.jobs.fidelity import load_reference
+    from lanechange.jobs.plots import REFERENCE_NAMES, SCENARIOS, planner_label, planner_style
+
+    ref = load_reference()
+    # columns of each row: hard_brakes_per_km, fraction_successful, se_x, se_x, se_y, se_y
+    series = [
+        {
+            "planner": REFERENCE_NAMES.get(name, name),
+            "label": planner_label(REFERENCE_NAMES.get(name, name)),
+            "points": [
+                {
+                    "lam": lam,
+                    "hard_brakes_per_km": row[0],
+                    "success_fraction": row[1],
+                    "hard_brakes_per_km_se": row[2],
+                    "success_fraction_se": row[4],
+                }
+                for lam, row in zip(ref["lambda_order"], rows, strict=True)
+            ],
+        }
+        for name, rows in ref["series"].items()
+    ]
+    styles = {}
+    for name in PLANNER_LABELS:
+        st = planner_style(name)
+        styles[name] = {"label": planner_label(name), "color": to_hex(st["color"]), "marker": st["marker"]}
+    (rho,) = (r for r, title in SCENARIOS.items() if title.startswith("Scenario 2"))
+    return {
+        "source": ref["source"],
+        "rho": rho,
+        "episodes_per_point": int(ref["episodes_per_point"]),
+        "series": series,
+        "styles": styles,
+    }

@@ -455,3 +455,39 @@ class PlotListOut(Out):
 
     id: int
     plots: list[PlotOut]
+
+
+class PlannerStyleOut(Out):
+    """How the figures draw a planner (jobs.plots.planner_style), so the browser's plots use the same colours."""
+
+    label: str
+    color: str = Field(description="CSS colour, #rrggbb")
+    marker: str = Field(description="matplotlib marker code")
+
+
+class ReferencePointOut(Out):
+    """One point of the paper's curve: its λ, means and standard errors."""
+
+    lam: float
+    hard_brakes_per_km: float
+    hard_brakes_per_km_se: float
+    success_fraction: float
+    success_fraction_se: float
+
+
+class ReferenceSeriesOut(Out):
+    """The paper's curve of one planner."""
+
+    planner: str
+    label: str
+    points: list[ReferencePointOut]
+
+
+class PlotReferenceOut(Out):
+    """The paper's Scenario 2 curves (success against hard brakes per km) and every planner's plot style."""
+
+    source: str
+    rho: float = Field(description="the scenario's correlation (the curves belong on plots of this ρ)")
+    episodes_per_point: int
+    series: list[ReferenceSeriesOut]
+    styles: dict[str, PlannerStyleOut]

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import hmac
 
-from fastapi import Request, Security
+from fastapi import APIRouter, Request, Security
 from fastapi.security import APIKeyHeader
+from pydantic import BaseModel
 
 from lanechange.server.errors import ApiError
 
@@ -36,3 +37,21 @@ async def require_api_key(request: Request, key: str | None = Security(_header))
     """Dependency of every mutating route: 401 on a missing or wrong X-API-Key when a key is configured."""
     if not key_ok(request.app.state.settings.api_key, key):
         raise ApiError(401, f"missing or wrong {API_KEY_HEADER} header")
+
+
+class KeyCheckOut(BaseModel):
+    """The answer of GET /api/auth: the server needs a key (`required`) and the one presented works (`ok`)."""
+
+    required: bool
+    ok: bool
+
+
+router = APIRouter(prefix="/api/auth", tags=["meta"])
+
+
+@router.get("", response_model=KeyCheckOut, operation_id="checkApiKey")
+async def check_api_key(request: Request) -> dict[str, bool]:
+    """Whether this server needs an API key and whether the X-API-Key header presented is right; changes nothing
+    and needs no key itself, so the browser UI can say so before a request fails (issue 21 item 1)."""
+    expected = request.app.state.settings.api_key
+    return {"required": bool(expected), "ok": key_ok(expected, request.headers.get(API_KEY_HEADER))}

@@ -131,3 +131,17 @@ def test_label_and_delete_a_job(client):
     assert client.get(f"/api/jobs/{jid}").status_code == 404
     assert client.get(f"/api/jobs/{jid}/episodes").status_code == 404
     assert client.delete(f"/api/jobs/{jid}", params={"purge": "true"}).status_code == 404
+
+
+def test_planner_filter_and_sorting_by_every_table_column(client, job):
+    """The browser's episode table filters by planner and sorts by each of its columns (issue 21 item 3)."""
+    every = rows(client, job)["rows"]
+    out = rows(client, job, planner="heuristic")
+    assert out["rows"] and all(r["planner"] == "heuristic" for r in out["rows"])
+    assert out["total"] == sum(r["planner"] == "heuristic" for r in every)
+    assert rows(client, job, planner="no-such-planner")["total"] == 0
+    for key in ("planner", "lam", "rho", "success"):
+        got = [r[key] for r in rows(client, job, sort=key, order="desc")["rows"]]
+        assert got == sorted(got, reverse=True), key
+    r = client.get(f"/api/jobs/{job['id']}/episodes", params={"planner": "x" * 65})
+    assert r.status_code == 422 and r.json()["errors"][0]["field"].endswith("planner")

@@ -129,6 +129,7 @@ def test_follows_an_episode_created_in_the_inspector(tmp_path):
         eid = c.post("/api/episodes", json=body).json()["id"]
         v.submit("follow", eid, wait=True)
         assert v.error == "" and v.following == eid and v.scene.step == 0
+        assert v._gui["seed"].value == 6 and v._gui["planner"].value == "omniscient"  # the fields say what is shown
         c.post(f"/api/episodes/{eid}/step", json={"n": 2})
         v.submit("refresh", wait=True)
         shown = v.server.scene._handle_from_node_name

@@ -154,7 +154,7 @@ class Scene:
 
         `compact` sends the segments, by far the largest part, as one ``segments`` object of base64 typed arrays
         instead of nested lists (see :func:`compact_segments`): about a fifth of the bytes and no per-number work."""
-        out: dict[str, Any] = {}
+        out: dict[str, Any] = {"segments_dropped": 0}  # how many the cap left out (the UI's caption says so)
         fields = dict(self.__dict__)
         if max_segments is not None and len(self.seg_kind) > max_segments:
             tree = np.nonzero(self.seg_kind < SEG_ROLLOUT_EGO)[0][:max_segments]
@@ -163,6 +163,7 @@ class Scene:
             if room > 0 and len(roll):
                 roll = roll[np.unique(np.linspace(0, len(roll) - 1, room).astype(np.int64))]
             keep = np.concatenate([tree, roll[: max(room, 0)]])
+            out["segments_dropped"] = len(self.seg_kind) - len(keep)
             for key in ("seg_points", "seg_color", "seg_kind"):
                 fields[key] = fields[key][keep]
         if compact:
@@ -210,6 +211,11 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
+def car_label(slot: int, car_id: int) -> str:
+    """A car's name on the scene and in the inspector's time-series: "ego" for slot 0, else "#<id>"."""
+    return "ego" if slot == 0 else f"#{car_id}"
+
+
 def build_scene(
     state: State,
     decision: Any = None,
@@ -235,7 +241,7 @@ def build_scene(
     car_color = agg_colors(true_agg)
     car_color[idx == 0] = EGO_COLOR
     ids = state.ids[idx]
-    labels = ["ego" if s == 0 else f"#{i}" for s, i in zip(idx, ids, strict=True)]
+    labels = [car_label(int(s), int(i)) for s, i in zip(idx, ids, strict=True)]
     road_x, edges, dashes = road_geometry(settings, state.distance)
 
     td = TreeDrawing.empty()

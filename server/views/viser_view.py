@@ -279,7 +279,23 @@ class ViserView:
         self._playing = False
         self.following = episode_id
         self._followed_step = -1
+        self._show_config(live.episode.config)
         self._refresh_followed()
+
+    def _show_config(self, config: Any) -> None:
+        """Show the followed episode's planner, λ, ρ, seed and iterations in every Episode panel, so the fields say
+        what is on screen (issue 21 item 7: they showed seed 0 while following seed 7)."""
+        fields = {
+            "planner": config.planner,
+            "lam": float(config.lam),
+            "rho": float(config.rho),
+            "seed": int(config.seed),
+            "iterations": int(config.iterations),
+        }
+        panels = [p for p in (self._gui, *self._unlocked.values()) if p]
+        for g in panels:
+            for name, value in fields.items():
+                g[name].value = value
 
     def _refresh_followed(self) -> None:
         """Draw the followed episode's latest step when it has a new one (its scene comes from server.history)."""
