@@ -7,23 +7,13 @@ installs it).
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import httpx
 import pytest
-from server_helpers import REPO, LiveServer
+from browser_helpers import ARGS, ARTIFACTS, CHROMIUM, local_only, shot
+from server_helpers import LiveServer
 
-CHROMIUM = os.environ.get("LANECHANGE_CHROMIUM", "/usr/bin/chromium")
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-ARTIFACTS = REPO / "artifacts"
 FAST_UI = {"iterations": 20, "depth": 10}
 
 pytestmark = [
@@ -57,11 +47,6 @@ def page(browser):
     yield pg
     ctx.close()
     assert errors == [], errors
-
-
-def shot(page, name: str) -> None:
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / name), full_page=True)
 
 
 def test_inspector_steps_and_draws_the_tree(server, page):
@@ -112,14 +97,13 @@ def test_tiny_job_reaches_done_and_shows_its_plot(server, page):
     page.wait_for_function("/^#\\/jobs\\/\\d+$/.test(location.hash)")
     job_id = page.evaluate("location.hash.split('/')[2]")
     page.wait_for_function("document.querySelector('#job-status').dataset.status === 'done'", timeout=90_000)
-    page.wait_for_selector("#plots figure img")
-    page.wait_for_function(
-        "Array.from(document.querySelectorAll('#plots img')).every(i => i.complete && i.naturalWidth > 0)"
-    )
+    # The interactive plot has both cells as points; the paper-style figures stay as SVG / PNG downloads.
+    page.wait_for_function("document.querySelector('#plot-box').dataset.points === '2'")
     assert page.locator("#cells-table tr").count() == 3  # header and two cells
     shot(page, "job-results.png")
-    # Open the plot.
-    src = page.get_attribute("#plots figure a", "href")
+    src = page.get_attribute("#plots li a[href$='.svg']", "href")
+    png = page.get_attribute("#plots li a[href$='.png']", "href")
+    assert httpx.get(server.url + png, timeout=60).headers["content-type"] == "image/png"
     page.goto(server.url + src)
     assert page.locator("svg").count() >= 1
     # Back on the list, the job is there and done.
@@ -138,26 +122,12 @@ def test_job_form_errors_by_field(server, page):
     assert "greater than or equal to 1" in page.text_content("[data-error-for=episodes]")
 
 
-def _local_only(ctx, outside: list[str]) -> None:
-    """Block (and note) every request to anything but the test server's loopback address."""
-
-    def handle(route):
-        url = route.request.url
-        if url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
-            route.continue_()
-        else:
-            outside.append(url)
-            route.abort()
-
-    ctx.route("**/*", handle)
-
-
 def test_sweep_to_episode_to_time_travel(server, browser):
     """The researcher's loop: a tiny job, its unsafe episodes, one opened in the inspector with the job's exact
     configuration (same steps and terminal), scrubbed back and forth, a tree node picked, and found after a reload."""
     ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
     outside: list[str] = []
-    _local_only(ctx, outside)
+    local_only(ctx, outside)
     page = ctx.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
@@ -180,7 +150,7 @@ def test_sweep_to_episode_to_time_travel(server, browser):
     shot(page, "job-episodes-unsafe.png")
     row = page.locator("#episodes-table tr[data-episode]").first
     steps, terminal = row.get_attribute("data-steps"), row.get_attribute("data-terminal")
-    row.locator("button.inspect").click()
+    row.locator("a.inspect").click()
     page.wait_for_function("/^#\\/episode\\/[0-9a-f]+$/.test(location.hash)")
     episode_hash = page.evaluate("location.hash")
     page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=60_000)
@@ -212,7 +182,12 @@ def test_sweep_to_episode_to_time_travel(server, browser):
     assert "visits" in page.text_content("#node-detail") and "depth" in page.text_content("#node-detail")
     page.wait_for_function("document.querySelector('#tree-detail').dataset.node !== ''")
     assert "cars at this node" in page.text_content("#tree-detail")
-    # The tree browser: open the root (its children are fetched), then pick a child.
+    # The picked node (one of the root's children, the scene's default) is highlighted in the opened tree browser.
+    picked = page.get_attribute("#node-detail", "data-node")
+    page.wait_for_selector(f"#tree-browser li[data-node='0'] > ul > li[data-node='{picked}'] > .node.selected")
+    # The tree browser: close and open the root (its children are fetched), then pick a child.
+    page.click("#tree-browser li[data-node='0'] > .toggle")
+    page.wait_for_selector("#tree-browser li[data-node='0'] > ul", state="detached")
     page.click("#tree-browser li[data-node='0'] > .toggle")
     page.wait_for_selector("#tree-browser li[data-node='0'] > ul > li")
     page.click("#tree-browser li[data-node='0'] > ul > li > .node")
@@ -231,7 +206,7 @@ def test_sweep_to_episode_to_time_travel(server, browser):
 def test_docs_render_offline(server, browser):
     ctx = browser.new_context()
     outside: list[str] = []
-    _local_only(ctx, outside)
+    local_only(ctx, outside)
     page = ctx.new_page()
     page.goto(server.url + "/docs")
     page.wait_for_selector(".opblock", timeout=30_000)

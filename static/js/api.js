@@ -10,17 +10,79 @@ export class ApiError extends Error {
   }
 }
 
+// The API key of a server run with LANECHANGE_API_KEY (server/security.py), kept for the browser session
+// (sessionStorage): sent as X-API-Key with every request, and as ?api_key= on links (recordings), which cannot
+// carry a header. A 401 opens the key field (Key.ask); listeners redraw their links when the key changes.
+const KEY_STORE = "lanechange.apiKey";
+const KEY_HEADER = "X-API-Key";
+export const Key = {
+  required: false,
+  listeners: [],
+  get() { return sessionStorage.getItem(KEY_STORE) || ""; },
+  onChange(fn) { this.listeners.push(fn); },
+
+  // Store `key` (empty: forget it), ask the server whether it works and say so next to the field.
+  async set(key) {
+    if (key) sessionStorage.setItem(KEY_STORE, key);
+    else sessionStorage.removeItem(KEY_STORE);
+    for (const fn of this.listeners) fn(key);
+    return this.check();
+  },
+
+  async check() {
+    const out = await api("GET", "/api/auth");
+    this.required = out.required;
+    const status = $("#key-status");
+    const form = $("#key-form");
+    form.hidden = !out.required;
+    form.dataset.ok = String(out.ok);
+    status.classList.toggle("bad", out.required && !out.ok);
+    status.textContent = !out.required ? "" : out.ok ? "key accepted"
+      : this.get() ? "this key is wrong" : "this server needs an API key to run anything";
+    return out;
+  },
+
+  // A request answered 401: show the field, say why, and put the cursor in it.
+  ask(message) {
+    const form = $("#key-form");
+    form.hidden = false;
+    form.dataset.ok = "false";
+    $("#key-status").textContent = message;
+    $("#key-status").classList.add("bad");
+    $("#api-key").focus();
+  },
+
+  // `url` with ?api_key= when a key is set (links to recordings, which a key must build).
+  link(url) {
+    const key = this.get();
+    if (!key) return url;
+    return url + (url.includes("?") ? "&" : "?") + "api_key=" + encodeURIComponent(key);
+  },
+
+  init() {
+    $("#api-key").value = this.get();
+    $("#key-form").addEventListener("submit", (e) => { e.preventDefault(); this.set($("#api-key").value.trim()); });
+    this.check().catch(() => {});
+  },
+};
+
 export async function api(method, path, body) {
   const opts = { method, headers: {} };
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(body);
   }
+  const key = Key.get();
+  if (key) opts.headers[KEY_HEADER] = key;
   const res = await fetch(path, opts);
   const text = await res.text();
   let data = null;
   try { data = text ? JSON.parse(text) : null; } catch (e) { data = { detail: text }; }
-  if (!res.ok) throw new ApiError(res.status, data);
+  if (!res.ok) {
+    const err = new ApiError(res.status, data);
+    if (res.status === 401) Key.ask(`${err.message}: enter this server's API key`);
+    throw err;
+  }
   return data;
 }
 

@@ -9,9 +9,10 @@ export function drawParameters(out, pickId) {
   const sel = $("#param-car");
   const box = $("#params");
   box.innerHTML = "";
+  sel.hidden = !out || out.kind === "none"; // no belief: no car to choose (issue 21 item 7)
   if (!out || out.kind === "none") {
     sel.innerHTML = "";
-    box.innerHTML = '<p class="muted">this planner keeps no belief</p>';
+    box.innerHTML = '<p class="muted">this planner keeps no belief (it plans with the true parameters)</p>';
     return;
   }
   const ids = out.cars.map((c) => String(c.id));

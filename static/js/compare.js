@@ -4,8 +4,10 @@
 import { $, fmt } from "./dom.js";
 import { api } from "./api.js";
 import { drawScene } from "./scene_canvas.js";
+import { SceneZoom } from "./scene_zoom.js";
 
 const STEP_CHUNK = 25;
+const MAX_COLUMNS = 3; // runs side by side per row (more wrap to the next row)
 
 export const Compare = {
   ids: [],
@@ -23,6 +25,10 @@ export const Compare = {
     $("#cmp-diff").addEventListener("click", () => { const k = this.firstDifference(); if (k !== null) this.show(k); });
     $("#cmp-timeline").addEventListener("input", (e) => this.show(Number(e.target.value)));
     window.addEventListener("resize", () => this.drawAll());
+    // One zoom for every run, so the scenes stay comparable (issue 21 item 5).
+    this.frames = new Map();
+    this.zoom = new SceneZoom(() => this.drawAll(), (canvas) => this.frames.get(canvas));
+    $("#cmp-zoom-reset").addEventListener("click", () => this.zoom.reset());
   },
 
   // Create one episode per planner with the same configuration and open them side by side.
@@ -52,6 +58,9 @@ export const Compare = {
       `<h3>${r.episode.config.planner} <span class="muted small">episode ${r.id}</span></h3>` +
       `<canvas class="cmp-scene" aria-label="scene of ${r.episode.config.planner}"></canvas>` +
       '<div class="row cmp-facts small"></div><table class="small cmp-q"></table></div>').join("");
+    box.style.setProperty("--runs", String(Math.min(this.runs.length, MAX_COLUMNS)));
+    this.frames.clear();
+    for (const canvas of box.querySelectorAll("canvas")) this.zoom.attach(canvas);
     const c = this.runs[0].episode.config;
     $("#cmp-config").textContent = `seed ${c.seed} · λ ${c.lam} · ρ ${c.rho} · ρ_plan ${c.plan_rho ?? c.rho} · ` +
       `f ${c.expansion} · ${c.iterations} iterations · depth ${c.depth}` + (c.terminate_unsafe ? " · ends on unsafe" : "");
@@ -100,8 +109,10 @@ export const Compare = {
     this.runs.forEach((r, i) => {
       const card = $(`#cmp-runs [data-run="${i}"]`);
       if (!card || !r.scene) return;
-      drawScene(card.querySelector("canvas"), r.scene,
-        { range, showTree: true, showRollouts: false, showParticles: true });
+      const canvas = card.querySelector("canvas");
+      const out = drawScene(canvas, r.scene,
+        { range, view: this.zoom.view, showTree: true, showRollouts: false, showParticles: true });
+      this.frames.set(canvas, out.frame);
       const kk = Math.min(this.view, r.history.length - 1);
       const h = r.history[kk];
       const rec = r.episode.record || {};

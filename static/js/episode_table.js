@@ -1,20 +1,20 @@
-// The episode table of a job's results page: filtered, sorted and paged by the API
-// (GET /api/jobs/{id}/episodes?unsafe=&success=&terminal=&sort=&order=&offset=&limit=); each row opens that
-// episode in the inspector with the job's exact configuration, or downloads its rerun recording.
+// The episode table of a job's results page: filtered (cell, planner, unsafe, outcome, terminal reason), sorted
+// by any column and paged by the API (GET /api/jobs/{id}/episodes?cell=&planner=&unsafe=&success=&terminal=&sort=
+// &order=&offset=&limit=); each row links to its replay in the inspector (#/replay/<job>/<cell>/<episode>: a live
+// episode with the job's exact configuration) and to its rerun recording (issue 21 item 3).
 import { $, fmt } from "./dom.js";
-import { api } from "./api.js";
+import { api, Key } from "./api.js";
 import { Inspector } from "./inspector.js";
 
 const PAGE = 25;
-// [field, header, digits]: the SPEC §8 fields a researcher scans first.
+// [field, header, digits]: the SPEC §8 fields a researcher scans first; every one sorts (server EPISODE_SORT_KEYS).
 const COLUMNS = [
-  ["cell", "cell", 0], ["episode", "ep.", 0], ["planner", "planner", null], ["lam", "λ", 2], ["seed", "seed", 0],
-  ["terminal", "terminal", null], ["steps", "steps", 0], ["distance", "distance (m)", 1],
-  ["hard_brakes", "hard brakes", 0], ["unsafe", "unsafe", null], ["min_speed", "min speed", 2],
-  ["mean_plan_ms", "plan (ms)", 1],
+  ["cell", "cell", 0], ["episode", "ep.", 0], ["planner", "planner", null], ["lam", "λ", 2], ["rho", "ρ", 2],
+  ["seed", "seed", 0], ["success", "success", null], ["terminal", "terminal", null], ["steps", "steps", 0],
+  ["distance", "distance (m)", 1], ["hard_brakes", "hard brakes", 0], ["unsafe", "unsafe", null],
+  ["min_speed", "min speed", 2], ["mean_plan_ms", "plan (ms)", 1],
 ];
-const SORTABLE = new Set(["cell", "episode", "seed", "terminal", "steps", "distance", "hard_brakes", "unsafe",
-  "min_speed", "mean_plan_ms"]);
+const FILTERS = ["ep-cell", "ep-planner", "ep-unsafe", "ep-outcome", "ep-terminal"];
 
 export const EpisodeTable = {
   job: null,
@@ -24,9 +24,10 @@ export const EpisodeTable = {
   total: 0,
 
   init() {
-    for (const id of ["ep-unsafe", "ep-outcome", "ep-terminal"]) {
+    for (const id of FILTERS) {
       $("#" + id).addEventListener("change", () => { this.offset = 0; this.refresh(); });
     }
+    Key.onChange(() => this.refresh()); // the recording links carry the key
     $("#ep-prev").addEventListener("click", () => { this.offset = Math.max(0, this.offset - PAGE); this.refresh(); });
     $("#ep-next").addEventListener("click", () => { this.offset += PAGE; this.refresh(); });
   },
@@ -34,12 +35,41 @@ export const EpisodeTable = {
   start(jobId) {
     this.job = jobId;
     this.offset = 0;
+    this.cellsKey = "";
+    $("#ep-cell").innerHTML = '<option value="">any</option>';
+    $("#ep-planner").innerHTML = '<option value="">any</option>';
     $("#episodes-table").innerHTML = "";
     $("#ep-count").textContent = "";
   },
 
+  // The cell and planner choices from the job's cells (GET /api/jobs/{id}/cells), keeping what is selected.
+  setCells(cells) {
+    const key = cells.map((c) => c.cell).join(",");
+    if (key === this.cellsKey) return;
+    this.cellsKey = key;
+    const cellSel = $("#ep-cell"), plSel = $("#ep-planner");
+    const keep = [cellSel.value, plSel.value];
+    cellSel.innerHTML = '<option value="">any</option>' + cells.map((c) =>
+      `<option value="${c.cell}">${c.cell}: ${c.planner} · λ ${c.lam} · ρ ${c.rho_sim} · f ${c.expansion}</option>`).join("");
+    const planners = [...new Set(cells.map((c) => c.planner))];
+    plSel.innerHTML = '<option value="">any</option>' + planners.map((p) => `<option>${p}</option>`).join("");
+    [cellSel.value, plSel.value] = keep;
+  },
+
+  // Show one cell's episodes (a plot point or a cells-table row was clicked) and bring the table into view.
+  showCell(cell) {
+    $("#ep-cell").value = String(cell);
+    this.offset = 0;
+    this.refresh();
+    $("#episodes-table").scrollIntoView({ block: "nearest" });
+  },
+
   query() {
     const q = new URLSearchParams({ offset: String(this.offset), limit: String(PAGE) });
+    const cell = $("#ep-cell").value;
+    const planner = $("#ep-planner").value;
+    if (cell) q.set("cell", cell);
+    if (planner) q.set("planner", planner);
     const unsafe = $("#ep-unsafe").value;
     const outcome = $("#ep-outcome").value;
     const terminal = $("#ep-terminal").value;
@@ -68,18 +98,22 @@ export const EpisodeTable = {
   draw(rows) {
     const head = "<tr>" + COLUMNS.map(([k, label]) => {
       const mark = this.sort === k ? (this.order === "asc" ? " ▲" : " ▼") : "";
-      return SORTABLE.has(k) ? `<th class="sortable" data-sort="${k}">${label}${mark}</th>` : `<th>${label}</th>`;
+      return `<th class="sortable" data-sort="${k}">${label}${mark}</th>`;
     }).join("") + "<th></th></tr>";
     const body = rows.map((r) => {
       const cells = COLUMNS.map(([k, , d]) => {
         const v = r[k];
-        if (typeof v === "boolean") return `<td class="${v && k === "unsafe" ? "bad" : ""}">${v ? "yes" : "no"}</td>`;
+        const bad = (k === "unsafe" && v) || (k === "success" && v === false);
+        if (typeof v === "boolean") return `<td class="${bad ? "bad" : ""}">${v ? "yes" : "no"}</td>`;
         return `<td>${typeof v === "number" && d !== null ? fmt(v, d) : v ?? "–"}</td>`;
       }).join("");
-      const rrd = `/api/jobs/${this.job}/episodes/${r.cell}/${r.episode}/recording.rrd`;
+      const rrd = Key.link(`/api/jobs/${this.job}/episodes/${r.cell}/${r.episode}/recording.rrd`);
+      const failed = !r.success || r.unsafe;
       return `<tr data-cell="${r.cell}" data-episode="${r.episode}" data-steps="${r.steps}" ` +
-        `data-terminal="${r.terminal}" data-unsafe="${r.unsafe}">${cells}` +
-        `<td class="nowrap"><button class="inspect small">inspect</button> <a href="${rrd}" download>.rrd</a></td></tr>`;
+        `data-terminal="${r.terminal}" data-unsafe="${r.unsafe}" data-success="${r.success}"` +
+        ` class="${failed ? "failure" : ""}">${cells}<td class="nowrap">` +
+        `<a class="inspect" href="#/replay/${this.job}/${r.cell}/${r.episode}" title="replay it in the inspector">` +
+        `${failed ? "replay failure" : "replay"}</a> <a class="rrd" href="${rrd}" download>.rrd</a></td></tr>`;
     }).join("");
     const table = $("#episodes-table");
     table.innerHTML = head + (body || `<tr><td colspan="${COLUMNS.length + 1}" class="muted">no episode matches</td></tr>`);
@@ -92,29 +126,20 @@ export const EpisodeTable = {
         this.refresh();
       });
     }
-    for (const btn of table.querySelectorAll("button.inspect")) {
-      btn.addEventListener("click", () => {
-        const tr = btn.closest("tr");
-        this.inspect(Number(tr.dataset.cell), Number(tr.dataset.episode), btn);
-      });
-    }
     const last = Math.min(this.offset + PAGE, this.total);
     $("#ep-count").textContent = this.total ? `${this.offset + 1}–${last} of ${this.total}` : "0 episodes";
     $("#ep-prev").disabled = this.offset === 0;
     $("#ep-next").disabled = last >= this.total;
   },
 
-  // Open a stored episode in the inspector: a live episode with the job's exact configuration (same trajectory).
-  async inspect(cell, episode, btn) {
-    btn.disabled = true;
+  // #/replay/<job>/<cell>/<episode>: a live episode with the job's exact configuration (same trajectory), opened
+  // in the inspector in place of the replay address (so Back does not create another).
+  async replay(job, cell, episode) {
     try {
-      const out = await api("GET", `/api/jobs/${this.job}/episodes/${cell}/${episode}`);
-      const ep = await Inspector.create(out.create);
-      if (!ep) $("#job-error").textContent = "could not open the episode (see the inspector)";
+      const out = await api("GET", `/api/jobs/${job}/episodes/${cell}/${episode}`);
+      await Inspector.create(out.create, { replace: true });
     } catch (err) {
-      $("#job-error").textContent = err.message;
-    } finally {
-      btn.disabled = false;
+      $("#inspector-error").textContent = `cannot replay episode ${cell}/${episode} of job ${job}: ${err.message}`;
     }
   },
 };

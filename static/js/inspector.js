@@ -1,11 +1,13 @@
 // The episode inspector page (#/inspector, #/episode/<id>): create or reopen an episode, step it, travel back over
 // the steps taken (the server keeps each step: server/history.py), draw its scene, tree, values and belief.
 import { $, fmt, rgb, aggColor } from "./dom.js";
-import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
+import { api, ApiError, Key, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
 import { drawScene } from "./scene_canvas.js";
 import { TreeExplorer } from "./tree_explorer.js";
 import { drawParameters } from "./belief_params.js";
 import { Compare } from "./compare.js";
+import { TimeSeries } from "./timeseries.js";
+import { SceneZoom } from "./scene_zoom.js";
 
 const STEP_CHUNK = 25; // steps per request when running to the end
 const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
@@ -33,11 +35,18 @@ export const Inspector = {
     $("#jump-brake").addEventListener("click", () => this.jumpFirstHardBrake());
     $("#jump-end").addEventListener("click", () => this.runToEnd());
     $("#timeline").addEventListener("input", (e) => this.show(Number(e.target.value)));
-    for (const id of ["range", "show-rollouts", "show-tree", "show-particles"]) {
+    this.zoom = new SceneZoom(() => this.draw(), () => this.frame);
+    this.zoom.attach($("#scene"));
+    $("#zoom-reset").addEventListener("click", () => this.zoom.reset());
+    $("#scene").addEventListener("mousemove", (e) => this.hoverCar(e));
+    $("#scene").addEventListener("mouseleave", () => { $("#car-tip").hidden = true; });
+    for (const id of ["range", "show-rollouts", "show-tree", "show-particles", "value-depth"]) {
       $("#" + id).addEventListener("change", () => this.draw());
     }
     document.addEventListener("keydown", (e) => this.onKey(e));
     $("#scene").addEventListener("click", (e) => this.pickNode(e));
+    Key.onChange(() => this.setLinks());
+    TimeSeries.onPick = (k) => this.show(k);
     TreeExplorer.onSelect = (n) => { this.nodeCars = n.cars; this.draw(); };
     $("#param-car").addEventListener("change", () => drawParameters(this.params, $("#param-car").value));
     window.addEventListener("resize", () => this.draw());
@@ -112,7 +121,8 @@ export const Inspector = {
     f.rollouts.checked = !!cfg.collect_rollouts;
   },
 
-  async create(body) {
+  // Create an episode from the form (or `body`) and open it; `replace` puts it in place of the current address.
+  async create(body, { replace = false } = {}) {
     const form = $("#episode-form");
     clearErrors(form);
     const early = body ? [] : limitErrors(form);
@@ -121,7 +131,8 @@ export const Inspector = {
     $("#create-episode").disabled = true;
     try {
       const ep = await api("POST", "/api/episodes", body || this.formBody());
-      location.hash = `#/episode/${ep.id}`; // the router opens it
+      if (replace) location.replace(`#/episode/${ep.id}`); // the router opens it
+      else location.hash = `#/episode/${ep.id}`;
       return ep;
     } catch (err) {
       if (err instanceof ApiError) showErrors(form, err);
@@ -159,9 +170,7 @@ export const Inspector = {
     this.history = [];
     this.scene = null;
     $("#episode-id").textContent = `episode ${id}`;
-    const rrd = `/api/episodes/${id}/recording.rrd`;
-    $("#rrd-link").href = rrd;
-    $("#rerun-link").href = "/rerun/?url=" + encodeURIComponent(location.origin + rrd);
+    this.setLinks();
     $("#rrd-link").hidden = $("#rerun-link").hidden = false;
     try {
       this.episode = await api("GET", `/api/episodes/${id}`);
@@ -173,6 +182,7 @@ export const Inspector = {
       this.id = null;
       $("#episode-id").textContent = "";
       $("#rrd-link").hidden = $("#rerun-link").hidden = true;
+      TimeSeries.clear();
       $("#inspector-error").textContent = err.status === 404
         ? `episode ${id} is gone (deleted, evicted or the server restarted): create a new one`
         : err.message;
@@ -180,6 +190,30 @@ export const Inspector = {
     }
     this.setControls();
     LiveList.refresh();
+  },
+
+  // Nothing on screen (the episode was deleted).
+  close() {
+    this.playing = false;
+    this.id = null;
+    this.episode = null;
+    this.history = [];
+    this.scene = null;
+    $("#episode-id").textContent = "";
+    $("#rrd-link").hidden = $("#rerun-link").hidden = true;
+    for (const id of ["metrics", "qtable", "beliefs", "params", "tree-browser", "tree-detail"]) $("#" + id).innerHTML = "";
+    $("#belief-kind").textContent = $("#tree-count").textContent = "";
+    TimeSeries.clear();
+    this.setControls();
+    this.draw();
+  },
+
+  // The recording links of the episode on screen, with the API key where one is set (a key builds recordings).
+  setLinks() {
+    if (this.id === null) return;
+    const rrd = Key.link(`/api/episodes/${this.id}/recording.rrd`);
+    $("#rrd-link").href = rrd;
+    $("#rerun-link").href = "/rerun/?url=" + encodeURIComponent(location.origin + rrd);
   },
 
   async loadHistory() {
@@ -216,15 +250,39 @@ export const Inspector = {
     this.drawMetrics();
     this.drawBeliefs();
     drawParameters(params, $("#param-car").value);
+    TimeSeries.show(this.history, k);
     if (moved || TreeExplorer.episode !== id) TreeExplorer.show(id, k, scene.has_tree);
     this.setControls();
     if (k === this.history.length - 1) LiveList.refresh();
     $("#scene").dataset.redrawMs = String(Math.round(performance.now() - t0));
   },
 
-  // A click near a value circle shows that action node: depth, action, visits, mean value.
+  // A car under the cursor shows its whole belief: every particle's aggressiveness as a histogram, mean ± std and
+  // the true value (the strip over the car on the scene is a sample of it).
+  hoverCar(e) {
+    const tip = $("#car-tip");
+    const s = this.scene;
+    const car = s && this.cars && this.cars.find(([x0, y0, x1, y1]) =>
+      e.offsetX >= x0 - 2 && e.offsetX <= x1 + 2 && e.offsetY >= y0 - 8 && e.offsetY <= y1 + 2);
+    const b = car && this.belief && this.belief.cars.find((c) => c.id === s.car_id[car[4]]);
+    if (!car || !b) { tip.hidden = true; tip.dataset.car = ""; return; }
+    if (tip.dataset.car !== String(b.id)) {
+      tip.innerHTML = "";
+      tip.appendChild(beliefCard(b, this.belief.kind));
+      tip.insertAdjacentHTML("beforeend", `<div class="small muted">speed ${fmt(s.car_speed[car[4]], 2)} m/s</div>`);
+      tip.dataset.car = String(b.id);
+    }
+    tip.hidden = false;
+    const flip = e.offsetX > e.target.clientWidth / 2;
+    tip.style.left = flip ? `${e.offsetX - tip.offsetWidth - 14}px` : `${e.offsetX + 14}px`;
+    tip.style.top = `${Math.max(0, e.offsetY - tip.offsetHeight - 6)}px`;
+  },
+
+  // A click picks the value circle nearest to it (within PICK_RADIUS_PX): that action node's depth, action, visits,
+  // mean value, highlighted in the tree explorer.  The click that ends a drag (a pan) picks nothing.
   pickNode(e) {
     const s = this.scene;
+    if (this.zoom.consumeDrag()) return;
     if (!s || !this.hits || !this.hits.length) return;
     const r = e.target.getBoundingClientRect();
     const x = e.clientX - r.left, y = e.clientY - r.top;
@@ -242,7 +300,7 @@ export const Inspector = {
         `${names[s.value_action[best]] ?? s.value_action[best]} · visits ${s.value_visits[best]} · ` +
         `mean value ${fmt(s.value[best], 3)}`;
       box.dataset.node = String(s.value_node[best]);
-      TreeExplorer.select(s.value_node[best]);
+      TreeExplorer.reveal(s.value_node[best]);
     }
     this.draw();
   },
@@ -338,10 +396,14 @@ export const Inspector = {
       showTree: $("#show-tree").checked,
       showRollouts: $("#show-rollouts").checked,
       showParticles: $("#show-particles").checked,
+      valueDepth: Number($("#value-depth").value),
+      view: this.zoom.view,
       picked: this.picked,
       nodeCars: this.nodeCars,
     });
     this.hits = out.hits;
+    this.cars = out.cars;
+    this.frame = out.frame;
   },
 
   drawMetrics() {
@@ -396,57 +458,78 @@ export const Inspector = {
     const box = $("#beliefs");
     box.innerHTML = "";
     $("#belief-kind").textContent = b.kind === "none" ? "(this planner keeps no belief: true values only)" : `(${b.kind} filter)`;
-    for (const car of b.cars) {
-      const div = document.createElement("div");
-      div.className = "belief";
-      const col = aggColor(car.true_aggressiveness);
-      const mean = car.mean_aggressiveness;
-      div.innerHTML = `<div class="title"><span class="swatch" style="background:${rgb(col)}"></span>` +
-        `car #${car.id} · true ${fmt(car.true_aggressiveness, 2)}` +
-        (mean !== null && mean !== undefined ? ` · mean ${fmt(mean, 2)} ± ${fmt(car.std_aggressiveness, 2)}` : "") +
-        "</div>";
-      if (!car.histogram && b.kind !== "none") {
-        div.insertAdjacentHTML("beforeend", '<p class="muted small untracked">just entered: no particles yet ' +
-          "(its belief is the prior until the next update)</p>");
-        box.appendChild(div);
-        continue;
-      }
-      const cv = document.createElement("canvas");
-      cv.width = 420; cv.height = 180;
-      div.appendChild(cv);
-      box.appendChild(div);
-      const g = cv.getContext("2d");
-      g.scale(2, 2);
-      const W = 210, Hh = 90, pad = 12;
-      const X = (u) => pad + u * (W - 2 * pad);
-      g.strokeStyle = "#444"; g.beginPath(); g.moveTo(pad, Hh - 14); g.lineTo(W - pad, Hh - 14); g.stroke();
-      g.fillStyle = "#8d96a3"; g.font = "9px sans-serif";
-      g.fillText("timid 0", pad - 4, Hh - 3); g.fillText("1 aggressive", W - pad - 50, Hh - 3);
-      if (car.histogram) {
-        const wts = car.histogram.weights, edges = car.histogram.edges;
-        const top = Math.max(...wts, 1e-9);
-        for (let k = 0; k < wts.length; k++) {
-          const h = (Hh - 24) * wts[k] / top;
-          const mid = (edges[k] + edges[k + 1]) / 2;
-          g.fillStyle = rgb(aggColor(mid), 0.9);
-          g.fillRect(X(edges[k]) + 0.5, Hh - 14 - h, X(edges[k + 1]) - X(edges[k]) - 1, h);
-        }
-        if (mean !== null && mean !== undefined) {
-          g.setLineDash([3, 2]); g.strokeStyle = "#d0d0d0";
-          g.beginPath(); g.moveTo(X(mean), 6); g.lineTo(X(mean), Hh - 14); g.stroke(); g.setLineDash([]);
-        }
-      }
-      g.strokeStyle = "#ffffff"; g.lineWidth = 2;
-      g.beginPath(); g.moveTo(X(car.true_aggressiveness), 4); g.lineTo(X(car.true_aggressiveness), Hh - 14); g.stroke();
-    }
+    for (const car of b.cars) box.appendChild(beliefCard(car, b.kind));
     if (!b.cars.length) box.innerHTML = '<p class="muted">no other cars in the scene</p>';
   },
 };
+
+// One car's belief as a card: title (true value, mean ± std) and the histogram of its particles' aggressiveness
+// with the true value as a white line (the belief panel, and the scene's hover).
+function beliefCard(car, kind) {
+  const div = document.createElement("div");
+  div.className = "belief";
+  const col = aggColor(car.true_aggressiveness);
+  const mean = car.mean_aggressiveness;
+  div.innerHTML = `<div class="title"><span class="swatch" style="background:${rgb(col)}"></span>` +
+    `car #${car.id} · true ${fmt(car.true_aggressiveness, 2)}` +
+    (mean !== null && mean !== undefined ? ` · mean ${fmt(mean, 2)} ± ${fmt(car.std_aggressiveness, 2)}` : "") +
+    "</div>";
+  if (!car.histogram && kind !== "none") {
+    div.insertAdjacentHTML("beforeend", '<p class="muted small untracked">just entered: no particles yet ' +
+      "(its belief is the prior until the next update)</p>");
+    return div;
+  }
+  const cv = document.createElement("canvas");
+  cv.width = 420; cv.height = 180;
+  div.appendChild(cv);
+  const g = cv.getContext("2d");
+  g.scale(2, 2);
+  const W = 210, Hh = 90, pad = 12;
+  const X = (u) => pad + u * (W - 2 * pad);
+  g.strokeStyle = "#444"; g.beginPath(); g.moveTo(pad, Hh - 14); g.lineTo(W - pad, Hh - 14); g.stroke();
+  g.fillStyle = "#8d96a3"; g.font = "9px sans-serif";
+  g.fillText("timid 0", pad - 4, Hh - 3); g.fillText("1 aggressive", W - pad - 50, Hh - 3);
+  if (car.histogram) {
+    const wts = car.histogram.weights, edges = car.histogram.edges;
+    const top = Math.max(...wts, 1e-9);
+    for (let k = 0; k < wts.length; k++) {
+      const h = (Hh - 24) * wts[k] / top;
+      const mid = (edges[k] + edges[k + 1]) / 2;
+      g.fillStyle = rgb(aggColor(mid), 0.9);
+      g.fillRect(X(edges[k]) + 0.5, Hh - 14 - h, X(edges[k + 1]) - X(edges[k]) - 1, h);
+    }
+    if (mean !== null && mean !== undefined) {
+      g.setLineDash([3, 2]); g.strokeStyle = "#d0d0d0";
+      g.beginPath(); g.moveTo(X(mean), 6); g.lineTo(X(mean), Hh - 14); g.stroke(); g.setLineDash([]);
+    }
+  }
+  g.strokeStyle = "#ffffff"; g.lineWidth = 2;
+  g.beginPath(); g.moveTo(X(car.true_aggressiveness), 4); g.lineTo(X(car.true_aggressiveness), Hh - 14); g.stroke();
+  return div;
+}
 
 // The live episodes on the server (GET /api/episodes), newest use first: a link back to each.
 window.__inspector = Inspector; // for the browser tests (hit points of the value circles)
 
 export const LiveList = {
+  init() {
+    $("#live-episodes").addEventListener("click", (e) => {
+      const btn = e.target.closest("button.delete");
+      if (btn) this.remove(btn.closest("li").dataset.episode);
+    });
+  },
+
+  // Delete a live episode (DELETE /api/episodes/{id}); the one on screen is closed.
+  async remove(id) {
+    try {
+      await api("DELETE", `/api/episodes/${id}`);
+      if (Inspector.id === id) { Inspector.close(); location.hash = "#/inspector"; }
+      await this.refresh();
+    } catch (err) {
+      $("#live-error").textContent = err.message;
+    }
+  },
+
   async refresh() {
     const box = $("#live-episodes");
     try {
@@ -454,8 +537,10 @@ export const LiveList = {
       const items = out.episodes.slice().reverse().map((e) =>
         `<li data-episode="${e.id}" class="${e.id === Inspector.id ? "current" : ""}">` +
         `<a href="#/episode/${e.id}">${e.planner} · seed ${e.seed} · ${e.steps} steps` +
-        `${e.done ? ` · ${e.terminal}` : ""}</a> <span class="muted small">${e.id}</span></li>`);
+        `${e.done ? ` · ${e.terminal}` : ""}</a> <span class="muted small">${e.id}</span> ` +
+        `<button class="small delete" title="delete this live episode">×</button></li>`);
       box.innerHTML = items.join("") || '<li class="muted">none yet</li>';
+      $("#live-error").textContent = "";
     } catch (err) {
       box.innerHTML = `<li class="form-error">${err.message}</li>`;
     }

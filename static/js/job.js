@@ -1,8 +1,10 @@
-// A job's results page (#/jobs/<id>): progress, plots, cells.
+// A job's results page (#/jobs/<id>): progress, interactive plots (result_plot.js) and the server's SVG / PNG
+// figures as downloads, cells (a row opens its episodes), episodes (episode_table.js).
 import { $, fmt } from "./dom.js";
 import { api } from "./api.js";
 import { fmtEta } from "./jobs.js";
 import { EpisodeTable } from "./episode_table.js";
+import { ResultPlot } from "./result_plot.js";
 
 const CELL_COLUMNS = [
   ["cell", 0], ["planner", null], ["lam", 2], ["rho_sim", 2], ["rho_plan", 2], ["expansion", 2], ["n", 0],
@@ -26,6 +28,15 @@ export const JobPage = {
   timer: null,
   lastDone: -1,
 
+  init() {
+    ResultPlot.init();
+    ResultPlot.onPick = (cell) => EpisodeTable.showCell(cell);
+    $("#cells-table").addEventListener("click", (e) => {
+      const tr = e.target.closest("tr[data-cell]");
+      if (tr) EpisodeTable.showCell(Number(tr.dataset.cell));
+    });
+  },
+
   start(id) {
     this.stop();
     this.id = id;
@@ -34,10 +45,10 @@ export const JobPage = {
     $("#job-cells-csv").href = `/api/jobs/${id}/cells?format=csv`;
     $("#job-episodes-csv").href = `/api/jobs/${id}/episodes?format=csv`;
     $("#job-error").textContent = "";
-    $("#plots").innerHTML = '<p class="muted">Plots appear when episodes are stored.</p>';
+    $("#plots").innerHTML = '<li class="muted">Plots appear when episodes are stored.</li>';
+    ResultPlot.start(id);
     $("#cells-table").innerHTML = "";
     $("#job-cancel").onclick = () => this.cancel();
-    this.plotKey = "";
     EpisodeTable.start(id);
     api("GET", `/api/jobs/${id}`).then((j) => this.show(j)).catch((e) => { $("#job-error").textContent = e.message; });
     if (window.EventSource) {
@@ -75,48 +86,35 @@ export const JobPage = {
     const finished = ["done", "failed", "cancelled"].includes(j.status);
     if (j.done !== this.lastDone && (finished || j.done - this.lastDone >= Math.max(1, j.total / 20))) {
       this.lastDone = j.done;
-      this.loadResults(finished);
+      this.loadResults();
     }
     if (finished) this.stop();
   },
 
-  async loadResults(finished) {
+  async loadResults() {
     const id = this.id;
     try {
       const cells = await api("GET", `/api/jobs/${id}/cells`);
       this.drawCells(cells.cells);
+      EpisodeTable.setCells(cells.cells);
+      await ResultPlot.setCells(cells.cells);
     } catch (e) {
       $("#job-error").textContent = e.message;
     }
     EpisodeTable.refresh();
     try {
       const out = await api("GET", `/api/jobs/${id}/plots`);
-      this.drawPlots(out.plots || [], finished);
+      this.drawPlots(out.plots || []);
     } catch (e) {
       if (e.status !== 404) $("#plots").innerHTML = `<p class="form-error">${e.message}</p>`;
     }
   },
 
-  // Plots re-render only when the set of plots changes; a refreshed image replaces the old one once it has loaded,
-  // so nothing flickers or vanishes while a job runs.
-  drawPlots(plots, finished) {
-    const box = $("#plots");
-    const key = plots.map((p) => p.name).join(",");
-    if (key !== this.plotKey) {
-      this.plotKey = key;
-      box.innerHTML = plots.map((p) =>
-        `<figure data-plot="${p.name}"><a href="${p.svg}" target="_blank" rel="noopener">` +
-        `<img src="${p.svg}" alt="${p.title}"></a><figcaption>${p.title}</figcaption></figure>`).join("") ||
-        '<p class="muted">no plots for this grid yet</p>';
-      return;
-    }
-    for (const p of plots) {
-      const img = box.querySelector(`figure[data-plot="${CSS.escape(p.name)}"] img`);
-      if (!img) continue;
-      const next = new Image();
-      next.onload = () => { img.src = next.src; };
-      next.src = `${p.svg}?t=${finished ? "final" : Date.now()}`;
-    }
+  // The server's figures (jobs.plots, as in the paper) as SVG and PNG downloads.
+  drawPlots(plots) {
+    $("#plots").innerHTML = plots.map((p) => `<li data-plot="${p.name}">${p.title}: ` +
+      `<a href="${p.svg}" target="_blank" rel="noopener">SVG</a> · <a href="${p.png}" download>PNG</a></li>`).join("") ||
+      '<li class="muted">no figures for this grid yet</li>';
   },
 
   drawCells(cells) {
@@ -128,7 +126,7 @@ export const JobPage = {
     }
     let html = "<tr>" + cols.map(([k]) => (CELL_TITLES[k] ? `<th title="${CELL_TITLES[k]}">${k}</th>` : `<th>${k}</th>`)).join("") + "</tr>";
     for (const c of cells) {
-      html += "<tr>" + cols.map(([k, d]) => {
+      html += `<tr data-cell="${c.cell}" title="show this cell's episodes">` + cols.map(([k, d]) => {
         const v = c[k];
         return `<td>${typeof v === "number" && d !== null ? fmt(v, d) : v ?? "–"}</td>`;
       }).join("") + "</tr>";

@@ -92,14 +92,30 @@ export const Jobs = {
     const b = this.body();
     const n = (v) => (Array.isArray(v) ? v.length : v === "all" ? 6 : 1);
     const cells = n(b.planners) * n(b.lams) * n(b.rhos) * n(b.plan_rhos) * n(b.expansions);
-    $("#job-estimate").textContent = `${cells} cells × ${b.episodes ?? "?"} episodes = ` +
-      `${cells * (Number(b.episodes) || 0)} episodes`;
+    const per = Number(b.episodes);
+    $("#job-estimate").textContent = Number.isInteger(per) && per >= 1
+      ? `${cells} cells × ${per} episodes = ${cells * per} episodes`
+      : `${cells} cells × ? episodes (episodes per cell must be a whole number ≥ 1)`;
+  },
+
+  // Entries of the list fields that are not numbers, each named (field, position, text), in the API's error
+  // shape: shown with the number inputs' errors in one round, before a request (issue 21 item 7).
+  listErrors() {
+    const errors = [];
+    const f = $("#job-form").elements;
+    for (const k of ["lams", "rhos", "plan_rhos", "expansions"]) {
+      const items = parseList(f[k].value, true) || [];
+      items.forEach((x, i) => {
+        if (typeof x !== "number") errors.push({ field: k, message: `entry ${i + 1} ("${x}") is not a number` });
+      });
+    }
+    return errors;
   },
 
   async submit() {
     const form = $("#job-form");
     clearErrors(form);
-    const early = limitErrors(form);
+    const early = [...limitErrors(form), ...this.listErrors()];
     if (early.length) { showErrors(form, { errors: early }); return; }
     $("#submit-job").disabled = true;
     try {

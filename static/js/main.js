@@ -1,7 +1,7 @@
 // lanechange browser UI: plain JavaScript ES modules, no build step, no external assets.
 // Pages (hash routes): #/inspector, #/jobs, #/jobs/<id>.  Everything goes through the HTTP API of server/.
 import { $, $$ } from "./dom.js";
-import { api } from "./api.js";
+import { api, Key } from "./api.js";
 import { Inspector, LiveList } from "./inspector.js";
 import { EpisodeTable } from "./episode_table.js";
 import { Compare } from "./compare.js";
@@ -18,6 +18,7 @@ function route() {
   const m = h.match(/^#\/jobs\/(\d+)/);
   const e = h.match(/^#\/episode\/([0-9a-f]+)/);
   const c = h.match(/^#\/compare\/([0-9a-f,]+)/);
+  const replay = h.match(/^#\/replay\/(\d+)\/(\d+)\/(\d+)$/);
   let name = "inspector";
   if (m) name = "job";
   else if (h.startsWith("#/compare")) name = "compare";
@@ -35,7 +36,8 @@ function route() {
   }
   if (name === "inspector") {
     // The address names the episode on screen (#/episode/<id>), so a reload or a shared link finds it again.
-    if (e) Inspector.open(e[1]);
+    if (replay) EpisodeTable.replay(...replay.slice(1).map(Number));
+    else if (e) Inspector.open(e[1]);
     else if (Inspector.id) history.replaceState(null, "", `#/episode/${Inspector.id}`);
     else Inspector.draw();
     LiveList.refresh();
@@ -65,10 +67,13 @@ const Health = {
 };
 
 async function init() {
+  Key.init();
   Inspector.init();
+  LiveList.init();
   EpisodeTable.init();
   Compare.init();
   Jobs.init();
+  JobPage.init();
   try {
     const p = await api("GET", "/api/planners");
     const sel = $("#episode-form").elements.planner;
@@ -77,6 +82,7 @@ async function init() {
     if (pick) sel.value = pick.name;
     const cmp = $("#compare-planners");
     cmp.innerHTML = sel.innerHTML;
+    cmp.size = p.planners.length; // every planner in view (issue 21 item 7)
     for (const o of cmp.options) o.selected = ["pomcpow", "qmdp"].includes(o.value);
   } catch (e) {
     $("#inspector-error").textContent = `cannot list planners: ${e.message}`;

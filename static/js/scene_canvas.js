@@ -24,14 +24,23 @@ export function segments(s) {
   return s._seg;
 }
 
-// Draw scene `s` on `canvas`. opts: range (m), showTree, showRollouts, showParticles, picked (value circle index),
-// nodeCars ([{x, ym, v}]), empty (the message without a scene). Returns the segments drawn and the value circles'
-// pixel positions ([x, y, index]) for picking.
+const SY = 9; // px per metre across the road at zoom 1 (lanes are 4 m)
+const ROAD_MID_M = 6; // metres across the road of its middle (lane 1's centre is 0, the edges -2 and 14)
+const EGO_X_M = 50; // the ego's position in the section (the scene's horizontal centre at zoom 1)
+const SPREAD_PX = 7; // value circles on one spot fan out on rings this far apart
+const DEFAULT_VIEW = { zoom: 1, panX: 0, panY: 0 };
+
+// Draw scene `s` on `canvas`. opts: range (m), view ({zoom, panX, panY}: a zoom factor and the pan in metres,
+// scene_zoom.js), showTree, showRollouts, showParticles, valueDepth (value circles down to this depth, 0: the
+// root's children), picked (value circle index), nodeCars ([{x, ym, v}]), empty (the message without a scene).
+// Returns the segments drawn, the value circles' pixel positions ([x, y, index]) for picking, the cars' boxes
+// ([x0, y0, x1, y1, slot index]) for hovering, and the frame (metres to pixels) for zooming.
 export function drawScene(canvas, s, opts) {
   const cssW = canvas.clientWidth || 1100;
   const dpr = window.devicePixelRatio || 1;
-  const sy = 9; // px per metre across the road (lanes are 4 m)
-  const H = 16 * sy + 70;
+  const view = opts.view || DEFAULT_VIEW;
+  const sy = SY * view.zoom;
+  const H = 16 * SY + 70;
   canvas.width = Math.round(cssW * dpr);
   canvas.height = Math.round(H * dpr);
   canvas.style.height = H + "px";
@@ -39,12 +48,14 @@ export function drawScene(canvas, s, opts) {
   g.setTransform(dpr, 0, 0, dpr, 0, 0);
   g.fillStyle = "#24262b";
   g.fillRect(0, 0, cssW, H);
-  const range = opts.range;
-  const xmin = 50 - range / 2;
+  const range = opts.range / view.zoom;
+  const xmin = EGO_X_M + view.panX - range / 2;
   const sx = cssW / range;
-  const yBase = H - 30; // y = 0 (lane 1 centre) in px
+  const yMid = H - 30 - ROAD_MID_M * SY; // the road's middle in px at zoom 1
+  const y0 = ROAD_MID_M + view.panY; // metres across the road at yMid
+  const frame = { xmin, sx, yMid, y0, sy, cssW, H };
   const X = (x) => (x - xmin) * sx;
-  const Y = (y) => yBase - y * sy;
+  const Y = (y) => yMid - (y - y0) * sy;
   // Road.
   const lanes = 4;
   g.fillStyle = "#3a3c42";
@@ -69,7 +80,7 @@ export function drawScene(canvas, s, opts) {
     g.fillStyle = "#9aa1ab";
     g.font = "14px sans-serif";
     g.fillText(opts.empty || "Create an episode to see the scene.", 20, 30);
-    return { drawn: 0, hits: [] };
+    return { drawn: 0, hits: [], cars: [], frame };
   }
   g.strokeStyle = "#e6e6e6";
   g.lineWidth = 1.5;
@@ -117,16 +128,14 @@ export function drawScene(canvas, s, opts) {
     }
   }
   // Value circles at ego action nodes, under the cars so they never cover a car or its label.
-  const hits = [];
-  if (showTree) {
-    for (let i = 0; i < s.value_points.length; i++) {
-      const [vx, vy] = s.value_points[i];
-      hits.push([X(vx), Y(vy), i]);
+  const hits = showTree ? valueSpots(s, X, Y, opts.valueDepth ?? 0) : [];
+  for (const [hx, hy, i] of hits) {
+    {
       if (opts.picked === i) {
-        g.beginPath(); g.arc(X(vx), Y(vy), 7, 0, 2 * Math.PI); g.strokeStyle = "#ffffff"; g.lineWidth = 2; g.stroke();
+        g.beginPath(); g.arc(hx, hy, 7, 0, 2 * Math.PI); g.strokeStyle = "#ffffff"; g.lineWidth = 2; g.stroke();
       }
       g.beginPath();
-      g.arc(X(vx), Y(vy), 3.5, 0, 2 * Math.PI);
+      g.arc(hx, hy, 3.5, 0, 2 * Math.PI);
       g.fillStyle = rgb(s.value_color[i]);
       g.fill();
       g.strokeStyle = "rgba(0,0,0,0.7)";
@@ -136,6 +145,7 @@ export function drawScene(canvas, s, opts) {
   }
   // Cars, each labelled on a dark plate so the text reads over lane marks and tree lines.
   g.font = "11px sans-serif";
+  const cars = [];
   for (let i = 0; i < s.car_slot.length; i++) {
     const [cx, cy] = s.car_center[i];
     const [l, w] = s.car_size[i];
@@ -144,7 +154,9 @@ export function drawScene(canvas, s, opts) {
     g.strokeStyle = "rgba(0,0,0,0.6)";
     g.lineWidth = 1;
     g.strokeRect(X(cx - l / 2), Y(cy + w / 2), l * sx, w * sy);
+    cars.push([X(cx - l / 2), Y(cy + w / 2), X(cx + l / 2), Y(cy - w / 2), i]);
   }
+  // Labels below the car, speeds in a second line, so neither overlaps the car labels of the next lane.
   for (let i = 0; i < s.car_slot.length; i++) {
     const [cx, cy] = s.car_center[i];
     const [l, w] = s.car_size[i];
@@ -155,25 +167,27 @@ export function drawScene(canvas, s, opts) {
     g.fillStyle = "#f4f4f4";
     g.fillText(text, tx, ty);
   }
-  // Belief particles along each car (visible at the default zoom), the true value as a white tick.
+  // Belief particles along each car, the true value as a white tick; the full belief of a car shows on hover
+  // (inspector.js).
   if (opts.showParticles) {
     for (let i = 0; i < s.part_points2.length; i++) {
       const [px, py] = s.part_points2[i];
       g.fillStyle = rgb(s.part_color[i], 0.85);
-      g.fillRect(X(px) - 1.5, Y(py) - 1.5, 3, 3);
+      g.fillRect(X(px) - 2, Y(py) - 2, 4, 4);
     }
     g.strokeStyle = "#ffffff";
     g.lineWidth = 1.5;
     for (const [tx, ty] of s.true_points2) {
-      g.beginPath(); g.moveTo(X(tx), Y(ty) - 5); g.lineTo(X(tx), Y(ty) + 5); g.stroke();
+      g.beginPath(); g.moveTo(X(tx), Y(ty) - 6); g.lineTo(X(tx), Y(ty) + 6); g.stroke();
     }
   }
   // Caption: two lines when one does not fit the canvas (e.g. at 800 px).
   g.fillStyle = "#c8ccd2";
   g.font = "12px sans-serif";
+  const dropped = s.segments_dropped ? ` (${s.segments_dropped} more not drawn: the cap)` : "";
   const what = s.n_nodes
     ? `tree of the decision at step ${s.tree_from_previous ? s.step - 1 : s.step}: ${s.n_nodes} nodes, ` +
-      `${s.n_rollouts} rollouts drawn, ${drawn} segments`
+      `${s.n_rollouts} rollouts drawn, ${drawn} segments${dropped}`
     : (s.has_tree === false && s.step > 0 ? "tree not kept for this step (only the latest are)"
       : "no tree (the heuristic does not search, or no step yet)");
   const where = `step ${s.step} · t = ${fmt(s.time, 2)} s · distance ${fmt(s.distance, 0)} m`;
@@ -188,12 +202,43 @@ export function drawScene(canvas, s, opts) {
     for (const c of opts.nodeCars) {
       const l = 4, w = 2;
       g.strokeRect(X(c.x - l / 2), Y(c.ym + w / 2), l * sx, w * sy);
-      g.fillText(`${fmt(c.v, 1)}`, X(c.x - l / 2), Y(c.ym + w / 2) - 3);
+      g.fillText(`${fmt(c.v, 1)}`, X(c.x + l / 2) + 3, Y(c.ym) + 4); // beside it: clear of the car labels below
     }
     g.setLineDash([]);
   }
   canvas.dataset.segments = String(drawn);
-  canvas.dataset.values = String(showTree ? s.value_points.length : 0);
+  canvas.dataset.values = String(hits.length);
   canvas.dataset.step = String(s.step);
-  return { drawn, hits };
+  canvas.dataset.zoom = String(view.zoom);
+  return { drawn, hits, cars, frame };
+}
+
+// The value circles down to `maxDepth` as [x, y, index] in px: circles that fall on one spot (the same action
+// from the same ego position, at several depths) fan out on rings around it, deeper nodes on outer rings, so
+// each can be seen and picked (issue 21 item 5).
+function valueSpots(s, X, Y, maxDepth) {
+  const spots = new Map();
+  for (let i = 0; i < s.value_points.length; i++) {
+    if (s.value_depth[i] > maxDepth) continue;
+    const [vx, vy] = s.value_points[i];
+    const x = X(vx), y = Y(vy);
+    const key = `${Math.round(x / SPREAD_PX)},${Math.round(y / SPREAD_PX)}`;
+    if (!spots.has(key)) spots.set(key, []);
+    spots.get(key).push([x, y, i]);
+  }
+  const out = [];
+  for (const group of spots.values()) {
+    group.sort((a, b) => s.value_depth[a[2]] - s.value_depth[b[2]]);
+    const [x0, y0] = group[0];
+    out.push(group[0]);
+    let k = 1;
+    for (let ring = 1; k < group.length; ring++) {
+      const slots = 6 * ring;
+      for (let j = 0; j < slots && k < group.length; j++, k++) {
+        const a = (2 * Math.PI * j) / slots;
+        out.push([x0 + ring * SPREAD_PX * Math.cos(a), y0 + ring * SPREAD_PX * Math.sin(a), group[k][2]]);
+      }
+    }
+  }
+  return out;
 }

@@ -17,7 +17,7 @@ export const TreeExplorer = {
     const box = $("#tree-browser");
     $("#tree-detail").textContent = "";
     $("#tree-detail").dataset.node = "";
-    if (!hasTree) {
+    if (step === 0 || !hasTree) {
       box.innerHTML = `<p class="muted">${step === 0 ? "no decision yet at step 0"
         : "the tree of this step is no longer kept (only the latest steps keep theirs)"}</p>`;
       return;
@@ -67,6 +67,17 @@ export const TreeExplorer = {
     for (const ch of out.children) ul.appendChild(this.item(ch));
     li.appendChild(ul);
     li.firstChild.textContent = "▾";
+  },
+
+  // Select a node picked on the scene: the root opens first when the node is one of its children and not listed
+  // yet (the scene shows the root's children by default), so the node is highlighted in the list.
+  async reveal(nodeId) {
+    const root = document.querySelector('#tree-browser li[data-node="0"]');
+    if (root && !document.querySelector(`#tree-browser li[data-node="${nodeId}"]`) && !root.querySelector(":scope > ul")) {
+      const out = await api("GET", `/api/episodes/${this.episode}/history/${this.step}/tree?node=0`);
+      if (out.node) await this.toggle(root, out.node);
+    }
+    return this.select(nodeId);
   },
 
   // Select a node (from the list or a value circle on the scene): its detail and the cars at it.

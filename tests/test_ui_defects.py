@@ -1,0 +1,85 @@
+"""Browser tests of issue 21 item 7's smaller defects, one page walk on a real `lanechange serve` (no key): the job
+form names every bad entry in one round and never estimates with a bad episode count; the compare list shows every
+planner; a planner without a belief hides the per-parameter car list; step 0 of a searching planner says there is
+no decision yet (not "does not search"); live episodes can be deleted; /favicon.ico is served."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import httpx
+import pytest
+from browser_helpers import ARGS, CHROMIUM, local_only, shot
+from server_helpers import LiveServer
+
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
+COMPILE_MS = 300_000  # a first episode may wait for its planner's kernels to compile on a busy 2-core machine
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with LiveServer(tmp_path_factory.mktemp("defects") / "jobs.sqlite") as srv:
+        yield srv
+
+
+@pytest.fixture
+def page():
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
+        outside: list[str] = []
+        local_only(ctx, outside)
+        pg = ctx.new_page()
+        errors: list[str] = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        yield pg
+        browser.close()
+        assert errors == [] and outside == [], (errors, outside)
+
+
+def test_job_form_names_every_bad_entry_in_one_round(server, page):
+    page.goto(server.url + "/#/jobs")
+    page.wait_for_function("document.querySelector('#job-form input[name=episodes]').min !== ''")
+    # The form's three number inputs share one line.
+    tops = [page.locator(f"#job-form input[name={n}]").bounding_box()["y"] for n in ("episodes", "iterations", "seed")]
+    assert max(tops) - min(tops) < 1
+    page.fill("#job-form input[name=lams]", "1, x2, 3")
+    page.fill("#job-form input[name=episodes]", "-3")
+    assert "× ? episodes" in page.text_content("#job-estimate") and "-3" not in page.text_content("#job-estimate")
+    page.click("#submit-job")
+    page.wait_for_function("document.querySelector('#job-form [data-error-for=lams]').textContent.length > 0")
+    assert 'entry 2 ("x2")' in page.text_content("#job-form [data-error-for=lams]")
+    assert "greater than or equal to 1" in page.text_content("#job-form [data-error-for=episodes]")
+
+
+def test_inspector_small_defects(server, page):
+    page.goto(server.url + "/#/inspector")
+    page.wait_for_selector("#compare-planners option[value=heuristic]", state="attached")
+    n = page.eval_on_selector("#compare-planners", "s => [s.size, s.options.length]")
+    assert n[0] == n[1]  # every planner in view
+    assert httpx.get(server.url + "/favicon.ico", timeout=10).status_code == 200
+    # A planner without a belief: no empty car list.
+    page.select_option("select[name=planner]", "heuristic")
+    page.click("#create-episode")
+    page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=COMPILE_MS)
+    assert page.locator("#param-car").is_hidden()
+    heuristic = page.evaluate("location.hash.split('/')[2]")
+    # A searching planner at step 0: no decision yet, not "does not search".
+    page.select_option("select[name=planner]", "pomcpow")
+    page.fill("#episode-form input[name=iterations]", "20")
+    page.click("#create-episode")
+    page.wait_for_function(f"location.hash !== '#/episode/{heuristic}'", timeout=COMPILE_MS)
+    page.wait_for_function("document.querySelector('#belief-kind').textContent.includes('filter')", timeout=COMPILE_MS)
+    assert "no decision yet" in page.text_content("#tree-browser")
+    assert page.locator("#param-car").is_visible()
+    # Live episodes can be deleted: the one on screen too.
+    page.wait_for_selector(f"#live-episodes li[data-episode='{heuristic}']")
+    page.click(f"#live-episodes li[data-episode='{heuristic}'] button.delete")
+    page.wait_for_selector(f"#live-episodes li[data-episode='{heuristic}']", state="detached")
+    assert httpx.get(f"{server.url}/api/episodes/{heuristic}", timeout=10).status_code == 404
+    current = page.evaluate("location.hash.split('/')[2]")
+    page.click(f"#live-episodes li[data-episode='{current}'] button.delete")
+    page.wait_for_function("location.hash === '#/inspector'")
+    page.wait_for_function("document.querySelector('#episode-id').textContent === ''")
+    shot(page, "ui-defects.png")
