@@ -187,6 +187,12 @@ def test_several_jobs_and_the_papers_curves_on_one_plot(keyed, local_page):
     page.goto(f"{keyed.url}/#/jobs/{job}")
     page.wait_for_function("document.querySelector('#job-status').dataset.status === 'done'", timeout=120_000)
     page.wait_for_function("document.querySelector('#plot-box').dataset.points === '2'")
+    # A row of the cells table opens that cell's episodes too.
+    page.click("#cells-table tr[data-cell='1']")
+    page.wait_for_function("document.querySelector('#ep-cell').value === '1'")
+    page.wait_for_function(
+        "Array.from(document.querySelectorAll('#episodes-table tr[data-episode]')).every(r => r.dataset.cell === '1')"
+    )
     page.wait_for_function(f"fetch('/api/jobs/{other}').then(r => r.json()).then(j => j.status === 'done')")
     page.fill("#plot-jobs", str(other))
     page.press("#plot-jobs", "Enter")

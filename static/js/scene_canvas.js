@@ -27,7 +27,8 @@ export function segments(s) {
 const SY = 9; // px per metre across the road at zoom 1 (lanes are 4 m)
 const ROAD_MID_M = 6; // metres across the road of its middle (lane 1's centre is 0, the edges -2 and 14)
 const EGO_X_M = 50; // the ego's position in the section (the scene's horizontal centre at zoom 1)
-const SPREAD_PX = 7; // value circles on one spot fan out on rings this far apart
+const SPREAD_PX = 7;
+const STRIP_MIN_PX = 56; // a car's particle strip is at least this wide // value circles on one spot fan out on rings this far apart
 const DEFAULT_VIEW = { zoom: 1, panX: 0, panY: 0 };
 
 // Draw scene `s` on `canvas`. opts: range (m), view ({zoom, panX, panY}: a zoom factor and the pan in metres,
@@ -170,16 +171,31 @@ export function drawScene(canvas, s, opts) {
   // Belief particles along each car, the true value as a white tick; the full belief of a car shows on hover
   // (inspector.js).
   if (opts.showParticles) {
+    // The strip spans the car's length, or STRIP_MIN_PX when the car is drawn shorter (the default 260 m range
+    // draws a 4 m car 17 px long: too short to tell particles apart).
+    const ps = s.particles || {};
+    const slotOf = new Map((s.car_slot || []).map((slot, i) => [slot, i]));
+    const strip = (slot, agg, py) => {
+      const i = slotOf.get(slot);
+      if (i === undefined) return null;
+      const [cx] = s.car_center[i];
+      const width = Math.max(s.car_size[i][0] * sx, STRIP_MIN_PX);
+      return [X(cx) + (agg - 0.5) * width, Y(py)];
+    };
     for (let i = 0; i < s.part_points2.length; i++) {
-      const [px, py] = s.part_points2[i];
+      const at = ps.slot ? strip(ps.slot[i], ps.agg[i], s.part_points2[i][1]) : null;
+      const [x, y] = at || [X(s.part_points2[i][0]), Y(s.part_points2[i][1])];
       g.fillStyle = rgb(s.part_color[i], 0.85);
-      g.fillRect(X(px) - 2, Y(py) - 2, 4, 4);
+      g.fillRect(x - 2, y - 2, 4, 4);
     }
     g.strokeStyle = "#ffffff";
     g.lineWidth = 1.5;
-    for (const [tx, ty] of s.true_points2) {
-      g.beginPath(); g.moveTo(X(tx), Y(ty) - 6); g.lineTo(X(tx), Y(ty) + 6); g.stroke();
-    }
+    s.true_points2.forEach(([tx, ty], k) => {
+      const truth = ps.car_true ? ps.car_true[k] : null;
+      const at = truth !== null && truth !== undefined ? strip(ps.car_slot[k], truth, ty) : null;
+      const [x, y] = at || [X(tx), Y(ty)];
+      g.beginPath(); g.moveTo(x, y - 6); g.lineTo(x, y + 6); g.stroke();
+    });
   }
   // Caption: two lines when one does not fit the canvas (e.g. at 800 px).
   g.fillStyle = "#c8ccd2";

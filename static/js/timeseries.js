@@ -6,6 +6,7 @@ import uPlot from "../vendor/uPlot.esm.js"; // uPlot 1.6.32 (npm pack uplot@1.6.
 import { $ } from "./dom.js";
 
 const HEIGHT = 190;
+const STEP_TICKS = [1, 2, 5, 10, 20, 50, 100]; // whole steps only
 const BRAKE_COLOR = "#ff6b5e";
 const SLOW_COLOR = "#f3b93b";
 const NOW_COLOR = "#ffffff";
@@ -40,7 +41,7 @@ export const TimeSeries = {
       width: Math.max(360, box.clientWidth || 1000),
       height: HEIGHT,
       scales: { x: { time: false } },
-      axes: [{ stroke: "#c8ccd2", label: "step", grid: { stroke: "#30343c", width: 1 } },
+      axes: [{ stroke: "#c8ccd2", label: "step", grid: { stroke: "#30343c", width: 1 }, incrs: STEP_TICKS },
         axis("mps", "m/s", 3), axis("value", "reward · Q", 1), axis("ms", "ms", 1)],
       series: [{ label: "step" }, ...SERIES.map(([label, scale, stroke]) => ({
         label, scale, stroke, width: 1.5, spanGaps: false, points: { show: history.length < 60, size: 4 },
