@@ -27,6 +27,7 @@ from lanechange.server import (
     hooks,
     job_episode_routes,
     job_routes,
+    security,
     warmup_routes,
 )
 from lanechange.server.episodes import router as episodes_router
@@ -151,9 +152,11 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     docs_routes.install(app)
     app.include_router(meta_router)
     app.include_router(warmup_routes.router)
+    app.include_router(security.router)
     app.include_router(history_routes.router)
     app.include_router(episodes_router)
     app.include_router(job_routes.router)
+    app.include_router(job_routes.plots_router)
     app.include_router(job_episode_routes.router)
     router = getattr(views, "router", None)
     if router is not None:
