@@ -16,7 +16,7 @@ import sys
 from typing import Any
 
 from lanechange.cli.main import CliError
-from lanechange.cli.sweep import add_runner_args, make_runner, open_store, result_object, run_to_end
+from lanechange.cli.sweep import add_runner_args, make_runner, open_store, result_object, run_to_end, submit
 
 METRICS = (  # (label, CellStats value, CellStats standard error or radius)
     ("success", "success_fraction", "success_fraction_se"),
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     store = open_store(args)
     runner = make_runner(args, store)
-    job_id = runner.submit(spec)
+    job_id = submit(args, runner, spec)
     job = run_to_end(args, store, runner, job_id, label="evaluate")
     obj = result_object(store, job)
     if args.out is not None:

@@ -15,7 +15,7 @@ import json
 from typing import Any
 
 from lanechange.cli.errors import CliError
-from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_to_end
+from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_to_end, submit
 
 
 def add_parser(sub: Any) -> None:
@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
 
     from lanechange.jobs.aggregate import aggregate_job
     from lanechange.jobs.fidelity import compare, format_table, verdict
+    from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fields, code_label
     from lanechange.jobs.reference import job_specs
     from lanechange.jobs.spec import spec_error_message
 
@@ -96,10 +97,14 @@ def run(args: argparse.Namespace) -> int:
     for spec in specs:
         done = store.find_done(spec.spec_hash())  # a cell already measured is read back, never run again
         if done is not None:
+            try:
+                check_same_code(done, allow=args.allow_other_code)
+            except OtherCodeError as exc:
+                raise CliError(str(exc)) from None
             jobs.append(done)
             continue
         runner = make_runner(args, store)
-        job_id = runner.submit(spec)
+        job_id = submit(args, runner, spec)
         jobs.append(run_to_end(args, store, runner, job_id, job_label(spec)))
     rows = compare([cell for job in jobs for cell in aggregate_job(store, job["id"])], reference)
     overall = verdict(rows)
@@ -114,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
             "depth": args.depth,
             "seed": args.seed,
             "jobs": [job["id"] for job in jobs],
+            "code": {str(job["id"]): code_fields(job) for job in jobs},
             "incomplete_jobs": incomplete,
             "rows": [r.to_dict() for r in rows],
             **overall,
@@ -124,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         word = "PASS" if overall["passed"] else "FAIL"
         good = overall["n_points"] - overall["n_failed"]
         print(f"fidelity {reference.name}: {word} ({good}/{overall['n_points']} points pass)")
+        for label in dict.fromkeys(code_label(job) for job in jobs):
+            print(f"code: {label} (jobs {', '.join(str(j['id']) for j in jobs if code_label(j) == label)})")
         if incomplete:
             print(f"jobs not finished: {', '.join(map(str, incomplete))} (re-run to resume)")
     return 0 if overall["passed"] and not incomplete else 1

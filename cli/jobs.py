@@ -78,6 +78,7 @@ def run_list(args: argparse.Namespace) -> int:
 def run_show(args: argparse.Namespace) -> int:
     """Print one job with its cells."""
     from lanechange.jobs.aggregate import aggregate_job, cell_summary
+    from lanechange.jobs.provenance import code_fields, code_label
     from lanechange.jobs.report import summary_table
 
     store = open_store(args)
@@ -85,7 +86,7 @@ def run_show(args: argparse.Namespace) -> int:
     cells = aggregate_job(store, job["id"])
     errors = store.errors(job["id"], limit=None if args.errors else 5)
     if args.json:
-        print(json.dumps(job | {"cells": [cell_summary(c) for c in cells], "errors": errors}))
+        print(json.dumps(job | code_fields(job) | {"cells": [cell_summary(c) for c in cells], "errors": errors}))
         return 0
     print(
         f"job {job['id']}: {job['study']}, {job['status']}, {job['episodes_done']}/{job['total']} episodes stored"
@@ -96,6 +97,7 @@ def run_show(args: argparse.Namespace) -> int:
         f"  created {_when(job['created_at'])}, started {_when(job['started_at'])}, "
         f"finished {_when(job['finished_at'])}, runs {job['runs']}, backend {job['backend'] or '-'}"
     )
+    print(f"  code: {code_label(job)}")
     if job["error"]:
         print(f"  error: {job['error']}")
     print(summary_table(cells))

@@ -42,6 +42,11 @@ def add_runner_args(p: argparse.ArgumentParser) -> None:
     add_store_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--allow-other-code",
+        action="store_true",
+        help="resume or reuse a job that another package version or kernel source ran (mixes code versions)",
+    )
 
 
 def add_parser(sub: Any) -> None:
@@ -138,10 +143,22 @@ class ProgressBar:
         self.bar.close()
 
 
+def submit(args: argparse.Namespace, runner: Any, spec: Any) -> int:
+    """runner.submit with --allow-other-code; a job that other code ran is a one-line CliError naming both codes."""
+    from lanechange.jobs.provenance import OtherCodeError
+
+    try:
+        return int(runner.submit(spec, allow_other_code=args.allow_other_code))
+    except OtherCodeError as exc:
+        runner.close()
+        raise CliError(str(exc)) from None
+
+
 def run_to_end(
     args: argparse.Namespace, store: Any, runner: Any, job_id: int, label: str | None = None
 ) -> dict[str, Any]:
     """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar (`label` names it)."""
+    from lanechange.jobs.provenance import OtherCodeError
     from lanechange.jobs.runner import TERMINAL, JobBusyError
 
     job = store.get_job(job_id)
@@ -149,7 +166,11 @@ def run_to_end(
     bar = ProgressBar(job["total"], job["episodes_done"] + job["episodes_failed"], desc, args.quiet)
     try:
         try:
-            job = runner.run_job(job_id, on_progress=lambda p: bar.update(p.done, p.failed))
+            job = runner.run_job(
+                job_id, on_progress=lambda p: bar.update(p.done, p.failed), allow_other_code=args.allow_other_code
+            )
+        except OtherCodeError as exc:
+            raise CliError(str(exc)) from None
         except JobBusyError:
             print(f"job {job_id} is running in another process; following it", file=sys.stderr)
             while True:
@@ -170,9 +191,11 @@ def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
     """The --json object: job_id, status, episodes (rows stored), failed, ran, total, nodes (episodes this run
     finished per node: Ray node ids, or the host name) and the cells' aggregates."""
     from lanechange.jobs.aggregate import aggregate_job, cell_summary
+    from lanechange.jobs.provenance import code_fields
 
     return {
         "job_id": job["id"],
+        **code_fields(job),
         "status": job["status"],
         "episodes": store.count_episodes(job["id"]),
         "failed": job["episodes_failed"],
@@ -191,11 +214,12 @@ def print_result(args: argparse.Namespace, store: Any, job: dict[str, Any]) -> i
         print(json.dumps(obj))
     else:
         from lanechange.jobs.aggregate import aggregate_job
+        from lanechange.jobs.provenance import code_label
         from lanechange.jobs.report import summary_table
 
         print(summary_table(aggregate_job(store, job["id"])))
         tail = f", {obj['failed']} raised" if obj["failed"] else ""
-        print(f"job {job['id']}: {job['status']} ({obj['episodes']}/{obj['total']} episodes{tail})")
+        print(f"job {job['id']}: {job['status']} ({obj['episodes']}/{obj['total']} episodes{tail}), {code_label(job)}")
         if job["error"]:
             print(f"  {job['error']}")
     return 0 if job["status"] == "done" else 1
@@ -206,6 +230,6 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     store = open_store(args)
     runner = make_runner(args, store)
-    job_id = runner.submit(spec)
+    job_id = submit(args, runner, spec)
     job = run_to_end(args, store, runner, job_id)
     return print_result(args, store, job)

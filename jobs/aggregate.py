@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from lanechange.jobs.provenance import code_fields
 from lanechange.jobs.store import Store
 
 HOEFFDING_DELTA = 0.32  # 1 - 0.68
@@ -69,7 +70,7 @@ def ratio_se(n: int, sx: float, sy: float, sxx: float, syy: float, sxy: float) -
 
 @dataclass
 class CellStats:
-    """Aggregates of one cell (planner, λ, ρ_sim, ρ_plan, f).
+    """Aggregates of one cell (planner, λ, ρ_sim, ρ_plan, f), with the code that ran its job (jobs.provenance).
 
     ``hard_brakes_per_km`` is the mean of the episodes' rates 1000 * hard_brakes / distance (an episode with
     distance <= 0 counts as 0), ``hard_brakes_per_km_se`` its standard error; ``hard_brakes_per_km_total`` is the
@@ -103,6 +104,8 @@ class CellStats:
     mean_plan_ms: float | None
     max_plan_ms: float | None
     study: str = ""
+    code_version: str = ""  # the code that ran the job (jobs.provenance; "" for records aggregated in memory)
+    kernel_hash: str = ""
 
     def key(self) -> tuple[str, float, float, float, float]:
         """(planner, λ, ρ_sim, ρ_plan, f)."""
@@ -171,7 +174,9 @@ def metric_value(cell: CellStats, metric: str) -> tuple[float | None, float | No
     return getattr(cell, m.value), getattr(cell, m.se)
 
 
-def stats_from_sums(s: dict[str, Any], job_id: int | None = None, study: str = "") -> CellStats:
+def stats_from_sums(
+    s: dict[str, Any], job_id: int | None = None, study: str = "", code: dict[str, str] | None = None
+) -> CellStats:
     """CellStats from the per-cell sums of Store.cell_sums() (n, success, unsafe, safe_success, hb, hb2, km, ...,
     hbr = Σ per-episode rate, hbr2 = Σ rate²)."""
     n = int(s["n"])
@@ -208,6 +213,7 @@ def stats_from_sums(s: dict[str, Any], job_id: int | None = None, study: str = "
         mean_plan_ms=(s["plan_ms_total"] / s["steps"]) if s.get("steps") else None,
         max_plan_ms=s.get("max_plan_ms"),
         study=study,
+        **(code or {}),
     )
 
 
@@ -271,7 +277,8 @@ def aggregate_job(store: Store, job_id: int) -> list[CellStats]:
     """Aggregates of every cell of a stored job (one SQL pass), in cell order."""
     job = store.get_job(job_id)
     study = job["study"] if job else ""
-    return [stats_from_sums(s, job_id, study) for s in store.cell_sums(job_id)]
+    code = code_fields(job) if job else None
+    return [stats_from_sums(s, job_id, study, code) for s in store.cell_sums(job_id)]
 
 
 def _clean(v: Any) -> Any:

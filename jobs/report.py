@@ -8,6 +8,7 @@ from typing import Any
 
 from lanechange.jobs.aggregate import CellStats, aggregate_job, write_cells
 from lanechange.jobs.plots import figures_for_job, planner_label, save_figure
+from lanechange.jobs.provenance import code_label
 from lanechange.jobs.store import Store
 
 
@@ -61,7 +62,7 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
             f"Status **{job['status']}**, {job['episodes_done']} of {job['total']} episodes stored"
             + (f", {job['episodes_failed']} raised" if job["episodes_failed"] else "")
             + f"; {spec['episodes']} episodes per cell, seeds {spec['seed']}…{spec['seed'] + spec['episodes'] - 1}, "
-            f"{spec['iterations']} iterations, depth {spec['depth']}.",
+            f"{spec['iterations']} iterations, depth {spec['depth']}; code: {code_label(job)}.",
             "",
             summary_table(cells),
             "",

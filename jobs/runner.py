@@ -27,6 +27,8 @@ from typing import Any
 
 from lanechange.jobs.executors import Executor, make_executor
 from lanechange.jobs.policy import is_policy
+from lanechange.jobs.provenance import check_same_code, runs_here
+from lanechange.jobs.provenance import current as current_code
 from lanechange.jobs.spec import Cell, JobSpec, known_planners, parse_spec
 from lanechange.jobs.store import Store, new_owner
 from lanechange.jobs.worker import EpisodeOutcome, EpisodeTask
@@ -142,13 +144,17 @@ class JobRunner:
                 log.exception("progress listener failed")
 
     # -- public API --------------------------------------------------------------------------------------------
-    def submit(self, spec: JobSpec | dict[str, Any], *, resume: bool = True) -> int:
-        """Validate and queue a job; an identical spec with an unfinished job resumes that job (same id)."""
+    def submit(self, spec: JobSpec | dict[str, Any], *, resume: bool = True, allow_other_code: bool = False) -> int:
+        """Validate and queue a job; an identical spec with an unfinished job resumes that job (same id).
+
+        Resuming a job that other code ran raises jobs.provenance.OtherCodeError unless `allow_other_code` (which
+        records this code on the job)."""
         if not isinstance(spec, JobSpec):
             spec = parse_spec(spec)
         if resume:
             job = self.store.find_unfinished(spec.spec_hash())
             if job is not None:
+                self._allow(job, allow_other_code)
                 if job["status"] in ("cancelled", "failed"):
                     self.store.requeue(job["id"])
                 elif job["status"] == "running":
@@ -167,8 +173,19 @@ class JobRunner:
             ev.set()
         return ok
 
-    def resume(self, job_id: int, *, retry_failed: bool = False) -> bool:
-        """Re-queue an interrupted, cancelled or failed job (optionally re-running its failed episodes)."""
+    def _allow(self, job: dict[str, Any], allow_other_code: bool) -> None:
+        """Refuse (OtherCodeError) to continue a job that other code ran, unless allowed; an allowed one records
+        this code, so the runner that takes it from the queue runs it (jobs.provenance.runs_here)."""
+        now = current_code()
+        check_same_code(job, allow=allow_other_code, now=now)
+        self.store.record_code(int(job["id"]), now)
+
+    def resume(self, job_id: int, *, retry_failed: bool = False, allow_other_code: bool = False) -> bool:
+        """Re-queue an interrupted, cancelled or failed job (optionally re-running its failed episodes); a job that
+        other code ran raises OtherCodeError unless `allow_other_code`."""
+        job = self.store.get_job(job_id)
+        if job is not None:
+            self._allow(job, allow_other_code)
         ok = self.store.requeue(job_id, retry_failed=retry_failed)
         self._wake.set()
         return ok
@@ -223,7 +240,8 @@ class JobRunner:
             if time.monotonic() - last_requeue > 10.0:
                 self.store.requeue_interrupted()
                 last_requeue = time.monotonic()
-            queued = self.store.list_jobs(status="queued")
+            # A queued job whose latest code is other code waits for a resume that allows it (jobs.provenance).
+            queued = [job for job in self.store.list_jobs(status="queued") if runs_here(job)]
             if not queued:
                 self._wake.wait(1.0)
                 self._wake.clear()
@@ -238,22 +256,34 @@ class JobRunner:
 
     # -- running one job ---------------------------------------------------------------------------------------
     def run_job(
-        self, job_id: int, *, on_progress: ProgressCallback | None = None, stop_event: threading.Event | None = None
+        self,
+        job_id: int,
+        *,
+        on_progress: ProgressCallback | None = None,
+        stop_event: threading.Event | None = None,
+        allow_other_code: bool = False,
     ) -> dict[str, Any]:
         """Run the job's missing episodes in this thread until done, failed, cancelled or stopped; returns the job.
 
-        Raises JobBusyError if another live runner owns it and KeyError if it does not exist."""
+        Raises JobBusyError if another live runner owns it, KeyError if it does not exist and OtherCodeError if its
+        latest code is not this one (jobs.provenance.runs_here) unless `allow_other_code`."""
         with self._run_lock:
-            return self._run_job(job_id, on_progress, stop_event)
+            return self._run_job(job_id, on_progress, stop_event, allow_other_code)
 
     def _run_job(
-        self, job_id: int, on_progress: ProgressCallback | None, stop_event: threading.Event | None
+        self,
+        job_id: int,
+        on_progress: ProgressCallback | None,
+        stop_event: threading.Event | None,
+        allow_other_code: bool,
     ) -> dict[str, Any]:
         job = self.store.get_job(job_id)
         if job is None:
             raise KeyError(f"no job {job_id}")
         if job["status"] == "done":
             return job
+        if not runs_here(job):
+            self._allow(job, allow_other_code)
         if job["status"] in ("failed", "cancelled"):
             self.store.requeue(job_id)
         executor = self.executor

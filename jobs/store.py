@@ -1,6 +1,7 @@
 """Durable job store: one SQLite file (WAL), a small repository layer, schema versioned, created on first use.
 
-Tables: ``jobs`` (spec JSON and hash, status, progress counters, timestamps, error, owner and heartbeat),
+Tables: ``jobs`` (spec JSON and hash, status, progress counters, timestamps, error, owner and heartbeat, and the
+code that ran it: jobs.provenance; added to older files as NULL columns, read as "unknown"),
 ``cells`` (the grid of each job), ``episodes`` (one row per finished episode with every SPEC §8 field, primary key
 (job, cell, episode) so nothing is stored twice), ``errors`` (episodes that raised, with the traceback) and
 ``schema_version``.  Every process and every thread gets its own connection; writes are short IMMEDIATE
@@ -24,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from lanechange.core.record import EPISODE_RECORD, RECORD_KEYS
+from lanechange.jobs.provenance import Provenance, appended
+from lanechange.jobs.provenance import current as current_code
 from lanechange.jobs.spec import JobSpec
 
 SCHEMA_VERSION = 2
@@ -84,7 +87,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     error TEXT,
     owner TEXT,
     heartbeat REAL,
-    backend TEXT
+    backend TEXT,
+    code_version TEXT,
+    kernel_hash TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_spec_hash ON jobs (spec_hash);
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status);
@@ -129,7 +134,7 @@ CREATE TABLE IF NOT EXISTS errors (
 
 _JOB_COLUMNS = (
     "id, study, spec, spec_hash, status, total, episodes_done, episodes_failed, runs, created_at, started_at, "
-    "finished_at, updated_at, error, owner, heartbeat, backend"
+    "finished_at, updated_at, error, owner, heartbeat, backend, code_version, kernel_hash"
 )
 
 
@@ -294,21 +299,37 @@ class Store:
             columns = {r[1] for r in conn.execute("PRAGMA table_info(episodes)")}
             if "node" not in columns:  # where an episode ran (additive, nullable: older rows have none)
                 conn.execute("ALTER TABLE episodes ADD COLUMN node TEXT")
+            job_columns = {r[1] for r in conn.execute("PRAGMA table_info(jobs)")}
+            for name in ("code_version", "kernel_hash"):  # provenance (jobs.provenance; NULL reads as "unknown")
+                if name not in job_columns:
+                    conn.execute(f"ALTER TABLE jobs ADD COLUMN {name} TEXT")
 
     def schema_version(self) -> int:
         """The schema version recorded in the file."""
         return int(self._conn().execute("SELECT version FROM schema_version").fetchone()[0])
 
     # -- jobs --------------------------------------------------------------------------------------------------
-    def create_job(self, spec: JobSpec, *, status: str = "queued") -> int:
-        """Insert a job and its cells; returns the new job id."""
+    def create_job(self, spec: JobSpec, *, status: str = "queued", code: Provenance | None = None) -> int:
+        """Insert a job and its cells, with the code that makes it (default: this process's, jobs.provenance);
+        returns the new job id."""
         now = time.time()
         cells = spec.cells()
+        code = code or current_code()
         with self._write() as conn:
             cur = conn.execute(
-                "INSERT INTO jobs (study, spec, spec_hash, status, total, created_at, updated_at) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                (spec.study, spec.canonical_json(), spec.spec_hash(), status, spec.total_episodes, now, now),
+                "INSERT INTO jobs (study, spec, spec_hash, status, total, created_at, updated_at, code_version, "
+                "kernel_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    spec.study,
+                    spec.canonical_json(),
+                    spec.spec_hash(),
+                    status,
+                    spec.total_episodes,
+                    now,
+                    now,
+                    code.version,
+                    code.kernels,
+                ),
             )
             job_id = int(cur.lastrowid)
             conn.executemany(
@@ -320,6 +341,14 @@ class Store:
                 ],
             )
         return job_id
+
+    def record_code(self, job_id: int, code: Provenance) -> None:
+        """Add `code` as the latest code that ran a job (jobs.provenance.appended; nothing when it already is)."""
+        with self._write() as conn:
+            row = conn.execute("SELECT id, code_version, kernel_hash FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            cols = None if row is None else appended(dict(row), code)
+            if cols is not None:
+                conn.execute("UPDATE jobs SET code_version = ?, kernel_hash = ? WHERE id = ?", (*cols, job_id))
 
     def get_job(self, job_id: int) -> dict[str, Any] | None:
         """One job as a dict (spec parsed, progress in [0, 1]), or None."""

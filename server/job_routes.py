@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import functools
 import io
 import json
 import logging
@@ -22,6 +23,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 from pydantic import ValidationError
 
+from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fields
 from lanechange.server import plots
 from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
 from lanechange.server.schemas import CellsOut, EpisodeRowsOut, JobCreate, JobErrorsOut, JobListOut, JobOut, PlotListOut
@@ -148,6 +150,7 @@ def job_out(job: dict[str, Any], progress: dict[int, Any] | None = None) -> dict
         "updated_at": job.get("updated_at"),
         "error": job.get("error"),
         "runs": int(job.get("runs") or 0),
+        **code_fields(job),
     }
 
 
@@ -203,7 +206,7 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
     from lanechange.jobs.spec import JobSpec, parse_spec
 
     s = request.app.state.settings
-    data = body.model_dump(exclude_none=True, exclude={"force"})
+    data = body.model_dump(exclude_none=True, exclude={"force", "allow_other_code"})
     # Left out, the search budget defaults to the spec's unless this server caps it lower.
     data.setdefault("iterations", min(JobSpec.model_fields["iterations"].default, s.max_iterations))
     data.setdefault("depth", min(JobSpec.model_fields["depth"].default, s.max_depth))
@@ -221,10 +224,17 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
         # The same spec already ran to the end: its results are stored, so return that job instead of rerunning.
         finished = await run_in_threadpool(store.find_done, spec.spec_hash())
         if finished is not None:
+            try:
+                check_same_code(finished, allow=body.allow_other_code)
+            except OtherCodeError as exc:
+                raise ApiError(409, str(exc)) from None
             response.status_code = 200
             return {**job_out(finished, _progress(request)), "resumed": False, "existing": True}
     existing = await run_in_threadpool(store.find_unfinished, spec.spec_hash())
-    job_id = await run_in_threadpool(runner.submit, spec)
+    try:
+        job_id = await run_in_threadpool(functools.partial(runner.submit, spec, allow_other_code=body.allow_other_code))
+    except OtherCodeError as exc:
+        raise ApiError(409, str(exc)) from None
     job = await run_in_threadpool(store.get_job, job_id)
     request.app.state.job_cache.pop(job_id, None)
     out = job_out(job, _progress(request))

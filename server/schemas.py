@@ -383,6 +383,11 @@ class JobCreate(Strict):
     depth: int | None = bounded("depth", None)
     unvisited: Literal[UNVISITED_RULES] | None = Field(None, description=f"{UNVISITED_HELP} (default inf)")
     force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
+    allow_other_code: bool = Field(
+        False,
+        description="return or resume an identical job that another package version or kernel source ran (default: "
+        "409 naming both codes)",
+    )
 
 
 class JobOut(Out):
@@ -404,6 +409,10 @@ class JobOut(Out):
     created_at: float | None = None
     started_at: float | None = None
     finished_at: float | None = None
+    code_version: str = Field(
+        "unknown", description="package version(s) that ran the job, comma-separated (unknown: before provenance)"
+    )
+    kernel_hash: str = Field("unknown", description="kernel-source hash(es) that ran the job (core/jit.py's cache key)")
     updated_at: float | None = None
     error: str | None = None
     runs: int = Field(0, description="times a runner started this job")

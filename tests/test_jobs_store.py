@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import subprocess
 import sys
@@ -49,7 +50,7 @@ def test_round_trip(tmp_path):
     job_id = store.create_job(spec)
     job = store.get_job(job_id)
     assert job["status"] == "queued" and job["total"] == 12 and job["progress"] == 0.0
-    assert job["spec"] == spec.model_dump(mode="json") and job["spec_hash"] == spec.spec_hash()
+    assert job["spec"] == json.loads(spec.canonical_json()) and job["spec_hash"] == spec.spec_hash()
     assert store.job_spec(job_id) == spec
     assert [c["cell"] for c in store.cells(job_id)] == [0, 1, 2, 3]
     assert store.cells(job_id)[1] | {} == {

@@ -69,7 +69,8 @@ export const JobPage = {
     const st = $("#job-status");
     st.innerHTML = `<span class="status-${j.status}">${j.status}</span> · ${j.done}/${j.total} episodes` +
       (j.failed ? `, ${j.failed} failed` : "") + ` · ${j.cells} cells · study ${j.study}` +
-      (j.status === "running" ? ` · ETA ${fmtEta(j.eta_s)}` : "") + (j.error ? ` · ${j.error}` : "");
+      (j.status === "running" ? ` · ETA ${fmtEta(j.eta_s)}` : "") + (j.error ? ` · ${j.error}` : "") +
+      ` · code lanechange ${j.code_version}, kernels ${j.kernel_hash}`;
     st.dataset.status = j.status;
     $("#job-cancel").hidden = !["queued", "running"].includes(j.status);
     const finished = ["done", "failed", "cancelled"].includes(j.status);
