@@ -93,14 +93,20 @@ def run(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         raise CliError(spec_error_message(exc)) from None
     store = open_store(args)
+    # A cell already measured is read back, never run again; every job to reuse or resume is checked for its code
+    # before anything runs, so a refusal never comes after part of the points ran.
+    found = {spec.spec_hash(): store.find_done(spec.spec_hash()) for spec in specs}
+    for spec in specs:
+        job = found[spec.spec_hash()] or store.find_unfinished(spec.spec_hash())
+        try:
+            if job is not None:
+                check_same_code(job, allow=args.allow_other_code)
+        except OtherCodeError as exc:
+            raise CliError(str(exc)) from None
     jobs = []
     for spec in specs:
-        done = store.find_done(spec.spec_hash())  # a cell already measured is read back, never run again
+        done = found[spec.spec_hash()]
         if done is not None:
-            try:
-                check_same_code(done, allow=args.allow_other_code)
-            except OtherCodeError as exc:
-                raise CliError(str(exc)) from None
             jobs.append(done)
             continue
         runner = make_runner(args, store)

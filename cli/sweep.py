@@ -35,7 +35,7 @@ def add_store_arg(p: argparse.ArgumentParser) -> None:
 
 
 def add_runner_args(p: argparse.ArgumentParser) -> None:
-    """--workers, --backend, --ray-address, --db, --json, --quiet."""
+    """--workers, --backend, --ray-address, --db, --json, --quiet, --allow-other-code (jobs.provenance)."""
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="executor (default local)")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")

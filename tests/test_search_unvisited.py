@@ -3,6 +3,8 @@ setting through the planners' public interface and the episode configuration."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -108,3 +110,23 @@ def test_episode_configuration_accepts_the_setting() -> None:
         EpisodeConfig(unvisited="zero")
     with pytest.raises(ValueError, match="unvisited"):
         PlannerSettings(unvisited="zero")
+
+
+def test_the_cli_accepts_the_setting(tmp_path, capsys) -> None:
+    """`lanechange episode --unvisited original` plans with it; `sweep --unvisited original` stores it in the job's
+    spec (a job of its own: another hash than the default's); a bad value exits 2."""
+    from lanechange.cli.main import main
+    from lanechange.jobs.store import Store
+
+    argv = ["episode", "--planner", "omniscient", "--iterations", "5", "--depth", "5", "--seed", "2", "--json"]
+    assert main([*argv, "--unvisited", "original"]) == 0
+    assert json.loads(capsys.readouterr().out)["steps"] > 0
+    db = str(tmp_path / "j.sqlite")
+    sweep = ["sweep", "--planners", "heuristic", "--episodes", "1", "--workers", "1", "--quiet", "--json", "--db", db]
+    assert main([*sweep, "--unvisited", "original"]) == 0
+    job_id = json.loads(capsys.readouterr().out)["job_id"]
+    assert Store(db).job_spec(job_id).unvisited == "original"
+    assert main(sweep) == 0 and json.loads(capsys.readouterr().out)["job_id"] != job_id
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--unvisited", "zero"])
+    assert exc.value.code == 2
