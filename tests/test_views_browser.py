@@ -117,6 +117,7 @@ def test_tiny_job_reaches_done_and_shows_its_plot(server, page):
         "Array.from(document.querySelectorAll('#plots img')).every(i => i.complete && i.naturalWidth > 0)"
     )
     assert page.locator("#cells-table tr").count() == 3  # header and two cells
+    assert "kernels " in page.text_content("#job-status")  # the code that ran the job (issue 22 item 5)
     shot(page, "job-results.png")
     # Open the plot.
     src = page.get_attribute("#plots figure a", "href")
