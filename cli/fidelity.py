@@ -15,6 +15,7 @@ import json
 from typing import Any
 
 from lanechange.cli.errors import CliError
+from lanechange.cli.search_flags import add_unvisited_arg
 from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_to_end, submit
 
 
@@ -47,6 +48,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--seed", type=int, default=DEFAULT_SEED, help=f"base seed: episode k uses seed + k (default {DEFAULT_SEED})"
     )
+    add_unvisited_arg(p, None)
     add_runner_args(p)
     p.set_defaults(func=run)
 
@@ -88,7 +90,12 @@ def run(args: argparse.Namespace) -> int:
     reference = load_points(args)
     try:
         specs = job_specs(
-            reference, episodes=args.episodes, iterations=args.iterations, depth=args.depth, seed=args.seed
+            reference,
+            episodes=args.episodes,
+            iterations=args.iterations,
+            depth=args.depth,
+            seed=args.seed,
+            unvisited=args.unvisited,
         )
     except ValidationError as exc:
         raise CliError(spec_error_message(exc)) from None
@@ -124,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
             "iterations": args.iterations,
             "depth": args.depth,
             "seed": args.seed,
+            "unvisited": specs[0].unvisited,
             "jobs": [job["id"] for job in jobs],
             "code": {str(job["id"]): code_fields(job) for job in jobs},
             "incomplete_jobs": incomplete,

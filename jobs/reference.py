@@ -280,9 +280,12 @@ def point_set(name: str) -> Reference:
     return Reference(name, ref.source, points)
 
 
-def job_specs(ref: Reference, *, episodes: int, iterations: int, depth: int, seed: int) -> list[JobSpec]:
+def job_specs(
+    ref: Reference, *, episodes: int, iterations: int, depth: int, seed: int, unvisited: str | None = None
+) -> list[JobSpec]:
     """One job spec per (λ, ρ, ρ_plan, f) of the reference, in order of first appearance, holding the planners the
-    file names there in the planner table's order (raises pydantic.ValidationError like parse_spec)."""
+    file names there in the planner table's order, searching with the `unvisited` rule (None: the spec's default;
+    raises pydantic.ValidationError like parse_spec)."""
     from lanechange.core.planners import PLANNER_NAMES
 
     groups: dict[tuple[float, float, float, float], list[str]] = {}
@@ -305,6 +308,8 @@ def job_specs(ref: Reference, *, episodes: int, iterations: int, depth: int, see
         }
         if plan_rho != rho:
             data["plan_rhos"] = [plan_rho]
+        if unvisited is not None:
+            data["unvisited"] = unvisited
         specs.append(parse_spec(data))
     return specs
 

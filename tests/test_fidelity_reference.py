@@ -48,6 +48,11 @@ def test_a_hand_made_reference_passes_one_point_and_fails_another(tmp_path: Path
     assert code == 1 and store.count_episodes(job) == EPISODES and len(store.list_jobs()) == 1
     assert "heuristic" in table and " pass" in table and "FAIL" in table and "brk/km" in table
     assert f"fidelity {ref}: FAIL (1/2 points pass)" in table
+    # The original's UCB rule (issue 22 item 6) is another search, so other jobs.
+    code, out, _ = fidelity(capsys, "--reference", str(ref), *RUN, "--db", db, "--json", "--unvisited", "original")
+    other = json.loads(out)
+    assert other["unvisited"] == "original" and other["jobs"] != [job] and other["rows"][0]["n"] == EPISODES
+    assert store.job_spec(other["jobs"][0]).unvisited == "original"
 
 
 def test_a_lambda_zero_study_in_csv(tmp_path: Path, capsys) -> None:

@@ -123,6 +123,9 @@ def test_the_api_answers_409_and_shows_the_provenance(tmp_path: Path, monkeypatc
             assert time.monotonic() < deadline, "the job did not finish"
             time.sleep(0.05)
         assert client.get(f"/api/jobs/{job['id']}").json()["kernel_hash"] == made.kernels
+        r = client.post("/api/jobs", json={**body, "unvisited": "original"})  # the search setting: another job
+        assert r.status_code == 201 and r.json()["spec"]["unvisited"] == "original" and r.json()["id"] != job["id"]
+        assert client.post("/api/jobs", json={**body, "unvisited": "zero"}).status_code == 422
         other_kernels(monkeypatch)
         r = client.post("/api/jobs", json=body)  # the identical finished job would be returned: other code
         assert r.status_code == 409 and OTHER_KERNELS in r.json()["detail"] and made.kernels in r.json()["detail"]
