@@ -15,7 +15,8 @@ import json
 from typing import Any
 
 from lanechange.cli.errors import CliError
-from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_to_end
+from lanechange.cli.search_flags import add_unvisited_arg
+from lanechange.cli.sweep import add_runner_args, make_runner, open_store, run_to_end, submit
 
 
 def add_parser(sub: Any) -> None:
@@ -47,6 +48,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--seed", type=int, default=DEFAULT_SEED, help=f"base seed: episode k uses seed + k (default {DEFAULT_SEED})"
     )
+    add_unvisited_arg(p, None)
     add_runner_args(p)
     p.set_defaults(func=run)
 
@@ -81,25 +83,41 @@ def run(args: argparse.Namespace) -> int:
 
     from lanechange.jobs.aggregate import aggregate_job
     from lanechange.jobs.fidelity import compare, format_table, verdict
+    from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fields, code_label
     from lanechange.jobs.reference import job_specs
     from lanechange.jobs.spec import spec_error_message
 
     reference = load_points(args)
     try:
         specs = job_specs(
-            reference, episodes=args.episodes, iterations=args.iterations, depth=args.depth, seed=args.seed
+            reference,
+            episodes=args.episodes,
+            iterations=args.iterations,
+            depth=args.depth,
+            seed=args.seed,
+            unvisited=args.unvisited,
         )
     except ValidationError as exc:
         raise CliError(spec_error_message(exc)) from None
     store = open_store(args)
+    # A cell already measured is read back, never run again; every job to reuse or resume is checked for its code
+    # before anything runs, so a refusal never comes after part of the points ran.
+    found = {spec.spec_hash(): store.find_done(spec.spec_hash()) for spec in specs}
+    for spec in specs:
+        job = found[spec.spec_hash()] or store.find_unfinished(spec.spec_hash())
+        try:
+            if job is not None:
+                check_same_code(job, allow=args.allow_other_code)
+        except OtherCodeError as exc:
+            raise CliError(str(exc)) from None
     jobs = []
     for spec in specs:
-        done = store.find_done(spec.spec_hash())  # a cell already measured is read back, never run again
+        done = found[spec.spec_hash()]
         if done is not None:
             jobs.append(done)
             continue
         runner = make_runner(args, store)
-        job_id = runner.submit(spec)
+        job_id = submit(args, runner, spec)
         jobs.append(run_to_end(args, store, runner, job_id, job_label(spec)))
     rows = compare([cell for job in jobs for cell in aggregate_job(store, job["id"])], reference)
     overall = verdict(rows)
@@ -113,7 +131,9 @@ def run(args: argparse.Namespace) -> int:
             "iterations": args.iterations,
             "depth": args.depth,
             "seed": args.seed,
+            "unvisited": specs[0].unvisited,
             "jobs": [job["id"] for job in jobs],
+            "code": {str(job["id"]): code_fields(job) for job in jobs},
             "incomplete_jobs": incomplete,
             "rows": [r.to_dict() for r in rows],
             **overall,
@@ -124,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
         word = "PASS" if overall["passed"] else "FAIL"
         good = overall["n_points"] - overall["n_failed"]
         print(f"fidelity {reference.name}: {word} ({good}/{overall['n_points']} points pass)")
+        for label in dict.fromkeys(code_label(job) for job in jobs):
+            print(f"code: {label} (jobs {', '.join(str(j['id']) for j in jobs if code_label(j) == label)})")
         if incomplete:
             print(f"jobs not finished: {', '.join(map(str, incomplete))} (re-run to resume)")
     return 0 if overall["passed"] and not incomplete else 1

@@ -100,6 +100,7 @@ def test_tiny_job_reaches_done_and_shows_its_plot(server, page):
     # The interactive plot has both cells as points; the paper-style figures stay as SVG / PNG downloads.
     page.wait_for_function("document.querySelector('#plot-box').dataset.points === '2'")
     assert page.locator("#cells-table tr").count() == 3  # header and two cells
+    assert "kernels " in page.text_content("#job-status")  # the code that ran the job (issue 22 item 5)
     shot(page, "job-results.png")
     src = page.get_attribute("#plots li a[href$='.svg']", "href")
     png = page.get_attribute("#plots li a[href$='.png']", "href")
