@@ -70,42 +70,42 @@ def render_plot(store: Any, job: dict[str, Any], name: str, fmt: str) -> bytes |
 
 
 def reference_curves() -> dict[str, Any]:
-    """The paper's Scenario 2 curves (jobs.fidelity.load_reference) by planner name, with each planner's figure
+    """The paper's Scenario 2 curves (jobs.reference.packaged_reference) by planner name, with each planner's figure
     style, as schemas.PlotReferenceOut: the browser draws them as a toggle on its own plots (issue 21 item 2)."""
     from matplotlib.colors import to_hex
 
     from lanechange.core.planners.registry import PLANNER_LABELS
-    from lanechange.jobs.fidelity import load_reference
-    from lanechange.jobs.plots import REFERENCE_NAMES, SCENARIOS, planner_label, planner_style
+    from lanechange.jobs.plots import SCENARIOS, planner_label, planner_style
+    from lanechange.jobs.reference import packaged_reference
 
-    ref = load_reference()
-    # columns of each row: hard_brakes_per_km, fraction_successful, se_x, se_x, se_y, se_y
+    (rho,) = (r for r, title in SCENARIOS.items() if title.startswith("Scenario 2"))
+    ref = packaged_reference()
+    by_planner: dict[str, dict[float, dict[str, float]]] = {}
+    counts = set()
+    for p in ref.points:
+        if p.rho != rho or p.metric not in ("success", "hard_brakes_per_km"):
+            continue
+        key = "success_fraction" if p.metric == "success" else "hard_brakes_per_km"
+        point = by_planner.setdefault(p.planner, {}).setdefault(p.lam, {"lam": p.lam})
+        point[key], point[f"{key}_se"] = p.value, p.se
+        if p.n is not None:
+            counts.add(p.n)
     series = [
         {
-            "planner": REFERENCE_NAMES.get(name, name),
-            "label": planner_label(REFERENCE_NAMES.get(name, name)),
-            "points": [
-                {
-                    "lam": lam,
-                    "hard_brakes_per_km": row[0],
-                    "success_fraction": row[1],
-                    "hard_brakes_per_km_se": row[2],
-                    "success_fraction_se": row[4],
-                }
-                for lam, row in zip(ref["lambda_order"], rows, strict=True)
-            ],
+            "planner": name,
+            "label": planner_label(name),
+            "points": [points[lam] for lam in sorted(points)],
         }
-        for name, rows in ref["series"].items()
+        for name, points in by_planner.items()
     ]
     styles = {}
     for name in PLANNER_LABELS:
         st = planner_style(name)
         styles[name] = {"label": planner_label(name), "color": to_hex(st["color"]), "marker": st["marker"]}
-    (rho,) = (r for r, title in SCENARIOS.items() if title.startswith("Scenario 2"))
     return {
-        "source": ref["source"],
+        "source": ref.source,
         "rho": rho,
-        "episodes_per_point": int(ref["episodes_per_point"]),
+        "episodes_per_point": max(counts),
         "series": series,
         "styles": styles,
     }

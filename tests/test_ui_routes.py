@@ -12,7 +12,7 @@ from server_helpers import FAST, make_settings
 from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.core.scene import initial_state
 from lanechange.core.settings import ModelSettings
-from lanechange.jobs.fidelity import load_reference
+from lanechange.jobs.reference import packaged_reference
 from lanechange.server.app import create_app
 from lanechange.server.history import unsafe_cars
 
@@ -40,14 +40,18 @@ def test_key_check_says_whether_a_key_is_needed_and_works(keyed, open_client):
 
 def test_reference_curves_are_named_per_planner_with_every_style(open_client):
     out = open_client.get("/api/plots/reference").json()
-    ref = load_reference()
-    assert out["rho"] == 1.0 and out["episodes_per_point"] == ref["episodes_per_point"]
-    assert len(out["series"]) == len(ref["series"])
+    ref = packaged_reference()
+    assert out["rho"] == 1.0 and out["episodes_per_point"] == max(p.n for p in ref.points)
+    assert {s["planner"] for s in out["series"]} == {p.planner for p in ref.points}
     for s in out["series"]:
         assert s["planner"] in PLANNER_LABELS and s["label"] == PLANNER_LABELS[s["planner"]]
-        rows = ref["series"][s["label"]]
-        assert [p["lam"] for p in s["points"]] == ref["lambda_order"]
-        assert [(p["hard_brakes_per_km"], p["success_fraction"]) for p in s["points"]] == [(r[0], r[1]) for r in rows]
+        mine = {(p.lam, p.metric): p.value for p in ref.points if p.planner == s["planner"]}
+        assert [p["lam"] for p in s["points"]] == sorted({lam for lam, _ in mine})
+        for p in s["points"]:
+            assert (p["hard_brakes_per_km"], p["success_fraction"]) == (
+                mine[(p["lam"], "hard_brakes_per_km")],
+                mine[(p["lam"], "success")],
+            )
     assert set(out["styles"]) == set(PLANNER_LABELS)
     assert all(st["color"].startswith("#") and len(st["color"]) == 7 for st in out["styles"].values())
     assert len({out["styles"][s["planner"]]["color"] for s in out["series"]}) > 1
