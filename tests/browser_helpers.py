@@ -36,3 +36,14 @@ def local_only(ctx, outside: list[str]) -> None:
             route.abort()
 
     ctx.route("**/*", handle)
+
+
+READY_MS = 300_000
+"""How long a control may stay disabled while the server's background warm-up compiles its planner's kernels (a
+cold cache on a loaded 2-core machine: minutes; static/js/warmup.js enables it when the planner is ready)."""
+
+
+def click_ready(page, selector: str) -> None:
+    """Click a control once the warm-up banner has enabled it (a plain click gives up after 30 s)."""
+    page.wait_for_selector(f"{selector}:enabled", timeout=READY_MS)
+    page.click(selector)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser_helpers import ARGS, CHROMIUM, local_only, shot
+from browser_helpers import ARGS, CHROMIUM, click_ready, local_only, shot
 from server_helpers import LiveServer
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
@@ -61,14 +61,14 @@ def test_inspector_small_defects(server, page):
     assert httpx.get(server.url + "/favicon.ico", timeout=10).status_code == 200
     # A planner without a belief: no empty car list.
     page.select_option("select[name=planner]", "heuristic")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=COMPILE_MS)
     assert page.locator("#param-car").is_hidden()
     heuristic = page.evaluate("location.hash.split('/')[2]")
     # A searching planner at step 0: no decision yet, not "does not search".
     page.select_option("select[name=planner]", "pomcpow")
     page.fill("#episode-form input[name=iterations]", "20")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function(f"location.hash !== '#/episode/{heuristic}'", timeout=COMPILE_MS)
     page.wait_for_function("document.querySelector('#belief-kind').textContent.includes('filter')", timeout=COMPILE_MS)
     assert "no decision yet" in page.text_content("#tree-browser")

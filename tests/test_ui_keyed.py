@@ -10,7 +10,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser_helpers import ARGS, ARTIFACTS, CHROMIUM, local_only, shot
+from browser_helpers import ARGS, ARTIFACTS, CHROMIUM, click_ready, local_only, shot
 from server_helpers import LiveServer
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
@@ -64,7 +64,7 @@ def test_key_field_then_create_step_compare(keyed, local_page):
     assert "needs an API key" in page.text_content("#key-status")
     page.wait_for_selector("select[name=planner] option[value=heuristic]", state="attached")
     page.select_option("select[name=planner]", "heuristic")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function("document.querySelector('#key-status').textContent.includes('API key')")
     assert "X-API-Key" in page.text_content("[data-error-for=body]")
     enter_key(page, "wrong")
@@ -72,7 +72,7 @@ def test_key_field_then_create_step_compare(keyed, local_page):
     enter_key(page, KEY)
     page.wait_for_function("document.querySelector('#key-form').dataset.ok === 'true'")
     assert page.text_content("#key-status") == "key accepted"
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     # The first episode of a fresh server may wait for its planner's kernels to compile.
     page.wait_for_function("/^#\\/episode\\/[0-9a-f]+$/.test(location.hash)", timeout=COMPILE_MS)
     page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=COMPILE_MS)
@@ -86,7 +86,7 @@ def test_key_field_then_create_step_compare(keyed, local_page):
     page.wait_for_selector("#compare-planners option[value=heuristic]", state="attached")
     page.fill("#episode-form input[name=iterations]", "20")
     page.select_option("#compare-planners", ["omniscient", "heuristic"])
-    page.click("#compare-btn")
+    click_ready(page, "#compare-btn")
     page.wait_for_function("/^#\\/compare\\/[0-9a-f]+,[0-9a-f]+$/.test(location.hash)", timeout=60_000)
     page.wait_for_selector("#cmp-runs [data-run='1'][data-step='0']")
     page.click("#cmp-step")

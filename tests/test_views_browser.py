@@ -11,7 +11,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser_helpers import ARGS, ARTIFACTS, CHROMIUM, local_only, shot
+from browser_helpers import ARGS, ARTIFACTS, CHROMIUM, click_ready, local_only, shot
 from server_helpers import LiveServer
 
 FAST_UI = {"iterations": 20, "depth": 10}
@@ -55,7 +55,7 @@ def test_inspector_steps_and_draws_the_tree(server, page):
     page.select_option("select[name=planner]", "omniscient")
     page.fill("input[name=iterations]", "60")
     page.fill("input[name=seed]", "3")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function("document.querySelector('#episode-id').textContent.length > 0")
     for k in range(1, 4):
         page.click("#step-btn")
@@ -78,7 +78,7 @@ def test_bad_lambda_shows_the_api_message_by_the_field(server, page):
     page.goto(server.url + "/#/inspector")
     page.wait_for_selector("select[name=planner] option", state="attached")
     page.fill("input[name=lam]", "-1")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function("document.querySelector('[data-error-for=lam]').textContent.length > 0")
     msg = page.text_content("[data-error-for=lam]")
     assert "greater than or equal to 0" in msg
@@ -226,7 +226,7 @@ def test_click_to_redraw_at_1000_iterations(server, browser):
     page.wait_for_selector("select[name=planner] option[value=pomcpow]", state="attached")
     page.select_option("select[name=planner]", "pomcpow")
     page.fill("input[name=iterations]", "1000")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function(
         "document.querySelector('#metrics') && document.querySelector('#metrics').dataset.view === '0'", timeout=120_000
     )
@@ -265,7 +265,7 @@ def test_compare_two_planners_in_lockstep(server, page):
     page.fill("#episode-form input[name=iterations]", "20")
     page.fill("#episode-form input[name=seed]", "5")
     page.select_option("#compare-planners", ["omniscient", "heuristic"])
-    page.click("#compare-btn")
+    click_ready(page, "#compare-btn")
     page.wait_for_function("/^#\\/compare\\/[0-9a-f]+,[0-9a-f]+$/.test(location.hash)")
     page.wait_for_selector("#cmp-runs [data-run='1'][data-step='0']")
     # Common random numbers: the same initial scene for both planners.
@@ -329,7 +329,7 @@ def test_job_form_shows_every_error_at_once_with_the_servers_limit(server, page)
     page.goto(server.url + "/#/inspector")
     page.wait_for_function("document.querySelector('#episode-form input[name=iterations]').max !== ''")
     page.fill("#episode-form input[name=iterations]", "1000000")
-    page.click("#create-episode")
+    click_ready(page, "#create-episode")
     page.wait_for_function("document.querySelector('[data-error-for=\"settings.iterations\"]').textContent.length > 0")
     assert str(limit) in page.text_content("[data-error-for='settings.iterations']")
     shot(page, "inspector-limits.png")
