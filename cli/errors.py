@@ -8,6 +8,15 @@ from typing import Any
 class CliError(Exception):
     """A bad argument: printed as one line, exit code 2."""
 
+    exit_code = 2
+
+
+class StoreFailure(CliError):
+    """The store refused a write mid-run (a full disk, a read-only file): one line naming the store, its free space
+    and what is stored, exit code 1; the job is resumable (issue 19, D3)."""
+
+    exit_code = 1
+
 
 def flag_error(exc: Any) -> CliError:
     """A core.bounds.ConfigError as the one-line CLI error naming the flag (`--plan-rho must be in [0, 1], ...`)."""

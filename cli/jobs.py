@@ -8,7 +8,15 @@ import json
 from typing import Any
 
 from lanechange.cli.main import CliError
-from lanechange.cli.sweep import add_runner_args, add_store_arg, make_runner, open_store, print_result, run_to_end
+from lanechange.cli.sweep import (
+    add_runner_args,
+    add_store_arg,
+    make_runner,
+    open_store,
+    print_result,
+    raise_store_problem,
+    run_to_end,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -137,6 +145,7 @@ def run_resume(args: argparse.Namespace) -> int:
         runner = make_runner(args, store)
         job = run_to_end(args, store, runner, job_id)
         code = max(code, print_result(args, store, job))
+        raise_store_problem(store, job)  # the store refuses writes: the jobs after this one would fail too
     return code
 
 

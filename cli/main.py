@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
-from lanechange.cli.errors import CliError
+from lanechange.cli.errors import CliError, StoreFailure
 
 # Subcommand name -> module in this package.  Each module defines add_parser(subparsers) and run(args) -> int.
 SUBCOMMANDS = {
@@ -32,13 +33,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from lanechange.jobs.store import StoreWriteError
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    # The runner logs a failed job with its traceback for the service's log; here the job's error is printed once,
+    # in one line, by the command itself.
+    logging.getLogger("lanechange.jobs.runner").addHandler(logging.NullHandler())
     try:
         return int(args.func(args) or 0)
+    except StoreWriteError as exc:  # e.g. submitting a job on a full disk: nothing was written
+        print(f"lanechange {args.command}: error: {exc}", file=sys.stderr)
+        return StoreFailure.exit_code
     except CliError as exc:
         print(f"lanechange {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

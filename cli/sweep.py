@@ -11,6 +11,7 @@ import sys
 import time
 from typing import Any
 
+from lanechange.cli.errors import StoreFailure
 from lanechange.cli.main import CliError
 
 SPEC_FLAGS = ("study", "planners", "lams", "rhos", "plan_rhos", "expansions", "episodes", "seed", "iterations", "depth")
@@ -149,7 +150,22 @@ def run_to_end(
         bar.close()
         runner.close()
     job["nodes"] = dict(runner.episodes_per_node)
+    job["store_problem"] = runner.problem if job["status"] != "done" else None
     return job
+
+
+def raise_store_problem(store: Any, job: dict[str, Any]) -> None:
+    """After the result is printed: StoreFailure (one line, exit 1) when the run ended because the store refused a
+    write, saying what is stored and that re-running resumes (issue 19, D3)."""
+    problem = job.get("store_problem")
+    if problem is None:
+        return
+    status = store.status(job["id"])
+    left = "re-run the same command to resume it" if status != "running" else "the next run re-queues it"
+    raise StoreFailure(
+        f"{problem}; job {job['id']} is {status} with {store.count_episodes(job['id'])}/{job['total']} episodes "
+        f"stored; {left}"
+    )
 
 
 def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
@@ -194,4 +210,6 @@ def run(args: argparse.Namespace) -> int:
     runner = make_runner(args, store)
     job_id = runner.submit(spec)
     job = run_to_end(args, store, runner, job_id)
-    return print_result(args, store, job)
+    code = print_result(args, store, job)
+    raise_store_problem(store, job)
+    return code

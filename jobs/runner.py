@@ -28,12 +28,15 @@ from typing import Any
 from lanechange.jobs.executors import Executor, make_executor
 from lanechange.jobs.policy import is_policy
 from lanechange.jobs.spec import Cell, JobSpec, known_planners, parse_spec
-from lanechange.jobs.store import Store, new_owner
+from lanechange.jobs.store import Store, StoreError, StoreWriteError, new_owner
 from lanechange.jobs.worker import EpisodeOutcome, EpisodeTask
 
 log = logging.getLogger(__name__)
 
 TERMINAL = ("done", "failed", "cancelled")
+FINISH_ATTEMPTS = 3
+"""How often a run's final status is tried after a failed write before the job is left to the interrupted-job
+recovery (Store.requeue_interrupted: a dead owner or a stale heartbeat)."""
 
 
 class JobBusyError(RuntimeError):
@@ -53,6 +56,7 @@ class JobProgress:
     elapsed_s: float  # since this run started
     rate: float  # episodes per second in this run
     eta_s: float | None
+    error: str | None = None  # the job's error once it ended
 
     @property
     def fraction(self) -> float:
@@ -67,6 +71,13 @@ class JobProgress:
 
 
 ProgressCallback = Callable[[JobProgress], None]
+
+
+@dataclass
+class _Tally:
+    """What one run has finished so far (kept outside _drive, so a run that ends in an exception still counts)."""
+
+    ran: int = 0
 
 
 @dataclass
@@ -118,7 +129,10 @@ class JobRunner:
         self.store_seconds = 0.0  # time spent writing results (for the overhead bench)
         self.episode_seconds = 0.0  # worker wall time spent in episodes
         self.episode_cpu_seconds = 0.0  # worker CPU time spent in episodes
-        self.episodes_per_node: Counter[str] = Counter()  # finished episodes by the node that ran them
+        self.episodes_per_node: Counter[str] = Counter()  # stored episodes by the node that ran them
+        self.problem: str | None = None  # why the runner cannot run now (a store it cannot write), else None
+        self._unrecorded: dict[int, tuple[str, str | None]] = {}  # run ends the store refused; written by _probe
+        self._last_probe = 0.0
 
     # -- executor ----------------------------------------------------------------------------------------------
     @property
@@ -146,6 +160,7 @@ class JobRunner:
         """Validate and queue a job; an identical spec with an unfinished job resumes that job (same id)."""
         if not isinstance(spec, JobSpec):
             spec = parse_spec(spec)
+        self._write_unrecorded()  # a job whose end was not written yet is not left `running` by a resubmission
         if resume:
             job = self.store.find_unfinished(spec.spec_hash())
             if job is not None:
@@ -216,14 +231,58 @@ class JobRunner:
         """Whether the background thread is alive."""
         return self._thread is not None and self._thread.is_alive()
 
+    def health(self) -> tuple[bool, str | None]:
+        """(can run jobs now, why not): the thread is alive and the store took the last write (issue 19, D1)."""
+        if not self.running:
+            return False, "the job runner thread is not running"
+        return self.problem is None, self.problem
+
+    def _store_failed(self, exc: StoreError) -> None:
+        """Remember why the store cannot be written (reported by health() until a write or a probe succeeds)."""
+        self.problem = str(exc)
+        self._last_probe = time.monotonic()
+
+    def _probe(self) -> None:
+        """While a problem is recorded: a write probe every heartbeat_s; it clears the problem once the store takes
+        writes again (the disk was freed), so /health recovers without a job; then the ends of runs that could not
+        be written are written."""
+        if self.problem is None or time.monotonic() - self._last_probe < self.heartbeat_s:
+            return
+        self._last_probe = time.monotonic()
+        try:
+            self.store.probe_write()
+            self._write_unrecorded()
+        except StoreError as exc:
+            self.problem = str(exc)
+            return
+        log.info("the job store takes writes again")
+        self.problem = None
+
+    def _write_unrecorded(self) -> None:
+        """Write the ends of runs that the store refused before (StoreWriteError if it still does)."""
+        for job_id, (status, error) in list(self._unrecorded.items()):
+            self.store.finish(job_id, self.owner, status, error)
+            del self._unrecorded[job_id]
+
+    def unrecorded(self, job_id: int) -> tuple[str, str | None] | None:
+        """(status, error) of a run of this job that ended but could not be written to the store yet, else None."""
+        return self._unrecorded.get(job_id)
+
     # -- background loop ---------------------------------------------------------------------------------------
     def _loop(self) -> None:
         last_requeue = time.monotonic()
         while not self._stop.is_set():
-            if time.monotonic() - last_requeue > 10.0:
-                self.store.requeue_interrupted()
-                last_requeue = time.monotonic()
-            queued = self.store.list_jobs(status="queued")
+            try:
+                self._probe()
+                if time.monotonic() - last_requeue > 10.0:
+                    last_requeue = time.monotonic()
+                    self.store.requeue_interrupted()
+                queued = self.store.list_jobs(status="queued")
+            except StoreError as exc:  # the loop survives a store it cannot use for now (a full disk)
+                self._store_failed(exc)
+                self._wake.wait(self.heartbeat_s)
+                self._wake.clear()
+                continue
             if not queued:
                 self._wake.wait(1.0)
                 self._wake.clear()
@@ -233,6 +292,11 @@ class JobRunner:
                 self.run_job(job_id, stop_event=self._stop)
             except JobBusyError:
                 time.sleep(self.poll_s)
+            except StoreError as exc:  # claim() could not write: the job is still queued; retry after a pause
+                self._store_failed(exc)
+                log.error("job %s: %s", job_id, exc)
+                self._wake.wait(self.heartbeat_s)
+                self._wake.clear()
             except Exception:  # noqa: BLE001 - the loop survives a broken job
                 log.exception("job %s failed", job_id)
 
@@ -260,11 +324,13 @@ class JobRunner:
         run = self.store.claim(job_id, self.owner, backend=executor.name)
         if run is None:
             raise JobBusyError(f"job {job_id} is running under {self.store.get_job(job_id)['owner']}")  # type: ignore[index]
+        self.problem = None  # the claim was written: the store takes writes
+        self._unrecorded.pop(job_id, None)
         self.current_job = job_id
         cancel_ev = self._cancel_events.setdefault(job_id, threading.Event())
         cancel_ev.clear()
         t0 = time.monotonic()
-        ran = 0
+        tally = _Tally()
         try:
             spec = self.store.job_spec(job_id)
             names = known_planners()
@@ -272,7 +338,7 @@ class JobRunner:
             if unknown:
                 raise ValueError(f"unknown planner {unknown[0]!r}; this build has {', '.join(names)}")
             executor.start()
-            ran = self._drive(job_id, run, spec, executor, t0, on_progress, cancel_ev, stop_event)
+            self._drive(job_id, run, spec, executor, t0, on_progress, cancel_ev, stop_event, tally)
             final = self.store.status(job_id)
             if final == "running":
                 if stop_event is not None and stop_event.is_set():
@@ -290,20 +356,47 @@ class JobRunner:
                         status, err = "failed", mismatch
                         log.error("job %s: %s", job_id, mismatch)
                     self.store.finish(job_id, self.owner, status, err)
+        except StoreError as exc:  # a write failed (full disk, read-only store): one line, no traceback
+            self._store_failed(exc)
+            log.error("job %s failed: %s", job_id, exc)
+            self._finish_after_failure(job_id, "failed", str(exc))
         except Exception as exc:
-            self.store.finish(job_id, self.owner, "failed", f"{type(exc).__name__}: {exc}")
             log.exception("job %s failed", job_id)
+            self._finish_after_failure(job_id, "failed", f"{type(exc).__name__}: {exc}")
         except BaseException:  # KeyboardInterrupt, SystemExit: interrupted, not failed; resumable at once
-            self.store.finish(job_id, self.owner, "queued")
+            self._finish_after_failure(job_id, "queued", None)
             raise
         finally:
             self.current_job = None
             self._cancel_events.pop(job_id, None)
         job = self.store.get_job(job_id)
         assert job is not None
-        self._emit(self._snapshot(job, ran, t0), on_progress)
-        job["ran"] = ran
+        if job_id in self._unrecorded:  # the run ended; the store still says running (a full disk)
+            job["status"], job["error"] = self._unrecorded[job_id]
+        self._emit(self._snapshot(job, tally.ran, t0), on_progress)
+        job["ran"] = tally.ran
         return job
+
+    def _finish_after_failure(self, job_id: int, status: str, error: str | None) -> None:
+        """Record a run's end after an exception.  The executor is closed first (the next run starts clean workers;
+        no batch of this run can reach another job), then the status is written, retried FINISH_ATTEMPTS times on a
+        store that refuses writes.  If every attempt fails the job stays `running` under this owner until the
+        store takes writes again (_probe) or, if this process ends first, the interrupted-job recovery re-queues it (a
+        dead owner).  Until then unrecorded() and the progress snapshots carry the run's real end."""
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - a broken executor must not keep the status from being written
+            log.exception("closing the executor failed")
+        for attempt in range(FINISH_ATTEMPTS):
+            try:
+                self.store.finish(job_id, self.owner, status, error)
+                return
+            except StoreWriteError as exc:
+                self._store_failed(exc)
+                if attempt + 1 < FINISH_ATTEMPTS:
+                    time.sleep(self.poll_s)
+        self._unrecorded[job_id] = (status, error)
+        log.error("job %s: could not record its end (%s); written once the store takes writes again", job_id, status)
 
     def _count_mismatch(self, job: dict[str, Any]) -> str | None:
         """The finish check: a finished job's done + failed must equal its total and its stored rows (episodes and
@@ -332,6 +425,7 @@ class JobRunner:
             elapsed,
             rate,
             eta,
+            job.get("error"),
         )
 
     def _todo(self, job_id: int, spec: JobSpec) -> tuple[int, Iterator[_Pending]]:
@@ -379,13 +473,35 @@ class JobRunner:
         on_progress: ProgressCallback | None,
         cancel_ev: threading.Event,
         stop_event: threading.Event | None,
-    ) -> int:
+        tally: _Tally,
+    ) -> None:
+        """Keep the executor busy with the job's missing episodes and store each finished batch, until the job is
+        complete, cancelled or stopped.  Batches still in flight when it returns or raises are cancelled, so no
+        result of this run can reach a later one (issue 19, D1)."""
+        inflight: dict[int, list[_Pending]] = {}
+        try:
+            self._drive_batches(job_id, run, spec, executor, t0, on_progress, cancel_ev, stop_event, tally, inflight)
+        finally:
+            if inflight:
+                executor.cancel(list(inflight))
+
+    def _drive_batches(
+        self,
+        job_id: int,
+        run: int,
+        spec: JobSpec,
+        executor: Executor,
+        t0: float,
+        on_progress: ProgressCallback | None,
+        cancel_ev: threading.Event,
+        stop_event: threading.Event | None,
+        tally: _Tally,
+        inflight: dict[int, list[_Pending]],
+    ) -> None:
         remaining, todo = self._todo(job_id, spec)
         retry: deque[_Pending] = deque()
-        inflight: dict[int, list[_Pending]] = {}
         capacity = max(1, executor.workers * self.inflight_per_worker)
         exhausted = False
-        ran = 0
         last_beat = time.monotonic()
         job = self.store.get_job(job_id)
         assert job is not None
@@ -405,7 +521,7 @@ class JobRunner:
             finished = executor.wait(self.poll_s)
             for handle, result in finished:
                 batch = inflight.pop(handle)
-                ran += self._handle(job_id, run, batch, result, retry)
+                tally.ran += self._handle(job_id, run, batch, result, retry)
             now = time.monotonic()
             if now - last_beat >= self.heartbeat_s or finished:
                 if now - last_beat >= self.heartbeat_s:
@@ -418,12 +534,9 @@ class JobRunner:
                 if finished:
                     job = self.store.get_job(job_id)
                     if job is not None:
-                        self._emit(self._snapshot(job, ran, t0), on_progress)
+                        self._emit(self._snapshot(job, tally.ran, t0), on_progress)
             elif self.store.status(job_id) != "running":
                 cancel_ev.set()
-        if inflight:
-            executor.cancel(list(inflight))
-        return ran
 
     def _handle(self, job_id: int, run: int, batch: list[_Pending], result: Any, retry: deque[_Pending]) -> int:
         if isinstance(result, BaseException):
@@ -440,9 +553,10 @@ class JobRunner:
                 self._write(job_id, run, [], errors)
             return len(errors)
         rows, errors = [], []
+        nodes: Counter[str] = Counter()
         outcome: EpisodeOutcome
         for outcome in result:
-            self.episodes_per_node[outcome.node] += 1
+            nodes[outcome.node] += 1
             self.episode_seconds += outcome.elapsed_s
             self.episode_cpu_seconds += outcome.cpu_s
             if outcome.record is not None:
@@ -455,6 +569,7 @@ class JobRunner:
                     (outcome.cell, outcome.episode, outcome.seed, outcome.error or "", outcome.traceback or "")
                 )
         self._write(job_id, run, rows, errors)
+        self.episodes_per_node.update(nodes)  # only once stored: a batch lost to a failed write is not counted
         return len(rows) + len(errors)
 
     def _write(self, job_id: int, run: int, rows: list[Any], errors: list[Any]) -> None:

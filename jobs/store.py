@@ -12,12 +12,13 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import socket
 import sqlite3
 import threading
 import time
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,8 @@ STATUSES = ("queued", "running", "done", "failed", "cancelled")
 UNFINISHED = ("queued", "running", "failed", "cancelled")
 STALE_HEARTBEAT_S = 120.0
 """A running job whose owner has not written for this long is considered interrupted."""
+PROBE_BYTES = 256 * 1024
+"""What Store.probe_write writes: about one large batch of results, so a probe that passes means a batch fits."""
 
 _SQL_TYPES = {str: "TEXT NOT NULL", float: "REAL NOT NULL", int: "INTEGER NOT NULL", bool: "INTEGER NOT NULL"}
 # The SPEC §8 per-episode record (core.record, its one definition), in storage order, with SQLite types.
@@ -137,9 +140,63 @@ class StoreError(RuntimeError):
     """The store file cannot be used (e.g. written by a newer schema)."""
 
 
+class StoreWriteError(StoreError):
+    """A write the store could not make: the disk is full, the file or its directory became read-only or vanished,
+    an I/O error (issue 19, D1/D3).  The message names the store and the free space on its filesystem; the
+    transaction was rolled back, so nothing of it is stored.  `full`: the disk is out of space (HTTP 507, else 503)."""
+
+    def __init__(self, message: str, *, full: bool) -> None:
+        super().__init__(message)
+        self.full = full
+
+
+# SQLite result codes of a write that failed for lack of room or access, not of the data (sqlite3 error names).
+_WRITE_FAILURES = ("SQLITE_FULL", "SQLITE_IOERR", "SQLITE_READONLY", "SQLITE_CANTOPEN", "SQLITE_CORRUPT")
+SIDE_FILES = ("-wal", "-shm", "-journal")
+"""SQLite's files beside a store."""
+
+
+def free_bytes(path: str | os.PathLike[str]) -> int | None:
+    """Free bytes on the filesystem that holds `path` (its directory when it does not exist), None if unknown."""
+    target = Path(path)
+    for candidate in (target, *target.parents):
+        try:
+            return shutil.disk_usage(candidate).free
+        except OSError:
+            continue
+    return None
+
+
+def format_bytes(n: int | None) -> str:
+    """1536 -> '1.5 KiB' (None -> 'unknown')."""
+    if n is None:
+        return "unknown"
+    size = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if size < 1024 or unit == "GiB":
+            return f"{size:.0f} {unit}" if unit == "B" else f"{size:.1f} {unit}"
+        size /= 1024
+    raise AssertionError("unreachable")
+
+
 def quick_check(path: str | os.PathLike[str]) -> str | None:
-    """SQLite's ``PRAGMA quick_check`` on a read-only connection: None when the file is sound, else the problem."""
-    uri = f"{Path(path).resolve().as_uri()}?mode=ro"
+    """SQLite's ``PRAGMA quick_check`` on a read-only connection: None when the file is sound, else the problem.
+
+    A read-only connection may create the -wal / -shm side files; when the file is refused they are removed again if
+    this check created them, so a corrupt store is left exactly as it was found (issue 19, D7)."""
+    path = Path(path)
+    existed = {suffix for suffix in SIDE_FILES if Path(f"{path}{suffix}").exists()}
+    problem = _quick_check(path)
+    if problem is not None:
+        for suffix in SIDE_FILES:
+            side = Path(f"{path}{suffix}")
+            if suffix not in existed and side.exists():
+                side.unlink(missing_ok=True)
+    return problem
+
+
+def _quick_check(path: Path) -> str | None:
+    uri = f"{path.resolve().as_uri()}?mode=ro"
     try:
         conn = sqlite3.connect(uri, uri=True, timeout=10.0)
     except sqlite3.Error as exc:
@@ -215,6 +272,9 @@ class Store:
             self._preflight()
         try:
             self._init_schema()
+        except StoreWriteError:
+            self.close()
+            raise
         except sqlite3.DatabaseError as exc:  # e.g. "database is locked" for longer than timeout_s
             self.close()
             raise StoreError(f"{self.path}: cannot initialise the store: {exc}") from None
@@ -255,7 +315,39 @@ class Store:
         return conn
 
     def _write(self) -> _Tx:
-        return _Tx(self._conn())
+        return _Tx(self._conn(), self._write_failed)
+
+    def _write_failed(self, exc: sqlite3.Error) -> StoreWriteError | None:
+        """A failed write as a StoreWriteError naming the store and its free space, or None when the failure is about
+        the data (a constraint) or a lock; this thread's connection is dropped, so the next write opens a fresh one
+        (a connection that met an I/O error may stay unusable)."""
+        name = getattr(exc, "sqlite_errorname", "") or ""
+        if not name.startswith(_WRITE_FAILURES):
+            return None
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            self._local.conn = None
+            with self._lock:
+                if conn in self._conns:
+                    self._conns.remove(conn)
+            try:
+                conn.close()
+            except sqlite3.Error:
+                pass
+        free = free_bytes(self.path)
+        return StoreWriteError(
+            f"{self.path}: cannot write the store: {exc} ({format_bytes(free)} free on its disk)",
+            full=name == "SQLITE_FULL" or free == 0,
+        )
+
+    def probe_write(self) -> None:
+        """Write and delete PROBE_BYTES in two committed transactions: raises StoreWriteError when the store cannot
+        take a batch of results now (a full disk, a read-only file), else returns.  The runner's health check."""
+        with self._write() as conn:
+            conn.execute("CREATE TABLE IF NOT EXISTS write_probe (data BLOB NOT NULL)")
+            conn.execute("INSERT INTO write_probe (data) VALUES (zeroblob(?))", (PROBE_BYTES,))
+        with self._write() as conn:
+            conn.execute("DELETE FROM write_probe")
 
     def close(self) -> None:
         """Close every connection this object opened."""
@@ -708,17 +800,43 @@ def _value(rec: dict[str, Any], key: str) -> Any:
 
 
 class _Tx:
-    """BEGIN IMMEDIATE ... COMMIT (ROLLBACK on error) on an autocommit connection."""
+    """BEGIN IMMEDIATE ... COMMIT (ROLLBACK on error) on an autocommit connection; a write that fails for lack of
+    room or access (BEGIN, a statement or the COMMIT) raises what `on_failure` makes of it, else the SQLite error."""
 
-    def __init__(self, conn: sqlite3.Connection) -> None:
+    def __init__(self, conn: sqlite3.Connection, on_failure: Callable[[sqlite3.Error], Exception | None]) -> None:
         self.conn = conn
+        self.on_failure = on_failure
 
     def __enter__(self) -> sqlite3.Connection:
-        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            self.conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as exc:
+            self._raise(exc)
         return self.conn
 
-    def __exit__(self, exc_type: object, *rest: object) -> None:
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is None:
-            self.conn.execute("COMMIT")
-        else:
-            self.conn.execute("ROLLBACK")
+            try:
+                self.conn.execute("COMMIT")
+                return
+            except sqlite3.Error as commit_exc:
+                self._rollback()
+                self._raise(commit_exc)
+        self._rollback()
+        if isinstance(exc, sqlite3.Error):
+            self._raise(exc)
+
+    def _rollback(self) -> None:
+        """ROLLBACK if a transaction is still open (SQLite rolls back by itself after some errors, e.g. a full disk);
+        a failing ROLLBACK never hides the error that caused it."""
+        if self.conn.in_transaction:
+            try:
+                self.conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass
+
+    def _raise(self, exc: sqlite3.Error) -> None:
+        mapped = self.on_failure(exc)
+        if mapped is None:
+            raise exc
+        raise mapped from exc

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import logging
 from typing import Any
 
@@ -25,8 +26,15 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     },
     413: {"description": "Request body too large"},
     422: {"model": ErrorOut, "description": "Invalid input; the message names the field"},
-    503: {"model": ErrorOut, "description": "The job store or runner is not running in this server"},
+    503: {
+        "model": ErrorOut,
+        "description": "The job store or runner is not running, or cannot write now (a read-only store), or the "
+        "server is busy (Retry-After)",
+    },
+    507: {"model": ErrorOut, "description": "The disk holding the job store or the recordings is full"},
 }
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+"""OS errors of a write that found no room: the disk, the quota, or the largest file allowed."""
 
 
 class ApiError(Exception):
@@ -57,6 +65,12 @@ class ApiError(Exception):
         named = self.field is None or self.detail.startswith(self.field)
         text = self.detail if named else f"{self.field}: {self.detail}"
         return {"detail": text, "errors": errors}
+
+
+def storage_error(message: str, *, full: bool) -> ApiError:
+    """A write that failed on the server's disk: 507 when it is full, else 503 (read-only, gone), in the ErrorOut
+    shape with field `storage` (issue 19, D4)."""
+    return ApiError(507 if full else 503, message, field="storage", type_="storage_error")
 
 
 def bad_field(field: str, message: str) -> ApiError:
@@ -126,6 +140,14 @@ def install(app: FastAPI) -> None:
             errors = [{"field": "body", "message": detail, "type": "body_invalid"}]
             detail = f"body: {detail}"
         return JSONResponse({"detail": detail, "errors": errors}, status_code=exc.status_code, headers=headers)
+
+    from lanechange.jobs.store import StoreWriteError
+
+    @app.exception_handler(StoreWriteError)
+    async def _store_write(request: Request, exc: StoreWriteError) -> JSONResponse:
+        log.error("%s %s: %s", request.method, request.url.path, exc)
+        err = storage_error(str(exc), full=exc.full)
+        return JSONResponse(err.body(), status_code=err.status)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

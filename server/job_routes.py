@@ -120,11 +120,15 @@ async def _get_job(request: Request, raw: str) -> dict[str, Any]:
 
 
 def job_out(job: dict[str, Any], progress: dict[int, Any] | None = None) -> dict[str, Any]:
-    """JobOut from a store row, with the ETA of the runner's latest progress snapshot while running."""
+    """JobOut from a store row, with the ETA of the runner's latest progress snapshot while running; a run that
+    ended but whose end the store refused (a full disk) shows its real end from that snapshot (issue 19, D1)."""
     total, done, failed = int(job["total"]), int(job["episodes_done"]), int(job["episodes_failed"])
     rate = eta = None
     snap = (progress or {}).get(job["id"])
-    if job["status"] == "running" and snap is not None and snap.rate > 0:
+    status, error = job["status"], job.get("error")
+    if status == "running" and snap is not None and snap.status in TERMINAL:
+        status, error = snap.status, snap.error
+    elif status == "running" and snap is not None and snap.rate > 0:
         rate = float(snap.rate)
         eta = max(total - done - failed, 0) / rate
     spec = job["spec"]
@@ -132,7 +136,7 @@ def job_out(job: dict[str, Any], progress: dict[int, Any] | None = None) -> dict
     n_cells *= len(spec.get("plan_rhos") or [None]) * len(spec.get("expansions", []))
     return {
         "id": int(job["id"]),
-        "status": job["status"],
+        "status": status,
         "study": job["study"],
         "spec": spec,
         "cells": n_cells,
@@ -146,7 +150,7 @@ def job_out(job: dict[str, Any], progress: dict[int, Any] | None = None) -> dict
         "started_at": job.get("started_at"),
         "finished_at": job.get("finished_at"),
         "updated_at": job.get("updated_at"),
-        "error": job.get("error"),
+        "error": error,
         "runs": int(job.get("runs") or 0),
     }
 

@@ -49,12 +49,16 @@ def _version() -> str:
 async def health(request: Request) -> dict:
     """Liveness: answers from the event loop even while planning runs in worker threads (HEAD too)."""
     st = request.app.state
+    runner_ok, runner_problem = (
+        (False, "the job runner is off on this server") if st.runner is None else st.runner.health()
+    )
     return {
         "status": "ok",
         "version": _version(),
         "uptime_s": time.time() - st.started_at,
         "live_episodes": len(st.episodes),
-        "jobs_runner": st.runner is not None,
+        "jobs_runner": runner_ok,
+        "jobs_problem": runner_problem,
         "auth": bool(st.settings.api_key),
         "warming": st.warmup.warming,
     }

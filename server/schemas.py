@@ -64,7 +64,11 @@ class HealthOut(Out):
     version: str
     uptime_s: float
     live_episodes: int
-    jobs_runner: bool = Field(description="whether the job runner is running in this process")
+    jobs_runner: bool = Field(
+        description="whether this process's job runner can run jobs now: its thread is alive and the store takes "
+        "writes (false while the disk is full, until a write probe succeeds)"
+    )
+    jobs_problem: str | None = Field(None, description="why jobs_runner is false (null when it is true)")
     auth: bool = Field(description="whether mutating endpoints require X-API-Key")
     warming: bool = Field(False, description="whether the planners' numba kernels are still compiling (start-up)")
 

@@ -22,6 +22,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 
+from lanechange.server.schemas import ErrorOut
 from lanechange.server.views.scene_belief import DEFAULT_PARTICLES_PER_CAR
 
 log = logging.getLogger("lanechange.views")
@@ -100,7 +101,12 @@ async def episode_scene(
     responses={
         200: {"content": {"application/octet-stream": {}}, "description": "a rerun .rrd recording"},
         401: {"description": "Not built yet, and building it needs X-API-Key (or ?api_key=) on this server"},
-        503: {"description": "Too many recordings are being built; retry after Retry-After seconds"},
+        503: {
+            "model": ErrorOut,
+            "description": "Too many recordings are being built (retry after Retry-After seconds), or the recordings "
+            "directory cannot be written",
+        },
+        507: {"model": ErrorOut, "description": "The disk holding the recordings is full; nothing was left on it"},
     },
 )
 async def episode_recording(episode_id: str, request: Request) -> Response:
@@ -131,9 +137,9 @@ async def recording_response(
     from disk when built before (no key needed), else built once for all concurrent requests, which needs the API
     key when one is set (401) and a free build slot (503 with Retry-After).  Every recording route goes through
     here (issue 10, defect 4)."""
-    from lanechange.server.errors import ApiError
+    from lanechange.server.errors import ApiError, storage_error
     from lanechange.server.security import API_KEY_HEADER, key_ok, request_key
-    from lanechange.server.views.recording import BuildsBusy, RecordingCache, episode_rrd_bytes
+    from lanechange.server.views.recording import BuildsBusy, CacheWriteError, RecordingCache, episode_rrd_bytes
 
     settings = request.app.state.settings
     cache = _recording_cache(request.app)
@@ -147,6 +153,8 @@ async def recording_response(
         except BuildsBusy as exc:
             retry = str(settings.retry_after_s)
             raise ApiError(503, f"{exc}; retry in {retry} s", headers={"Retry-After": retry}) from None
+        except CacheWriteError as exc:
+            raise storage_error(str(exc), full=exc.full) from None
     return Response(
         content=data,
         media_type="application/octet-stream",

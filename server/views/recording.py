@@ -368,6 +368,21 @@ class BuildsBusy(Exception):
     """Every recording build slot is taken (the service answers 503 with Retry-After)."""
 
 
+class CacheWriteError(Exception):
+    """A recording that was built but could not be written to the cache (a full or read-only disk); `full` says
+    whether the disk had no room (HTTP 507) or refused otherwise (503)."""
+
+    def __init__(self, root: Path, exc: OSError) -> None:
+        from lanechange.jobs.store import format_bytes, free_bytes
+        from lanechange.server.errors import DISK_FULL_ERRNOS
+
+        super().__init__(
+            f"recordings: cannot write {root}: {exc.strerror or exc} ({format_bytes(free_bytes(root))} free on its "
+            "disk)"
+        )
+        self.full = exc.errno in DISK_FULL_ERRNOS
+
+
 class RecordingCache:
     """Recordings on disk, one file per key, at most `max_bytes` in all (least recently used files go first).
 
@@ -433,10 +448,14 @@ class RecordingCache:
     def _build_and_store(self, key: str, build: Callable[[], bytes]) -> bytes:
         data = build()
         if len(data) <= self.max_bytes:
-            self.root.mkdir(parents=True, exist_ok=True)
             tmp = self.root / f".{key}.{uuid.uuid4().hex}.tmp"
-            tmp.write_bytes(data)
-            tmp.replace(self.path(key))  # atomic: a reader sees the whole file or none
+            try:
+                self.root.mkdir(parents=True, exist_ok=True)
+                tmp.write_bytes(data)
+                tmp.replace(self.path(key))  # atomic: a reader sees the whole file or none
+            except OSError as exc:  # a full or read-only disk: no partial file stays behind (issue 19, D4)
+                tmp.unlink(missing_ok=True)
+                raise CacheWriteError(self.root, exc) from None
             self._evict()
         return data
 
