@@ -35,9 +35,10 @@ from lanechange.bench.server import free_port
 from lanechange.bench.server import start_server as serve
 
 KEY = "abuse-key"
-QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
+QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6, "trees": 6}
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
-FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45}  # the issue's probe sizes
+FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45, "trees": 20}  # the issues'
+TREE_QUERY = {"max_nodes": 20000, "rollouts": "true"}  # issue 19 D2: the largest decision a request may ask for
 
 
 def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
@@ -264,10 +265,35 @@ def recording_flood(c: httpx.Client, t: Tally, n: int) -> None:
                                                                     headers=auth, timeout=300)), range(n)))  # fmt: skip
 
 
+def tree_flood(c: httpx.Client, t: Tally, n: int) -> float:
+    """n concurrent requests for the largest decision tree (rollouts, max_nodes 20000) of a 1000-iteration
+    episode, half without the key (issue 19, D2): each 200, 401 or 503 + Retry-After, never a stalled loop.
+    Returns when the flood began (after the episode planned), the start of the phase's /health window."""
+    auth = {"X-API-Key": KEY}
+    body = {
+        "planner": "pomcpow",
+        "seed": 300,
+        "settings": {"iterations": 1000, "collect_tree": True, "collect_rollouts": True},
+    }
+    r = c.post("/api/episodes", json=body, headers=auth, timeout=120)
+    ep = r.json()["id"]
+    c.post(f"/api/episodes/{ep}/step", json={"n": 1}, headers=auth, timeout=120)
+
+    def one(k: int) -> None:
+        headers = auth if k % 2 else {}
+        _try(t, "tree", lambda: c.get(f"/api/episodes/{ep}/decision", params=TREE_QUERY, headers=headers, timeout=120))
+
+    start = time.perf_counter()
+    with ThreadPoolExecutor(n) as pool:
+        list(pool.map(one, range(n)))
+    return start
+
+
 def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     """Every probe against `url` with /health measured throughout; the summary object."""
     t = Tally()
     health_ms: list[float] = []
+    health_at: list[float] = []  # when each /health answered (perf_counter), for the per-phase latencies
     stop = threading.Event()
 
     def poll_health() -> None:
@@ -276,7 +302,8 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 try:
                     hc.get("/health")
-                    health_ms.append((time.perf_counter() - t0) * 1000)
+                    health_at.append(time.perf_counter())
+                    health_ms.append((health_at[-1] - t0) * 1000)
                 except httpx.HTTPError as exc:
                     t.error("health", exc)
                 stop.wait(0.1)
@@ -288,16 +315,19 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     with httpx.Client(base_url=url, timeout=60) as c:
         ep = c.post("/api/episodes", json={"planner": "heuristic", "seed": 1}, headers={"X-API-Key": KEY}).json()["id"]
         phases: dict[str, float] = {}
+        windows: dict[str, tuple[float, float]] = {}
         for name, probe in (
             ("bad_requests", lambda: bad_requests(c, t, sizes["repeat"])),
             ("auth", lambda: auth_variants(c, t, ep, sizes["auth_repeat"])),
             ("websockets", lambda: websockets_probe(url, t, ep, sizes["websockets"])),
             ("heavy_steps", lambda: heavy_steps(c, t, sizes["heavy"])),
             ("recordings", lambda: recording_flood(c, t, sizes["recordings"])),
+            ("trees", lambda: tree_flood(c, t, sizes["trees"])),
         ):
             start = time.perf_counter()
-            probe()
+            began = probe()  # a probe may say when its load began (after its set-up)
             phases[name] = round(time.perf_counter() - start, 1)
+            windows[name] = (began if isinstance(began, float) else start, time.perf_counter())
         t_jobs = time.perf_counter()
         _try(t, "jobs after", lambda: c.get("/api/jobs"))
         jobs_ms = (time.perf_counter() - t_jobs) * 1000
@@ -308,6 +338,11 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     while close_wait(port) and time.monotonic() < deadline:
         time.sleep(0.2)
     lat = np.asarray(health_ms) if health_ms else np.zeros(1)
+    at = np.asarray(health_at)
+
+    def lat_in(lo: float, hi: float) -> np.ndarray:
+        return lat[(at >= lo) & (at <= hi)] if len(at) == len(lat) else np.zeros(0)
+
     five = sum(v for k, v in t.status.items() if k.startswith("5") and k not in ("503",))
     return {
         "requests": sum(t.status.values()),
@@ -323,6 +358,11 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
         "health_requests": len(health_ms),
         "health_max_ms": round(float(lat.max()), 1),
         "health_p50_ms": round(float(np.median(lat)), 1),
+        "health_p99_ms": round(float(np.percentile(lat, 99)), 1),
+        "health_p99_ms_by_phase": {
+            name: round(float(np.percentile(w, 99)), 1) if len(w := lat_in(lo, hi)) else None
+            for name, (lo, hi) in windows.items()
+        },
         "jobs_list_ms_after": round(jobs_ms, 1),
         "rss_mb_before": rss_before,
         "rss_mb_after": rss_mb(pid),

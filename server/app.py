@@ -25,13 +25,12 @@ from lanechange.server.episodes import router as episodes_router
 from lanechange.server.limits import RequestGuard
 from lanechange.server.meta import _version
 from lanechange.server.meta import router as meta_router
+from lanechange.server.offloop import GZIP_LEVEL, GZIP_MIN_BYTES
 from lanechange.server.registry import EpisodeRegistry
 from lanechange.server.settings import ServerSettings
 from lanechange.server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
-GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
-GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
 
 PLACEHOLDER_INDEX = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>

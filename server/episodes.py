@@ -19,6 +19,7 @@ from lanechange.core.episode import Episode, EpisodeConfig
 from lanechange.server import convert
 from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
 from lanechange.server.history import EpisodeHistory
+from lanechange.server.offloop import json_off_loop
 from lanechange.server.registry import EpisodeRegistry, LiveEpisode
 from lanechange.server.schemas import (
     DEPTH_MAX,
@@ -30,7 +31,7 @@ from lanechange.server.schemas import (
     StepRequest,
     StepsOut,
 )
-from lanechange.server.security import API_KEY_HEADER, key_ok, require_api_key
+from lanechange.server.security import API_KEY_HEADER, key_ok, request_key, require_api_key
 from lanechange.server.settings import ServerSettings
 
 log = logging.getLogger("lanechange.server")
@@ -241,29 +242,34 @@ async def get_decision(
     max_nodes: int = Query(DECISION_NODES, ge=1, le=10_000_000, description="keep the first max_nodes nodes"),
     max_depth: int | None = Query(None, ge=0, le=DEPTH_MAX, description="keep nodes at most this deep"),
     rollouts: bool = Query(False, description="also send the kept nodes' rollout trajectories (large)"),
-) -> dict:
-    """The last decision: root values and visits, and its search tree (nodes, edges, values, visits, rollouts)."""
+) -> Response:
+    """The last decision: root values and visits, and its search tree (nodes, edges, values, visits, rollouts).
+
+    Built and encoded in a worker thread (server.offloop), at most max_tree_bytes of tree; a large tree (rollouts,
+    or more than the default nodes) needs the API key when one is set; busy or slow builds answer 503 + Retry-After."""
     cap = _settings(request).max_tree_nodes
     if max_nodes > cap:
         raise bad_field("max_nodes", f"at most {cap} nodes per request on this server")
+    if (rollouts or max_nodes > DECISION_NODES) and not key_ok(_settings(request).api_key, request_key(request)):
+        raise ApiError(401, f"a large tree (rollouts, max_nodes > {DECISION_NODES}) needs the {API_KEY_HEADER} header")
     live = _registry(request).get(episode_id)
-    async with live.lock:
+    async with live.lock:  # only to take the references: a step makes a new decision, it never edits this one
         ep = live.episode
         summary = convert.decision_summary(ep)
+        decision = ep.last_decision
+        steps = ep.steps
+    limit = _settings(request).max_tree_bytes
+
+    def build() -> dict[str, Any]:
         tree = None
-        if ep.last_decision is not None:
-            record = ep.last_decision.tree
+        if decision is not None:
+            record = decision.tree
             if record and not rollouts:
                 record = {k: v for k, v in record.items() if not k.startswith("rollout")}
-            limit = _settings(request).max_tree_bytes
-            tree = await run_in_threadpool(_tree_within, record, max_nodes, max_depth, limit)
-        return {
-            "id": live.id,
-            "steps": ep.steps,
-            "action_names": list(P.ACTION_NAMES),
-            "decision": summary,
-            "tree": tree,
-        }
+            tree = _tree_within(record, max_nodes, max_depth, limit)
+        return {"id": live.id, "steps": steps, "action_names": list(P.ACTION_NAMES), "decision": summary, "tree": tree}
+
+    return await json_off_loop(request, live.id, build)
 
 
 def _tree_within(tree: Any, max_nodes: int, max_depth: int | None, max_bytes: int) -> dict[str, Any] | None:

@@ -44,6 +44,9 @@ class ServerSettings:
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
+    max_builds: int = 4  # decision trees / scenes built at once (server.offloop); beyond it 503 with Retry-After
+    max_builds_per_episode: int = 1  # of those, for one episode
+    max_build_seconds: float = 10.0  # a build taking longer answers 503 (its thread still holds its slot)
     max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
     recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
     recording_cache_dir: str = ""  # empty: "recordings" next to the job store

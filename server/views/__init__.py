@@ -72,16 +72,17 @@ async def episode_scene(
     request: Request,
     max_segments: int = Query(8000, ge=0, le=200_000, description="tree and rollout line segments at most"),
     particles: int = Query(DEFAULT_PARTICLES_PER_CAR, ge=0, le=2000, description="belief particles drawn per car"),
-) -> JSONResponse:
+) -> Response:
     """The scene description of the episode now: cars, road, the last decision's tree in the ego-speed frame (with the
     cars where it was planned, ``ghost_center``), value circles and belief particles, as plain arrays in metres."""
+    from lanechange.server.offloop import json_off_loop
     from lanechange.server.views.scene import build_scene
 
     live = _registry(request).get(episode_id)
-    async with live.lock:
-        ep = live.episode
-        scene = await run_in_threadpool(
-            build_scene,
+    ep = live.episode
+
+    def build() -> dict[str, Any]:
+        scene = build_scene(
             ep.state,
             ep.last_decision,
             ep.belief,
@@ -89,9 +90,12 @@ async def episode_scene(
             max_segments=max_segments,
             particles_per_car=max(particles, 1),
         )
-        out = scene.to_json()
-    out["id"] = live.id
-    return JSONResponse(out)
+        return {**scene.to_json(), "id": live.id}
+
+    # Under the lock: a step edits the state in place.  A build that outlives max_build_seconds is answered 503 and
+    # its result dropped, so a step after it cannot spoil an answer (server.offloop, issue 19 D2).
+    async with live.lock:
+        return await json_off_loop(request, live.id, build)
 
 
 @router.get(

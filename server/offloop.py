@@ -1,0 +1,104 @@
+"""Large JSON responses built off the event loop, bounded in time and in concurrency (issue 19, D2).
+
+A decision's tree or a scene can be megabytes: building the dict, encoding it to JSON and gzipping it all run in a
+worker thread here, so the loop (and /health) never waits for them.  Builds are capped per episode and in total;
+beyond the caps, or past ``max_build_seconds``, the answer is 503 with Retry-After.  A build that outlives its
+request keeps its slot until its thread ends, so abandoned builds cannot pile up either.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gzip
+import json
+import threading
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import anyio.to_thread
+from fastapi import Request, Response
+
+from lanechange.server.errors import ApiError
+
+GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
+GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
+
+
+class BuildSlots:
+    """How many builds run per key (an episode id) and in total; thread-safe, since builds end in worker threads."""
+
+    def __init__(self, per_key: int, total: int) -> None:
+        self.per_key = max(1, per_key)
+        self.total = max(1, total)
+        self._running: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    def try_acquire(self, key: str) -> str | None:
+        """Take a slot for `key`; None when taken, else why not (for the 503 message)."""
+        with self._lock:
+            if self._running[key] >= self.per_key:
+                return f"{self._running[key]} response(s) of this episode are being built; at most {self.per_key}"
+            if self._running.total() >= self.total:
+                return f"{self._running.total()} large responses are being built; at most {self.total} at once"
+            self._running[key] += 1
+        return None
+
+    def release(self, key: str) -> None:
+        """Give a slot back."""
+        with self._lock:
+            self._running[key] -= 1
+            if self._running[key] <= 0:
+                del self._running[key]
+
+    @property
+    def running(self) -> int:
+        """Builds running now."""
+        with self._lock:
+            return self._running.total()
+
+
+def encode_json(content: Any, gzipped: bool) -> tuple[bytes, dict[str, str]]:
+    """JSON bytes as Starlette's JSONResponse writes them (compact, no NaN), gzipped when asked and large enough;
+    the headers that say how."""
+    body = json.dumps(content, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
+    if gzipped and len(body) >= GZIP_MIN_BYTES:
+        return gzip.compress(body, compresslevel=GZIP_LEVEL), {"Content-Encoding": "gzip", "Vary": "Accept-Encoding"}
+    return body, {}
+
+
+def _slots(request: Request) -> BuildSlots:
+    """The app's build slots (created on first use from its settings)."""
+    slots = getattr(request.app.state, "build_slots", None)
+    if slots is None:
+        s = request.app.state.settings
+        slots = BuildSlots(s.max_builds_per_episode, s.max_builds)
+        request.app.state.build_slots = slots
+    return slots
+
+
+async def json_off_loop(request: Request, key: str, build: Callable[[], Any]) -> Response:
+    """Run `build()` (returning a JSON-ready dict) and its encoding in a worker thread under a build slot of `key`;
+    503 + Retry-After when the slots are full or the build takes longer than max_build_seconds."""
+    settings = request.app.state.settings
+    retry = str(settings.retry_after_s)
+    slots = _slots(request)
+    busy = slots.try_acquire(key)
+    if busy is not None:
+        raise ApiError(503, f"{busy}; retry in {retry} s", headers={"Retry-After": retry})
+    gzipped = "gzip" in request.headers.get("accept-encoding", "").lower()
+
+    def run() -> tuple[bytes, dict[str, str]]:
+        try:
+            return encode_json(build(), gzipped)
+        finally:
+            slots.release(key)  # when the thread ends, even if the request gave up on it
+
+    task = asyncio.ensure_future(anyio.to_thread.run_sync(run))
+    try:
+        body, headers = await asyncio.wait_for(asyncio.shield(task), settings.max_build_seconds)
+    except TimeoutError:
+        task.add_done_callback(lambda t: t.cancelled() or t.exception())  # its outcome is nobody's now
+        msg = f"building the response took longer than {settings.max_build_seconds:g} s; ask for less (max_nodes)"
+        raise ApiError(503, f"{msg}, or retry in {retry} s", headers={"Retry-After": retry}) from None
+    return Response(body, media_type="application/json", headers=headers)
