@@ -35,15 +35,26 @@ from lanechange.bench.server import free_port
 from lanechange.bench.server import start_server as serve
 
 KEY = "abuse-key"
-QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6, "trees": 6}
+QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6, "trees": 6, "slow": 6}
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
-FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45, "trees": 20}  # the issues'
+FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45, "trees": 20, "slow": 100}
 TREE_QUERY = {"max_nodes": 20000, "rollouts": "true"}  # issue 19 D2: the largest decision a request may ask for
 
 
+SLOW_DEADLINE_S = (
+    2  # the head / body deadlines the bench's server runs with (10 s by default), so slow clients end soon
+)
+
+
 def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
-    """`lanechange serve` on a free loopback port with the API key and the views on; (process, URL)."""
-    env = {"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}
+    """`lanechange serve` on a free loopback port with the API key and the views on, and short connection deadlines;
+    (process, URL)."""
+    env = {
+        "LANECHANGE_API_KEY": KEY,
+        "LANECHANGE_START_VIEWS": "1",
+        "LANECHANGE_HEADER_TIMEOUT_S": str(SLOW_DEADLINE_S),
+        "LANECHANGE_BODY_TIMEOUT_S": str(SLOW_DEADLINE_S),
+    }
     return serve(db, log, env, ["--workers", "1", "--viser-port", str(free_port())], log_level="error")
 
 
@@ -289,6 +300,36 @@ def tree_flood(c: httpx.Client, t: Tally, n: int) -> float:
     return start
 
 
+def slow_clients(url: str, n: int, wait_s: float) -> int:
+    """n connections that never finish a request (silent, a head without its blank line, a body cut short), held
+    open by the client (issue 19, D5); how many the server closed within wait_s."""
+    u = httpx.URL(url)
+    starts = [
+        b"",
+        b"GET /health HTTP/1.1\r\nHost: x\r\n",
+        b"POST /api/jobs HTTP/1.1\r\nHost: x\r\nX-API-Key: " + KEY.encode() + b"\r\nContent-Length: 50\r\n\r\n{",
+    ]
+    socks = []
+    for k in range(n):
+        s = socket.create_connection((u.host, u.port))
+        if starts[k % len(starts)]:
+            s.sendall(starts[k % len(starts)])
+        socks.append(s)
+    closed = 0
+    deadline = time.monotonic() + wait_s
+    for s in socks:
+        s.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            while s.recv(65536):
+                pass
+            closed += 1
+        except OSError:  # still open at the deadline (socket.timeout), or reset
+            pass
+        finally:
+            s.close()
+    return closed
+
+
 def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     """Every probe against `url` with /health measured throughout; the summary object."""
     t = Tally()
@@ -328,6 +369,7 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
             began = probe()  # a probe may say when its load began (after its set-up)
             phases[name] = round(time.perf_counter() - start, 1)
             windows[name] = (began if isinstance(began, float) else start, time.perf_counter())
+        slow_closed = slow_clients(url, sizes["slow"], wait_s=5 * SLOW_DEADLINE_S)
         t_jobs = time.perf_counter()
         _try(t, "jobs after", lambda: c.get("/api/jobs"))
         jobs_ms = (time.perf_counter() - t_jobs) * 1000
@@ -354,6 +396,8 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
         "websockets": sizes["websockets"],
         "ws_violations": t.ws_violations[:20],
         "close_wait_after": close_wait(port),
+        "slow_clients": sizes["slow"],
+        "slow_clients_closed": slow_closed,
         "transport_errors": t.transport_errors[:20],
         "health_requests": len(health_ms),
         "health_max_ms": round(float(lat.max()), 1),
@@ -374,7 +418,8 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
 def failed(summary: dict[str, Any]) -> bool:
     """Whether the run found a defect (5xx, bad error shape, accepted bad key, WebSocket violation, leak)."""
     keys = ("shape_violations", "auth_accepted", "ws_violations", "transport_errors")
-    return bool(summary["5xx"] or summary["close_wait_after"] or any(summary[k] for k in keys))
+    slow_open = summary["slow_clients_closed"] < summary["slow_clients"]
+    return bool(summary["5xx"] or summary["close_wait_after"] or slow_open or any(summary[k] for k in keys))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,13 +2,32 @@
 
 from __future__ import annotations
 
-from typing import Any
+import argparse
+import re
+import sys
+from typing import Any, NoReturn
 
 
 class CliError(Exception):
     """A bad argument: printed as one line, exit code 2."""
 
     exit_code = 2
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with the CLI's error form: `prog: error: message` in one line (no usage block), exit code 2; and
+    `-inf` / `-nan` read as values like `-1.5` is, not as unknown flags (issue 19, D10).  Subcommand parsers are
+    made of the same class (argparse's default parser_class)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse's own test for "a negative number, not a flag", widened to the float spellings of infinity/NaN.
+        self._negative_number_matcher = re.compile(r"^-(\d+|\d*\.\d+|inf|infinity|nan)$", re.IGNORECASE)
+
+    def error(self, message: str) -> NoReturn:
+        """One line on stderr, exit 2 (argparse prints the usage block first)."""
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
 
 
 class StoreFailure(CliError):

@@ -7,7 +7,7 @@ import importlib
 import logging
 import sys
 
-from lanechange.cli.errors import CliError, StoreFailure
+from lanechange.cli.errors import CliError, OneLineParser, StoreFailure
 
 # Subcommand name -> module in this package.  Each module defines add_parser(subparsers) and run(args) -> int.
 SUBCOMMANDS = {
@@ -25,7 +25,7 @@ SUBCOMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lanechange", description=__doc__)
+    parser = OneLineParser(prog="lanechange", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     for mod_name in SUBCOMMANDS.values():
         importlib.import_module(mod_name).add_parser(sub)

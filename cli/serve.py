@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
     from lanechange.cli.main import CliError
     from lanechange.server.app import create_app
+    from lanechange.server.http_protocol import uvicorn_options
     from lanechange.server.ports import port_free
     from lanechange.server.settings import ServerSettings
 
@@ -80,13 +81,6 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     app = create_app(settings)
-    uvicorn.run(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level=args.log_level,
-        timeout_graceful_shutdown=10,
-        h11_max_incomplete_event_size=settings.max_head_bytes,  # so an over-long URL reaches the 414 (server.limits)
-        ws_max_size=settings.max_request_bytes,  # a larger WebSocket frame closes the stream (1009), never echoed
-    )
+    # Timeouts and caps (server.http_protocol): request-head deadline, keep-alive idle, connection cap, sizes.
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, **uvicorn_options(settings))
     return 0

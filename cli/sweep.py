@@ -13,20 +13,37 @@ from typing import Any
 
 from lanechange.cli.errors import StoreFailure
 from lanechange.cli.main import CliError
+from lanechange.jobs.executors import RAY_CONNECT_TIMEOUT_S
 
 SPEC_FLAGS = ("study", "planners", "lams", "rhos", "plan_rhos", "expansions", "episodes", "seed", "iterations", "depth")
 
 
+def store_path(raw: str) -> str:
+    """--db's type: a non-empty path (an empty one would name the working directory)."""
+    if not raw.strip():
+        raise argparse.ArgumentTypeError("the store path is empty; give a file such as data/jobs.sqlite")
+    return raw
+
+
 def add_store_arg(p: argparse.ArgumentParser) -> None:
     """--db PATH."""
-    p.add_argument("--db", default=None, help="job store (SQLite); default $LANECHANGE_DB or data/jobs.sqlite")
+    p.add_argument(
+        "--db", type=store_path, default=None, help="job store (SQLite); default $LANECHANGE_DB or data/jobs.sqlite"
+    )
 
 
 def add_runner_args(p: argparse.ArgumentParser) -> None:
-    """--workers, --backend, --ray-address, --db, --json, --quiet."""
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    """--workers, --force-workers, --backend, --ray-address, --ray-timeout, --db, --json, --quiet."""
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count, at most it)")
+    p.add_argument("--force-workers", action="store_true", help="allow --workers above the CPU count")
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="executor (default local)")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    p.add_argument(
+        "--ray-timeout",
+        type=float,
+        default=RAY_CONNECT_TIMEOUT_S,
+        help=f"seconds the Ray address may take to answer (default {RAY_CONNECT_TIMEOUT_S:g})",
+    )
     add_store_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -61,6 +78,12 @@ def spec_from_args(args: argparse.Namespace) -> Any:
     from lanechange.jobs.spec import parse_spec, spec_error_message
 
     data = {k: getattr(args, k, None) for k in SPEC_FLAGS}
+    for name, value in data.items():  # comma lists: an empty item is a typo, never silently dropped
+        if isinstance(value, str) and "," in value:
+            items = value.split(",")
+            empty = next((i for i, item in enumerate(items, 1) if not item.strip()), None)
+            if empty is not None:
+                raise CliError(f"--{name.replace('_', '-')}: item {empty} of {value!r} is empty")
     try:
         return parse_spec({k: v for k, v in data.items() if v is not None})
     except ValidationError as exc:
@@ -79,17 +102,27 @@ def open_store(args: argparse.Namespace) -> Any:
 
 def make_runner(args: argparse.Namespace, store: Any) -> Any:
     """A JobRunner for the executor flags."""
-    from lanechange.jobs.executors import make_executor
+    from lanechange.jobs.executors import cpu_count, make_executor, ray_address_problem
     from lanechange.jobs.runner import JobRunner
 
     if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers must be >= 1, got {args.workers}")
+    cpus = cpu_count()
+    if args.workers is not None and args.workers > cpus and args.backend == "local" and not args.force_workers:
+        raise CliError(f"--workers {args.workers} is more than the {cpus} CPUs here; add --force-workers to insist")
     if args.backend == "ray":
         try:
             import ray  # noqa: F401
         except ImportError:
             raise CliError("the ray backend needs ray: pip install 'lanechange[ray]'") from None
-    executor = make_executor(args.backend, workers=args.workers, ray_address=args.ray_address)
+        if not args.ray_timeout > 0:
+            raise CliError(f"--ray-timeout must be > 0, got {args.ray_timeout}")
+        problem = ray_address_problem(args.ray_address, args.ray_timeout)
+        if problem is not None:  # before anything runs: the job, if it exists, stays as it was (resumable)
+            raise CliError(problem)
+    executor = make_executor(
+        args.backend, workers=args.workers, ray_address=args.ray_address, ray_timeout_s=args.ray_timeout
+    )
     return JobRunner(store, executor)
 
 

@@ -10,6 +10,7 @@ import concurrent.futures as cf
 import itertools
 import multiprocessing as mp
 import os
+import socket
 from abc import ABC, abstractmethod
 from collections.abc import Iterable
 from typing import Any
@@ -20,6 +21,28 @@ BatchResult = list[EpisodeOutcome] | BaseException
 """A finished batch: its outcomes, or the exception that lost the whole batch (a crashed worker)."""
 
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+RAY_CONNECT_TIMEOUT_S = 30.0
+"""How long a Ray address may take to accept a TCP connection before the run gives up (issue 19, D6: ray.init on an
+unreachable address retries for minutes)."""
+
+
+def ray_address_problem(address: str | None, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> str | None:
+    """Why the Ray cluster at `address` (``host:port`` or ``ray://host:port``) cannot be reached within timeout_s,
+    or None when it accepts a connection (or there is nothing to check: no address, ``auto``, ``local``)."""
+    if not address or address in ("auto", "local"):
+        return None
+    hostport = address.removeprefix("ray://").rstrip("/")
+    host, sep, port_s = hostport.rpartition(":")
+    if not sep or not port_s.isdigit():
+        return f"cannot read the Ray address {address!r}; expected host:port or ray://host:port"
+    try:
+        with socket.create_connection((host.strip("[]"), int(port_s)), timeout=timeout_s):
+            return None
+    except OSError as exc:
+        reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        return f"cannot reach the Ray cluster at {address} within {timeout_s:g} s: {reason}"
 
 
 def cpu_count() -> int:
@@ -170,9 +193,14 @@ class RayExecutor(Executor):
     name = "ray"
 
     def __init__(
-        self, address: str | None = None, workers: int | None = None, runtime_env: dict[str, Any] | None = None
+        self,
+        address: str | None = None,
+        workers: int | None = None,
+        runtime_env: dict[str, Any] | None = None,
+        connect_timeout_s: float = RAY_CONNECT_TIMEOUT_S,
     ) -> None:
         self.address = address
+        self.connect_timeout_s = connect_timeout_s
         self._requested = workers
         self._workers = workers or 0
         self._runtime_env = runtime_env
@@ -191,6 +219,9 @@ class RayExecutor(Executor):
         import ray
 
         if not ray.is_initialized():
+            problem = ray_address_problem(self.address, self.connect_timeout_s)
+            if problem is not None:
+                raise ConnectionError(problem)
             env = dict(self._runtime_env or {})
             env["env_vars"] = {**WORKER_ENV, **env.get("env_vars", {})}
             kwargs: dict[str, Any] = {"runtime_env": env, "log_to_driver": False, "configure_logging": False}
@@ -289,12 +320,18 @@ def _ray_batch(tasks: list[EpisodeTask]) -> list[EpisodeOutcome]:
     return run_batch(tasks, node=ray.get_runtime_context().get_node_id())
 
 
-def make_executor(backend: str = "local", *, workers: int | None = None, ray_address: str | None = None) -> Executor:
+def make_executor(
+    backend: str = "local",
+    *,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    ray_timeout_s: float = RAY_CONNECT_TIMEOUT_S,
+) -> Executor:
     """Build an executor by name: 'local' (process pool), 'ray', or 'inline' (this thread, for tests)."""
     if backend == "local":
         return LocalExecutor(workers)
     if backend == "ray":
-        return RayExecutor(ray_address, workers)
+        return RayExecutor(ray_address, workers, connect_timeout_s=ray_timeout_s)
     if backend == "inline":
         return InlineExecutor()
     raise ValueError(f"unknown backend {backend!r}; choose local or ray")

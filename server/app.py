@@ -27,6 +27,7 @@ from lanechange.server.meta import _version
 from lanechange.server.meta import router as meta_router
 from lanechange.server.offloop import GZIP_LEVEL, GZIP_MIN_BYTES
 from lanechange.server.registry import EpisodeRegistry
+from lanechange.server.security import KeyGuard
 from lanechange.server.settings import ServerSettings
 from lanechange.server.warmup import WarmUp
 
@@ -128,9 +129,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     errors.install(app)
     # Large JSON (scenes with trees, episode tables) goes gzipped to clients that accept it; event streams do not.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
+    # 401 for a mutating request without the key, before its body is read (server.security.KeyGuard).
+    app.add_middleware(KeyGuard, api_key=settings.api_key)
     # Outermost (added last): 414 / 413 before anything reads the request (server.limits; it also bounds chunked
     # bodies, so FastAPI's own max_body_size, whose Content-Length answer is plain text, is not used).
-    app.add_middleware(RequestGuard, max_url_bytes=settings.max_url_bytes, max_body_bytes=settings.max_request_bytes)
+    app.add_middleware(
+        RequestGuard,
+        max_url_bytes=settings.max_url_bytes,
+        max_body_bytes=settings.max_request_bytes,
+        body_timeout_s=settings.body_timeout_s,
+    )
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

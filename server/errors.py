@@ -136,7 +136,7 @@ def install(app: FastAPI) -> None:
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(_allowed_methods(request))
         errors: list[dict[str, str]] = []
-        if exc.status_code in (400, 413):  # the body could not be read or parsed (bad UTF-8, too deep, too large)
+        if exc.status_code in (400, 408, 413):  # the body could not be read or parsed (bad UTF-8, late, too large)
             errors = [{"field": "body", "message": detail, "type": "body_invalid"}]
             detail = f"body: {detail}"
         return JSONResponse({"detail": detail, "errors": errors}, status_code=exc.status_code, headers=headers)

@@ -9,6 +9,7 @@ reach the app: uvicorn answers 400 and closes.
 
 from __future__ import annotations
 
+import asyncio
 import json
 from typing import Any
 
@@ -26,13 +27,22 @@ class BodyTooLarge(HTTPException):
         self.limit = limit
 
 
-class RequestGuard:
-    """Answers 414 / 413 / 400 (bad Content-Length) before the app reads anything."""
+class BodyTimeout(HTTPException):
+    """A body chunk did not arrive within the deadline (a slow or stalled client): an HTTP 408 (issue 19, D5)."""
 
-    def __init__(self, app: Any, max_url_bytes: int, max_body_bytes: int) -> None:
+    def __init__(self, seconds: float) -> None:
+        super().__init__(408, f"the body did not arrive within {seconds:g} s")
+
+
+class RequestGuard:
+    """Answers 414 / 413 / 400 (bad Content-Length) before the app reads anything, and 408 when a body chunk is late
+    (uvicorn has no body-read timeout)."""
+
+    def __init__(self, app: Any, max_url_bytes: int, max_body_bytes: int, body_timeout_s: float) -> None:
         self.app = app
         self.max_url_bytes = max_url_bytes
         self.max_body_bytes = max_body_bytes
+        self.body_timeout_s = body_timeout_s
 
     async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
         if scope["type"] not in ("http", "websocket"):
@@ -59,7 +69,27 @@ class RequestGuard:
                     return
             else:
                 receive = self._counted(receive)
+            receive = self._timed(receive)
         await self.app(scope, receive, send)
+
+    def _timed(self, receive: Any) -> Any:
+        """`receive` that raises BodyTimeout when the next body chunk takes longer than body_timeout_s; once the
+        body is complete it waits as long as it takes (a streaming response listens for the disconnect)."""
+        complete = False
+        seconds = self.body_timeout_s
+
+        async def timed() -> dict[str, Any]:
+            nonlocal complete
+            if complete:
+                return await receive()
+            try:
+                message = await asyncio.wait_for(receive(), seconds)
+            except TimeoutError:
+                raise BodyTimeout(seconds) from None
+            complete = message["type"] != "http.request" or not message.get("more_body", False)
+            return message
+
+        return timed
 
     def _counted(self, receive: Any) -> Any:
         """`receive` that raises BodyTooLarge once the body's chunks exceed the limit."""

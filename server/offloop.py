@@ -23,6 +23,10 @@ from lanechange.server.errors import ApiError
 
 GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
 GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
+ENCODE_CHUNK = 4096
+"""Scalars per json.dumps call: the C encoder holds the GIL for a whole call, so a multi-megabyte tree is encoded in
+pieces this size and the event loop's thread gets the GIL between them (a piece takes about a millisecond)."""
+_DUMPS = {"ensure_ascii": False, "allow_nan": False, "separators": (",", ":")}
 
 
 class BuildSlots:
@@ -58,10 +62,36 @@ class BuildSlots:
             return self._running.total()
 
 
+def _pieces(value: Any, out: list[str]) -> None:
+    """Append the JSON of `value` to `out` in pieces of at most about ENCODE_CHUNK scalars each."""
+    if isinstance(value, dict):
+        out.append("{")
+        for i, (k, v) in enumerate(value.items()):
+            out.append(("," if i else "") + json.dumps(str(k), **_DUMPS) + ":")
+            _pieces(v, out)
+        out.append("}")
+    elif isinstance(value, list | tuple) and value and isinstance(value[0], dict | list | tuple):
+        out.append("[")
+        for i, v in enumerate(value):
+            if i:
+                out.append(",")
+            _pieces(v, out)
+        out.append("]")
+    elif isinstance(value, list | tuple) and len(value) > ENCODE_CHUNK:
+        parts = [
+            json.dumps(list(value[i : i + ENCODE_CHUNK]), **_DUMPS)[1:-1] for i in range(0, len(value), ENCODE_CHUNK)
+        ]
+        out.append("[" + ",".join(parts) + "]")
+    else:
+        out.append(json.dumps(value, **_DUMPS))
+
+
 def encode_json(content: Any, gzipped: bool) -> tuple[bytes, dict[str, str]]:
-    """JSON bytes as Starlette's JSONResponse writes them (compact, no NaN), gzipped when asked and large enough;
-    the headers that say how."""
-    body = json.dumps(content, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
+    """JSON bytes as Starlette's JSONResponse writes them (compact, no NaN), encoded in pieces (ENCODE_CHUNK),
+    gzipped when asked and large enough (zlib releases the GIL); the headers that say how."""
+    out: list[str] = []
+    _pieces(content, out)
+    body = "".join(out).encode()
     if gzipped and len(body) >= GZIP_MIN_BYTES:
         return gzip.compress(body, compresslevel=GZIP_LEVEL), {"Content-Encoding": "gzip", "Vary": "Accept-Encoding"}
     return body, {}

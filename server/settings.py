@@ -41,6 +41,10 @@ class ServerSettings:
     max_job_episodes: int = 200_000  # episodes in one job (cells × episodes per cell)
     max_request_bytes: int = 64 * 1024
     max_url_bytes: int = 8 * 1024  # path plus query string; longer answers 414
+    header_timeout_s: float = 10.0  # request line and headers must arrive within this (server.http_protocol)
+    body_timeout_s: float = 10.0  # each chunk of a request body must arrive within this (server.limits; 408)
+    keep_alive_s: float = 5.0  # an idle keep-alive connection is closed after this
+    max_connections: int = 400  # open connections plus running requests (uvicorn limit_concurrency; 503 beyond)
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it

@@ -47,3 +47,19 @@ def test_large_decisions_are_keyed_capped_and_never_stall_health(tmp_path):
             else:
                 assert r.json()["tree"]["n_nodes"] == tree["n_nodes"]
         assert health == [200] * 20
+
+
+def test_encoding_in_pieces_writes_what_json_dumps_writes():
+    """server.offloop encodes large trees in pieces (the GIL is free between them): byte for byte the same JSON."""
+    import gzip
+    import json
+
+    from lanechange.server.offloop import ENCODE_CHUNK, encode_json
+
+    big = list(range(3 * ENCODE_CHUNK + 5))
+    for value in ({"a": big, "b": {"c": [[1.5, 2], [3, 4]], "d": None, "e": "é"}, "f": [], "g": [{}]}, [], [[]], {}):
+        body, headers = encode_json(value, gzipped=False)
+        assert body == json.dumps(value, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
+        assert headers == {}
+    zipped, headers = encode_json({"a": big}, gzipped=True)
+    assert headers["Content-Encoding"] == "gzip" and json.loads(gzip.decompress(zipped)) == {"a": big}

@@ -27,7 +27,7 @@ from lanechange.core.bounds import EPISODE_BOUNDS
 from lanechange.core.episode import Episode, EpisodeConfig
 from lanechange.core.settings import ModelSettings
 from lanechange.server.ports import port_free
-from lanechange.server.security import key_ok
+from lanechange.server.security import AttemptThrottle, key_ok
 from lanechange.server.views.scene import (
     CAR_WIDTH,
     LANE_WIDTH,
@@ -104,6 +104,7 @@ class ViserView:
         self.api_key = api_key or None
         self.max_iterations = int(max_iterations)
         self._unlocked: dict[int, dict[str, Any]] = {}  # client id -> that client's controls
+        self._unlock_throttle = AttemptThrottle()
         self._gui: dict[str, Any] | None = None  # the shared controls (no API key)
         self._status: Any = None
         self.config = config or EpisodeConfig(planner=_default_planner(), iterations=min(300, self.max_iterations))
@@ -517,9 +518,15 @@ class ViserView:
         unlock.on_click(lambda _e: self.unlock(client, str(key.value)))
 
     def unlock(self, client: Any, given: str) -> bool:
-        """Give `client` the controls when `given` is the server's API key (constant-time check)."""
-        if client.client_id in self._unlocked or not key_ok(self.api_key, given):
-            return client.client_id in self._unlocked
+        """Give `client` the controls when `given` is the server's API key (constant-time check); wrong keys are
+        throttled per client and in total (server.security.AttemptThrottle), refused attempts are not checked."""
+        if client.client_id in self._unlocked:
+            return True
+        if not self._unlock_throttle.allowed(client.client_id):
+            return False
+        if not key_ok(self.api_key, given):
+            self._unlock_throttle.failed(client.client_id)
+            return False
         self._unlocked[client.client_id] = self._build_controls(client.gui)
         return True
 
