@@ -273,6 +273,7 @@ class JobRunner:
         last_requeue = time.monotonic()
         while not self._stop.is_set():
             try:
+                self.store.check_file()  # a deleted store file shows in health() at once, not at the next job
                 self._probe()
                 if time.monotonic() - last_requeue > 10.0:
                     last_requeue = time.monotonic()

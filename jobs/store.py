@@ -278,6 +278,33 @@ class Store:
         except sqlite3.DatabaseError as exc:  # e.g. "database is locked" for longer than timeout_s
             self.close()
             raise StoreError(f"{self.path}: cannot initialise the store: {exc}") from None
+        self._identity = self._file_identity()
+
+    def _file_identity(self) -> tuple[int, int] | None:
+        """(device, inode) of the store file now; None when it is gone (or the store is in memory)."""
+        if str(self.path) == ":memory:":
+            return None
+        try:
+            st = os.stat(self.path)
+        except FileNotFoundError:
+            return None
+        return st.st_dev, st.st_ino
+
+    def check_file(self) -> None:
+        """StoreWriteError when the file this store opened was deleted or replaced since (issue 19, item 7): the
+        connections still open write into a file nobody can open again, and a new one would start an empty store,
+        so every write and every new connection is refused with this until the service opens the store again."""
+        opened = getattr(self, "_identity", None)
+        if opened is None:
+            return
+        now = self._file_identity()
+        if now != opened:
+            what = "deleted" if now is None else "replaced"
+            raise StoreWriteError(
+                f"{self.path}: the store file was {what} while in use; nothing more is written to it "
+                "(restart the service to open the store at this path again)",
+                full=False,
+            )
 
     def _preflight(self) -> None:
         """Before anything is written: the location must be writable and an existing file must pass SQLite's
@@ -303,6 +330,7 @@ class Store:
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
         if conn is None:
+            self.check_file()  # never create an empty store where the opened one was deleted
             conn = sqlite3.connect(self.path, timeout=self.timeout_s, isolation_level=None, check_same_thread=False)
             conn.row_factory = sqlite3.Row
             conn.execute(f"PRAGMA busy_timeout = {int(self.timeout_s * 1000)}")
@@ -315,6 +343,7 @@ class Store:
         return conn
 
     def _write(self) -> _Tx:
+        self.check_file()
         return _Tx(self._conn(), self._write_failed)
 
     def _write_failed(self, exc: sqlite3.Error) -> StoreWriteError | None:

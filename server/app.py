@@ -19,6 +19,8 @@ from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.routing import Match, Mount
+from starlette.types import Scope
 
 from lanechange.server import docs_routes, errors, history_routes, hooks, job_episode_routes, job_routes
 from lanechange.server.episodes import router as episodes_router
@@ -32,6 +34,8 @@ from lanechange.server.settings import ServerSettings
 from lanechange.server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
+API_PREFIX = "/api/"
+UI_METHODS = ("GET", "HEAD")  # what the static UI serves
 
 PLACEHOLDER_INDEX = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>
@@ -160,5 +164,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     if not (static / "index.html").is_file():
         app.add_api_route("/", _placeholder, methods=["GET"], include_in_schema=False)
     if static.is_dir():
-        app.mount("/", StaticFiles(directory=static, html=True), name="static")
+        app.router.routes.append(UiMount("/", app=StaticFiles(directory=static, html=True), name="static"))
     return app
+
+
+class UiMount(Mount):
+    """The browser UI at / for GET and HEAD of every path outside /api/: a catch-all mount would match an API path
+    whose route exists for another method, and answer the UI's 404 instead of the router's 405, and would claim
+    every method for every path in a 405's Allow (issue 19, D9)."""
+
+    def matches(self, scope: Scope) -> tuple[Match, Scope]:
+        if scope["type"] == "http" and (scope["path"].startswith(API_PREFIX) or scope["method"] not in UI_METHODS):
+            return Match.NONE, {}
+        return super().matches(scope)

@@ -133,8 +133,10 @@ def install(app: FastAPI) -> None:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         headers = dict(exc.headers or {}) | _auth_headers(exc.status_code)
-        if exc.status_code == 405:
-            headers["Allow"] = ", ".join(_allowed_methods(request))
+        if exc.status_code == 405:  # every method of the path; else the matched route's own Allow (in exc.headers)
+            allowed = _allowed_methods(request)
+            if allowed:
+                headers["Allow"] = ", ".join(allowed)
         errors: list[dict[str, str]] = []
         if exc.status_code in (400, 408, 413):  # the body could not be read or parsed (bad UTF-8, late, too large)
             errors = [{"field": "body", "message": detail, "type": "body_invalid"}]
@@ -160,12 +162,18 @@ def _auth_headers(status: int) -> dict[str, str]:
     return {"WWW-Authenticate": "ApiKey"} if status == 401 else {}
 
 
+HTTP_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
 def _allowed_methods(request: Request) -> list[str]:
-    """Every method some route serves at this path (Starlette's 405 names only the first route's)."""
-    path = request.scope.get("path", "")
-    methods: set[str] = set()
-    for route in request.app.router.routes:
-        regex, route_methods = getattr(route, "path_regex", None), getattr(route, "methods", None)
-        if regex is not None and route_methods and regex.match(path):
-            methods |= set(route_methods)
-    return sorted(methods)
+    """Every method some route serves at this path (Starlette's 405 names only the first route's): each method is
+    tried against the app's routes as the router would (FastAPI keeps included routers nested, so their routes'
+    paths cannot be read off the top level)."""
+    from starlette.routing import Match
+
+    methods = []
+    for method in HTTP_METHODS:
+        scope = {**request.scope, "method": method}
+        if any(route.matches(scope)[0] == Match.FULL for route in request.app.router.routes):
+            methods.append(method)
+    return methods

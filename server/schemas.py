@@ -370,12 +370,14 @@ class JobCreate(Strict):
     study: Literal["pareto", "correlation", "correlation-robustness", "domain-robustness", "custom"] | None = Field(
         None, description="study preset (default custom)"
     )
-    planners: list[str] | None = Field(None, description="planner names, or ['all'] for the six paper planners")
+    planners: list[str] | None = Field(
+        None, min_length=1, description="planner names, or ['all'] for the six paper planners"
+    )
     # Grid values are checked by JobSpec with the bounds of the episode field each becomes (core.bounds).
-    lams: list[float] | None = Field(None, description="λ values; 0 also ends episodes on brake / speed")
-    rhos: list[float] | None = Field(None, description="world correlations ρ_sim")
-    plan_rhos: list[float] | None = Field(None, description="planning correlations ρ_plan (null: ρ_sim)")
-    expansions: list[float] | None = Field(None, description="world domain expansion factors f")
+    lams: list[float] | None = Field(None, min_length=1, description="λ values; 0 also ends episodes on brake / speed")
+    rhos: list[float] | None = Field(None, min_length=1, description="world correlations ρ_sim")
+    plan_rhos: list[float] | None = Field(None, min_length=1, description="planning correlations ρ_plan (null: ρ_sim)")
+    expansions: list[float] | None = Field(None, min_length=1, description="world domain expansion factors f")
     episodes: int | None = Field(None, ge=1, le=10**9, description="episodes per cell")
     seed: int | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
     iterations: int | None = bounded("iterations", None)

@@ -1,8 +1,10 @@
-"""Fault injection (issue 19, item 7): a full disk, a read-only store, the store deleted under a running server, and
-a runner that must come back clean after each.  Every test asserts exact rows, a clear status, and that the service
-keeps serving.
+"""Fault injection (issue 19, item 7): a full disk (runner, CLI, server, recordings), the store deleted under a
+running server, corrupt stores, and a runner that must come back clean after each.  Every test asserts exact rows,
+a clear status, and that the service keeps serving.
 
 Covered elsewhere, with the same three assertions, and not repeated here:
+- a read-only store or store directory: refused at start in one line, tests/test_hardening_store.py (a store that
+  turns read-only mid-run fails its writes like a full disk, SQLITE_READONLY: 503 instead of 507);
 - a worker process killed mid-batch: tests/test_jobs_kill.py and the lost-batch retry in tests/test_jobs_runner.py;
 - the server (or `lanechange sweep`) killed during a write, then restarted: tests/test_jobs_kill.py
   (SIGKILL mid-sweep, re-run to exact rows) and tests/test_server_jobs.py (server killed, job resumed on restart);
@@ -213,7 +215,7 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
     refused 503/507), then it is freed: /health recovers, two more jobs finish, the failed one resumes to exact
     rows."""
     db = tmp_path / "jobs.sqlite"
-    full_grid = {**GRID, "episodes": 40, "seed": 7}
+    full_grid = {**GRID, "episodes": 150, "seed": 7}  # seconds of work: the disk fills long before the end
     with (
         LiveServer(db, env={"LANECHANGE_WARM_UP": "0"}) as server,
         httpx.Client(base_url=server.url, timeout=30) as client,
@@ -227,7 +229,7 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
         resource.prlimit(server.proc.pid, resource.RLIMIT_FSIZE, (store_sizes(db) + BATCH_ROOM, resource.RLIM_INFINITY))
         failed = wait_status(client, job_id, ("failed", "done"))
         assert failed["status"] == "failed" and "cannot write the store" in failed["error"], failed
-        assert 0 < failed["done"] < 80
+        assert 0 < failed["done"] < 300
         health = wait_health(client, False)
         assert health["status"] == "ok" and "cannot write the store" in health["jobs_problem"]
         assert client.get("/api/jobs").status_code == 200  # reads are served
@@ -246,7 +248,7 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
         assert resumed.status_code == 200 and resumed.json()["id"] == job_id and resumed.json()["resumed"]
         assert wait_status(client, job_id, ("done", "failed"))["status"] == "done"
     with Store(db) as store:
-        assert rows(store, job_id) == [(c, k) for c in range(2) for k in range(40)] and store.count_errors(job_id) == 0
+        assert rows(store, job_id) == [(c, k) for c in range(2) for k in range(150)] and store.count_errors(job_id) == 0
 
 
 # ------------------------------------------------------------------------------------ corrupt stores, recordings
@@ -291,3 +293,26 @@ def test_a_recording_on_a_full_disk_is_507_and_leaves_no_temp_file(tmp_path):
     assert err.status == 507 and err.body()["errors"][0]["field"] == "storage"
     assert cache._build_and_store("k", lambda: b"r" * 20_000) == b"r" * 20_000  # room again: cached
     assert [p.name for p in cache.root.iterdir()] == ["k.rrd"]
+
+
+def test_store_file_deleted_under_a_running_server(tmp_path):
+    """The SQLite file is deleted while the server runs: /health says so at once, every write is refused (503,
+    field storage) instead of going into a file nobody can open again, reads never fail with a 500, and a restart
+    opens a fresh store at the path."""
+    db = tmp_path / "jobs.sqlite"
+    with LiveServer(db, env={"LANECHANGE_WARM_UP": "0"}) as server, httpx.Client(base_url=server.url, timeout=30) as c:
+        job = c.post("/api/jobs", json={**GRID, "seed": 21}).json()
+        assert wait_status(c, job["id"], ("done",))["done"] == 12
+        got = c.get(f"/api/jobs/{job['id']}/episodes", params={"limit": 100}).json()["rows"]
+        assert sorted((r["cell"], r["episode"]) for r in got) == [(cell, k) for cell in range(2) for k in range(6)]
+        db.unlink()
+        health = wait_health(c, False)
+        assert health["status"] == "ok" and "was deleted while in use" in health["jobs_problem"]
+        refused = c.post("/api/jobs", json={**GRID, "seed": 22})
+        assert refused.status_code == 503 and refused.json()["errors"][0]["field"] == "storage", refused.text
+        assert "was deleted while in use" in refused.json()["detail"]
+        for _ in range(5):  # threads with an open connection read the old file; a new one is refused, never a 500
+            assert c.get("/api/jobs").status_code in (200, 503)
+        assert not db.exists()  # nothing created an empty store in its place
+    with LiveServer(db, env={"LANECHANGE_WARM_UP": "0"}) as server, httpx.Client(base_url=server.url, timeout=30) as c:
+        assert c.get("/health").json()["jobs_runner"] is True and c.get("/api/jobs").json()["jobs"] == []
