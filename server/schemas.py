@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, create_model
 
 from lanechange.core.bounds import EPISODE_BOUNDS
 from lanechange.core.record import EPISODE_RECORD
@@ -13,6 +13,18 @@ from lanechange.core.record import EPISODE_RECORD
 # of ServerSettings are checked per request.
 DEPTH_MAX = int(EPISODE_BOUNDS["depth"].hi)
 STEPS_MAX = 10_000
+
+
+def _integral(value: Any) -> Any:
+    """66.0 as 66: JSON Schema's `integer` includes integral numbers written with a fraction (issue 19, D9); 66.5,
+    NaN, strings and booleans are left as they are, for the strict check to refuse."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+WholeNumber = Annotated[int, BeforeValidator(_integral)]
+"""A request integer: an int, or a float with an integral value."""
 
 
 SERVER_CAPPED = ("iterations", "depth")
@@ -155,8 +167,8 @@ class ScenariosOut(Out):
 class PlannerSettingsIn(Strict):
     """Search budget of one episode's planner."""
 
-    iterations: int = bounded("iterations", 1000)
-    depth: int = bounded("depth", 40)
+    iterations: WholeNumber = bounded("iterations", 1000)
+    depth: WholeNumber = bounded("depth", 40)
     collect_tree: bool = Field(True, description="keep each decision's search tree for GET .../decision")
     collect_rollouts: bool = Field(False, description="also keep the rollout trajectories")
 
@@ -171,14 +183,14 @@ class EpisodeCreate(Strict):
     expansion: float = bounded("expansion", 1.0)
     plan_expansion: float = bounded("plan_expansion", 1.0)
     terminate_unsafe: bool = Field(False, description="end on a hard brake or a too-slow car (the λ = 0 studies)")
-    seed: int = bounded("seed", 0)
+    seed: WholeNumber = bounded("seed", 0)
     settings: PlannerSettingsIn = Field(default_factory=PlannerSettingsIn)
 
 
 class StepRequest(Strict):
     """How many steps to play."""
 
-    n: int = Field(1, ge=1, le=STEPS_MAX, description="steps to play (stops early at the end of the episode)")
+    n: WholeNumber = Field(1, ge=1, le=STEPS_MAX, description="steps to play (stops early at the end of the episode)")
 
 
 class CarOut(Out):
@@ -378,10 +390,10 @@ class JobCreate(Strict):
     rhos: list[float] | None = Field(None, min_length=1, description="world correlations ρ_sim")
     plan_rhos: list[float] | None = Field(None, min_length=1, description="planning correlations ρ_plan (null: ρ_sim)")
     expansions: list[float] | None = Field(None, min_length=1, description="world domain expansion factors f")
-    episodes: int | None = Field(None, ge=1, le=10**9, description="episodes per cell")
-    seed: int | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
-    iterations: int | None = bounded("iterations", None)
-    depth: int | None = bounded("depth", None)
+    episodes: WholeNumber | None = Field(None, ge=1, le=10**9, description="episodes per cell")
+    seed: WholeNumber | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
+    iterations: WholeNumber | None = bounded("iterations", None)
+    depth: WholeNumber | None = bounded("depth", None)
     force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
 
 

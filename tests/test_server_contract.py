@@ -1,0 +1,30 @@
+"""The server accepts what its OpenAPI schema says (issue 19, D9): integral numbers written as floats are integers,
+empty grid lists are refused by the schema itself, and a wrong method on an API path is 405 with every method of the
+path in Allow."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+from server_helpers import FAST, make_settings
+
+from lanechange.server.app import create_app
+
+
+def test_the_contract_and_the_server_agree(tmp_path):
+    (tmp_path / "static").mkdir()
+    (tmp_path / "static" / "index.html").write_text("<p>ui</p>")
+    with TestClient(create_app(make_settings(tmp_path))) as c:
+        created = c.post("/api/episodes", json={"planner": "heuristic", "seed": 3.0, "settings": FAST})
+        assert created.status_code == 201, created.text
+        eid = created.json()["id"]
+        stepped = c.post(f"/api/episodes/{eid}/step", json={"n": 2.0})
+        assert stepped.status_code == 200 and len(stepped.json()["steps"]) == 2, stepped.text
+        half = c.post(f"/api/episodes/{eid}/step", json={"n": 2.5})
+        assert half.status_code == 422 and half.json()["errors"][0]["field"] == "n"
+        assert c.post(f"/api/episodes/{eid}/step", json={"n": True}).status_code == 422
+        schema = c.get("/openapi.json").json()["components"]["schemas"]["JobCreate"]["properties"]
+        assert all(schema[k]["anyOf"][0]["minItems"] == 1 for k in ("planners", "lams", "rhos", "expansions"))
+        wrong = c.get(f"/api/episodes/{eid}/step")
+        assert wrong.status_code == 405 and wrong.headers["allow"] == "POST"
+        assert c.put("/api/jobs").headers["allow"] == "GET, POST"
+        assert c.get("/").text == "<p>ui</p>" and c.post("/").status_code in (404, 405)
