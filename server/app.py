@@ -74,6 +74,12 @@ def _openapi(app: FastAPI, settings: ServerSettings) -> dict[str, Any]:
         node = comps.get(model, {}).get("properties", {}).get(prop)
         if node is not None:
             _set_maximum(node, value)
+    # The planner names this build accepts (core.bounds.check_planner), as an enum (issue 19, D9).
+    planner = comps.get("EpisodeCreate", {}).get("properties", {}).get("planner")
+    if planner is not None:
+        from lanechange.core.planners import PLANNER_NAMES
+
+        planner["enum"] = list(PLANNER_NAMES)
     for param in doc["paths"].get("/api/episodes/{episode_id}/decision", {}).get("get", {}).get("parameters", []):
         if param.get("name") == "max_nodes":
             _set_maximum(param["schema"], settings.max_tree_nodes)

@@ -22,8 +22,12 @@ def test_the_contract_and_the_server_agree(tmp_path):
         half = c.post(f"/api/episodes/{eid}/step", json={"n": 2.5})
         assert half.status_code == 422 and half.json()["errors"][0]["field"] == "n"
         assert c.post(f"/api/episodes/{eid}/step", json={"n": True}).status_code == 422
-        schema = c.get("/openapi.json").json()["components"]["schemas"]["JobCreate"]["properties"]
-        assert all(schema[k]["anyOf"][0]["minItems"] == 1 for k in ("planners", "lams", "rhos", "expansions"))
+        schemas = c.get("/openapi.json").json()["components"]["schemas"]
+        job = schemas["JobCreate"]["properties"]
+        assert all(job[k]["anyOf"][0]["minItems"] == 1 for k in ("planners", "lams", "rhos", "expansions"))
+        names = schemas["EpisodeCreate"]["properties"]["planner"]["enum"]
+        assert names == [p["name"] for p in c.get("/api/planners").json()["planners"]]
+        assert c.post("/api/episodes", json={"planner": "nosuch"}).status_code == 422
         wrong = c.get(f"/api/episodes/{eid}/step")
         assert wrong.status_code == 405 and wrong.headers["allow"] == "POST"
         assert c.put("/api/jobs").headers["allow"] == "GET, POST"
