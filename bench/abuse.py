@@ -35,14 +35,26 @@ from lanechange.bench.server import free_port
 from lanechange.bench.server import start_server as serve
 
 KEY = "abuse-key"
-QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6}
+QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6, "trees": 6, "slow": 6}
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
-FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45}  # the issue's probe sizes
+FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45, "trees": 20, "slow": 100}
+TREE_QUERY = {"max_nodes": 20000, "rollouts": "true"}  # issue 19 D2: the largest decision a request may ask for
+
+
+SLOW_DEADLINE_S = (
+    2  # the head / body deadlines the bench's server runs with (10 s by default), so slow clients end soon
+)
 
 
 def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
-    """`lanechange serve` on a free loopback port with the API key and the views on; (process, URL)."""
-    env = {"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}
+    """`lanechange serve` on a free loopback port with the API key and the views on, and short connection deadlines;
+    (process, URL)."""
+    env = {
+        "LANECHANGE_API_KEY": KEY,
+        "LANECHANGE_START_VIEWS": "1",
+        "LANECHANGE_HEADER_TIMEOUT_S": str(SLOW_DEADLINE_S),
+        "LANECHANGE_BODY_TIMEOUT_S": str(SLOW_DEADLINE_S),
+    }
     return serve(db, log, env, ["--workers", "1", "--viser-port", str(free_port())], log_level="error")
 
 
@@ -264,10 +276,65 @@ def recording_flood(c: httpx.Client, t: Tally, n: int) -> None:
                                                                     headers=auth, timeout=300)), range(n)))  # fmt: skip
 
 
+def tree_flood(c: httpx.Client, t: Tally, n: int) -> float:
+    """n concurrent requests for the largest decision tree (rollouts, max_nodes 20000) of a 1000-iteration
+    episode, half without the key (issue 19, D2): each 200, 401 or 503 + Retry-After, never a stalled loop.
+    Returns when the flood began (after the episode planned), the start of the phase's /health window."""
+    auth = {"X-API-Key": KEY}
+    body = {
+        "planner": "pomcpow",
+        "seed": 300,
+        "settings": {"iterations": 1000, "collect_tree": True, "collect_rollouts": True},
+    }
+    r = c.post("/api/episodes", json=body, headers=auth, timeout=120)
+    ep = r.json()["id"]
+    c.post(f"/api/episodes/{ep}/step", json={"n": 1}, headers=auth, timeout=120)
+
+    def one(k: int) -> None:
+        headers = auth if k % 2 else {}
+        _try(t, "tree", lambda: c.get(f"/api/episodes/{ep}/decision", params=TREE_QUERY, headers=headers, timeout=120))
+
+    start = time.perf_counter()
+    with ThreadPoolExecutor(n) as pool:
+        list(pool.map(one, range(n)))
+    return start
+
+
+def slow_clients(url: str, n: int, wait_s: float) -> int:
+    """n connections that never finish a request (silent, a head without its blank line, a body cut short), held
+    open by the client (issue 19, D5); how many the server closed within wait_s."""
+    u = httpx.URL(url)
+    starts = [
+        b"",
+        b"GET /health HTTP/1.1\r\nHost: x\r\n",
+        b"POST /api/jobs HTTP/1.1\r\nHost: x\r\nX-API-Key: " + KEY.encode() + b"\r\nContent-Length: 50\r\n\r\n{",
+    ]
+    socks = []
+    for k in range(n):
+        s = socket.create_connection((u.host, u.port))
+        if starts[k % len(starts)]:
+            s.sendall(starts[k % len(starts)])
+        socks.append(s)
+    closed = 0
+    deadline = time.monotonic() + wait_s
+    for s in socks:
+        s.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            while s.recv(65536):
+                pass
+            closed += 1
+        except OSError:  # still open at the deadline (socket.timeout), or reset
+            pass
+        finally:
+            s.close()
+    return closed
+
+
 def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     """Every probe against `url` with /health measured throughout; the summary object."""
     t = Tally()
     health_ms: list[float] = []
+    health_at: list[float] = []  # when each /health answered (perf_counter), for the per-phase latencies
     stop = threading.Event()
 
     def poll_health() -> None:
@@ -276,7 +343,8 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 try:
                     hc.get("/health")
-                    health_ms.append((time.perf_counter() - t0) * 1000)
+                    health_at.append(time.perf_counter())
+                    health_ms.append((health_at[-1] - t0) * 1000)
                 except httpx.HTTPError as exc:
                     t.error("health", exc)
                 stop.wait(0.1)
@@ -288,16 +356,20 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     with httpx.Client(base_url=url, timeout=60) as c:
         ep = c.post("/api/episodes", json={"planner": "heuristic", "seed": 1}, headers={"X-API-Key": KEY}).json()["id"]
         phases: dict[str, float] = {}
+        windows: dict[str, tuple[float, float]] = {}
         for name, probe in (
             ("bad_requests", lambda: bad_requests(c, t, sizes["repeat"])),
             ("auth", lambda: auth_variants(c, t, ep, sizes["auth_repeat"])),
             ("websockets", lambda: websockets_probe(url, t, ep, sizes["websockets"])),
             ("heavy_steps", lambda: heavy_steps(c, t, sizes["heavy"])),
             ("recordings", lambda: recording_flood(c, t, sizes["recordings"])),
+            ("trees", lambda: tree_flood(c, t, sizes["trees"])),
         ):
             start = time.perf_counter()
-            probe()
+            began = probe()  # a probe may say when its load began (after its set-up)
             phases[name] = round(time.perf_counter() - start, 1)
+            windows[name] = (began if isinstance(began, float) else start, time.perf_counter())
+        slow_closed = slow_clients(url, sizes["slow"], wait_s=5 * SLOW_DEADLINE_S)
         t_jobs = time.perf_counter()
         _try(t, "jobs after", lambda: c.get("/api/jobs"))
         jobs_ms = (time.perf_counter() - t_jobs) * 1000
@@ -308,6 +380,11 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
     while close_wait(port) and time.monotonic() < deadline:
         time.sleep(0.2)
     lat = np.asarray(health_ms) if health_ms else np.zeros(1)
+    at = np.asarray(health_at)
+
+    def lat_in(lo: float, hi: float) -> np.ndarray:
+        return lat[(at >= lo) & (at <= hi)] if len(at) == len(lat) else np.zeros(0)
+
     five = sum(v for k, v in t.status.items() if k.startswith("5") and k not in ("503",))
     return {
         "requests": sum(t.status.values()),
@@ -319,10 +396,17 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
         "websockets": sizes["websockets"],
         "ws_violations": t.ws_violations[:20],
         "close_wait_after": close_wait(port),
+        "slow_clients": sizes["slow"],
+        "slow_clients_closed": slow_closed,
         "transport_errors": t.transport_errors[:20],
         "health_requests": len(health_ms),
         "health_max_ms": round(float(lat.max()), 1),
         "health_p50_ms": round(float(np.median(lat)), 1),
+        "health_p99_ms": round(float(np.percentile(lat, 99)), 1),
+        "health_p99_ms_by_phase": {
+            name: round(float(np.percentile(w, 99)), 1) if len(w := lat_in(lo, hi)) else None
+            for name, (lo, hi) in windows.items()
+        },
         "jobs_list_ms_after": round(jobs_ms, 1),
         "rss_mb_before": rss_before,
         "rss_mb_after": rss_mb(pid),
@@ -334,7 +418,8 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
 def failed(summary: dict[str, Any]) -> bool:
     """Whether the run found a defect (5xx, bad error shape, accepted bad key, WebSocket violation, leak)."""
     keys = ("shape_violations", "auth_accepted", "ws_violations", "transport_errors")
-    return bool(summary["5xx"] or summary["close_wait_after"] or any(summary[k] for k in keys))
+    slow_open = summary["slow_clients_closed"] < summary["slow_clients"]
+    return bool(summary["5xx"] or summary["close_wait_after"] or slow_open or any(summary[k] for k in keys))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,8 +12,10 @@ import sys
 import time
 from typing import Any
 
+from lanechange.cli.errors import StoreFailure
 from lanechange.cli.main import CliError
 from lanechange.cli.search_flags import add_unvisited_arg
+from lanechange.jobs.executors import RAY_CONNECT_TIMEOUT_S
 
 SPEC_FLAGS = (
     "study",
@@ -30,16 +32,33 @@ SPEC_FLAGS = (
 )
 
 
+def store_path(raw: str) -> str:
+    """--db's type: a non-empty path (an empty one would name the working directory)."""
+    if not raw.strip():
+        raise argparse.ArgumentTypeError("the store path is empty; give a file such as data/jobs.sqlite")
+    return raw
+
+
 def add_store_arg(p: argparse.ArgumentParser) -> None:
     """--db PATH."""
-    p.add_argument("--db", default=None, help="job store (SQLite); default $LANECHANGE_DB or data/jobs.sqlite")
+    p.add_argument(
+        "--db", type=store_path, default=None, help="job store (SQLite); default $LANECHANGE_DB or data/jobs.sqlite"
+    )
 
 
 def add_runner_args(p: argparse.ArgumentParser) -> None:
-    """--workers, --backend, --ray-address, --db, --json, --quiet, --allow-other-code (jobs.provenance)."""
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    """--workers, --force-workers, --backend, --ray-address, --ray-timeout, --db, --json, --quiet,
+    --allow-other-code (jobs.provenance)."""
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count, at most it)")
+    p.add_argument("--force-workers", action="store_true", help="allow --workers above the CPU count")
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="executor (default local)")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    p.add_argument(
+        "--ray-timeout",
+        type=float,
+        default=RAY_CONNECT_TIMEOUT_S,
+        help=f"seconds the Ray address may take to answer (default {RAY_CONNECT_TIMEOUT_S:g})",
+    )
     add_store_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -80,6 +99,12 @@ def spec_from_args(args: argparse.Namespace) -> Any:
     from lanechange.jobs.spec import parse_spec, spec_error_message
 
     data = {k: getattr(args, k, None) for k in SPEC_FLAGS}
+    for name, value in data.items():  # comma lists: an empty item is a typo, never silently dropped
+        if isinstance(value, str) and "," in value:
+            items = value.split(",")
+            empty = next((i for i, item in enumerate(items, 1) if not item.strip()), None)
+            if empty is not None:
+                raise CliError(f"--{name.replace('_', '-')}: item {empty} of {value!r} is empty")
     try:
         return parse_spec({k: v for k, v in data.items() if v is not None})
     except ValidationError as exc:
@@ -98,17 +123,27 @@ def open_store(args: argparse.Namespace) -> Any:
 
 def make_runner(args: argparse.Namespace, store: Any) -> Any:
     """A JobRunner for the executor flags."""
-    from lanechange.jobs.executors import make_executor
+    from lanechange.jobs.executors import cpu_count, make_executor, ray_address_problem
     from lanechange.jobs.runner import JobRunner
 
     if args.workers is not None and args.workers < 1:
         raise CliError(f"--workers must be >= 1, got {args.workers}")
+    cpus = cpu_count()
+    if args.workers is not None and args.workers > cpus and args.backend == "local" and not args.force_workers:
+        raise CliError(f"--workers {args.workers} is more than the {cpus} CPUs here; add --force-workers to insist")
     if args.backend == "ray":
         try:
             import ray  # noqa: F401
         except ImportError:
             raise CliError("the ray backend needs ray: pip install 'lanechange[ray]'") from None
-    executor = make_executor(args.backend, workers=args.workers, ray_address=args.ray_address)
+        if not args.ray_timeout > 0:
+            raise CliError(f"--ray-timeout must be > 0, got {args.ray_timeout}")
+        problem = ray_address_problem(args.ray_address, args.ray_timeout)
+        if problem is not None:  # before anything runs: the job, if it exists, stays as it was (resumable)
+            raise CliError(problem)
+    executor = make_executor(
+        args.backend, workers=args.workers, ray_address=args.ray_address, ray_timeout_s=args.ray_timeout
+    )
     return JobRunner(store, executor)
 
 
@@ -185,6 +220,7 @@ def run_to_end(
         bar.close()
         runner.close()
     job["nodes"] = dict(runner.episodes_per_node)
+    job["store_problem"] = runner.problem if job["status"] != "done" else None
     return job
 
 
@@ -206,6 +242,20 @@ def exit_code(args: argparse.Namespace, job: dict[str, Any]) -> int:
             file=sys.stderr if args.json else sys.stdout,
         )
     return 1
+
+
+def raise_store_problem(store: Any, job: dict[str, Any]) -> None:
+    """After the result is printed: StoreFailure (one line, exit 1) when the run ended because the store refused a
+    write, saying what is stored and that re-running resumes (issue 19, D3)."""
+    problem = job.get("store_problem")
+    if problem is None:
+        return
+    status = store.status(job["id"])
+    left = "re-run the same command to resume it" if status != "running" else "the next run re-queues it"
+    raise StoreFailure(
+        f"{problem}; job {job['id']} is {status} with {store.count_episodes(job['id'])}/{job['total']} episodes "
+        f"stored; {left}"
+    )
 
 
 def result_object(store: Any, job: dict[str, Any]) -> dict[str, Any]:
@@ -253,4 +303,6 @@ def run(args: argparse.Namespace) -> int:
     runner = make_runner(args, store)
     job_id = submit(args, runner, spec)
     job = run_to_end(args, store, runner, job_id)
-    return print_result(args, store, job)
+    code = print_result(args, store, job)
+    raise_store_problem(store, job)
+    return code

@@ -19,6 +19,8 @@ from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.routing import Match, Mount
+from starlette.types import Scope
 
 from lanechange.server import (
     docs_routes,
@@ -34,13 +36,15 @@ from lanechange.server.episodes import router as episodes_router
 from lanechange.server.limits import RequestGuard
 from lanechange.server.meta import _version
 from lanechange.server.meta import router as meta_router
+from lanechange.server.offloop import GZIP_LEVEL, GZIP_MIN_BYTES
 from lanechange.server.registry import EpisodeRegistry
+from lanechange.server.security import KeyGuard
 from lanechange.server.settings import ServerSettings
 from lanechange.server.warmup import WarmUp
 
 log = logging.getLogger("lanechange.server")
-GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
-GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
+API_PREFIX = "/api/"
+UI_METHODS = ("GET", "HEAD")  # what the static UI serves
 
 PLACEHOLDER_INDEX = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>lanechange</title></head>
@@ -79,6 +83,12 @@ def _openapi(app: FastAPI, settings: ServerSettings) -> dict[str, Any]:
         node = comps.get(model, {}).get("properties", {}).get(prop)
         if node is not None:
             _set_maximum(node, value)
+    # The planner names this build accepts (core.bounds.check_planner), as an enum (issue 19, D9).
+    planner = comps.get("EpisodeCreate", {}).get("properties", {}).get("planner")
+    if planner is not None:
+        from lanechange.core.planners import PLANNER_NAMES
+
+        planner["enum"] = list(PLANNER_NAMES)
     for param in doc["paths"].get("/api/episodes/{episode_id}/decision", {}).get("get", {}).get("parameters", []):
         if param.get("name") == "max_nodes":
             _set_maximum(param["schema"], settings.max_tree_nodes)
@@ -139,9 +149,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     errors.install(app)
     # Large JSON (scenes with trees, episode tables) goes gzipped to clients that accept it; event streams do not.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
+    # 401 for a mutating request without the key, before its body is read (server.security.KeyGuard).
+    app.add_middleware(KeyGuard, api_key=settings.api_key)
     # Outermost (added last): 414 / 413 before anything reads the request (server.limits; it also bounds chunked
     # bodies, so FastAPI's own max_body_size, whose Content-Length answer is plain text, is not used).
-    app.add_middleware(RequestGuard, max_url_bytes=settings.max_url_bytes, max_body_bytes=settings.max_request_bytes)
+    app.add_middleware(
+        RequestGuard,
+        max_url_bytes=settings.max_url_bytes,
+        max_body_bytes=settings.max_request_bytes,
+        body_timeout_s=settings.body_timeout_s,
+    )
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -166,5 +183,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     if not (static / "index.html").is_file():
         app.add_api_route("/", _placeholder, methods=["GET"], include_in_schema=False)
     if static.is_dir():
-        app.mount("/", StaticFiles(directory=static, html=True), name="static")
+        app.router.routes.append(UiMount("/", app=StaticFiles(directory=static, html=True), name="static"))
     return app
+
+
+class UiMount(Mount):
+    """The browser UI at / for GET and HEAD of every path outside /api/: a catch-all mount would match an API path
+    whose route exists for another method, and answer the UI's 404 instead of the router's 405, and would claim
+    every method for every path in a 405's Allow (issue 19, D9)."""
+
+    def matches(self, scope: Scope) -> tuple[Match, Scope]:
+        if scope["type"] == "http" and (scope["path"].startswith(API_PREFIX) or scope["method"] not in UI_METHODS):
+            return Match.NONE, {}
+        return super().matches(scope)

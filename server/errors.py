@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import logging
 from typing import Any
 
@@ -25,8 +26,15 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     },
     413: {"description": "Request body too large"},
     422: {"model": ErrorOut, "description": "Invalid input; the message names the field"},
-    503: {"model": ErrorOut, "description": "The job store or runner is not running in this server"},
+    503: {
+        "model": ErrorOut,
+        "description": "The job store or runner is not running, or cannot write now (a read-only store), or the "
+        "server is busy (Retry-After)",
+    },
+    507: {"model": ErrorOut, "description": "The disk holding the job store or the recordings is full"},
 }
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+"""OS errors of a write that found no room: the disk, the quota, or the largest file allowed."""
 
 
 class ApiError(Exception):
@@ -57,6 +65,12 @@ class ApiError(Exception):
         named = self.field is None or self.detail.startswith(self.field)
         text = self.detail if named else f"{self.field}: {self.detail}"
         return {"detail": text, "errors": errors}
+
+
+def storage_error(message: str, *, full: bool) -> ApiError:
+    """A write that failed on the server's disk: 507 when it is full, else 503 (read-only, gone), in the ErrorOut
+    shape with field `storage` (issue 19, D4)."""
+    return ApiError(507 if full else 503, message, field="storage", type_="storage_error")
 
 
 def bad_field(field: str, message: str) -> ApiError:
@@ -119,13 +133,23 @@ def install(app: FastAPI) -> None:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
         headers = dict(exc.headers or {}) | _auth_headers(exc.status_code)
-        if exc.status_code == 405:
-            headers["Allow"] = ", ".join(_allowed_methods(request))
+        if exc.status_code == 405:  # every method of the path; else the matched route's own Allow (in exc.headers)
+            allowed = _allowed_methods(request)
+            if allowed:
+                headers["Allow"] = ", ".join(allowed)
         errors: list[dict[str, str]] = []
-        if exc.status_code in (400, 413):  # the body could not be read or parsed (bad UTF-8, too deep, too large)
+        if exc.status_code in (400, 408, 413):  # the body could not be read or parsed (bad UTF-8, late, too large)
             errors = [{"field": "body", "message": detail, "type": "body_invalid"}]
             detail = f"body: {detail}"
         return JSONResponse({"detail": detail, "errors": errors}, status_code=exc.status_code, headers=headers)
+
+    from lanechange.jobs.store import StoreWriteError
+
+    @app.exception_handler(StoreWriteError)
+    async def _store_write(request: Request, exc: StoreWriteError) -> JSONResponse:
+        log.error("%s %s: %s", request.method, request.url.path, exc)
+        err = storage_error(str(exc), full=exc.full)
+        return JSONResponse(err.body(), status_code=err.status)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
@@ -138,12 +162,18 @@ def _auth_headers(status: int) -> dict[str, str]:
     return {"WWW-Authenticate": "ApiKey"} if status == 401 else {}
 
 
+HTTP_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
 def _allowed_methods(request: Request) -> list[str]:
-    """Every method some route serves at this path (Starlette's 405 names only the first route's)."""
-    path = request.scope.get("path", "")
-    methods: set[str] = set()
-    for route in request.app.router.routes:
-        regex, route_methods = getattr(route, "path_regex", None), getattr(route, "methods", None)
-        if regex is not None and route_methods and regex.match(path):
-            methods |= set(route_methods)
-    return sorted(methods)
+    """Every method some route serves at this path (Starlette's 405 names only the first route's): each method is
+    tried against the app's routes as the router would (FastAPI keeps included routers nested, so their routes'
+    paths cannot be read off the top level)."""
+    from starlette.routing import Match
+
+    methods = []
+    for method in HTTP_METHODS:
+        scope = {**request.scope, "method": method}
+        if any(route.matches(scope)[0] == Match.FULL for route in request.app.router.routes):
+            methods.append(method)
+    return methods

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, create_model
 
 from lanechange.core.bounds import EPISODE_BOUNDS, UNVISITED_INF, UNVISITED_RULES
 from lanechange.core.record import EPISODE_RECORD
@@ -13,6 +13,18 @@ from lanechange.core.record import EPISODE_RECORD
 # of ServerSettings are checked per request.
 DEPTH_MAX = int(EPISODE_BOUNDS["depth"].hi)
 STEPS_MAX = 10_000
+
+
+def _integral(value: Any) -> Any:
+    """66.0 as 66: JSON Schema's `integer` includes integral numbers written with a fraction (issue 19, D9); 66.5,
+    NaN, strings and booleans are left as they are, for the strict check to refuse."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+WholeNumber = Annotated[int, BeforeValidator(_integral)]
+"""A request integer: an int, or a float with an integral value."""
 
 
 SERVER_CAPPED = ("iterations", "depth")
@@ -67,7 +79,11 @@ class HealthOut(Out):
     version: str
     uptime_s: float
     live_episodes: int
-    jobs_runner: bool = Field(description="whether the job runner is running in this process")
+    jobs_runner: bool = Field(
+        description="whether this process's job runner can run jobs now: its thread is alive and the store takes "
+        "writes (false while the disk is full, until a write probe succeeds)"
+    )
+    jobs_problem: str | None = Field(None, description="why jobs_runner is false (null when it is true)")
     auth: bool = Field(description="whether mutating endpoints require X-API-Key")
     warming: bool = Field(False, description="whether the planners' numba kernels are still compiling (start-up)")
 
@@ -154,8 +170,8 @@ class ScenariosOut(Out):
 class PlannerSettingsIn(Strict):
     """Search budget of one episode's planner."""
 
-    iterations: int = bounded("iterations", 1000)
-    depth: int = bounded("depth", 40)
+    iterations: WholeNumber = bounded("iterations", 1000)
+    depth: WholeNumber = bounded("depth", 40)
     collect_tree: bool = Field(True, description="keep each decision's search tree for GET .../decision")
     collect_rollouts: bool = Field(False, description="also keep the rollout trajectories")
     unvisited: Literal[UNVISITED_RULES] = Field(UNVISITED_INF, description=UNVISITED_HELP)
@@ -171,14 +187,14 @@ class EpisodeCreate(Strict):
     expansion: float = bounded("expansion", 1.0)
     plan_expansion: float = bounded("plan_expansion", 1.0)
     terminate_unsafe: bool = Field(False, description="end on a hard brake or a too-slow car (the λ = 0 studies)")
-    seed: int = bounded("seed", 0)
+    seed: WholeNumber = bounded("seed", 0)
     settings: PlannerSettingsIn = Field(default_factory=PlannerSettingsIn)
 
 
 class StepRequest(Strict):
     """How many steps to play."""
 
-    n: int = Field(1, ge=1, le=STEPS_MAX, description="steps to play (stops early at the end of the episode)")
+    n: WholeNumber = Field(1, ge=1, le=STEPS_MAX, description="steps to play (stops early at the end of the episode)")
 
 
 class CarOut(Out):
@@ -371,16 +387,18 @@ class JobCreate(Strict):
     study: Literal["pareto", "correlation", "correlation-robustness", "domain-robustness", "custom"] | None = Field(
         None, description="study preset (default custom)"
     )
-    planners: list[str] | None = Field(None, description="planner names, or ['all'] for the six paper planners")
+    planners: list[str] | None = Field(
+        None, min_length=1, description="planner names, or ['all'] for the six paper planners"
+    )
     # Grid values are checked by JobSpec with the bounds of the episode field each becomes (core.bounds).
-    lams: list[float] | None = Field(None, description="λ values; 0 also ends episodes on brake / speed")
-    rhos: list[float] | None = Field(None, description="world correlations ρ_sim")
-    plan_rhos: list[float] | None = Field(None, description="planning correlations ρ_plan (null: ρ_sim)")
-    expansions: list[float] | None = Field(None, description="world domain expansion factors f")
-    episodes: int | None = Field(None, ge=1, le=10**9, description="episodes per cell")
-    seed: int | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
-    iterations: int | None = bounded("iterations", None)
-    depth: int | None = bounded("depth", None)
+    lams: list[float] | None = Field(None, min_length=1, description="λ values; 0 also ends episodes on brake / speed")
+    rhos: list[float] | None = Field(None, min_length=1, description="world correlations ρ_sim")
+    plan_rhos: list[float] | None = Field(None, min_length=1, description="planning correlations ρ_plan (null: ρ_sim)")
+    expansions: list[float] | None = Field(None, min_length=1, description="world domain expansion factors f")
+    episodes: WholeNumber | None = Field(None, ge=1, le=10**9, description="episodes per cell")
+    seed: WholeNumber | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
+    iterations: WholeNumber | None = bounded("iterations", None)
+    depth: WholeNumber | None = bounded("depth", None)
     unvisited: Literal[UNVISITED_RULES] | None = Field(None, description=f"{UNVISITED_HELP} (default inf)")
     force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
     allow_other_code: bool = Field(

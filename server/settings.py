@@ -41,9 +41,16 @@ class ServerSettings:
     max_job_episodes: int = 200_000  # episodes in one job (cells × episodes per cell)
     max_request_bytes: int = 64 * 1024
     max_url_bytes: int = 8 * 1024  # path plus query string; longer answers 414
+    header_timeout_s: float = 10.0  # request line and headers must arrive within this (server.http_protocol)
+    body_timeout_s: float = 10.0  # each chunk of a request body must arrive within this (server.limits; 408)
+    keep_alive_s: float = 5.0  # an idle keep-alive connection is closed after this
+    max_connections: int = 400  # open connections plus running requests (uvicorn limit_concurrency; 503 beyond)
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
+    max_builds: int = 4  # decision trees / scenes built at once (server.offloop); beyond it 503 with Retry-After
+    max_builds_per_episode: int = 1  # of those, for one episode
+    max_build_seconds: float = 10.0  # a build taking longer answers 503 (its thread still holds its slot)
     max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
     recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
     recording_cache_dir: str = ""  # empty: "recordings" next to the job store
