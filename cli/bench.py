@@ -1,7 +1,8 @@
-"""`lanechange bench sim|plan|jobs`: the project's benchmarks (simulator: issue 2 item 8; planners; job runner).
+"""`lanechange bench sim|plan|jobs|compile`: the project's benchmarks (simulator: issue 2 item 8; planners; job
+runner; numba compilation: issue 20 item 1).
 
-`sim` measures the simulator (bench/sim.py); `plan` and `jobs` run bench/plan.py and bench/jobs.py when those
-modules are installed.  With --json each prints one JSON object.
+`sim` measures the simulator (bench/sim.py); `plan`, `jobs` and `compile` run bench/plan.py, bench/jobs.py and
+bench/compile.py when those modules are installed.  With --json each prints one JSON object.
 """
 
 from __future__ import annotations
@@ -12,18 +13,21 @@ import sys
 
 from lanechange.cli.main import CliError
 
-WHICH = ("sim", "plan", "jobs")
+WHICH = ("sim", "plan", "jobs", "compile")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register `bench` (issue 2 item 8)."""
-    p = sub.add_parser("bench", help="run a benchmark: sim, plan or jobs", description=__doc__)
-    p.add_argument("which", metavar="{sim,plan,jobs}", help="which benchmark")
+    p = sub.add_parser("bench", help="run a benchmark: sim, plan, jobs or compile", description=__doc__)
+    p.add_argument("which", metavar="{sim,plan,jobs,compile}", help="which benchmark")
     p.add_argument("--json", action="store_true", help="print only the JSON object")
     p.add_argument("--peer", metavar="PYTHON", help="sim: also run bench/peer_highway_env.py with PYTHON")
     p.add_argument("--quick", action="store_true", help="sim: short measurement (a smoke test, noisy numbers)")
     p.add_argument("--seeds", type=int, default=None, help="plan: initial scenes to time over")
     p.add_argument("--episodes", type=int, default=None, help="jobs: episodes per throughput run")
+    p.add_argument(
+        "--groups", default=None, help="compile: comma-separated warm-up groups to time (default: all, e.g. simulator)"
+    )
     p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=None, help="jobs: memory-run episodes")
 
     def error(message: str) -> None:
@@ -40,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"unknown benchmark {args.which!r} (choose from {', '.join(WHICH)})")
     if args.peer is not None and args.which != "sim":
         raise CliError("--peer applies to `bench sim` only")
+    if args.groups is not None and args.which != "compile":
+        raise CliError("--groups applies to `bench compile` only")
     name = f"lanechange.bench.{args.which}"
     try:
         mod = importlib.import_module(name)

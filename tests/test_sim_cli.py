@@ -135,7 +135,12 @@ def test_bench_sim_peer_that_fails_is_skipped(capsys):
 
 @pytest.mark.parametrize(
     ("argv", "message"),
-    [(("bench", "nope"), "unknown benchmark 'nope'"), (("bench", "plan", "--peer", "python3"), "--peer applies")],
+    [
+        (("bench", "nope"), "unknown benchmark 'nope'"),
+        (("bench", "plan", "--peer", "python3"), "--peer applies"),
+        (("bench", "sim", "--groups", "simulator"), "--groups applies to `bench compile` only"),
+        (("bench", "compile", "--groups", "simulator,nope"), "--groups: unknown group nope (choose from simulator,"),
+    ],
 )
 def test_bench_bad_arguments(capsys, argv, message):
     code, out, err = run_cli(capsys, *argv)
