@@ -25,7 +25,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from numba import njit
+from numba import njit, types
 from numba.core.caching import (
     CompileResultCacheImpl,
     FunctionCache,
@@ -175,8 +175,26 @@ KERNELS: list[Dispatcher] = []
 numba cache statistics)."""
 
 
+def _unliteral_call_template(disp: Dispatcher) -> Callable:
+    """disp.get_call_template with literal argument types widened (``Literal[int](0)`` -> ``int64``).
+
+    A kernel called from another kernel is compiled for its arguments' numba types, and a constant argument is typed
+    as a literal: ``step_core(..., 0, True, ...)`` in the warm-up and ``step_core(..., lat, False, ...)`` in the
+    rollouts were two whole compilations of the world step, and ``theta_component(z, pv, S0)`` one per constant k.
+    Widening first gives one specialisation per kernel and argument layout (issue 20 item 2); the arithmetic is the
+    same (strict IEEE, FASTMATH), so every result stays bit-identical (tests/test_golden_episodes.py).
+    """
+    template = disp.get_call_template
+
+    def get_call_template(args: tuple, kws: dict) -> tuple:
+        return template(tuple(types.unliteral(a) for a in args), {k: types.unliteral(v) for k, v in kws.items()})
+
+    return get_call_template
+
+
 def _cached(disp: Dispatcher) -> Dispatcher:
     disp._cache = _ProductionCache(disp.py_func)  # the attribute Dispatcher.enable_caching sets
+    disp.get_call_template = _unliteral_call_template(disp)  # an instance attribute: types.Dispatcher calls it
     KERNELS.append(disp)
     return disp
 

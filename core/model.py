@@ -175,9 +175,10 @@ def _transition(
     legal_actions(s, pv, mask, acc, lat)
     if not mask[action]:
         return False, 0.0, 0, 0, False, 0.0, -1
-    step_core(
-        s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, scratch[:3, :C], scratch[3, : P.N_THETA]
-    )
+    # step_core's work rows as a C-contiguous (3, C) array, the layout every other caller passes: one compiled
+    # world step, not a second one for a strided slice (issue 20 item 2).  Only a capacity below N_THETA copies.
+    work = scratch[:3] if scratch.shape[1] == C else np.ascontiguousarray(scratch[:3, :C])
+    step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, work, scratch[3, : P.N_THETA])
     return (
         True,
         info[P.I_REWARD],
