@@ -12,7 +12,8 @@ Each process times every group in wall seconds (time.perf_counter) and CPU secon
 kernels: a group compiles only what the groups before it did not (the first DPW planner compiles the search the
 others reuse), so a group's figure is its own increment in this order.  ``specialisations`` counts the compiled
 signatures over the project's kernels (core.jit.KERNELS); ``repeated`` lists, for each kernel compiled for more than one
-signature, those signatures (the candidates for fewer specialisations, issue 20 item 1).
+signature, those signatures (the candidates for fewer specialisations, issue 20 item 1); ``slowest`` the kernels
+whose own compilation (numba's "numba:compile" events, less the callees compiled inside them) took longest.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from lanechange.cli.errors import CliError
 
 GROUP_SEP = ","
 PHASES = ("cold", "warm")
+SLOWEST = 10
+"""How many kernels `slowest` lists."""
 
 
 def group_names() -> list[str]:
@@ -53,6 +56,25 @@ def choose_groups(spec: str | None) -> list[str]:
     return [name for name in known if name in asked]
 
 
+def self_times(buffer: list[tuple[float, Any]]) -> dict[str, float]:
+    """Seconds of each kernel's own compilation from numba's recorded "numba:compile" events: a compilation's span
+    less the spans of the compilations nested in it (a callee compiled while its caller is typed)."""
+    own: dict[str, float] = {}
+    stack: list[list[Any]] = []  # [name, start, seconds of nested compilations]
+    for stamp, ev in buffer:
+        disp = ev.data["dispatcher"]
+        name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
+        if ev.is_start:
+            stack.append([name, stamp, 0.0])
+            continue
+        _, start, nested = stack.pop()
+        span = stamp - start
+        own[name] = own.get(name, 0.0) + span - nested
+        if stack:
+            stack[-1][2] += span
+    return own
+
+
 def measure(names: list[str]) -> dict[str, Any]:
     """In this process: import the project, then run each named warm-up group, timed (wall and CPU seconds)."""
     w0, c0 = time.perf_counter(), time.process_time()
@@ -67,10 +89,13 @@ def measure(names: list[str]) -> dict[str, Any]:
         "import_cpu_s": time.process_time() - c0,
         "groups": {},
     }
-    for name in names:
-        g0, gc0 = time.perf_counter(), time.process_time()
-        work[name]()
-        out["groups"][name] = {"wall_s": time.perf_counter() - g0, "cpu_s": time.process_time() - gc0}
+    from numba.core import event
+
+    with event.install_recorder("numba:compile") as rec:
+        for name in names:
+            g0, gc0 = time.perf_counter(), time.process_time()
+            work[name]()
+            out["groups"][name] = {"wall_s": time.perf_counter() - g0, "cpu_s": time.process_time() - gc0}
     out["total_wall_s"] = sum(g["wall_s"] for g in out["groups"].values())
     out["total_cpu_s"] = sum(g["cpu_s"] for g in out["groups"].values())
     compiled = [d for d in jit.KERNELS if d.signatures]
@@ -81,6 +106,8 @@ def measure(names: list[str]) -> dict[str, Any]:
         for d in compiled
         if len(d.signatures) > 1
     }
+    own = sorted(self_times(rec.buffer).items(), key=lambda kv: -kv[1])
+    out["slowest"] = [{"kernel": k, "self_wall_s": v} for k, v in own[:SLOWEST]]
     out["cache_hits"] = sum(sum(d.stats.cache_hits.values()) for d in compiled)
     out["cache_misses"] = sum(sum(d.stats.cache_misses.values()) for d in compiled)
     return out
