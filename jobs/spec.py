@@ -22,6 +22,8 @@ if TYPE_CHECKING:
     from lanechange.core.episode import EpisodeConfig
 
 PAPER_PLANNERS: tuple[str, ...] = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
+ALL_PLANNERS = "all"
+"""The planners entry that means PAPER_PLANNERS (alone in the list, or as the whole CLI value)."""
 STUDIES: tuple[str, ...] = ("pareto", "correlation", "correlation-robustness", "domain-robustness", "custom")
 StudyName = Literal["pareto", "correlation", "correlation-robustness", "domain-robustness", "custom"]
 
@@ -180,7 +182,7 @@ class JobSpec(BaseModel):
             if key not in data:
                 data[key] = value
         planners = data.get("planners")
-        if planners == "all" or planners == ["all"]:
+        if planners == ALL_PLANNERS or planners == [ALL_PLANNERS]:
             data["planners"] = list(PAPER_PLANNERS)
         elif isinstance(planners, str):
             data["planners"] = [p for p in planners.replace(" ", "").split(",") if p]
@@ -198,7 +200,9 @@ class JobSpec(BaseModel):
         allow_policies = bool(info.context and info.context.get("allow_policies"))  # jobs.policy: CLI only
         unknown = [p for p in value if p not in names and not (allow_policies and is_policy(p))]
         if unknown:
-            raise ValueError(f"unknown planner {short_repr(unknown[0])}; choose from {', '.join(names)} (or 'all')")
+            raise ValueError(
+                f"unknown planner {short_repr(unknown[0])}; choose from {', '.join(names)} (or {ALL_PLANNERS!r})"
+            )
         if len(set(value)) != len(value):
             raise ValueError("planners contains a duplicate")
         return value

@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.routing import Match, Mount
 from starlette.types import Scope
 
+from lanechange.jobs.spec import ALL_PLANNERS
 from lanechange.server import (
     docs_routes,
     errors,
@@ -66,6 +67,25 @@ def _set_maximum(node: dict[str, Any], value: int) -> None:
         node["default"] = value
 
 
+def _publish_planners(comps: dict[str, Any]) -> None:
+    """The planner names this build accepts as enums (issue 19, D9): an episode's `planner` (core.bounds.check_planner)
+    and a job's `planners` (jobs.spec: distinct known names, or the list ["all"] alone)."""
+    from lanechange.core.planners import PLANNER_NAMES
+
+    names = list(PLANNER_NAMES)
+    planner = comps.get("EpisodeCreate", {}).get("properties", {}).get("planner")
+    if planner is not None:
+        planner["enum"] = names
+    planners = comps.get("JobCreate", {}).get("properties", {}).get("planners")
+    if planners is None:
+        return
+    listed = next(sub for sub in planners["anyOf"] if sub.get("type") == "array")
+    listed["items"]["enum"] = names
+    listed["uniqueItems"] = True
+    everything = {"type": "array", "items": {"type": "string", "const": ALL_PLANNERS}, "minItems": 1, "maxItems": 1}
+    planners["anyOf"].insert(planners["anyOf"].index(listed) + 1, everything)
+
+
 def _openapi(app: FastAPI, settings: ServerSettings) -> dict[str, Any]:
     """The OpenAPI document as this server runs: its limits as maxima, and the API-key scheme only when it is on."""
     if app.openapi_schema:
@@ -83,12 +103,7 @@ def _openapi(app: FastAPI, settings: ServerSettings) -> dict[str, Any]:
         node = comps.get(model, {}).get("properties", {}).get(prop)
         if node is not None:
             _set_maximum(node, value)
-    # The planner names this build accepts (core.bounds.check_planner), as an enum (issue 19, D9).
-    planner = comps.get("EpisodeCreate", {}).get("properties", {}).get("planner")
-    if planner is not None:
-        from lanechange.core.planners import PLANNER_NAMES
-
-        planner["enum"] = list(PLANNER_NAMES)
+    _publish_planners(comps)
     for param in doc["paths"].get("/api/episodes/{episode_id}/decision", {}).get("get", {}).get("parameters", []):
         if param.get("name") == "max_nodes":
             _set_maximum(param["schema"], settings.max_tree_nodes)

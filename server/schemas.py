@@ -26,6 +26,11 @@ def _integral(value: Any) -> Any:
 WholeNumber = Annotated[int, BeforeValidator(_integral)]
 """A request integer: an int, or a float with an integral value."""
 
+OptionalWholeNumber = Annotated[int | None, BeforeValidator(_integral)]
+"""WholeNumber or null. The validator wraps the union (not `WholeNumber | None`) so that a Field's bounds are published
+as JSON Schema's minimum / maximum; on `WholeNumber | None` pydantic publishes them as its own `ge` / `le` keys, which
+no client reads (issue 19, D9)."""
+
 
 SERVER_CAPPED = ("iterations", "depth")
 """Fields whose upper limit is the service's own (ServerSettings.max_iterations / max_depth, never above core.bounds):
@@ -35,12 +40,26 @@ the route checks it with one message and OpenAPI shows it as the maximum, so a c
 UNVISITED_HELP = "UCB of an unvisited action: inf (SPEC §7) or original (the original code's rule, issue 22 item 6)"
 
 
+def _upper(field: str) -> dict[str, Any]:
+    """The upper bound of EPISODE_BOUNDS[field] as pydantic Field arguments: `le`, or none for SERVER_CAPPED fields.
+
+    OpenAPI numbers are read as doubles (FastAPI's own schema model among the readers), so an integer maximum a double
+    cannot hold is published as something else: the seed's 2⁶³ − 1 would read as 2⁶³, which is refused. Such a bound
+    is given as the exclusive maximum one above it (`lt`, 2⁶³, exact as a double), so the schema and the check agree
+    at the edge (issue 19, D9)."""
+    b = EPISODE_BOUNDS[field]
+    if field in SERVER_CAPPED:
+        return {}
+    if b.integer and float(b.hi) != b.hi and float(b.hi + 1) == b.hi + 1:
+        return {"lt": b.hi + 1}
+    return {"le": b.hi}
+
+
 def bounded(field: str, default: Any, description: str | None = None) -> Any:
     """A pydantic Field with the bounds and meaning of core.bounds.EPISODE_BOUNDS[field] (shown in OpenAPI); for the
     SERVER_CAPPED fields only the lower bound (the upper is the service's)."""
     b = EPISODE_BOUNDS[field]
-    le = None if field in SERVER_CAPPED else b.hi
-    return Field(default, ge=b.lo, le=le, description=description or b.meaning)
+    return Field(default, ge=b.lo, description=description or b.meaning, **_upper(field))
 
 
 class Strict(BaseModel):
@@ -395,10 +414,10 @@ class JobCreate(Strict):
     rhos: list[float] | None = Field(None, min_length=1, description="world correlations ρ_sim")
     plan_rhos: list[float] | None = Field(None, min_length=1, description="planning correlations ρ_plan (null: ρ_sim)")
     expansions: list[float] | None = Field(None, min_length=1, description="world domain expansion factors f")
-    episodes: WholeNumber | None = Field(None, ge=1, le=10**9, description="episodes per cell")
-    seed: WholeNumber | None = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
-    iterations: WholeNumber | None = bounded("iterations", None)
-    depth: WholeNumber | None = bounded("depth", None)
+    episodes: OptionalWholeNumber = Field(None, ge=1, le=10**9, description="episodes per cell")
+    seed: OptionalWholeNumber = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
+    iterations: OptionalWholeNumber = bounded("iterations", None)
+    depth: OptionalWholeNumber = bounded("depth", None)
     unvisited: Literal[UNVISITED_RULES] | None = Field(None, description=f"{UNVISITED_HELP} (default inf)")
     force: bool = Field(False, description="run again even when an identical job has finished (default: return it)")
     allow_other_code: bool = Field(

@@ -1,6 +1,6 @@
 """The server accepts what its OpenAPI schema says (issue 19, D9): integral numbers written as floats are integers,
-empty grid lists are refused by the schema itself, and a wrong method on an API path is 405 with every method of the
-path in Allow."""
+empty grid lists are refused by the schema itself, the seed's bound reads the same as a double (2⁶³ − 1 in, 2⁶³ out),
+planner names are enums, and a wrong method on an API path is 405 with every method of the path in Allow."""
 
 from __future__ import annotations
 
@@ -28,6 +28,18 @@ def test_the_contract_and_the_server_agree(tmp_path):
         names = schemas["EpisodeCreate"]["properties"]["planner"]["enum"]
         assert names == [p["name"] for p in c.get("/api/planners").json()["planners"]]
         assert c.post("/api/episodes", json={"planner": "nosuch"}).status_code == 422
+        listed = job["planners"]["anyOf"]
+        assert listed[0]["items"]["enum"] == names and listed[0]["uniqueItems"] and listed[1]["items"]["const"] == "all"
+        for planners in (["nosuch"], ["qmdp", "qmdp"]):
+            refused = c.post("/api/jobs", json={"planners": planners})
+            assert refused.status_code == 422 and refused.json()["errors"][0]["field"] == "planners", refused.text
+        for seed in (schemas["EpisodeCreate"]["properties"]["seed"], job["seed"]["anyOf"][0]):
+            assert seed["exclusiveMaximum"] == 2**63 and "maximum" not in seed  # 2**63 is exact as a double
+        top = c.post("/api/episodes", json={"planner": "heuristic", "seed": 2**63 - 1, "settings": FAST})
+        assert top.status_code == 201, top.text
+        for path, body in (("/api/episodes", {"planner": "heuristic"}), ("/api/jobs", {"planners": ["qmdp"]})):
+            over = c.post(path, json={**body, "seed": 2**63})
+            assert over.status_code == 422 and over.json()["errors"][0]["field"] == "seed", over.text
         wrong = c.get(f"/api/episodes/{eid}/step")
         assert wrong.status_code == 405 and wrong.headers["allow"] == "POST"
         assert c.put("/api/jobs").headers["allow"] == "GET, POST"
