@@ -1,8 +1,9 @@
 """Issue 10 defect 1: a raw viser client can neither push GUI values past the server's limits nor, with an API key
-set, control the view without presenting the key."""
+set, control the view without presenting the key; issue 19 D11: its malformed frames are dropped in one log line."""
 
 from __future__ import annotations
 
+import logging
 import time
 
 import pytest
@@ -12,6 +13,8 @@ from lanechange.core.episode import EpisodeConfig
 
 viser = pytest.importorskip("viser")
 msgpack = pytest.importorskip("msgspec.msgpack")
+from websockets.exceptions import ConnectionClosed  # noqa: E402
+from websockets.frames import CloseCode  # noqa: E402
 from websockets.sync.client import connect  # noqa: E402
 
 from lanechange.server.views.viser_view import ViserView  # noqa: E402
@@ -107,3 +110,44 @@ def test_with_an_api_key_the_view_is_read_only_until_the_key():
             assert wait_for(lambda: view.episode.steps == 1)
     finally:
         view.stop()
+
+
+MALFORMED = (
+    b"\xc1 not msgpack",
+    msgpack.encode({"type": "NoSuchMessage"}),
+    msgpack.encode({"type": "GuiUpdateMessage"}),  # a known type without its fields
+    msgpack.encode([1, 2]),
+    "a text frame",
+)
+
+
+def close_code(ws) -> int | None:
+    """Read until the server closes the connection; its close code (None: still open after the wait)."""
+    try:
+        while True:
+            ws.recv(timeout=30)
+    except ConnectionClosed as closed:
+        return closed.rcvd.code if closed.rcvd else None
+    except TimeoutError:
+        return None
+
+
+def test_malformed_frames_are_dropped_without_a_traceback(caplog, capfd):
+    view = ViserView("127.0.0.1", free_port(), EpisodeConfig(planner="heuristic", seed=1), api_key=KEY).start()
+    caplog.set_level(logging.INFO)
+    try:
+        view.wait_idle()
+        for frame in MALFORMED:
+            with raw_client(view) as ws:  # unauthenticated: no key presented
+                ws.send(frame)
+                assert close_code(ws) == CloseCode.INVALID_DATA, frame
+        assert wait_for(lambda: not view.server.get_clients())  # viser tore every one down
+        with raw_client(view) as ws:  # and still serves
+            assert wait_for(lambda: len(view.server.get_clients()) == 1)
+            cid = next(iter(view.server.get_clients()))
+            assert wait_for(lambda: "Unlock controls" in client_handles(view, cid))
+    finally:
+        view.stop()
+    dropped = [r for r in caplog.records if "dropped a malformed frame" in r.getMessage()]
+    assert len(dropped) == len(MALFORMED) and all("\n" not in r.getMessage() for r in dropped)
+    assert "Traceback" not in caplog.text and "Traceback" not in capfd.readouterr().err

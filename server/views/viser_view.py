@@ -138,7 +138,10 @@ class ViserView:
         """Check the port, start the viser server and the worker (which creates the first episode)."""
         import viser
 
+        from lanechange.server.views import viser_frames
+
         check_port_free(self.host, self.port)
+        viser_frames.install()  # malformed client frames: one log line, not a traceback (issue 19, D11)
         self.server = viser.ViserServer(host=self.host, port=self.port, label="lanechange", verbose=False)
         if self.server.get_port() != self.port:  # lost a race for the port
             got = self.server.get_port()
