@@ -54,18 +54,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, required=True, metavar="N", help="number of episodes (>= 1)")
     p.add_argument("--seed", type=int, required=True, metavar="S", help="episode k uses seed S + k")
     p.add_argument("--json", action="store_true", help="print one JSON object, no progress bar")
-    _one_line_errors(p)
     p.set_defaults(func=run)
-
-
-def _one_line_errors(p: argparse.ArgumentParser) -> None:
-    """argparse's own errors (missing or malformed options) as one line and exit code 2, like CliError."""
-
-    def error(message: str) -> None:
-        print(f"lanechange {p.prog.split()[-1]}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-    p.error = error  # type: ignore[method-assign]
 
 
 def settings_from(args: argparse.Namespace) -> ModelSettings:

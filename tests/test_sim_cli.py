@@ -97,6 +97,12 @@ def test_simulate_bad_arguments(capsys, change, message):
 def test_simulate_missing_argument_is_one_line(capsys):
     code, _, err = run_cli(capsys, "simulate", "--policy", "heuristic", "--episodes", "2", "--seed", "0")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--rho" in err
+    assert err.startswith("lanechange simulate: error: the following arguments are required: --rho")
+    # The shared parser (cli.errors.OneLineParser, issue 19 D10): -inf is a value, refused by its bound in one line.
+    code, _, err = run_cli(
+        capsys, "simulate", "--policy", "heuristic", "--rho", "0", "--lam", "-inf", "--episodes", "1", "--seed", "0"
+    )
+    assert code == 2 and err.strip().startswith("lanechange simulate: error: --lam ") and "inf" in err, err
 
 
 def test_console_exit_code_through_a_process():
