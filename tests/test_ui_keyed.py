@@ -10,7 +10,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser_helpers import ARGS, ARTIFACTS, CHROMIUM, click_ready, local_only, shot
+from browser_helpers import ARTIFACTS, CHROMIUM, click_ready, local_only, shot
 from server_helpers import LiveServer
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
@@ -25,15 +25,6 @@ def keyed(tmp_path_factory):
     db = tmp_path_factory.mktemp("keyed") / "jobs.sqlite"
     with LiveServer(db, env={"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}) as srv:
         yield srv
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture
