@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from browser_helpers import ARGS, CHROMIUM
+from browser_helpers import ARGS, CHROMIUM, local_only
 
 
 @pytest.fixture(scope="module")
@@ -14,3 +14,17 @@ def browser():
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         yield b
         b.close()
+
+
+@pytest.fixture
+def local_page(browser):
+    """A page whose requests must all go to 127.0.0.1, and which must raise no script error."""
+    ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
+    outside: list[str] = []
+    local_only(ctx, outside)
+    page = ctx.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    yield page
+    ctx.close()
+    assert errors == [] and outside == [], (errors, outside)

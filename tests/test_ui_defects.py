@@ -9,7 +9,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser_helpers import ARGS, CHROMIUM, click_ready, local_only, shot
+from browser_helpers import CHROMIUM, click_ready, shot
 from server_helpers import LiveServer
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
@@ -23,19 +23,9 @@ def server(tmp_path_factory):
 
 
 @pytest.fixture
-def page():
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
-        outside: list[str] = []
-        local_only(ctx, outside)
-        pg = ctx.new_page()
-        errors: list[str] = []
-        pg.on("pageerror", lambda e: errors.append(str(e)))
-        yield pg
-        browser.close()
-        assert errors == [] and outside == [], (errors, outside)
+def page(local_page):
+    """The shared loopback-only page (tests/conftest.py)."""
+    return local_page
 
 
 def test_job_form_names_every_bad_entry_in_one_round(server, page):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser_helpers import ARTIFACTS, CHROMIUM, click_ready, local_only, shot
+from browser_helpers import ARTIFACTS, CHROMIUM, click_ready, shot
 from server_helpers import LiveServer
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
@@ -25,20 +25,6 @@ def keyed(tmp_path_factory):
     db = tmp_path_factory.mktemp("keyed") / "jobs.sqlite"
     with LiveServer(db, env={"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}) as srv:
         yield srv
-
-
-@pytest.fixture
-def local_page(browser):
-    """A page whose requests must all go to 127.0.0.1, and which must raise no script error."""
-    ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
-    outside: list[str] = []
-    local_only(ctx, outside)
-    page = ctx.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    yield page
-    ctx.close()
-    assert errors == [] and outside == [], (errors, outside)
 
 
 def enter_key(page, key: str) -> None:

@@ -114,15 +114,10 @@ def test_job_form_errors_by_field(server, page):
     assert "greater than or equal to 1" in page.text_content("[data-error-for=episodes]")
 
 
-def test_sweep_to_episode_to_time_travel(server, browser):
+def test_sweep_to_episode_to_time_travel(server, local_page):
     """The researcher's loop: a tiny job, its unsafe episodes, one opened in the inspector with the job's exact
     configuration (same steps and terminal), scrubbed back and forth, a tree node picked, and found after a reload."""
-    ctx = browser.new_context(viewport={"width": 1440, "height": 1000})
-    outside: list[str] = []
-    local_only(ctx, outside)
-    page = ctx.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
+    page = local_page
     page.goto(server.url + "/#/jobs")
     page.select_option("select[name=study]", "custom")
     # λ = 0: the omniscient planner drives unsafe episodes often (SPEC §8), so the unsafe filter has rows.
@@ -191,8 +186,6 @@ def test_sweep_to_episode_to_time_travel(server, browser):
     assert page.evaluate("location.hash") == episode_hash
     page.wait_for_function(f"document.querySelector('#metrics').dataset.steps === '{steps}'", timeout=60_000)
     assert page.locator(f"#live-episodes li[data-episode='{episode_hash.split('/')[2]}']").count() == 1
-    ctx.close()
-    assert errors == [] and outside == [], (errors, outside)
 
 
 def test_docs_render_offline(server, browser):
