@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.cli.main import CliError
     from lanechange.server.app import create_app
     from lanechange.server.http_protocol import uvicorn_options
+    from lanechange.server.offloop import favour_the_loop
     from lanechange.server.ports import port_free
     from lanechange.server.settings import ServerSettings
 
@@ -81,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     app = create_app(settings)
+    favour_the_loop()  # a 1 ms GIL switch interval and a frozen start-up heap: /health stays fast during builds
     # Timeouts and caps (server.http_protocol): request-head deadline, keep-alive idle, connection cap, sizes.
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, **uvicorn_options(settings))
     return 0

@@ -19,7 +19,7 @@ from lanechange.core.episode import Episode, EpisodeConfig
 from lanechange.server import convert
 from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, echo
 from lanechange.server.history import EpisodeHistory
-from lanechange.server.offloop import json_off_loop
+from lanechange.server.offloop import RawJSON, json_off_loop, json_text
 from lanechange.server.registry import EpisodeRegistry, LiveEpisode
 from lanechange.server.schemas import (
     DEPTH_MAX,
@@ -54,6 +54,18 @@ def _settings(request: Request | WebSocket) -> ServerSettings:
 
 def _registry(request: Request | WebSocket) -> EpisodeRegistry:
     return request.app.state.episodes
+
+
+def planning_slot(request: Request | WebSocket) -> asyncio.Semaphore:
+    """The app's planning slots, taken for each planned step (the step route and the stream): at most
+    ``max_planning`` steps plan at once, the CPU count by default; the others wait their turn on the loop.  Twenty
+    threads planning on two cores left the event loop a sliver of CPU (issue 19, item 2: /health p99 139 ms)."""
+    state = request.app.state
+    slots = getattr(state, "planning_slots", None)
+    if slots is None:
+        slots = asyncio.Semaphore(_settings(request).planning_threads())
+        state.planning_slots = slots
+    return slots
 
 
 CONFIG_FIELD_PATHS = {"iterations": "settings.iterations", "depth": "settings.depth"}
@@ -222,7 +234,8 @@ async def step_episode(episode_id: str, request: Request, body: Annotated[StepRe
             for _ in range(n):
                 if ep.done or await request.is_disconnected():
                     break
-                steps += await run_in_threadpool(_play, live, 1)
+                async with planning_slot(request):
+                    steps += await run_in_threadpool(_play, live, 1)
         except StepFailed as exc:
             raise ApiError(409, f"episode {live.id!r}: {exc}") from None
         finally:
@@ -273,19 +286,20 @@ async def get_decision(
     return await json_off_loop(request, live.id, build)
 
 
-def _tree_within(tree: Any, max_nodes: int, max_depth: int | None, max_bytes: int) -> dict[str, Any] | None:
+def _tree_within(tree: Any, max_nodes: int, max_depth: int | None, max_bytes: int) -> RawJSON | None:
     """TreeOut cut to max_nodes / max_depth and, when its JSON is larger than max_bytes, to fewer nodes (in
-    proportion, then halving) until it fits; `cut_to_bytes` says so (issue 10 defect 5: nodes differ in size)."""
+    proportion, then halving) until it fits; `cut_to_bytes` says so (issue 10 defect 5: nodes differ in size).  Its
+    JSON text, encoded once, in pieces (server.offloop.json_text); the tree is ASCII, so characters are bytes."""
     out = convert.tree_out(tree, max_nodes, max_depth)
     if out is None:
         return None
-    size = len(json.dumps(out))
-    while size > max_bytes and out["n_nodes"] > 1:
-        n = max(1, min(out["n_nodes"] // 2, int(out["n_nodes"] * max_bytes / size)))
+    text = json_text(out)
+    while len(text) > max_bytes and out["n_nodes"] > 1:
+        n = max(1, min(out["n_nodes"] // 2, int(out["n_nodes"] * max_bytes / len(text))))
         out = convert.tree_out(tree, n, max_depth)
-        size = len(json.dumps(out))
         out["cut_to_bytes"] = max_bytes
-    return out
+        text = json_text(out)
+    return text
 
 
 @router.get("/{episode_id}/belief", response_model=BeliefOut, operation_id="getBelief")
@@ -453,7 +467,8 @@ async def stream_episode(ws: WebSocket, episode_id: str) -> None:
                     break
                 try:
                     _ensure_steppable(live)
-                    msg = await run_in_threadpool(_play_one, live)
+                    async with planning_slot(ws):
+                        msg = await run_in_threadpool(_play_one, live)
                     await run_in_threadpool(reg.account, live)
                 except (StepFailed, ApiError) as exc:
                     await _close(ws, 4409, 409, str(exc))

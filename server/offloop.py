@@ -9,8 +9,10 @@ request keeps its slot until its thread ends, so abandoned builds cannot pile up
 from __future__ import annotations
 
 import asyncio
+import gc
 import gzip
 import json
+import sys
 import threading
 from collections import Counter
 from collections.abc import Callable
@@ -27,6 +29,25 @@ ENCODE_CHUNK = 4096
 """Scalars per json.dumps call: the C encoder holds the GIL for a whole call, so a multi-megabyte tree is encoded in
 pieces this size and the event loop's thread gets the GIL between them (a piece takes about a millisecond)."""
 _DUMPS = {"ensure_ascii": False, "allow_nan": False, "separators": (",", ":")}
+
+
+SWITCH_INTERVAL_S = 0.001
+"""The serving process's GIL switch interval (Python's default is 5 ms): a request takes the GIL several times, and
+each time waits up to one interval behind a build thread; at 5 ms a /health answer took 60 ms during a tree build."""
+
+
+def favour_the_loop() -> None:
+    """Settings of the serving process (``lanechange serve``) that keep the event loop answering while worker threads
+    build large responses (issue 19, item 2): the short switch interval, and the objects made so far frozen."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    freeze_long_lived()
+
+
+def freeze_long_lived() -> None:
+    """Move every object alive now (modules, kernels, settings) out of the garbage collector's scans: building a big
+    tree makes enough lists to trigger full collections, and each scanned the whole heap for 90 ms with the GIL held.
+    Called at start and again when the warm-up has loaded the kernels (server.warmup)."""
+    gc.freeze()
 
 
 class BuildSlots:
@@ -62,15 +83,34 @@ class BuildSlots:
             return self._running.total()
 
 
+class RawJSON(str):
+    """JSON text already encoded (json_text), written into a response as it is: a part that had to be encoded to be
+    sized (a decision's tree, cut to the byte cap) is not encoded twice."""
+
+
+def _scalars(value: Any) -> int:
+    """About how many scalars a nested list holds, from its first elements (a dict counts as too many to guess)."""
+    n = 1
+    while isinstance(value, list | tuple) and value:
+        n *= len(value)
+        value = value[0]
+    return ENCODE_CHUNK + 1 if isinstance(value, dict) else n
+
+
 def _pieces(value: Any, out: list[str]) -> None:
     """Append the JSON of `value` to `out` in pieces of at most about ENCODE_CHUNK scalars each."""
-    if isinstance(value, dict):
+    if isinstance(value, RawJSON):
+        out.append(value)
+    elif isinstance(value, dict):
         out.append("{")
         for i, (k, v) in enumerate(value.items()):
             out.append(("," if i else "") + json.dumps(str(k), **_DUMPS) + ":")
             _pieces(v, out)
         out.append("}")
     elif isinstance(value, list | tuple) and value and isinstance(value[0], dict | list | tuple):
+        if _scalars(value) <= ENCODE_CHUNK:  # e.g. one rollout's rows: one call
+            out.append(json.dumps(value, **_DUMPS))
+            return
         out.append("[")
         for i, v in enumerate(value):
             if i:
@@ -84,6 +124,15 @@ def _pieces(value: Any, out: list[str]) -> None:
         out.append("[" + ",".join(parts) + "]")
     else:
         out.append(json.dumps(value, **_DUMPS))
+
+
+def json_text(value: Any) -> RawJSON:
+    """``json.dumps(value)`` in the compact form encode_json writes, encoded in pieces (ENCODE_CHUNK), so a
+    multi-megabyte tree never holds the GIL in one long call (issue 19, item 2: sizing one in a single call took
+    260 ms while /health waited)."""
+    out: list[str] = []
+    _pieces(value, out)
+    return RawJSON("".join(out))
 
 
 def encode_json(content: Any, gzipped: bool) -> tuple[bytes, dict[str, str]]:

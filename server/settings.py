@@ -52,6 +52,7 @@ class ServerSettings:
     max_builds_per_episode: int = 1  # of those, for one episode
     max_build_seconds: float = 10.0  # a build taking longer answers 503 (its thread still holds its slot)
     max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
+    max_planning: int = 0  # episode steps planning at once (the others wait); 0: the CPU count
     recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)
     recording_cache_dir: str = ""  # empty: "recordings" next to the job store
     retry_after_s: int = 5  # Retry-After of a 503 for a busy resource
@@ -59,6 +60,10 @@ class ServerSettings:
     stream_interval: float = 0.2  # default seconds between auto-played steps on the episode stream
     events_interval: float = 0.5  # seconds between job progress polls on the events stream
     status_cache_s: float = 0.25  # GET /api/jobs/{id} answers from a cache at most this old
+
+    def planning_threads(self) -> int:
+        """How many episode steps may plan at once (max_planning; 0: the CPU count)."""
+        return self.max_planning if self.max_planning > 0 else os.cpu_count() or 1
 
     def recordings_dir(self) -> Path:
         """Where built recordings are cached."""

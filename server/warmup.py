@@ -26,6 +26,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from lanechange.server.offloop import freeze_long_lived
+
 log = logging.getLogger("lanechange.server")
 
 WARM_ITERATIONS = 4  # a search this small still reaches every kernel
@@ -146,6 +148,7 @@ class WarmUp:
                 group.seconds, group.state = time.perf_counter() - g0, "done"
             self.seconds = time.perf_counter() - t0
             log.info("planners warmed up in %.1f s", self.seconds)
+            freeze_long_lived()  # the loaded kernels stay out of later full collections (server.offloop)
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
             log.exception("warming up the planners failed; kernels compile on first use")

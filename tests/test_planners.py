@@ -13,7 +13,7 @@ from lanechange.core.filters.belief import AGGRESSIVENESS, JOINT
 from lanechange.core.model import FreewayModel, LaneChangeModel
 from lanechange.core.planners import PLANNER_NAMES, PlannerSettings, make_planner
 from lanechange.core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
-from lanechange.core.planners.tree import KIND_ACTION, KIND_STATE, tree_to_json
+from lanechange.core.planners.tree import CLEAN_CHUNK, KIND_ACTION, KIND_STATE, tree_to_json
 from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
@@ -141,6 +141,26 @@ def test_tree_record_consistent_and_widening_bounded(name: str) -> None:
     j = tree_to_json(t, max_nodes=50)
     assert j["n_nodes"] == 50 and len(j["parent"]) == 50
     assert t["rollout_x"].shape[0] == len(t["rollout_node"]) > 0
+
+
+def test_tree_json_of_large_arrays_is_exact_when_converted_in_pieces() -> None:
+    """tree_to_json converts rollouts CLEAN_CHUNK scalars at a time (issue 19, item 2); the lists are the same as one
+    conversion's, with every NaN / inf as None, across chunk edges and for a ragged last chunk."""
+    rng = np.random.default_rng(0)
+    rollouts = rng.normal(size=(3 * CLEAN_CHUNK // 41 + 7, 41))
+    rollouts.flat[::13] = np.nan
+    rollouts.flat[5::17] = -np.inf
+    tree = {
+        "kind": np.zeros(2, np.int8),
+        "depth": np.zeros(2, np.int16),
+        "value": np.array([1.5, np.nan]),
+        "rollout_node": np.arange(len(rollouts), dtype=np.int32) % 2,
+        "rollout_x": rollouts,
+    }
+    out = tree_to_json(tree)
+    assert out["value"] == [1.5, None]
+    assert out["rollout_node"] == [i % 2 for i in range(len(rollouts))]
+    assert out["rollout_x"] == [[float(v) if np.isfinite(v) else None for v in row] for row in rollouts]
 
 
 def test_unvisited_actions_tried_before_any_repeat() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from lanechange.cli.main import main
@@ -13,6 +15,7 @@ def test_defaults_are_safe():
     assert s.host == "127.0.0.1" and s.port == 8000 and s.viser_port == 8080
     assert s.api_key is None and s.cors_origins == ()
     assert s.db_path.endswith("jobs.sqlite")
+    assert s.planning_threads() == (os.cpu_count() or 1)  # steps planning at once: one per core
 
 
 def test_environment_then_overrides():
@@ -25,12 +28,14 @@ def test_environment_then_overrides():
         "LANECHANGE_STREAM_INTERVAL": "0.05",
         "LANECHANGE_START_VIEWS": "0",
         "LANECHANGE_WORKERS": "3",
+        "LANECHANGE_MAX_PLANNING": "5",
     }
     s = ServerSettings.from_env(env, port=9100, workers=None)
     assert s.api_key == "123" and s.cors_origins == ("http://a.example", "http://b.example")
     assert s.port == 9100 and s.workers == 3  # a None override keeps the environment's value
     assert s.db_path == "/tmp/x.sqlite" and s.max_iterations == 77 and s.stream_interval == 0.05
     assert s.start_views is False
+    assert s.planning_threads() == 5
 
 
 @pytest.mark.parametrize(

@@ -30,6 +30,9 @@ from typing import Any
 
 import numpy as np
 
+CLEAN_CHUNK = 16384
+"""Scalars per numpy-to-list conversion in tree_to_json (about a millisecond each)."""
+
 KIND_STATE = 0
 KIND_ACTION = 1
 
@@ -59,7 +62,16 @@ def tree_to_json(tree: dict[str, np.ndarray], max_nodes: int | None = None, max_
 
 
 def _clean(a: np.ndarray) -> list:
-    """Lists with NaN / inf replaced by None (valid JSON)."""
+    """Lists with NaN / inf replaced by None (valid JSON), converted CLEAN_CHUNK scalars at a time: one call on a
+    decision's rollouts (450 000 floats) held the GIL for up to 140 ms, while the service's event loop waited."""
+    if a.ndim == 0 or a.size <= CLEAN_CHUNK:
+        return _clean_block(a)
+    rows = max(1, CLEAN_CHUNK // max(1, a.size // len(a)))
+    return [row for i in range(0, len(a), rows) for row in _clean_block(a[i : i + rows])]
+
+
+def _clean_block(a: np.ndarray) -> list:
+    """_clean of one block, in one numpy call."""
     if a.dtype.kind == "f":
         obj = a.astype(object)
         obj[~np.isfinite(a)] = None

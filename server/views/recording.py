@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import hashlib
+import importlib.metadata
 import json
 import logging
 import os
@@ -63,6 +65,7 @@ ENTITY_PATHS = (
 )
 LABEL_COLOR = (20, 22, 26)  # car labels: dark text on rerun's light label plate
 LABEL_POINT_RADIUS = 0.05  # the labels' anchor points, drawn about as small as rerun allows
+RERUN_DIST = "rerun-sdk"  # the distribution whose version keys the recording cache
 TARGET_LABEL_INSET = 70.0  # metres from the road's start to the "target lane" label (in view at the default zoom)
 SCALARS = {
     "speed": ("ego speed (m/s)", (40, 200, 80)),
@@ -383,6 +386,16 @@ class CacheWriteError(Exception):
         self.full = exc.errno in DISK_FULL_ERRNOS
 
 
+@functools.cache
+def rerun_version() -> str:
+    """The installed rerun-sdk's version, read from its metadata: importing rerun itself takes most of a second, and
+    a recording's cache key is computed on the event loop for every request (issue 19, item 2: /health waited)."""
+    try:
+        return importlib.metadata.version(RERUN_DIST)
+    except importlib.metadata.PackageNotFoundError:
+        return ""
+
+
 class RecordingCache:
     """Recordings on disk, one file per key, at most `max_bytes` in all (least recently used files go first).
 
@@ -404,10 +417,8 @@ class RecordingCache:
     def key(config: Any, steps: int, plan_ms: Sequence[float] | None = None) -> str:
         """A file-safe key of one recording: the episode's config, its step count, the planning times it shows (two
         runs of one seeded config differ only in those) and the rerun version."""
-        import rerun as rr
-
         times = None if plan_ms is None else [float(t) for t in plan_ms]
-        raw = json.dumps([asdict(config), steps, times, getattr(rr, "__version__", "")], sort_keys=True, default=str)
+        raw = json.dumps([asdict(config), steps, times, rerun_version()], sort_keys=True, default=str)
         return hashlib.sha256(raw.encode()).hexdigest()[:32]
 
     def path(self, key: str) -> Path:
