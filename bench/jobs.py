@@ -1,7 +1,11 @@
-"""`lanechange bench jobs`: runner throughput with 1 and 2 workers, store overhead, memory over a long sweep.
+"""`lanechange bench jobs`: runner throughput with 1 and 2 workers, store overhead, memory over a long sweep, and
+what a sweep costs per episode for each paper planner.
 
-Episodes are heuristic-planner episodes (about 1.5 ms each), the hardest case for the runner: per-episode costs in
-the parent (pickling, SQLite) weigh most when episodes are shortest. Prints one JSON object.
+Throughput episodes are heuristic-planner episodes (about 1.5 ms each), the hardest case for the runner: per-episode
+costs in the parent (pickling, SQLite) weigh most when episodes are shortest.  The planner cost (issue 20, item 3)
+runs each of the six paper planners at the SPEC budget (1000 iterations, depth 40) in Scenario 2's cell at λ = 1,
+ρ = 1 on one worker, and reports core-seconds per episode: the worker's CPU time in the episodes plus the parent's
+(store, scheduling), so it is what a sweep pays however many cores run it.  Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -18,6 +22,11 @@ from typing import Any
 
 TARGET_SPEEDUP = 1.8
 TARGET_STORE_OVERHEAD = 0.02
+TARGET_CORE_S_PER_EPISODE = 0.45  # issue 20, item 3: the six planners' mean
+DEFAULT_PLANNER_EPISODES = 20  # per planner: about a core-minute in all
+PAPER_STUDY_EPISODES = 1_020_000  # the paper's four studies at 5000 episodes per cell (SPEC §8)
+COST_LAM = 1.0  # the planner-cost cell: Scenario 2 (ρ = 1) at λ = 1
+COST_RHO = 1.0
 
 
 def _rss_mb(pid: int | str = "self") -> float:
@@ -86,6 +95,47 @@ def _scaling(episodes: int, repeats: int, tmp: Path) -> list[dict[str, Any]]:
             ex.close()
 
 
+def planner_cost(episodes: int, seed: int = 50_001) -> dict[str, Any]:
+    """Core-seconds per episode of each paper planner at the SPEC budget (module docstring), one worker."""
+    from lanechange.jobs.executors import LocalExecutor
+    from lanechange.jobs.runner import JobRunner
+    from lanechange.jobs.spec import PAPER_PLANNERS, parse_spec
+    from lanechange.jobs.store import Store
+
+    def spec(planner: str, n: int, base: int) -> Any:
+        return parse_spec({"planners": [planner], "lams": [COST_LAM], "rhos": [COST_RHO], "episodes": n, "seed": base})
+
+    per: dict[str, dict[str, float]] = {}
+    with tempfile.TemporaryDirectory(prefix="lanechange-bench-cost-") as d, LocalExecutor(1) as ex:
+        store = Store(Path(d) / "cost.sqlite")
+        runner = JobRunner(store, ex)
+        for planner in PAPER_PLANNERS:
+            runner.run_job(store.create_job(spec(planner, 1, 0)))  # the worker loads this planner's kernels
+            runner.episode_cpu_seconds = runner.episode_seconds = 0.0
+            cpu0, t0 = _own_cpu(), time.perf_counter()
+            job = runner.run_job(store.create_job(spec(planner, episodes, seed)))
+            wall, parent = time.perf_counter() - t0, _own_cpu() - cpu0
+            n = max(job["episodes_done"], 1)
+            steps = [r["steps"] for r in store.episodes(job["id"])]
+            per[planner] = {
+                "episodes": job["episodes_done"],
+                "core_s_per_episode": (runner.episode_cpu_seconds + parent) / n,
+                "worker_cpu_s_per_episode": runner.episode_cpu_seconds / n,
+                "parent_cpu_s_per_episode": parent / n,
+                "wall_s_per_episode": wall / n,
+                "mean_steps": sum(steps) / n,
+            }
+    mean = sum(p["core_s_per_episode"] for p in per.values()) / len(per)
+    return {
+        "cell": {"lam": COST_LAM, "rho": COST_RHO, "iterations": 1000, "depth": 40, "seed": seed},
+        "planners": per,
+        "core_s_per_episode_mean": mean,
+        "target_core_s_per_episode": TARGET_CORE_S_PER_EPISODE,
+        "paper_study_episodes": PAPER_STUDY_EPISODES,
+        "paper_study_core_hours": mean * PAPER_STUDY_EPISODES / 3600.0,
+    }
+
+
 def _own_cpu() -> float:
     ru = resource.getrusage(resource.RUSAGE_SELF)
     return ru.ru_utime + ru.ru_stime
@@ -133,14 +183,20 @@ def _memory(episodes: int, workers: int, tmp: Path) -> dict[str, Any]:
     }
 
 
-def measure(episodes: int = 4000, sweep_episodes: int = 10_000, repeats: int = 3) -> dict[str, Any]:
-    """Run every measurement and return the JSON-ready result."""
+def measure(
+    episodes: int = 4000,
+    sweep_episodes: int = 10_000,
+    repeats: int = 3,
+    planner_episodes: int = DEFAULT_PLANNER_EPISODES,
+) -> dict[str, Any]:
+    """Run every measurement and return the JSON-ready result (planner_episodes 0: no planner cost)."""
     with tempfile.TemporaryDirectory(prefix="lanechange-bench-jobs-") as d:
         tmp = Path(d)
         load = os.getloadavg()
         pairs = _scaling(episodes, repeats, tmp)
         micro = _store_micro(tmp)
         mem = _memory(sweep_episodes, 2, tmp)
+    cost = planner_cost(planner_episodes) if planner_episodes > 0 else None
     speedups = sorted(p["speedup"] for p in pairs)
     # On a shared machine other processes take CPU from the workers; the pair whose workers got the most of their
     # cores (highest worker CPU utilisation, both runs) is the least disturbed measurement of the runner itself.
@@ -164,6 +220,7 @@ def measure(episodes: int = 4000, sweep_episodes: int = 10_000, repeats: int = 3
         "store_overhead_fraction_micro": micro / (episode_s / max(sum(r["episodes"] for r in one), 1)),
         "target_store_overhead": TARGET_STORE_OVERHEAD,
         "memory": mem,
+        "planner_cost": cost,
     }
 
 
@@ -171,7 +228,9 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of `lanechange bench jobs` (args.json: JSON only; optional episodes, sweep_episodes, repeats)."""
     episodes = int(getattr(args, "episodes", None) or 4000)
     sweep_episodes = int(getattr(args, "sweep_episodes", None) or 10_000)
-    res = measure(episodes, sweep_episodes, int(getattr(args, "repeats", None) or 3))
+    planner_episodes = getattr(args, "planner_episodes", None)
+    planner_episodes = DEFAULT_PLANNER_EPISODES if planner_episodes is None else int(planner_episodes)
+    res = measure(episodes, sweep_episodes, int(getattr(args, "repeats", None) or 3), planner_episodes)
     if getattr(args, "json", False):
         print(json.dumps(res))
         return 0
@@ -184,6 +243,14 @@ def run(args: argparse.Namespace) -> int:
         + ("" if ok else "  [below target]"),
         file=sys.stderr,
     )
+    cost = res["planner_cost"]
+    if cost is not None:
+        each = ", ".join(f"{k} {v['core_s_per_episode']:.2f}" for k, v in cost["planners"].items())
+        print(
+            f"core-seconds per episode: {each}; mean {cost['core_s_per_episode_mean']:.2f} (target "
+            f"{TARGET_CORE_S_PER_EPISODE}); the paper's study: {cost['paper_study_core_hours']:.0f} core-hours",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -193,6 +260,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=4000, help="episodes per throughput run")
     p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=10_000, help="episodes, memory run")
     p.add_argument("--repeats", type=int, default=3, help="alternating 1-/2-worker run pairs")
+    p.add_argument(
+        "--planner-episodes",
+        dest="planner_episodes",
+        type=int,
+        default=DEFAULT_PLANNER_EPISODES,
+        help="episodes per planner, cost (0: none)",
+    )
 
 
 if __name__ == "__main__":

@@ -29,6 +29,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--groups", default=None, help="compile: comma-separated warm-up groups to time (default: all, e.g. simulator)"
     )
     p.add_argument("--sweep-episodes", dest="sweep_episodes", type=int, default=None, help="jobs: memory-run episodes")
+    p.add_argument(
+        "--planner-episodes",
+        dest="planner_episodes",
+        type=int,
+        default=None,
+        help="jobs: episodes per paper planner for the core-seconds per episode (default 20; 0: skip)",
+    )
 
     def error(message: str) -> None:
         print(f"lanechange bench: error: {message}", file=sys.stderr)
