@@ -1,8 +1,10 @@
-"""`lanechange bench sim|plan|jobs|compile`: the project's benchmarks (simulator: issue 2 item 8; planners; job
-runner; numba compilation: issue 20 item 1).
+"""`lanechange bench sim|phases|plan|jobs|compile`: the project's benchmarks (simulator: issue 2 item 8; the rollout
+step by phase: issue 20 item 2; planners; job runner and cost per episode: issue 20 item 3; numba compilation: issue
+20 item 1).
 
-`sim` measures the simulator (bench/sim.py); `plan`, `jobs` and `compile` run bench/plan.py, bench/jobs.py and
-bench/compile.py when those modules are installed.  With --json each prints one JSON object.
+`sim` measures the simulator (bench/sim.py); `phases`, `plan`, `jobs` and `compile` run bench/phases.py,
+bench/plan.py, bench/jobs.py and bench/compile.py when those modules are installed.  With --json each prints one
+JSON object.
 """
 
 from __future__ import annotations
@@ -13,16 +15,16 @@ import sys
 
 from lanechange.cli.main import CliError
 
-WHICH = ("sim", "plan", "jobs", "compile")
+WHICH = ("sim", "phases", "plan", "jobs", "compile")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register `bench` (issue 2 item 8)."""
-    p = sub.add_parser("bench", help="run a benchmark: sim, plan, jobs or compile", description=__doc__)
-    p.add_argument("which", metavar="{sim,plan,jobs,compile}", help="which benchmark")
+    p = sub.add_parser("bench", help="run a benchmark: sim, phases, plan, jobs or compile", description=__doc__)
+    p.add_argument("which", metavar="{sim,phases,plan,jobs,compile}", help="which benchmark")
     p.add_argument("--json", action="store_true", help="print only the JSON object")
     p.add_argument("--peer", metavar="PYTHON", help="sim: also run bench/peer_highway_env.py with PYTHON")
-    p.add_argument("--quick", action="store_true", help="sim: short measurement (a smoke test, noisy numbers)")
+    p.add_argument("--quick", action="store_true", help="sim, phases: short measurement (a smoke test, noisy numbers)")
     p.add_argument("--seeds", type=int, default=None, help="plan: initial scenes to time over")
     p.add_argument("--episodes", type=int, default=None, help="jobs: episodes per throughput run")
     p.add_argument(
