@@ -74,16 +74,17 @@ def physics_without(*blocks: str) -> Callable:
 
 
 @njit(**KERNEL_OPTIONS)
+def step_scratch(C: int):  # noqa: ANN201
+    """A step's output state and meta, info, work rows and theta scratch, for C car slots."""
+    return np.empty((P.NF, C)), np.empty(P.N_META), np.empty(P.N_INFO), np.empty((3, C)), np.empty(P.N_THETA)
+
+
+@njit(**KERNEL_OPTIONS)
 def record(pool, metas, pv, rng, depth, S, M, R, A, TAB, NT, S2, M2, HARD, DIR):  # noqa: ANN001, ANN201
     """Run the heuristic rollouts, keeping each step's inputs (S, M, R, A = acc, lat), tables and physics output."""
     C = pool.shape[2]
-    a = np.empty((P.NF, C))
-    b = np.empty((P.NF, C))
-    ma = np.empty(P.N_META)
-    mb = np.empty(P.N_META)
-    info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(P.N_THETA)
+    b, mb, info, work, th = step_scratch(C)
+    a, ma = np.empty_like(b), np.empty_like(mb)
     n_lanes = int(pv[P.P_N_LANES])
     k = 0
     for q in range(pool.shape[0]):
@@ -176,12 +177,7 @@ def time_finish(S, S2, M2, HARD, DIR, pv):  # noqa: ANN001, ANN201
 
 @njit(**KERNEL_OPTIONS)
 def time_step(S, M, R, A, pv):  # noqa: ANN001, ANN201
-    C = S.shape[2]
-    b = np.empty((P.NF, C))
-    mb = np.empty(P.N_META)
-    info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(P.N_THETA)
+    b, mb, info, work, th = step_scratch(S.shape[2])
     total = 0.0
     for k in range(S.shape[0]):
         step_core(S[k], M[k], A[k, 0], int(A[k, 1]), False, R[k], pv, b, mb, info, work, th)
@@ -193,14 +189,9 @@ def time_step(S, M, R, A, pv):  # noqa: ANN001, ANN201
 def time_rollout(S, M, pv, rng, depth):  # noqa: ANN001, ANN201
     """The rollout loop of bench sim from the recorded start states (every depth-th one)."""
     C = S.shape[2]
-    a = np.empty((P.NF, C))
-    b = np.empty((P.NF, C))
-    ma = np.empty(P.N_META)
-    mb = np.empty(P.N_META)
+    b, mb, info, work, th = step_scratch(C)
+    a, ma = np.empty_like(b), np.empty_like(mb)
     rnd = np.empty(P.n_rand(C))
-    info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
-    th = np.empty(P.N_THETA)
     total = 0.0
     for q in range(0, S.shape[0], depth):
         a[:, :] = S[q]
