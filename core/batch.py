@@ -28,7 +28,7 @@ from lanechange.core.entry import try_entry
 from lanechange.core.jit import kernel, parallel_kernel
 from lanechange.core.lanes import build_tables, table_shape
 from lanechange.core.observation import likelihood
-from lanechange.core.step import finish_step, step_core, step_physics
+from lanechange.core.step import call_step_core, finish_step, step_physics
 
 
 class SharedBatch(NamedTuple):
@@ -329,7 +329,7 @@ def _independent_range(
             mk[j] = metas[k, j]
         for j in range(rk.shape[0]):
             rk[j] = rnd[k, j]
-        step_core(sk, mk, ego_acc[k], ego_lat[k], False, rk, pv, o, om, oi, work, th)
+        call_step_core(sk, mk, ego_acc[k], ego_lat[k], False, rk, pv, o, om, oi, work, th)
         for f in range(P.NF):
             for i in range(C):
                 out[k, f, i] = o[f, i]

@@ -25,14 +25,19 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+from llvmlite import binding as llvm
+from llvmlite import ir
 from numba import njit, types
+from numba.core import cgutils
 from numba.core.caching import (
     CompileResultCacheImpl,
     FunctionCache,
     _CacheLocator,
     _SourceFileBackedLocatorMixin,
 )
+from numba.core.ccallback import CFunc
 from numba.core.dispatcher import Dispatcher
+from numba.extending import intrinsic
 from platformdirs import user_cache_dir
 
 log = logging.getLogger(__name__)
@@ -120,8 +125,10 @@ def prune_stale(current: Path, keep_s: float = 86400.0) -> None:
 # function of its seed alone (SPEC §8, common random numbers).
 FASTMATH = False
 
-KERNEL_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=FASTMATH)
-"""numba options of every kernel, and of the model overloads compiled into them (lanechange.core.planners.models)."""
+KERNEL_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=FASTMATH, no_cfunc_wrapper=True)
+"""numba options of every kernel, and of the model overloads compiled into them (lanechange.core.planners.models).
+No C-callable wrapper: it serves only first-class function arguments, which no kernel takes, and it was a tenth of
+the code every cold start optimised (issue 20 item 1)."""
 
 
 def is_test_only(sig: tuple) -> bool:
@@ -152,6 +159,23 @@ class _ProjectCacheImpl(CompileResultCacheImpl):
     """numba's serialisation of a compiled kernel, located by _ProjectLocator only."""
 
     _locator_classes = [_ProjectLocator]
+
+    def rebuild(self, target_context: object, payload: tuple) -> object:
+        """The cached kernel, after registering each separate kernel its machine code calls by symbol."""
+        code = b"".join(_bytes_in(payload[0]))  # the library's object code
+        for sep in SEPARATE:
+            if sep.symbol.encode() in code:
+                sep.register()
+        return super().rebuild(target_context, payload)
+
+
+def _bytes_in(data: object) -> list[bytes]:
+    """Every bytes object in a nested tuple / list (numba's serialised library)."""
+    if isinstance(data, bytes):
+        return [data]
+    if isinstance(data, (tuple, list)):
+        return [b for item in data for b in _bytes_in(item)]
+    return []
 
 
 class _ProductionCache(FunctionCache):
@@ -206,3 +230,108 @@ def parallel_kernel(fn: Callable) -> Dispatcher:
     """kernel with numba's parallel=True: fn's prange loops run on numba's threads.  Each has a serial twin compiled
     with `kernel` over the same range body, so a result never depends on the thread count."""
     return _cached(njit(parallel=True, **KERNEL_OPTIONS)(fn))
+
+
+class _SeparateCache(FunctionCache):
+    """numba's on-disk cache of a separate kernel's C function, in the project's folder."""
+
+    _impl_class = _ProjectCacheImpl
+
+
+C_OPTIONS = dict(nopython=True, error_model=KERNEL_OPTIONS["error_model"], fastmath=FASTMATH)
+"""numba options of a separate kernel's C function: those of every kernel (a C function holds no GIL anyway)."""
+C_STATUS = types.int64
+"""The return type of a separate kernel's C function (always 0: the kernels raise nothing)."""
+
+
+def c_parameters(arg_types: tuple) -> list[types.Type]:
+    """The C parameters that stand for kernel arguments of these numba types: an array is its data pointer and
+    then its dimensions, an integer or a boolean an int64, a float a float64."""
+    out: list[types.Type] = []
+    for t in arg_types:
+        if isinstance(t, types.Array):
+            out.append(types.CPointer(t.dtype))
+            out.extend([types.intp] * t.ndim)
+        elif isinstance(t, types.Float):
+            out.append(types.float64)
+        else:
+            out.append(types.int64)
+    return out
+
+
+_UNREGISTERED, _REGISTERING, _REGISTERED = range(3)
+SEPARATE: list[SeparateKernel] = []
+"""Every separate kernel, in definition order."""
+
+
+class SeparateKernel:
+    """A kernel compiled once, alone, as the C function `symbol`; other kernels call it by that name (`call`)
+    instead of linking a copy of its code into theirs (issue 20 item 1).
+
+    numba links every callee's code into each caller and optimises and generates machine code for the whole again,
+    so a kernel called from a dozen others (the world step) was compiled a dozen times over.  A call by symbol costs
+    an ordinary function call.  `c_body` takes `c_parameters(arg_types)` (core.step's wrapper rebuilds the arrays
+    with numba.carray) and returns 0.  The C function is compiled on first use (typing a caller, or loading a cached
+    one), never at import, and registered with LLVM's symbol table, where the callers' cached machine code finds it.
+    """
+
+    def __init__(self, symbol: str, arg_types: tuple, c_body: Callable) -> None:
+        self.symbol = symbol
+        self.arg_types = tuple(arg_types)
+        c_args = c_parameters(self.arg_types)
+        self._cfunc = CFunc(c_body, (c_args, C_STATUS), {}, C_OPTIONS)
+        self._cfunc._cache = _SeparateCache(c_body)  # the attribute CFunc.enable_caching sets
+        self._fnty = ir.FunctionType(ir.IntType(64), [_llvm_type(t) for t in c_args])
+        self._state = _UNREGISTERED
+        self.call = self._intrinsic()
+        SEPARATE.append(self)
+
+    def register(self) -> None:
+        """Compile (or load) the C function and put its address under `symbol` in LLVM's symbol table."""
+        if self._state != _UNREGISTERED:
+            return  # done, or under way: compiling the C function loads the kernels it calls, which asks again
+        self._state = _REGISTERING
+        try:
+            self._cfunc.compile()
+        except BaseException:
+            self._state = _UNREGISTERED
+            raise
+        llvm.add_symbol(self.symbol, self._cfunc.address)
+        self._state = _REGISTERED
+
+    def _intrinsic(self) -> Callable:
+        sep = self
+
+        @intrinsic
+        def call(typingctx: object, *args: types.Type) -> tuple:
+            args = tuple(types.unliteral(a) for a in args)
+            if args != sep.arg_types:
+                raise TypeError(f"{sep.symbol}: arguments {args} are not {sep.arg_types} (C-contiguous arrays)")
+
+            def codegen(context: object, builder: ir.IRBuilder, signature: object, values: tuple) -> object:
+                sep.register()
+                flat = []
+                (star,) = signature.args  # numba passes *args as one tuple
+                for t, v in zip(star.types, cgutils.unpack_tuple(builder, values[0], len(star.types)), strict=True):
+                    if isinstance(t, types.Array):
+                        ary = context.make_array(t)(context, builder, v)
+                        flat.append(ary.data)
+                        flat.extend(cgutils.unpack_tuple(builder, ary.shape, t.ndim))
+                    elif isinstance(t, types.Float):
+                        flat.append(context.cast(builder, v, t, types.float64))
+                    else:
+                        flat.append(context.cast(builder, v, t, types.int64))
+                fn = cgutils.get_or_insert_function(builder.module, sep._fnty, sep.symbol)
+                builder.call(fn, flat)
+                return context.get_dummy_value()
+
+            return types.none(types.StarArgTuple.from_types(args)), codegen
+
+        return call
+
+
+def _llvm_type(t: types.Type) -> ir.Type:
+    """The LLVM type of a C parameter of c_parameters."""
+    if isinstance(t, types.CPointer):
+        return ir.DoubleType().as_pointer() if t.dtype == types.float64 else ir.IntType(64).as_pointer()
+    return ir.DoubleType() if t == types.float64 else ir.IntType(64)

@@ -12,7 +12,7 @@ from lanechange.core.jit import kernel
 from lanechange.core.scene import initial_state
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.step import step_core
+from lanechange.core.step import call_step_core
 
 
 class FreewayModel(NamedTuple):
@@ -178,7 +178,7 @@ def _transition(
     # step_core's work rows as a C-contiguous (3, C) array, the layout every other caller passes: one compiled
     # world step, not a second one for a strided slice (issue 20 item 2).  Only a capacity below N_THETA copies.
     work = scratch[:3] if scratch.shape[1] == C else np.ascontiguousarray(scratch[:3, :C])
-    step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, work, scratch[3, : P.N_THETA])
+    call_step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, work, scratch[3, : P.N_THETA])
     return (
         True,
         info[P.I_REWARD],

@@ -10,7 +10,7 @@ from lanechange.core import params as P
 from lanechange.core.actions import heuristic_choice, legal_actions
 from lanechange.core.jit import kernel
 from lanechange.core.lanes import at_centre
-from lanechange.core.step import draw_step_randoms, step_core
+from lanechange.core.step import call_step_core, draw_step_randoms
 
 POLICY_HEURISTIC = 0
 POLICY_KEEP_LANE = 1
@@ -98,7 +98,7 @@ def run_policy_episode(
     while True:
         k = choose(a, pv, policy, mask, acc, lat)
         draw_step_randoms(rng, rnd, C)
-        step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
+        call_step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
         rec[R_CRASH] += count_overlaps(b, pv[P.P_LCAR])
         rec[R_REVERSAL] += count_reversals(a, b)
         rec[R_NHARD] += info[P.I_NHARD]

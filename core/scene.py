@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.jit import kernel
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.step import draw_step_randoms, step_core
+from lanechange.core.step import call_step_core, draw_step_randoms
 
 
 @kernel
@@ -23,9 +24,9 @@ def warm_up(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Gene
     th = np.empty(P.N_THETA)
     for _ in range(steps):
         draw_step_randoms(rng, rnd, C)
-        step_core(s, meta, 0.0, 0, True, rnd, pv, s2, meta2, info, work, th)
-        s[:, :] = s2
-        meta[:] = meta2
+        call_step_core(s, meta, 0.0, 0, True, rnd, pv, s2, meta2, info, work, th)
+        copy_matrix(s, s2)
+        copy_vector(meta, meta2)
     meta[P.M_DIST] = 0.0
     meta[P.M_TIME] = 0.0
     meta[P.M_STEPS] = 0.0

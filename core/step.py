@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import carray, njit, types
 
 from lanechange.core.entry import try_entry
 from lanechange.core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
-from lanechange.core.jit import kernel
+from lanechange.core.jit import KERNEL_OPTIONS, SeparateKernel, kernel
 from lanechange.core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
 from lanechange.core.params import (
     A_MAX,
@@ -343,8 +344,8 @@ def finish_step(
     info[I_ENTERED] = entered
 
 
-@kernel
-def step_core(
+@njit(inline="always", **KERNEL_OPTIONS)
+def _advance(
     s: np.ndarray,
     meta: np.ndarray,
     ego_acc: float,
@@ -358,11 +359,7 @@ def step_core(
     work: np.ndarray,
     th: np.ndarray,
 ) -> None:
-    """Advance state (s, meta) one step into (s2, meta2); `rnd` holds C noise uniforms then 10 entry normals.
-
-    With ego_idm the ego drives as a lane-keeping IDM car with its own (normal) parameters, as in the warm-up.
-    `work` is (3, C) scratch, `th` (8,) scratch; s2 must not alias s.
-    """
+    """The world step of step_core, inlined into the one C function that every kernel calls (SEPARATE_STEP)."""
     C = s.shape[1]
     n_lanes = int(pv[P_N_LANES])
     rows, cols = table_shape(n_lanes, C)
@@ -389,3 +386,95 @@ def draw_step_randoms(rng: np.random.Generator, rnd: np.ndarray, capacity: int) 
         rnd[i] = rng.random()
     for i in range(capacity, n_rand(capacity)):
         rnd[i] = rng.standard_normal()
+
+
+def _step_core_c(
+    s_p: object,
+    s_f: int,
+    s_c: int,
+    meta_p: object,
+    meta_n: int,
+    ego_acc: float,
+    ego_lat: int,
+    ego_idm: int,
+    rnd_p: object,
+    rnd_n: int,
+    pv_p: object,
+    pv_n: int,
+    s2_p: object,
+    s2_f: int,
+    s2_c: int,
+    meta2_p: object,
+    meta2_n: int,
+    info_p: object,
+    info_n: int,
+    work_p: object,
+    work_f: int,
+    work_c: int,
+    th_p: object,
+    th_n: int,
+) -> int:
+    """The C function of SEPARATE_STEP: the arrays rebuilt from their pointers and dimensions, then the step."""
+    _advance(
+        carray(s_p, (s_f, s_c)),
+        carray(meta_p, (meta_n,)),
+        ego_acc,
+        ego_lat,
+        ego_idm != 0,
+        carray(rnd_p, (rnd_n,)),
+        carray(pv_p, (pv_n,)),
+        carray(s2_p, (s2_f, s2_c)),
+        carray(meta2_p, (meta2_n,)),
+        carray(info_p, (info_n,)),
+        carray(work_p, (work_f, work_c)),
+        carray(th_p, (th_n,)),
+    )
+    return 0
+
+
+_MATRIX = types.float64[:, ::1]
+_VECTOR = types.float64[::1]
+SEPARATE_STEP = SeparateKernel(
+    "lanechange_step_core",
+    (
+        _MATRIX,
+        _VECTOR,
+        types.float64,
+        types.int64,
+        types.boolean,
+        _VECTOR,
+        _VECTOR,
+        _MATRIX,
+        _VECTOR,
+        _VECTOR,
+        _MATRIX,
+        _VECTOR,
+    ),
+    _step_core_c,
+)
+call_step_core = SEPARATE_STEP.call
+"""step_core for kernels: the one separately compiled world step, called by its symbol (core.jit.SeparateKernel)."""
+
+
+@kernel
+def step_core(
+    s: np.ndarray,
+    meta: np.ndarray,
+    ego_acc: float,
+    ego_lat: int,
+    ego_idm: bool,
+    rnd: np.ndarray,
+    pv: np.ndarray,
+    s2: np.ndarray,
+    meta2: np.ndarray,
+    info: np.ndarray,
+    work: np.ndarray,
+    th: np.ndarray,
+) -> None:
+    """Advance state (s, meta) one step into (s2, meta2); `rnd` holds C noise uniforms then 10 entry normals.
+
+    With ego_idm the ego drives as a lane-keeping IDM car with its own (normal) parameters, as in the warm-up.
+    `work` is (3, C) scratch, `th` (8,) scratch; s2 must not alias s.  Every array is C-contiguous float64.  The
+    step itself is compiled once, as a C function (SEPARATE_STEP); kernels call it as call_step_core.
+    """
+    call_step_core(s, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, info, work, th)

@@ -9,7 +9,7 @@ from lanechange.core.actions import heuristic_pick
 from lanechange.core.copula import draw_theta
 from lanechange.core.filters.kernels import sample_index
 from lanechange.core.jit import kernel
-from lanechange.core.step import draw_step_randoms, step_core
+from lanechange.core.step import call_step_core, draw_step_randoms
 
 
 @kernel
@@ -81,7 +81,7 @@ def rollout(
         if redraw:
             redraw_all(a, pv, rng, th)
         draw_step_randoms(rng, rnd, C)
-        step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
+        call_step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
         total += disc * info[P.I_REWARD]
         disc *= gamma
         a, b = b, a

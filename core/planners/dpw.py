@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.jit import kernel
 from lanechange.core.planners.common import draw_from_belief
 from lanechange.core.planners.models import m_transition
@@ -61,8 +62,8 @@ def dpw_search(
     ro = alloc_rollouts(ns_cap if collect else 1, depth + 1 if collect else 1, C)
     S = nodes.state
     SM = nodes.meta
-    S[0] = root
-    SM[0] = root_meta
+    copy_matrix(S[0], root)
+    copy_vector(SM[0], root_meta)
     ns = 1
     na = 0
     nr = 0
@@ -113,8 +114,8 @@ def dpw_search(
             w.path_r[plen] = nodes.reward[child]
             plen += 1
             node = child
-            w.cur[:, :] = S[child]
-            w.curm[:] = SM[child]
+            copy_matrix(w.cur, S[child])
+            copy_vector(w.curm, SM[child])
             d += 1
         end_walk(node, created, plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)
     return (ns, na, nr), nodes, acts, ro

@@ -23,7 +23,7 @@ from lanechange.core.jit import KERNEL_OPTIONS
 from lanechange.core.model import FreewayModel
 from lanechange.core.observation import car_likelihood
 from lanechange.core.planners.common import redraw_all, rollout
-from lanechange.core.step import draw_step_randoms, step_core
+from lanechange.core.step import call_step_core, draw_step_randoms
 
 
 def is_model(model: types.Type, cls: type) -> bool:
@@ -101,7 +101,7 @@ def _freeway_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, in
         if model.redraw:
             redraw_all(s, pv, rng, th)
         draw_step_randoms(rng, rnd, s.shape[1])
-        step_core(s, meta, acc, lat, False, rnd, pv, s2, meta2, info, work, th)
+        call_step_core(s, meta, acc, lat, False, rnd, pv, s2, meta2, info, work, th)
 
     return impl
 

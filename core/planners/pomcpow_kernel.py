@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.copula import draw_theta
 from lanechange.core.jit import kernel
 from lanechange.core.planners.common import draw_from_belief
@@ -61,7 +62,7 @@ def add_particle(
     """
     if npart >= parts.node.shape[0]:
         return npart
-    parts.theta[npart] = nxt[P.TH0 :]
+    copy_matrix(parts.theta[npart], nxt[P.TH0 :])
     parts.node[npart] = o
     parts.next[npart] = parts.head[o]
     parts.head[o] = npart
@@ -79,7 +80,7 @@ def draw_from_node(
     o: int, O: np.ndarray, parts: Particles, pv: np.ndarray, rng: np.random.Generator, cur: np.ndarray, th: np.ndarray
 ) -> None:
     """State at observation node o: its physical state, each car's behaviour drawn from the node's particles."""
-    cur[:, :] = O[o]
+    copy_matrix(cur, O[o])
     for c in range(1, cur.shape[1]):
         if cur[P.PRES, c] < 0.5:
             continue
@@ -142,8 +143,8 @@ def pomcpow_search(
     ro = alloc_rollouts(no_cap if collect else 1, depth + 1 if collect else 1, C)
     O = nodes.state
     OM = nodes.meta
-    O[0] = obs
-    OM[0] = obs_meta
+    copy_matrix(O[0], obs)
+    copy_vector(OM[0], obs_meta)
     no = 1
     na = 0
     npart = 0
@@ -184,8 +185,8 @@ def pomcpow_search(
                     break
                 j = no
                 no += 1
-                O[j] = w.nxt
-                OM[j] = w.nxtm
+                copy_matrix(O[j], w.nxt)
+                copy_vector(OM[j], w.nxtm)
                 npart = add_particle(model, parts, npart, w.nxt, j, O, pv, True)
                 leaf, nr = new_leaf(
                     model, j, a, d, plen, depth, pv, rng, w.info, w.path_r, nodes, acts, collect, ro, nr
@@ -199,7 +200,7 @@ def pomcpow_search(
             plen += 1
             node = child
             draw_from_node(child, O, parts, pv, rng, w.cur, w.th)
-            w.curm[:] = OM[child]
+            copy_vector(w.curm, OM[child])
             d += 1
         end_walk(node, created, plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)
     return (no, na, nr), nodes, acts, ro, (npart, parts.theta, parts.weight, parts.node)

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.jit import kernel
 from lanechange.core.planners.base import Decision
 from lanechange.core.planners.models import m_legal, m_rollout
@@ -140,8 +141,8 @@ def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
 @kernel
 def start_walk(nodes: Nodes, cur: np.ndarray, curm: np.ndarray) -> None:
     """Put a new walk at the root: the root node's state and meta into cur and curm (a Walk's)."""
-    cur[:, :] = nodes.state[0]
-    curm[:] = nodes.meta[0]
+    copy_matrix(cur, nodes.state[0])
+    copy_vector(curm, nodes.meta[0])
 
 
 @kernel
