@@ -108,6 +108,7 @@ def measure(names: list[str]) -> dict[str, Any]:
     }
     own = sorted(self_times(rec.buffer).items(), key=lambda kv: -kv[1])
     out["slowest"] = [{"kernel": k, "self_wall_s": v} for k, v in own[:SLOWEST]]
+    out["separate"] = {sep.symbol: sep.origin for sep in jit.SEPARATE}
     out["cache_hits"] = sum(sum(d.stats.cache_hits.values()) for d in compiled)
     out["cache_misses"] = sum(sum(d.stats.cache_misses.values()) for d in compiled)
     return out

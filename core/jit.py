@@ -37,6 +37,7 @@ from numba.core.caching import (
 )
 from numba.core.ccallback import CFunc
 from numba.core.dispatcher import Dispatcher
+from numba.core.errors import TypingError
 from numba.extending import intrinsic
 from platformdirs import user_cache_dir
 
@@ -299,6 +300,13 @@ class SeparateKernel:
         llvm.add_symbol(self.symbol, self._cfunc.address)
         self._state = _REGISTERED
 
+    @property
+    def origin(self) -> str:
+        """ "unused" (not registered in this process), "loaded" (from the on-disk cache) or "compiled"."""
+        if self._state != _REGISTERED:
+            return "unused"
+        return "loaded" if self._cfunc.cache_hits else "compiled"
+
     def _intrinsic(self) -> Callable:
         sep = self
 
@@ -306,7 +314,7 @@ class SeparateKernel:
         def call(typingctx: object, *args: types.Type) -> tuple:
             args = tuple(types.unliteral(a) for a in args)
             if args != sep.arg_types:
-                raise TypeError(f"{sep.symbol}: arguments {args} are not {sep.arg_types} (C-contiguous arrays)")
+                raise TypingError(f"{sep.symbol}: arguments {args} are not {sep.arg_types} (C-contiguous arrays)")
 
             def codegen(context: object, builder: ir.IRBuilder, signature: object, values: tuple) -> object:
                 sep.register()

@@ -6,6 +6,8 @@ import os
 import time
 from pathlib import Path
 
+import pytest
+
 from lanechange.core import jit
 
 
@@ -113,6 +115,8 @@ from pathlib import Path
 import numba
 sys.path.insert(0, sys.argv[1])
 import lanechange.core.gym_env  # noqa: F401  (imports most of the kernels)
+import pytest
+
 from lanechange.core import jit
 from lanechange.core.idm import braking_scale
 import user_kernels
@@ -184,6 +188,8 @@ def test_the_default_fallback_is_the_platform_user_cache(monkeypatch, tmp_path: 
 
 _SIGNATURES = """
 import json, sys
+import pytest
+
 from lanechange.core import jit
 mode = sys.argv[1]
 if mode == "warm":
@@ -217,6 +223,7 @@ names = {d: f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in jit.KERN
 print(json.dumps({
     "signatures": sorted(f"{names[d]}{s}" for d in jit.KERNELS for s in d.signatures),
     "misses": {names[d]: sum(d.stats.cache_misses.values()) for d in jit.KERNELS if d.stats.cache_misses},
+    "separate": {sep.symbol: sep.origin for sep in jit.SEPARATE},
 }))
 """
 
@@ -224,8 +231,8 @@ print(json.dumps({
 def test_after_a_warm_up_a_fresh_process_compiles_nothing() -> None:
     """The warm-up (server.warmup) covers every kernel: a second process running every planner at ρ 0, 0.75 and 1
     (both filters), with and without trees, through Episode and through the env's PlannerPolicy, plus the env with
-    rendering, loads all it needs from the cache and compiles nothing, and calls no kernel signature the warm-up did
-    not (issue 18 item 6)."""
+    rendering, loads all it needs from the cache and compiles nothing (the separately compiled world step included),
+    and calls no kernel signature the warm-up did not (issue 18 item 6)."""
     import json
     import subprocess
     import sys
@@ -238,4 +245,33 @@ def test_after_a_warm_up_a_fresh_process_compiles_nothing() -> None:
         assert done.returncode == 0, done.stderr
         runs[mode] = json.loads(done.stdout.strip().splitlines()[-1])
     assert runs["use"]["misses"] == {}
+    assert set(runs["use"]["separate"].values()) == {"loaded"}  # the world step's C function too (core.jit)
     assert set(runs["use"]["signatures"]) <= set(runs["warm"]["signatures"])
+
+
+def test_a_separate_kernel_names_a_wrong_argument() -> None:
+    """The world step's C function takes C-contiguous float64 arrays only: a strided one is a typing error naming
+    the symbol, not a wrong pointer (core.jit.SeparateKernel)."""
+    import numpy as np
+    from numba.core.errors import TypingError
+
+    from lanechange.core import params as P
+    from lanechange.core.step import SEPARATE_STEP, step_core
+
+    C = 4
+    s = np.zeros((P.NF, 2 * C))[:, ::2]  # every other column: not C-contiguous
+    with pytest.raises(TypingError, match=SEPARATE_STEP.symbol):
+        step_core(
+            s,
+            np.zeros(P.N_META),
+            0.0,
+            0,
+            False,
+            np.zeros(P.n_rand(C)),
+            np.zeros(4),
+            s.copy(),
+            np.zeros(P.N_META),
+            np.zeros(P.N_INFO),
+            np.zeros((3, C)),
+            np.zeros(P.N_THETA),
+        )
