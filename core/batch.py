@@ -28,7 +28,7 @@ from lanechange.core.entry import try_entry
 from lanechange.core.jit import kernel, parallel_kernel
 from lanechange.core.lanes import build_tables, table_shape
 from lanechange.core.observation import likelihood
-from lanechange.core.step import call_step_core, finish_step, step_physics
+from lanechange.core.step import call_step_core, call_step_physics, finish_step
 
 
 class SharedBatch(NamedTuple):
@@ -121,7 +121,7 @@ def _shared_range(
                 th[q, i] = thetas[k, i, q]
         for j in range(rk.shape[0]):
             rk[j] = rnd[k, j]
-        n_hard = step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
+        n_hard = call_step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
         entered = -1
         if full:
             for q in range(P.N_THETA):
@@ -220,7 +220,7 @@ def _particles_range(
                     th[q, i] = theta[i, k, q]
         for j in range(C):
             rk[j] = rnd[k, j]
-        step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
+        call_step_physics(s, th, 0, tab, n, meta, ego_acc, ego_lat, False, rk, pv, o, om, acc, dirs, scale)
         for c in range(1, C):
             if weigh[c]:
                 w_out[c, k] = likelihood(

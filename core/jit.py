@@ -242,7 +242,8 @@ class _SeparateCache(FunctionCache):
 C_OPTIONS = dict(nopython=True, error_model=KERNEL_OPTIONS["error_model"], fastmath=FASTMATH)
 """numba options of a separate kernel's C function: those of every kernel (a C function holds no GIL anyway)."""
 C_STATUS = types.int64
-"""The return type of a separate kernel's C function (always 0: the kernels raise nothing)."""
+"""The return type of a separate kernel's C function that returns nothing (it returns 0: the kernels raise
+nothing)."""
 
 
 def c_parameters(arg_types: tuple) -> list[types.Type]:
@@ -271,18 +272,20 @@ class SeparateKernel:
 
     numba links every callee's code into each caller and optimises and generates machine code for the whole again,
     so a kernel called from a dozen others (the world step) was compiled a dozen times over.  A call by symbol costs
-    an ordinary function call.  `c_body` takes `c_parameters(arg_types)` (core.step's wrapper rebuilds the arrays
-    with numba.carray) and returns 0.  The C function is compiled on first use (typing a caller, or loading a cached
-    one), never at import, and registered with LLVM's symbol table, where the callers' cached machine code finds it.
+    an ordinary function call.  `c_body` takes `c_parameters(arg_types)` (core.step's wrappers rebuild the arrays
+    with numba.carray) and returns a `restype` (an int64 or a float64), or 0 for types.none.  The C function is
+    compiled on first use (typing a caller, or loading a cached one), never at import, and registered with LLVM's
+    symbol table, where the callers' cached machine code finds it.
     """
 
-    def __init__(self, symbol: str, arg_types: tuple, c_body: Callable) -> None:
+    def __init__(self, symbol: str, arg_types: tuple, c_body: Callable, restype: types.Type = types.none) -> None:
         self.symbol = symbol
         self.arg_types = tuple(arg_types)
-        c_args = c_parameters(self.arg_types)
-        self._cfunc = CFunc(c_body, (c_args, C_STATUS), {}, C_OPTIONS)
+        self.restype = restype
+        self._c_args = c_parameters(self.arg_types)
+        self._c_ret = C_STATUS if restype == types.none else restype
+        self._cfunc = CFunc(c_body, (self._c_args, self._c_ret), {}, C_OPTIONS)
         self._cfunc._cache = _SeparateCache(c_body)  # the attribute CFunc.enable_caching sets
-        self._fnty = ir.FunctionType(ir.IntType(64), [_llvm_type(t) for t in c_args])
         self._state = _UNREGISTERED
         self.call = self._intrinsic()
         SEPARATE.append(self)
@@ -329,17 +332,12 @@ class SeparateKernel:
                         flat.append(context.cast(builder, v, t, types.float64))
                     else:
                         flat.append(context.cast(builder, v, t, types.int64))
-                fn = cgutils.get_or_insert_function(builder.module, sep._fnty, sep.symbol)
-                builder.call(fn, flat)
-                return context.get_dummy_value()
+                fnty = ir.FunctionType(
+                    context.get_value_type(sep._c_ret), [context.get_value_type(t) for t in sep._c_args]
+                )
+                result = builder.call(cgutils.get_or_insert_function(builder.module, fnty, sep.symbol), flat)
+                return context.get_dummy_value() if sep.restype == types.none else result
 
-            return types.none(types.StarArgTuple.from_types(args)), codegen
+            return sep.restype(types.StarArgTuple.from_types(args)), codegen
 
         return call
-
-
-def _llvm_type(t: types.Type) -> ir.Type:
-    """The LLVM type of a C parameter of c_parameters."""
-    if isinstance(t, types.CPointer):
-        return ir.DoubleType().as_pointer() if t.dtype == types.float64 else ir.IntType(64).as_pointer()
-    return ir.DoubleType() if t == types.float64 else ir.IntType(64)

@@ -291,6 +291,91 @@ def step_physics(
     return n_hard
 
 
+def _step_physics_c(
+    s_p: object,
+    s_f: int,
+    s_c: int,
+    th_p: object,
+    th_f: int,
+    th_c: int,
+    tb: int,
+    tab_p: object,
+    tab_r: int,
+    tab_c: int,
+    n: int,
+    meta_p: object,
+    meta_n: int,
+    ego_acc: float,
+    ego_lat: int,
+    ego_idm: int,
+    rnd_p: object,
+    rnd_n: int,
+    pv_p: object,
+    pv_n: int,
+    out_p: object,
+    out_f: int,
+    out_c: int,
+    meta2_p: object,
+    meta2_n: int,
+    acc_p: object,
+    acc_n: int,
+    dirs_p: object,
+    dirs_n: int,
+    scale_p: object,
+    scale_n: int,
+) -> int:
+    """The C function of SEPARATE_PHYSICS: the arrays rebuilt from their pointers and dimensions, then step_physics."""
+    return step_physics(
+        carray(s_p, (s_f, s_c)),
+        carray(th_p, (th_f, th_c)),
+        tb,
+        carray(tab_p, (tab_r, tab_c)),
+        n,
+        carray(meta_p, (meta_n,)),
+        ego_acc,
+        ego_lat,
+        ego_idm != 0,
+        carray(rnd_p, (rnd_n,)),
+        carray(pv_p, (pv_n,)),
+        carray(out_p, (out_f, out_c)),
+        carray(meta2_p, (meta2_n,)),
+        carray(acc_p, (acc_n,)),
+        carray(dirs_p, (dirs_n,)),
+        carray(scale_p, (scale_n,)),
+    )
+
+
+_MATRIX = types.float64[:, ::1]
+_VECTOR = types.float64[::1]
+_TABLE = types.int64[:, ::1]
+SEPARATE_PHYSICS = SeparateKernel(
+    "lanechange_step_physics",
+    (
+        _MATRIX,
+        _MATRIX,
+        types.int64,
+        _TABLE,
+        types.int64,
+        _VECTOR,
+        types.float64,
+        types.int64,
+        types.boolean,
+        _VECTOR,
+        _VECTOR,
+        _MATRIX,
+        _VECTOR,
+        _VECTOR,
+        _VECTOR,
+        _VECTOR,
+    ),
+    _step_physics_c,
+    restype=types.int64,
+)
+call_step_physics = SEPARATE_PHYSICS.call
+"""step_physics for kernels: compiled once, called by its symbol (core.jit.SeparateKernel); the particle filters'
+batches and the world step share it."""
+
+
 @kernel
 def finish_step(
     y_ego_before: float,
@@ -367,7 +452,7 @@ def _advance(
     n = build_tables(s, n_lanes, tab)
     acc = work[W_ACC]
     dirs = work[W_DIR]
-    n_hard = step_physics(
+    n_hard = call_step_physics(
         s, s, TH0, tab, n, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, acc, dirs, work[W_SCALE]
     )
     for f in range(TH0, s.shape[0]):
@@ -432,8 +517,6 @@ def _step_core_c(
     return 0
 
 
-_MATRIX = types.float64[:, ::1]
-_VECTOR = types.float64[::1]
 SEPARATE_STEP = SeparateKernel(
     "lanechange_step_core",
     (
