@@ -25,7 +25,7 @@ from numba import get_num_threads, get_parallel_chunksize, prange, set_parallel_
 
 from lanechange.core import params as P
 from lanechange.core.entry import try_entry
-from lanechange.core.jit import kernel, parallel_kernel
+from lanechange.core.jit import internal_kernel, kernel, parallel_kernel
 from lanechange.core.lanes import build_tables, table_shape
 from lanechange.core.observation import likelihood
 from lanechange.core.step import call_step_core, call_step_physics, finish_step
@@ -77,7 +77,7 @@ def _shared_theta(s: np.ndarray) -> np.ndarray:
     return th
 
 
-@kernel
+@internal_kernel
 def _shared_range(
     s_in: np.ndarray,
     meta_in: np.ndarray,
@@ -179,7 +179,7 @@ def _shared_parallel(
         _shared_range(s, meta, tab, n, thetas, ego_acc, ego_lat, rnd, pv, out, out_meta, out_info, lo, hi)
 
 
-@kernel
+@internal_kernel
 def _particles_range(
     s_in: np.ndarray,
     meta_in: np.ndarray,
@@ -296,7 +296,7 @@ def _particles_parallel(
         )
 
 
-@kernel
+@internal_kernel
 def _independent_range(
     states: np.ndarray,
     metas: np.ndarray,

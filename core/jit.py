@@ -227,6 +227,13 @@ def kernel(fn: Callable) -> Dispatcher:
     return _cached(njit(**KERNEL_OPTIONS)(fn))
 
 
+def internal_kernel(fn: Callable) -> Dispatcher:
+    """kernel for a function that only other kernels call: no CPython wrapper is compiled for it (numba's
+    no_cpython_wrapper), which was a quarter of the code a cold start optimised (issue 20 item 1).  Called from
+    Python it raises numba's TypeError."""
+    return _cached(njit(no_cpython_wrapper=True, **KERNEL_OPTIONS)(fn))
+
+
 def parallel_kernel(fn: Callable) -> Dispatcher:
     """kernel with numba's parallel=True: fn's prange loops run on numba's threads.  Each has a serial twin compiled
     with `kernel` over the same range body, so a result never depends on the thread count."""

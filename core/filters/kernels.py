@@ -8,10 +8,10 @@ import numpy as np
 from numba import prange
 
 from lanechange.core import params as P
-from lanechange.core.jit import kernel, parallel_kernel
+from lanechange.core.jit import internal_kernel, kernel, parallel_kernel
 
 
-@kernel
+@internal_kernel
 def low_variance_row(w: np.ndarray, c: int, u0: float, out: np.ndarray) -> None:
     """Systematic (low-variance) resampling of M indices from the weights w[c] (M,), not necessarily normalised,
     into out[c]."""
@@ -31,7 +31,7 @@ def low_variance_row(w: np.ndarray, c: int, u0: float, out: np.ndarray) -> None:
         u += step
 
 
-@kernel
+@internal_kernel
 def _resample_range(
     weights: np.ndarray,
     u0: np.ndarray,

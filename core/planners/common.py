@@ -8,11 +8,11 @@ from lanechange.core import params as P
 from lanechange.core.actions import heuristic_pick
 from lanechange.core.copula import draw_theta
 from lanechange.core.filters.kernels import sample_index
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel
 from lanechange.core.step import call_step_core, draw_step_randoms
 
 
-@kernel
+@internal_kernel
 def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.ndarray) -> None:
     """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model)."""
     for c in range(1, s.shape[1]):
@@ -22,7 +22,7 @@ def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.n
                 s[P.TH0 + k, c] = th[k]
 
 
-@kernel
+@internal_kernel
 def draw_from_belief(
     s: np.ndarray,
     bel_theta: np.ndarray,
@@ -46,7 +46,7 @@ def draw_from_belief(
                 s[P.TH0 + k, c] = th[k]
 
 
-@kernel
+@internal_kernel
 def rollout(
     s: np.ndarray,
     meta: np.ndarray,
@@ -93,7 +93,7 @@ def rollout(
     return total
 
 
-@kernel
+@internal_kernel
 def record_row(
     s: np.ndarray,
     meta: np.ndarray,

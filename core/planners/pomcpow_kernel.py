@@ -10,7 +10,7 @@ import numpy as np
 from lanechange.core import params as P
 from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.copula import draw_theta
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.planners.common import draw_from_belief
 from lanechange.core.planners.models import m_transition, m_weight
 from lanechange.core.planners.search import (
@@ -38,7 +38,7 @@ class Particles(NamedTuple):
     head: np.ndarray  # (nodes,) int64, a node's first particle (-1: none)
 
 
-@kernel
+@internal_kernel
 def alloc_particles(cap: int, n_nodes: int, C: int) -> Particles:
     """Storage for cap particles over n_nodes observation nodes."""
     return Particles(
@@ -50,7 +50,7 @@ def alloc_particles(cap: int, n_nodes: int, C: int) -> Particles:
     )
 
 
-@kernel
+@internal_kernel
 def add_particle(
     model: NamedTuple, parts: Particles, npart: int, nxt: np.ndarray, o: int, O: np.ndarray, pv: np.ndarray, new: bool
 ) -> int:
@@ -75,7 +75,7 @@ def add_particle(
     return npart + 1
 
 
-@kernel
+@internal_kernel
 def draw_from_node(
     o: int, O: np.ndarray, parts: Particles, pv: np.ndarray, rng: np.random.Generator, cur: np.ndarray, th: np.ndarray
 ) -> None:

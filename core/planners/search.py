@@ -14,7 +14,7 @@ import numpy as np
 
 from lanechange.core import params as P
 from lanechange.core.arrays import copy_matrix, copy_vector
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.planners.base import Decision
 from lanechange.core.planners.models import m_legal, m_rollout
 from lanechange.core.planners.tree import assemble_tree, rollout_fields
@@ -75,7 +75,7 @@ class Walk(NamedTuple):
     path_r: np.ndarray  # (depth + 1,) the reward of each of its transitions
 
 
-@kernel
+@internal_kernel
 def alloc_walk(NF: int, C: int, depth: int) -> Walk:
     """Walk scratch for states of NF rows and C slots and walks of at most `depth` steps."""
     return Walk(
@@ -125,7 +125,7 @@ def alloc_actions(cap: int) -> Actions:
     )
 
 
-@kernel
+@internal_kernel
 def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
     """Rollout records for n rollouts of d rows (NaN / -1 padding)."""
     return Rollouts(
@@ -138,14 +138,14 @@ def alloc_rollouts(n: int, d: int, C: int) -> Rollouts:
     )
 
 
-@kernel
+@internal_kernel
 def start_walk(nodes: Nodes, cur: np.ndarray, curm: np.ndarray) -> None:
     """Put a new walk at the root: the root node's state and meta into cur and curm (a Walk's)."""
     copy_matrix(cur, nodes.state[0])
     copy_vector(curm, nodes.meta[0])
 
 
-@kernel
+@internal_kernel
 def expand(model: NamedTuple, s: np.ndarray, pv: np.ndarray, node: int, na: int, nodes: Nodes, acts: Actions) -> int:
     """Create one action node per legal action of state s under `node` (no action widening); returns new count."""
     mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
@@ -186,7 +186,7 @@ def ucb_select(node: int, nodes: Nodes, acts: Actions, c: float, original: bool)
     return best
 
 
-@kernel
+@internal_kernel
 def ucb_select_original(node: int, nodes: Nodes, acts: Actions, c: float) -> int:
     """UCB1 as the original computes it (MCTS.jl's DPW, Multilane.jl's qbmcts.jl, POMCPOW.jl's MaxUCB):
     ``ltn = log(total_n)`` with total_n the sum of the node's action visits, and while ``ltn <= 0`` (the node's
@@ -220,13 +220,13 @@ def ucb_select_original(node: int, nodes: Nodes, acts: Actions, c: float) -> int
     return best
 
 
-@kernel
+@internal_kernel
 def widen(a: int, acts: Actions, k_pw: float, alpha: float) -> bool:
     """Progressive widening: a new child of action node a while #children <= k N(a)^alpha."""
     return acts.n_children[a] <= k_pw * acts.visits[a] ** alpha
 
 
-@kernel
+@internal_kernel
 def link_child(j: int, a: int, depth: int, reward: float, term: bool, nodes: Nodes, acts: Actions) -> None:
     """Make node j a new child of action node a with its transition's reward and terminal flag."""
     nodes.reward[j] = reward
@@ -238,7 +238,7 @@ def link_child(j: int, a: int, depth: int, reward: float, term: bool, nodes: Nod
     acts.n_children[a] += 1
 
 
-@kernel
+@internal_kernel
 def pick_child(a: int, nodes: Nodes, acts: Actions, rng: np.random.Generator) -> int:
     """A child of action node a chosen uniformly at random."""
     pick = rng.integers(0, acts.n_children[a])
@@ -248,7 +248,7 @@ def pick_child(a: int, nodes: Nodes, acts: Actions, rng: np.random.Generator) ->
     return child
 
 
-@kernel
+@internal_kernel
 def leaf_value(
     model: NamedTuple,
     s: np.ndarray,
@@ -274,7 +274,7 @@ def leaf_value(
     return v, nr
 
 
-@kernel
+@internal_kernel
 def new_leaf(
     model: NamedTuple,
     j: int,
@@ -306,7 +306,7 @@ def new_leaf(
     return v, nr
 
 
-@kernel
+@internal_kernel
 def backup(
     plen: int, leaf: float, gamma: float, path_a: np.ndarray, path_r: np.ndarray, nodes: Nodes, acts: Actions
 ) -> None:
@@ -322,7 +322,7 @@ def backup(
         nodes.value_sum[sn] += q
 
 
-@kernel
+@internal_kernel
 def end_walk(
     node: int,
     created: bool,
