@@ -8,11 +8,11 @@ import numpy as np
 from scipy.special import ndtr
 
 from lanechange.core import params as P
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.settings import ModelSettings
 
 
-@kernel
+@internal_kernel
 def phi(z: float) -> float:
     """Standard normal CDF."""
     return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
@@ -33,7 +33,7 @@ def theta_from_normals(z: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
         out[k] = lo + u * (pv[P.P_TH_HI + k] - lo)
 
 
-@kernel
+@internal_kernel
 def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
     """Parameters of aggressiveness u (u = 1 is the aggressive end of every parameter)."""
     for k in range(P.N_THETA):

@@ -8,7 +8,7 @@ import numpy as np
 
 from lanechange.core.copula import phi, theta_from_normals
 from lanechange.core.idm import s_star
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.lanes import occupies
 from lanechange.core.params import (
     A_MAX,
@@ -66,14 +66,14 @@ def lane_clearance(s: np.ndarray, lane: float, back: bool, v_new: float, th: np.
     return pv[P_SCENE_LEN] - (s[X, best] + l_car) - need
 
 
-@kernel
+@internal_kernel
 def theta_component(z: np.ndarray, pv: np.ndarray, k: int) -> float:
     """Parameter k of the car drawn from the 9 copula normals z (the k-th entry of core.copula.theta_from_normals)."""
     lo = pv[P_TH_LO + k]
     return lo + phi(pv[P_SQRT_RHO] * z[Z_COMMON] + pv[P_SQRT_1MRHO] * z[Z_THETA + k]) * (pv[P_TH_HI + k] - lo)
 
 
-@kernel
+@internal_kernel
 def try_entry(s: np.ndarray, meta: np.ndarray, z: np.ndarray, pv: np.ndarray, th: np.ndarray) -> int:
     """Generate one car from the 10 normals z (9 copula, 1 speed) and place it; returns its slot or -1 (SPEC §4).
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 
 INF = math.inf
 
@@ -16,7 +16,7 @@ def braking_scale(a: float, b: float) -> float:
     return 2.0 * math.sqrt(a * b)
 
 
-@kernel
+@internal_kernel
 def s_star_scaled(v: float, dv: float, s0: float, t_gap: float, scale: float) -> float:
     """IDM desired gap s* = s0 + max(0, v T + v dv / scale), scale = braking_scale(a, b)."""
     return s0 + max(0.0, v * t_gap + v * dv / scale)
@@ -28,7 +28,7 @@ def s_star(v: float, dv: float, s0: float, t_gap: float, a: float, b: float) -> 
     return s_star_scaled(v, dv, s0, t_gap, braking_scale(a, b))
 
 
-@kernel
+@internal_kernel
 def idm_acc_scaled(
     v: float, v_lead: float, gap: float, v0: float, t_gap: float, s0: float, a: float, scale: float
 ) -> float:

@@ -6,17 +6,17 @@ import math
 
 import numpy as np
 
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.params import PRES, X, Y
 
 
-@kernel
+@internal_kernel
 def at_centre(y: float) -> bool:
     """A car is at a lane centre when y is (numerically) an integer."""
     return abs(y - math.floor(y + 0.5)) < 1e-6
 
 
-@kernel
+@internal_kernel
 def occupies(y: float, lane: float) -> bool:
     """A car occupies every lane whose centre is less than one lane away (both lanes while mid-change)."""
     return abs(y - lane) < 1.0 - 1e-9

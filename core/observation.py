@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from lanechange.core import params as P
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 
 
 @kernel
@@ -18,7 +18,7 @@ def car_likelihood(
     return likelihood(x_pred, y_pred, v_pred, a_p, x_obs, y_obs, v_obs, pv[P.P_GATE_X], pv[P.P_DT], pv[P.P_GAMMA_LANE])
 
 
-@kernel
+@internal_kernel
 def likelihood(
     x_pred: float,
     y_pred: float,

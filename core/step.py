@@ -15,7 +15,7 @@ from numba import carray, njit, types
 
 from lanechange.core.entry import try_entry
 from lanechange.core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
-from lanechange.core.jit import KERNEL_OPTIONS, SeparateKernel, kernel
+from lanechange.core.jit import KERNEL_OPTIONS, SeparateKernel, internal_kernel, kernel
 from lanechange.core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
 from lanechange.core.params import (
     A_MAX,
@@ -376,7 +376,7 @@ call_step_physics = SEPARATE_PHYSICS.call
 batches and the world step share it."""
 
 
-@kernel
+@internal_kernel
 def finish_step(
     y_ego_before: float,
     s2: np.ndarray,

@@ -91,7 +91,7 @@ def resample_cars_parallel(
         _resample_range(weights, u0, perms, cars, theta, out, pick, idx, j, j + 1)
 
 
-@kernel
+@internal_kernel
 def sample_index(cdf: np.ndarray, u: float) -> int:
     """Index i with cdf[i-1] <= u * cdf[-1] < cdf[i] (binary search)."""
     target = u * cdf[cdf.shape[0] - 1]
