@@ -14,10 +14,12 @@ from lanechange.core.jit import kernel
 
 @kernel
 def copy_matrix(dst: np.ndarray, src: np.ndarray) -> None:
-    """dst[f, i] = src[f, i] for every element; the two have one shape."""
-    for f in range(dst.shape[0]):
-        for i in range(dst.shape[1]):
-            dst[f, i] = src[f, i]
+    """dst[f, i] = src[f, i] for every element; the two have one shape and are C-contiguous.  One flat loop: the
+    nested one compiled to four times the code (LLVM vectorised both levels)."""
+    d = dst.reshape(dst.size)
+    s = src.reshape(src.size)
+    for j in range(d.shape[0]):
+        d[j] = s[j]
 
 
 @kernel
