@@ -36,11 +36,12 @@ WARM_STEPS = 2  # episode steps per warm-up episode: the second plans on a belie
 WARM_RHOS = (0.0, 1.0)  # the joint filter (ρ < 1) and the aggressiveness filter (ρ = 1) of SPEC §6
 SIMULATOR = "simulator"
 """The group every planner needs first: the world, the heuristic, the observation and the Gymnasium env."""
-NOMINAL_S = {SIMULATOR: 60.0, "omniscient": 80.0, "mean-state-mdp": 27.0, "pomcpow": 49.0}
-"""Cold-compile seconds of the groups, measured on this project's busy 2-core machine (220 s in all; the first DPW
-planner, omniscient, compiles the search the other DPW planners reuse, and mean-state-mdp the filters); a group not
-named here: DEFAULT_NOMINAL_S.  The ETA scales them by how fast the groups done so far went, so it adapts to the
-machine and to a warm cache (a few seconds in all)."""
+NOMINAL_S = {SIMULATOR: 60.0, "omniscient": 64.0, "mean-state-mdp": 19.0, "pomcpow": 20.0}
+"""Cold-compile seconds of the groups on this project's busy 2-core machine: the simulator's as measured there, the
+others in the proportions `bench compile` measured on 2026-12-20 (the first DPW planner, omniscient, compiles the
+search the other DPW planners reuse, and mean-state-mdp the filters); a group not named here: DEFAULT_NOMINAL_S.
+The ETA scales them by how fast the groups done so far went, so it adapts to the machine and to a warm cache (a
+few seconds in all)."""
 DEFAULT_NOMINAL_S = 2.0
 RETRY_AFTER_MIN_S = 1
 """The smallest Retry-After (seconds) of a 503 during the warm-up."""
