@@ -42,7 +42,8 @@ def test_key_field_then_create_step_compare(keyed, local_page):
     page.wait_for_selector("select[name=planner] option[value=heuristic]", state="attached")
     page.select_option("select[name=planner]", "heuristic")
     click_ready(page, "#create-episode")
-    page.wait_for_function("document.querySelector('#key-status').textContent.includes('API key')")
+    # The status already says "needs an API key" before the 401 comes back: wait for the 401's own message.
+    page.wait_for_function("document.querySelector('#key-status').textContent.includes('enter this server')")
     assert "X-API-Key" in page.text_content("[data-error-for=body]")
     enter_key(page, "wrong")
     page.wait_for_function("document.querySelector('#key-status').textContent === 'this key is wrong'")
