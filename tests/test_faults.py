@@ -38,6 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 WAL_ROOM = 48 * 1024  # what a CLI run may add to the store's files before its "disk" is full: the job, a few batches
 BATCH_ROOM = 8 * 1024  # what a running job may add: two pages, less than a stored batch needs
 GRID = {"planners": ["heuristic"], "lams": [1.0, 2.0], "rhos": [0.0], "episodes": 6, "iterations": 20, "depth": 10}
+FULL_EPISODES = 1500
+"""Episodes per cell of the job whose disk fills mid-way (test_server_disk_full_mid_job_then_freed)."""
 
 
 class FlakyStore(Store):
@@ -215,7 +217,9 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
     refused 503/507), then it is freed: /health recovers, two more jobs finish, the failed one resumes to exact
     rows."""
     db = tmp_path / "jobs.sqlite"
-    full_grid = {**GRID, "episodes": 150, "seed": 7}  # seconds of work: the disk fills long before the end
+    # Heuristic episodes take about a millisecond each: 2 x 1500 are a few seconds of batches, so the disk fills long
+    # before the end (2 x 150 could all be written before the limit was set).
+    full_grid = {**GRID, "episodes": FULL_EPISODES, "seed": 7}
     with (
         LiveServer(db, env={"LANECHANGE_WARM_UP": "0"}) as server,
         httpx.Client(base_url=server.url, timeout=30) as client,
@@ -229,7 +233,7 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
         resource.prlimit(server.proc.pid, resource.RLIMIT_FSIZE, (store_sizes(db) + BATCH_ROOM, resource.RLIM_INFINITY))
         failed = wait_status(client, job_id, ("failed", "done"))
         assert failed["status"] == "failed" and "cannot write the store" in failed["error"], failed
-        assert 0 < failed["done"] < 300
+        assert 0 < failed["done"] < 2 * FULL_EPISODES
         health = wait_health(client, False)
         assert health["status"] == "ok" and "cannot write the store" in health["jobs_problem"]
         assert client.get("/api/jobs").status_code == 200  # reads are served
@@ -248,7 +252,8 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
         assert resumed.status_code == 200 and resumed.json()["id"] == job_id and resumed.json()["resumed"]
         assert wait_status(client, job_id, ("done", "failed"))["status"] == "done"
     with Store(db) as store:
-        assert rows(store, job_id) == [(c, k) for c in range(2) for k in range(150)] and store.count_errors(job_id) == 0
+        assert rows(store, job_id) == [(c, k) for c in range(2) for k in range(FULL_EPISODES)]
+        assert store.count_errors(job_id) == 0
 
 
 # ------------------------------------------------------------------------------------ corrupt stores, recordings
