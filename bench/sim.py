@@ -40,7 +40,7 @@ from lanechange.core.rollout import POLICY_HEURISTIC, run_policy_episode
 from lanechange.core.scene import initial_state
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.step import draw_step_randoms, step_core
+from lanechange.core.step import N_WORK, draw_step_randoms, step_core
 from lanechange.core.testing.reference import reference_step
 
 PEER_SCRIPT = Path(__file__).resolve().with_name("peer_highway_env.py")
@@ -91,7 +91,7 @@ def rollout_steps(
     mb = np.empty(P.N_META)
     rnd = np.empty(C + 10)
     info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
+    work = np.empty((N_WORK, C))
     th = np.empty(8)
     steps = 0
     cars = 0

@@ -8,8 +8,11 @@ A slice assignment compiles numba's shape-mismatch error message with it, and wi
 from __future__ import annotations
 
 import numpy as np
+from llvmlite import ir
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
-from lanechange.core.jit import kernel
+from lanechange.core.jit import KERNEL_OPTIONS, kernel
 
 
 @kernel
@@ -27,3 +30,41 @@ def copy_vector(dst: np.ndarray, src: np.ndarray) -> None:
     """dst[j] = src[j] for every element; the two have one length."""
     for j in range(dst.shape[0]):
         dst[j] = src[j]
+
+
+def _stack_intrinsic(dtype: types.Type) -> object:
+    """An intrinsic giving a pointer to n elements of `dtype` on the stack of the function being compiled (LLVM
+    alloca; LLVM brackets it with a stack save and restore wherever it inlines that function)."""
+
+    @intrinsic
+    def stack(typingctx: object, n: types.Integer) -> tuple:
+        def codegen(context: object, builder: ir.IRBuilder, signature: object, args: tuple) -> object:
+            return builder.alloca(context.get_value_type(dtype), size=args[0])
+
+        return types.CPointer(dtype)(types.intp), codegen
+
+    return stack
+
+
+_stack_int64 = _stack_intrinsic(types.int64)
+_stack_float64 = _stack_intrinsic(types.float64)
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def stack_table(rows: int, cols: int) -> np.ndarray:
+    """A (rows, cols) int64 scratch array on the stack of the function it is inlined into, valid until that
+    function returns: per-step index tables without a heap allocation (and its release) every step (issue 20
+    item 2).  For the body of a function, never inside a loop, where each pass would take more stack."""
+    return carray(_stack_int64(rows * cols), (rows, cols))
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def stack_indices(n: int) -> np.ndarray:
+    """An (n,) int64 scratch array on the stack, as stack_table."""
+    return carray(_stack_int64(n), (n,))
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def stack_floats(n: int) -> np.ndarray:
+    """An (n,) float64 scratch array on the stack, as stack_table."""
+    return carray(_stack_float64(n), (n,))

@@ -8,6 +8,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from lanechange.core import params as P
+from lanechange.core.arrays import stack_floats
 from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.settings import ModelSettings
 
@@ -52,7 +53,7 @@ def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> Non
     if pv[P.P_SQRT_1MRHO] == 0.0:
         theta_from_u(rng.random(), pv, out)
         return
-    z = np.empty(P.N_THETA + 1)
+    z = stack_floats(P.N_THETA + 1)
     for k in range(P.N_THETA + 1):
         z[k] = rng.standard_normal()
     theta_from_normals(z, pv, out)

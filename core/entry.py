@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from lanechange.core.arrays import stack_indices
 from lanechange.core.copula import phi, theta_from_normals
 from lanechange.core.idm import s_star
 from lanechange.core.jit import internal_kernel, kernel
@@ -94,7 +95,7 @@ def try_entry(s: np.ndarray, meta: np.ndarray, z: np.ndarray, pv: np.ndarray, th
     back = v_new > s[V, 0]
     n_lanes = int(pv[P_N_LANES])
     # ext[lane]: the slot of the car occupying `lane` nearest the entry end (-1: empty lane).
-    ext = np.empty(n_lanes + 2, dtype=np.int64)
+    ext = stack_indices(n_lanes + 2)
     for lane in range(n_lanes + 2):
         ext[lane] = -1
     for j in range(C):

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from lanechange.core.jit import internal_kernel, kernel
+from lanechange.core.arrays import stack_floats
+from lanechange.core.jit import KERNEL_OPTIONS, internal_kernel, kernel
 from lanechange.core.params import PRES, X, Y
 
 
@@ -40,44 +42,68 @@ def table_shape(n_lanes: int, capacity: int) -> tuple[int, int]:
 @kernel
 def build_tables(s: np.ndarray, n_lanes: int, tab: np.ndarray) -> int:
     """Sort the present cars front to back and find every car's leader / follower per nearby lane; returns their
-    count.  Lane sets come from floor / ceil of y, so "occupies" and "shares a lane" are as in core.lanes (SPEC §2)."""
+    count.  Lane sets come from floor / ceil of y, so "occupies" and "shares a lane" are as in core.lanes (SPEC §2).
+
+    Written for the rollouts' innermost step (issue 20 item 2): the insertion sort keeps the sorted x values
+    beside the order, and the tables are addressed as one flat array with the lanes of a car at a centre (most
+    cars) written out, instead of loops of three or four passes over the rows.
+    """
     C = s.shape[1]
+    cols = tab.shape[1]
+    flat = tab.reshape(tab.size)
+    o_order = T_ORDER * cols
+    o_pos = T_POS * cols
+    o_lo = T_LO * cols
+    o_hi = T_HI * cols
+    o_last = T_LAST * cols
+    keys = stack_floats(C)  # keys[k]: the x of the k-th car of the order so far
     n = 0
     for i in range(C):
         if s[PRES, i] < 0.5:
-            tab[T_POS, i] = -1
+            flat[o_pos + i] = -1
             continue
         y = s[Y, i]
-        tab[T_LO, i] = int(math.floor(y + 1e-9))
-        tab[T_HI, i] = int(math.ceil(y - 1e-9))
+        flat[o_lo + i] = int(math.floor(y + 1e-9))
+        flat[o_hi + i] = int(math.ceil(y - 1e-9))
         x = s[X, i]
         k = n
-        while k > 0 and x > s[X, tab[T_ORDER, k - 1]]:
-            tab[T_ORDER, k] = tab[T_ORDER, k - 1]
+        while k > 0 and x > keys[k - 1]:
+            flat[o_order + k] = flat[o_order + k - 1]
+            keys[k] = keys[k - 1]
             k -= 1
-        tab[T_ORDER, k] = i
+        flat[o_order + k] = i
+        keys[k] = x
         n += 1
     nr = n_lanes + 2
-    fol = T_LEAD + nr
     for lane in range(nr):
-        tab[T_LAST, lane] = -1
+        flat[o_last + lane] = -1
+    o_lead = T_LEAD * cols
     for p in range(n):
-        i = tab[T_ORDER, p]
-        tab[T_POS, i] = p
-        lo = tab[T_LO, i]
-        hi = tab[T_HI, i]
-        for lane in range(lo - 1, hi + 2):
-            tab[T_LEAD + lane, i] = tab[T_LAST, lane]
-        for lane in range(lo, hi + 1):
-            tab[T_LAST, lane] = i
+        i = flat[o_order + p]
+        flat[o_pos + i] = p
+        lo = flat[o_lo + i]
+        hi = flat[o_hi + i]
+        _link(flat, cols, o_lead + i, o_last, lo, hi, i)
     for lane in range(nr):
-        tab[T_LAST, lane] = -1
+        flat[o_last + lane] = -1
+    o_fol = (T_LEAD + nr) * cols
     for p in range(n - 1, -1, -1):
-        i = tab[T_ORDER, p]
-        lo = tab[T_LO, i]
-        hi = tab[T_HI, i]
-        for lane in range(lo - 1, hi + 2):
-            tab[fol + lane, i] = tab[T_LAST, lane]
-        for lane in range(lo, hi + 1):
-            tab[T_LAST, lane] = i
+        i = flat[o_order + p]
+        _link(flat, cols, o_fol + i, o_last, flat[o_lo + i], flat[o_hi + i], i)
     return n
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def _link(flat: np.ndarray, cols: int, o_car: int, o_last: int, lo: int, hi: int, i: int) -> None:
+    """One car's pass of build_tables: its neighbour in each lane from lo - 1 to hi + 1 is that lane's last car
+    (flat[o_car + lane * cols]), and it becomes the last car of the lanes it occupies."""
+    if lo == hi:
+        flat[o_car + (lo - 1) * cols] = flat[o_last + lo - 1]
+        flat[o_car + lo * cols] = flat[o_last + lo]
+        flat[o_car + (lo + 1) * cols] = flat[o_last + lo + 1]
+        flat[o_last + lo] = i
+        return
+    for lane in range(lo - 1, hi + 2):
+        flat[o_car + lane * cols] = flat[o_last + lane]
+    for lane in range(lo, hi + 1):
+        flat[o_last + lane] = i

@@ -12,7 +12,7 @@ from lanechange.core.jit import kernel
 from lanechange.core.scene import initial_state
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.step import call_step_core
+from lanechange.core.step import N_WORK, call_step_core
 
 
 class FreewayModel(NamedTuple):
@@ -71,7 +71,7 @@ class LaneChangeModel:
         self._rnd = np.empty(P.n_rand(c))
         self._bind_random_views()
         self._info = np.empty(P.N_INFO)
-        self._scratch = np.empty((4, max(c, P.N_THETA)))  # step_core's work rows (3, C) and its theta scratch
+        self._scratch = np.empty((N_WORK + 1, max(c, P.N_THETA)))  # step_core's work rows and its theta scratch
 
     def _bind_random_views(self) -> None:
         """Point the views the numpy draws fill (same stream as core.step.draw_step_randoms) into `_rnd`."""
@@ -175,10 +175,12 @@ def _transition(
     legal_actions(s, pv, mask, acc, lat)
     if not mask[action]:
         return False, 0.0, 0, 0, False, 0.0, -1
-    # step_core's work rows as a C-contiguous (3, C) array, the layout every other caller passes: one compiled
+    # step_core's work rows as a C-contiguous (N_WORK, C) array, the layout every other caller passes: one compiled
     # world step, not a second one for a strided slice (issue 20 item 2).  Only a capacity below N_THETA copies.
-    work = scratch[:3] if scratch.shape[1] == C else np.ascontiguousarray(scratch[:3, :C])
-    call_step_core(s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, work, scratch[3, : P.N_THETA])
+    work = scratch[:N_WORK] if scratch.shape[1] == C else np.ascontiguousarray(scratch[:N_WORK, :C])
+    call_step_core(
+        s, meta, acc[action], lat[action], False, rnd, pv, s2, meta2, info, work, scratch[N_WORK, : P.N_THETA]
+    )
     return (
         True,
         info[P.I_REWARD],

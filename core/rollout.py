@@ -10,7 +10,7 @@ from lanechange.core import params as P
 from lanechange.core.actions import heuristic_choice, legal_actions
 from lanechange.core.jit import kernel
 from lanechange.core.lanes import at_centre
-from lanechange.core.step import call_step_core, draw_step_randoms
+from lanechange.core.step import N_WORK, call_step_core, draw_step_randoms
 
 POLICY_HEURISTIC = 0
 POLICY_KEEP_LANE = 1
@@ -86,7 +86,7 @@ def run_policy_episode(
     mb = np.empty_like(meta)
     rnd = np.empty(P.n_rand(C))
     info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
+    work = np.empty((N_WORK, C))
     th = np.empty(P.N_THETA)
     mask = np.empty(P.N_ACTIONS, dtype=np.bool_)
     acc = np.empty(P.N_ACTIONS)

@@ -9,7 +9,7 @@ from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.jit import kernel
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.step import call_step_core, draw_step_randoms
+from lanechange.core.step import N_WORK, call_step_core, draw_step_randoms
 
 
 @kernel
@@ -20,7 +20,7 @@ def warm_up(s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Gene
     s2 = np.empty_like(s)
     meta2 = np.empty_like(meta)
     info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
+    work = np.empty((N_WORK, C))
     th = np.empty(P.N_THETA)
     for _ in range(steps):
         draw_step_randoms(rng, rnd, C)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import carray, njit, types
 
+from lanechange.core.arrays import stack_table
 from lanechange.core.entry import try_entry
 from lanechange.core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
 from lanechange.core.jit import KERNEL_OPTIONS, SeparateKernel, internal_kernel, kernel
@@ -73,6 +74,8 @@ from lanechange.core.params import (
 )
 
 W_ACC, W_DIR, W_SCALE = range(3)
+N_WORK = 3
+"""Rows of step_core's float scratch `work` (N_WORK, C): step_physics' acc, dirs and scale."""
 
 
 @kernel
@@ -291,6 +294,9 @@ def step_physics(
     return n_hard
 
 
+_step_physics_inline = njit(inline="always", **KERNEL_OPTIONS)(step_physics.py_func)
+
+
 def _step_physics_c(
     s_p: object,
     s_f: int,
@@ -324,8 +330,9 @@ def _step_physics_c(
     scale_p: object,
     scale_n: int,
 ) -> int:
-    """The C function of SEPARATE_PHYSICS: the arrays rebuilt from their pointers and dimensions, then step_physics."""
-    return step_physics(
+    """The C function of SEPARATE_PHYSICS: the arrays rebuilt from their pointers and dimensions, then step_physics
+    (its body inlined: a call of the kernel would pass each array as a numba array structure again)."""
+    return _step_physics_inline(
         carray(s_p, (s_f, s_c)),
         carray(th_p, (th_f, th_c)),
         tb,
@@ -429,6 +436,11 @@ def finish_step(
     info[I_ENTERED] = entered
 
 
+_tables_inline = njit(inline="always", **KERNEL_OPTIONS)(build_tables.py_func)
+_entry_inline = njit(inline="always", **KERNEL_OPTIONS)(try_entry.py_func)
+_finish_inline = njit(inline="always", **KERNEL_OPTIONS)(finish_step.py_func)
+
+
 @njit(inline="always", **KERNEL_OPTIONS)
 def _advance(
     s: np.ndarray,
@@ -448,20 +460,35 @@ def _advance(
     C = s.shape[1]
     n_lanes = int(pv[P_N_LANES])
     rows, cols = table_shape(n_lanes, C)
-    tab = np.empty((rows, cols), dtype=np.int64)
-    n = build_tables(s, n_lanes, tab)
+    tab = stack_table(rows, cols)
+    n = _tables_inline(s, n_lanes, tab)
     acc = work[W_ACC]
     dirs = work[W_DIR]
     n_hard = call_step_physics(
-        s, s, TH0, tab, n, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, acc, dirs, work[W_SCALE]
+        s,
+        s,
+        TH0,
+        tab,
+        n,
+        meta,
+        ego_acc,
+        ego_lat,
+        ego_idm,
+        rnd,
+        pv,
+        s2,
+        meta2,
+        acc,
+        dirs,
+        work[W_SCALE],
     )
     for f in range(TH0, s.shape[0]):
         for i in range(C):
             s2[f, i] = s[f, i]
     entered = -1
     if pv[P_ENTRY] > 0.5:
-        entered = try_entry(s2, meta2, rnd[C:], pv, th)
-    finish_step(s[Y, 0], s2, meta2, pv, n_hard, dirs[0], entered, info)
+        entered = _entry_inline(s2, meta2, rnd[C:], pv, th)
+    _finish_inline(s[Y, 0], s2, meta2, pv, n_hard, dirs[0], entered, info)
 
 
 @kernel
@@ -557,7 +584,7 @@ def step_core(
     """Advance state (s, meta) one step into (s2, meta2); `rnd` holds C noise uniforms then 10 entry normals.
 
     With ego_idm the ego drives as a lane-keeping IDM car with its own (normal) parameters, as in the warm-up.
-    `work` is (3, C) scratch, `th` (8,) scratch; s2 must not alias s.  Every array is C-contiguous float64.  The
+    `work` is (N_WORK, C) scratch, `th` (8,) scratch; s2 must not alias s.  Every array is C-contiguous float64.  The
     step itself is compiled once, as a C function (SEPARATE_STEP); kernels call it as call_step_core.
     """
     call_step_core(s, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, info, work, th)

@@ -7,7 +7,7 @@ import numpy as np
 from lanechange.core import params as P
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.step import step_core
+from lanechange.core.step import N_WORK, step_core
 
 
 def make_state(settings: ModelSettings, cars: list[dict], ego: dict | None = None) -> State:
@@ -47,7 +47,18 @@ def kernel_step(
     m2 = np.empty_like(st.meta)
     info = np.empty(P.N_INFO)
     step_core(
-        st.data, st.meta, float(ego_acc), int(ego_lat), ego_idm, rnd, pv, s2, m2, info, np.empty((3, C)), np.empty(8)
+        st.data,
+        st.meta,
+        float(ego_acc),
+        int(ego_lat),
+        ego_idm,
+        rnd,
+        pv,
+        s2,
+        m2,
+        info,
+        np.empty((N_WORK, C)),
+        np.empty(8),
     )
     return State(s2, m2), info
 

@@ -256,7 +256,7 @@ def test_a_separate_kernel_names_a_wrong_argument() -> None:
     from numba.core.errors import TypingError
 
     from lanechange.core import params as P
-    from lanechange.core.step import SEPARATE_STEP, step_core
+    from lanechange.core.step import N_WORK, SEPARATE_STEP, step_core
 
     C = 4
     s = np.zeros((P.NF, 2 * C))[:, ::2]  # every other column: not C-contiguous
@@ -272,6 +272,6 @@ def test_a_separate_kernel_names_a_wrong_argument() -> None:
             s.copy(),
             np.zeros(P.N_META),
             np.zeros(P.N_INFO),
-            np.zeros((3, C)),
+            np.zeros((N_WORK, C)),
             np.zeros(P.N_THETA),
         )

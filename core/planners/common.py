@@ -9,7 +9,7 @@ from lanechange.core.actions import heuristic_pick
 from lanechange.core.copula import draw_theta
 from lanechange.core.filters.kernels import sample_index
 from lanechange.core.jit import internal_kernel
-from lanechange.core.step import call_step_core, draw_step_randoms
+from lanechange.core.step import N_WORK, call_step_core, draw_step_randoms
 
 
 @internal_kernel
@@ -69,7 +69,7 @@ def rollout(
     mb = np.empty_like(meta)
     rnd = np.empty(P.n_rand(C))
     info = np.empty(P.N_INFO)
-    work = np.empty((3, C))
+    work = np.empty((N_WORK, C))
     th = np.empty(P.N_THETA)
     gamma = pv[P.P_GAMMA]
     disc = 1.0

@@ -18,6 +18,7 @@ from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.planners.base import Decision
 from lanechange.core.planners.models import m_legal, m_rollout
 from lanechange.core.planners.tree import assemble_tree, rollout_fields
+from lanechange.core.step import N_WORK
 
 
 class Nodes(NamedTuple):
@@ -69,7 +70,7 @@ class Walk(NamedTuple):
     nxtm: np.ndarray  # (N_META,)
     rnd: np.ndarray  # (n_rand(C),) one step's random numbers
     info: np.ndarray  # (N_INFO,) one step's info vector
-    work: np.ndarray  # (3, C) the step kernel's work rows
+    work: np.ndarray  # (N_WORK, C) the step kernel's work rows
     th: np.ndarray  # (N_THETA,) a behaviour draw
     path_a: np.ndarray  # (depth + 1,) int64, the walk's action nodes
     path_r: np.ndarray  # (depth + 1,) the reward of each of its transitions
@@ -85,7 +86,7 @@ def alloc_walk(NF: int, C: int, depth: int) -> Walk:
         np.empty(P.N_META),
         np.empty(P.n_rand(C)),
         np.zeros(P.N_INFO),
-        np.empty((3, C)),
+        np.empty((N_WORK, C)),
         np.empty(P.N_THETA),
         np.empty(depth + 1, dtype=np.int64),
         np.empty(depth + 1),

@@ -28,6 +28,7 @@ from lanechange.core.model import StepResult
 from lanechange.core.planners.models import is_model, m_legal, m_rollout, m_transition, m_weight
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
+from lanechange.core.step import N_WORK
 
 CHAIN_A, CHAIN_B, CHAIN_C, CHAIN_END = 0.0, 1.0, 2.0, 3.0
 CHAIN_ACTIONS = 2  # actions 0 and 1 in every state
@@ -162,7 +163,7 @@ def _legal(model, s, pv, mask, acc, lat) -> None:
 @njit(**KERNEL_OPTIONS)
 def _step(model, s, meta, action, pv, rng, s2, meta2, info) -> None:
     C = s.shape[1]
-    work, th, rnd = np.empty((3, C)), np.empty(P.N_THETA), np.empty(P.n_rand(C))
+    work, th, rnd = np.empty((N_WORK, C)), np.empty(P.N_THETA), np.empty(P.n_rand(C))
     m_transition(model, s, meta, action, 0.0, 0, pv, rng, s2, meta2, info, work, th, rnd)
 
 
