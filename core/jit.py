@@ -234,6 +234,14 @@ def internal_kernel(fn: Callable) -> Dispatcher:
     return _cached(njit(no_cpython_wrapper=True, **KERNEL_OPTIONS)(fn))
 
 
+def inline_kernel(fn: Callable) -> Dispatcher:
+    """fn compiled into each kernel that calls it (numba's inline="always", at numba's IR level), never on its own:
+    for small helpers of the rollouts' innermost step, where a call passes every array as a numba structure (with
+    its reference counts) and LLVM would not inline the callee (issue 20 item 2).  Not cached on its own and not
+    callable from Python."""
+    return njit(inline="always", **KERNEL_OPTIONS)(fn)
+
+
 def parallel_kernel(fn: Callable) -> Dispatcher:
     """kernel with numba's parallel=True: fn's prange loops run on numba's threads.  Each has a serial twin compiled
     with `kernel` over the same range body, so a result never depends on the thread count."""
