@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from lanechange.core.idm import max_safe_acc
-from lanechange.core.jit import inline_kernel, kernel
+from lanechange.core.jit import inline_kernel, internal_kernel, kernel
 from lanechange.core.lanes import at_centre, occupies
 from lanechange.core.params import (
     BRAKE,
@@ -32,7 +32,7 @@ from lanechange.core.params import (
 INF = math.inf
 
 
-@inline_kernel
+@internal_kernel
 def between_lanes(s: np.ndarray) -> bool:
     """Whether the ego is half-way between two lane centres (mid-change or paused, SPEC §5)."""
     return not at_centre(s[Y, 0])
@@ -58,7 +58,7 @@ def ego_safe_acc_in_lane(s: np.ndarray, lane: float, pv: np.ndarray) -> float:
     return max_safe_acc(s[X, best] - xe - pv[P_LCAR], s[V, 0], s[V, best], pv[P_DT], pv[P_BMAX])
 
 
-@inline_kernel
+@internal_kernel
 def ego_safe_acc_now(s: np.ndarray, pv: np.ndarray) -> float:
     """max_safe_acc against the nearest car ahead in every lane the ego occupies now."""
     y = s[Y, 0]
@@ -70,7 +70,7 @@ def ego_safe_acc_now(s: np.ndarray, pv: np.ndarray) -> float:
     return ms
 
 
-@inline_kernel
+@internal_kernel
 def lane_change_blocked(s: np.ndarray, entered: float, pv: np.ndarray) -> bool:
     """A lane-change start is blocked by a car alongside or one behind that could not stop behind the braking ego."""
     xs = s[X]
@@ -130,7 +130,7 @@ def legal_actions(s: np.ndarray, pv: np.ndarray, mask: np.ndarray, acc: np.ndarr
     mask[BRAKE] = True
 
 
-@inline_kernel
+@internal_kernel
 def heuristic_start(s: np.ndarray) -> int:
     """Acceleration index the heuristic wants when not changing lanes: 1 (keep) with no car ahead or behind in the
     ego's lanes, 0 (-1 m/s²) when the car ahead is at most as far as the car behind (one at the ego's x counts as

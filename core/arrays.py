@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 from llvmlite import ir
-from numba import carray, njit, types
+from numba import carray, types
 from numba.extending import intrinsic
 
-from lanechange.core.jit import KERNEL_OPTIONS, kernel
+from lanechange.core.jit import inline_kernel, kernel
 
 
 @kernel
@@ -50,7 +50,7 @@ _stack_int64 = _stack_intrinsic(types.int64)
 _stack_float64 = _stack_intrinsic(types.float64)
 
 
-@njit(inline="always", **KERNEL_OPTIONS)
+@inline_kernel
 def stack_table(rows: int, cols: int) -> np.ndarray:
     """A (rows, cols) int64 scratch array on the stack of the function it is inlined into, valid until that
     function returns: per-step index tables without a heap allocation (and its release) every step (issue 20
@@ -58,13 +58,30 @@ def stack_table(rows: int, cols: int) -> np.ndarray:
     return carray(_stack_int64(rows * cols), (rows, cols))
 
 
-@njit(inline="always", **KERNEL_OPTIONS)
+@inline_kernel
 def stack_indices(n: int) -> np.ndarray:
     """An (n,) int64 scratch array on the stack, as stack_table."""
     return carray(_stack_int64(n), (n,))
 
 
-@njit(inline="always", **KERNEL_OPTIONS)
+@inline_kernel
 def stack_floats(n: int) -> np.ndarray:
     """An (n,) float64 scratch array on the stack, as stack_table."""
     return carray(_stack_float64(n), (n,))
+
+
+@intrinsic
+def _data_pointer(typingctx: object, arr: types.Array) -> tuple:
+    """The data pointer of an array."""
+
+    def codegen(context: object, builder: ir.IRBuilder, signature: object, args: tuple) -> object:
+        return context.make_array(signature.args[0])(context, builder, args[0]).data
+
+    return types.CPointer(arr.dtype)(arr), codegen
+
+
+@inline_kernel
+def flat_view(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous array's elements as one vector, a view valid while `a` lives: a.reshape(a.size) without
+    numba's reshape, which compiles its error message and string formatting with it."""
+    return carray(_data_pointer(a), (a.size,))

@@ -5,10 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from lanechange.core.arrays import stack_floats
-from lanechange.core.jit import KERNEL_OPTIONS, internal_kernel, kernel
+from lanechange.core.arrays import flat_view, stack_floats
+from lanechange.core.jit import inline_kernel, internal_kernel, kernel
 from lanechange.core.params import PRES, X, Y
 
 
@@ -50,7 +49,7 @@ def build_tables(s: np.ndarray, n_lanes: int, tab: np.ndarray) -> int:
     """
     C = s.shape[1]
     cols = tab.shape[1]
-    flat = tab.reshape(tab.size)
+    flat = flat_view(tab)
     o_order = T_ORDER * cols
     o_pos = T_POS * cols
     o_lo = T_LO * cols
@@ -93,7 +92,7 @@ def build_tables(s: np.ndarray, n_lanes: int, tab: np.ndarray) -> int:
     return n
 
 
-@njit(inline="always", **KERNEL_OPTIONS)
+@inline_kernel
 def _link(flat: np.ndarray, cols: int, o_car: int, o_last: int, lo: int, hi: int, i: int) -> None:
     """One car's pass of build_tables: its neighbour in each lane from lo - 1 to hi + 1 is that lane's last car
     (flat[o_car + lane * cols]), and it becomes the last car of the lanes it occupies."""

@@ -11,12 +11,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, njit, types
+from numba import carray, types
 
 from lanechange.core.arrays import stack_table
 from lanechange.core.entry import try_entry
 from lanechange.core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
-from lanechange.core.jit import KERNEL_OPTIONS, SeparateKernel, internal_kernel, kernel
+from lanechange.core.jit import SeparateKernel, inline_kernel, internal_kernel, kernel
 from lanechange.core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
 from lanechange.core.params import (
     A_MAX,
@@ -294,7 +294,7 @@ def step_physics(
     return n_hard
 
 
-_step_physics_inline = njit(inline="always", **KERNEL_OPTIONS)(step_physics.py_func)
+_step_physics_inline = inline_kernel(step_physics.py_func)
 
 
 def _step_physics_c(
@@ -436,12 +436,12 @@ def finish_step(
     info[I_ENTERED] = entered
 
 
-_tables_inline = njit(inline="always", **KERNEL_OPTIONS)(build_tables.py_func)
-_entry_inline = njit(inline="always", **KERNEL_OPTIONS)(try_entry.py_func)
-_finish_inline = njit(inline="always", **KERNEL_OPTIONS)(finish_step.py_func)
+_entry_inline = inline_kernel(try_entry.py_func)
+"""try_entry compiled into the world step's C function (3 % of a rollout step; inlining build_tables or
+finish_step there measured no gain)."""
 
 
-@njit(inline="always", **KERNEL_OPTIONS)
+@inline_kernel
 def _advance(
     s: np.ndarray,
     meta: np.ndarray,
@@ -461,7 +461,7 @@ def _advance(
     n_lanes = int(pv[P_N_LANES])
     rows, cols = table_shape(n_lanes, C)
     tab = stack_table(rows, cols)
-    n = _tables_inline(s, n_lanes, tab)
+    n = build_tables(s, n_lanes, tab)
     acc = work[W_ACC]
     dirs = work[W_DIR]
     n_hard = call_step_physics(
@@ -488,7 +488,7 @@ def _advance(
     entered = -1
     if pv[P_ENTRY] > 0.5:
         entered = _entry_inline(s2, meta2, rnd[C:], pv, th)
-    _finish_inline(s[Y, 0], s2, meta2, pv, n_hard, dirs[0], entered, info)
+    finish_step(s[Y, 0], s2, meta2, pv, n_hard, dirs[0], entered, info)
 
 
 @kernel
