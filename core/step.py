@@ -294,9 +294,6 @@ def step_physics(
     return n_hard
 
 
-_step_physics_inline = inline_kernel(step_physics.py_func)
-
-
 def _step_physics_c(
     s_p: object,
     s_f: int,
@@ -330,9 +327,10 @@ def _step_physics_c(
     scale_p: object,
     scale_n: int,
 ) -> int:
-    """The C function of SEPARATE_PHYSICS: the arrays rebuilt from their pointers and dimensions, then step_physics
-    (its body inlined: a call of the kernel would pass each array as a numba array structure again)."""
-    return _step_physics_inline(
+    """The C function of SEPARATE_PHYSICS: the arrays rebuilt from their pointers and dimensions, then step_physics.
+    (Inlining step_physics here, rather than calling it, was about 3 % faster per rollout step but added several
+    seconds to every cold compile: numba types and optimises the whole body again.)"""
+    return step_physics(
         carray(s_p, (s_f, s_c)),
         carray(th_p, (th_f, th_c)),
         tb,
