@@ -14,7 +14,7 @@ timed over the recorded inputs in a compiled loop on one thread, best of several
 
 A removed block changes what follows it a little (no MOBIL: no lane changes to coordinate or move), so the split is
 an estimate; ``step_core_us`` (the chained step) and ``rollout_step_us`` (policy, randoms and step, as ``bench sim``)
-are timed whole, and ``glue_us`` is the chained step minus its phases (calls, table allocation, copies).
+are timed whole, and ``glue_us`` is the chained step minus its phases (calls, copies).
 """
 
 from __future__ import annotations
