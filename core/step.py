@@ -454,7 +454,8 @@ def _advance(
     work: np.ndarray,
     th: np.ndarray,
 ) -> None:
-    """The world step of step_core, inlined into the one C function that every kernel calls (SEPARATE_STEP)."""
+    """The world step of step_core, inlined into the one C function that every kernel calls (SEPARATE_STEP); the
+    neighbour tables live on that function's stack."""
     C = s.shape[1]
     n_lanes = int(pv[P_N_LANES])
     rows, cols = table_shape(n_lanes, C)
@@ -463,22 +464,7 @@ def _advance(
     acc = work[W_ACC]
     dirs = work[W_DIR]
     n_hard = call_step_physics(
-        s,
-        s,
-        TH0,
-        tab,
-        n,
-        meta,
-        ego_acc,
-        ego_lat,
-        ego_idm,
-        rnd,
-        pv,
-        s2,
-        meta2,
-        acc,
-        dirs,
-        work[W_SCALE],
+        s, s, TH0, tab, n, meta, ego_acc, ego_lat, ego_idm, rnd, pv, s2, meta2, acc, dirs, work[W_SCALE]
     )
     for f in range(TH0, s.shape[0]):
         for i in range(C):

@@ -46,20 +46,8 @@ def kernel_step(
     s2 = np.empty_like(st.data)
     m2 = np.empty_like(st.meta)
     info = np.empty(P.N_INFO)
-    step_core(
-        st.data,
-        st.meta,
-        float(ego_acc),
-        int(ego_lat),
-        ego_idm,
-        rnd,
-        pv,
-        s2,
-        m2,
-        info,
-        np.empty((N_WORK, C)),
-        np.empty(8),
-    )
+    work = np.empty((N_WORK, C))
+    step_core(st.data, st.meta, float(ego_acc), int(ego_lat), ego_idm, rnd, pv, s2, m2, info, work, np.empty(8))
     return State(s2, m2), info
 
 
