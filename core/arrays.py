@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir
 from numba import carray, types
+from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
 from lanechange.core.jit import inline_kernel, kernel
@@ -19,8 +20,8 @@ from lanechange.core.jit import inline_kernel, kernel
 def copy_matrix(dst: np.ndarray, src: np.ndarray) -> None:
     """dst[f, i] = src[f, i] for every element; the two have one shape and are C-contiguous.  One flat loop: the
     nested one compiled to four times the code (LLVM vectorised both levels)."""
-    d = dst.reshape(dst.size)
-    s = src.reshape(src.size)
+    d = flat_view(dst)
+    s = flat_view(src)
     for j in range(d.shape[0]):
         d[j] = s[j]
 
@@ -72,7 +73,9 @@ def stack_floats(n: int) -> np.ndarray:
 
 @intrinsic
 def _data_pointer(typingctx: object, arr: types.Array) -> tuple:
-    """The data pointer of an array."""
+    """The data pointer of a C-contiguous array (another layout is a typing error: its elements are not one run)."""
+    if not isinstance(arr, types.Array) or arr.layout != "C":
+        raise TypingError(f"flat_view: {arr} is not a C-contiguous array")
 
     def codegen(context: object, builder: ir.IRBuilder, signature: object, args: tuple) -> object:
         return context.make_array(signature.args[0])(context, builder, args[0]).data

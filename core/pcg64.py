@@ -26,6 +26,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from lanechange.core.arrays import flat_view
 from lanechange.core.jit import kernel
 
 _MUL_HI = np.uint64(0x2360ED051FC65DA4)
@@ -76,7 +77,7 @@ def _step(hi: np.uint64, lo: np.uint64, inc_hi: np.uint64, inc_lo: np.uint64) ->
 def random_fill(st: np.ndarray, out: np.ndarray) -> None:
     """out (2-d, C-contiguous) filled as ``rng.random(out=out)`` would, advancing the state st."""
     hi, lo, inc_hi, inc_lo = st[ST_HI], st[ST_LO], st[INC_HI], st[INC_LO]
-    flat = out.reshape(-1)
+    flat = flat_view(out)
     for i in range(flat.shape[0]):
         hi, lo, x = _step(hi, lo, inc_hi, inc_lo)
         flat[i] = np.float64(x >> _SHIFT_DOUBLE) * _DOUBLE_UNIT
