@@ -4,7 +4,9 @@ The points are the paper's Scenario 2 (`--points scenario2`, the default, or its
 reference file (`--reference FILE`, JSON or CSV, one row per point: jobs.reference).  Per point and metric it prints
 this project's value, the reference's, both standard errors, z = difference / combined standard error and a verdict
 (|z| <= 3), then the overall verdict.  Exit code 0 when every point passes, 1 when any fails, 2 on bad input (a bad
-reference file: one line naming the row and the field).  Re-running resumes: finished episodes are kept in the job
+reference file, a bad --episodes-for: one line naming the row and the field).  `--episodes-for PLANNER:N` runs N
+episodes on that planner's points (in jobs of their own: jobs.reference.job_specs).  For hard brakes per km, a
+heavy-tailed mean, z uses the side of the bootstrap interval that faces the paper (jobs.fidelity).  Re-running resumes: finished episodes are kept in the job
 store, and a point set or file reuses the jobs of any other that shares its cells.
 """
 
@@ -42,6 +44,14 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--episodes", type=int, default=DEFAULT_EPISODES, help=f"episodes per point (default {DEFAULT_EPISODES})"
+    )
+    p.add_argument(
+        "--episodes-for",
+        metavar="PLANNER:N",
+        action="append",
+        default=[],
+        help="N episodes per point for PLANNER instead (repeatable, or comma-separated: omniscient:1500,"
+        "naive-mdp:1500); its points get their own jobs, the other planners' jobs stay those of --episodes",
     )
     p.add_argument("--iterations", type=int, default=1000, help="search iterations per decision (default 1000)")
     p.add_argument("--depth", type=int, default=40, help="search depth (default 40)")
@@ -84,10 +94,14 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.jobs.aggregate import aggregate_job
     from lanechange.jobs.fidelity import compare, format_table, verdict
     from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fields, code_label
-    from lanechange.jobs.reference import job_specs
+    from lanechange.jobs.reference import job_specs, measures, parse_episodes_for
     from lanechange.jobs.spec import spec_error_message
 
     reference = load_points(args)
+    try:
+        episodes_for = parse_episodes_for(args.episodes_for, reference)
+    except ValueError as exc:
+        raise CliError(f"--episodes-for: {exc}") from None
     try:
         specs = job_specs(
             reference,
@@ -96,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
             depth=args.depth,
             seed=args.seed,
             unvisited=args.unvisited,
+            episodes_for=episodes_for,
         )
     except ValidationError as exc:
         raise CliError(spec_error_message(exc)) from None
@@ -119,7 +134,14 @@ def run(args: argparse.Namespace) -> int:
         runner = make_runner(args, store)
         job_id = submit(args, runner, spec)
         jobs.append(run_to_end(args, store, runner, job_id, job_label(spec)))
-    rows = compare([cell for job in jobs for cell in aggregate_job(store, job["id"])], reference)
+    # A planner with its own N is read from its own job only (the job of --episodes may hold it too).
+    cells = [
+        cell
+        for spec, job in zip(specs, jobs, strict=True)
+        for cell in aggregate_job(store, job["id"])
+        if measures(spec, cell.planner, episodes=args.episodes, episodes_for=episodes_for)
+    ]
+    rows = compare(cells, reference)
     overall = verdict(rows)
     incomplete = [job["id"] for job in jobs if job["status"] != "done"]
     if args.json:
@@ -128,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
             "reference": args.reference,
             "source": reference.source,
             "episodes": args.episodes,
+            "episodes_for": episodes_for,
             "iterations": args.iterations,
             "depth": args.depth,
             "seed": args.seed,

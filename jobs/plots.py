@@ -365,3 +365,58 @@ def curve_gids(fig: Figure) -> list[str]:
     return [
         str(line.get_gid()) for ax in fig.axes for line in ax.get_lines() if str(line.get_gid()).startswith("curve-")
     ]
+
+
+HISTOGRAM_COLUMNS = 4
+"""Panels per row of the per-episode hard-brakes histograms."""
+HISTOGRAM_PAGE = 24
+"""Most cells in one histogram figure (a larger job gets several figures)."""
+HISTOGRAM_PANEL = (2.6, 1.9)
+"""Width and height (inches) of one cell's panel."""
+
+
+def brake_histogram_figure(hists: Sequence[dict[str, Any]]) -> Figure:
+    """One panel per cell (jobs.aggregate.rate_histograms: its coordinates, n, zero, edges, counts): a bar at 0 of
+    the episodes that never braked, then the histogram of the braking episodes' hard brakes per km, counts on a log
+    axis so one braking episode stays visible beside hundreds that did not.  The panel's title gives the cell and
+    how many of its episodes braked: the tail that drives the per-episode mean (issue 32 item 4)."""
+    ncols = min(HISTOGRAM_COLUMNS, max(len(hists), 1))
+    nrows = max(1, math.ceil(len(hists) / ncols))
+    fig = Figure(figsize=(HISTOGRAM_PANEL[0] * ncols, HISTOGRAM_PANEL[1] * nrows))
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    for ax, h in zip(axes, hists, strict=False):
+        style = planner_style(h["planner"])
+        edges, counts = h["edges"], h["counts"]
+        # The zero bar is as wide as a rate bin, drawn left of 0 so it never hides the first bin.
+        width = (edges[1] - edges[0]) if len(edges) > 1 else 1.0
+        ax.bar([-width / 2], [h["zero"]], width=width * 0.9, color="lightgray", edgecolor="gray")
+        if counts:
+            ax.bar(edges[:-1], counts, width=width * 0.9, align="edge", color=style["color"])
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_title(
+            f"{planner_label(h['planner'])}, λ = {h['lam']:g}"
+            + ("" if h["rho_sim"] == h["rho_plan"] == 1.0 and h["expansion"] == 1.0 else f", ρ = {h['rho_sim']:g}")
+            + f"\n{h['n'] - h['zero']} of {h['n']} episodes braked",
+            fontsize=8,
+        )
+        ax.tick_params(labelsize=7)
+        ax.grid(True, axis="y", alpha=0.3)
+    for ax in axes[len(hists) :]:
+        ax.set_visible(False)
+    fig.supxlabel("hard brakes per km in one episode (bar at 0: episodes without one)", fontsize=8)
+    fig.supylabel("episodes (log)", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def brake_histogram_figures(hists: Sequence[dict[str, Any]], prefix: str = "") -> list[FigureSpec]:
+    """brake_histogram_figure of a job's cells, HISTOGRAM_PAGE cells to a figure."""
+    pages = [hists[i : i + HISTOGRAM_PAGE] for i in range(0, len(hists), HISTOGRAM_PAGE)]
+    return [
+        FigureSpec(
+            f"{prefix}brake_histograms" + ("" if len(pages) == 1 else f"_{k + 1}"),
+            "Hard brakes per km, episode by episode" + ("" if len(pages) == 1 else f" ({k + 1} of {len(pages)})"),
+            brake_histogram_figure(page),
+        )
+        for k, page in enumerate(pages)
+    ]

@@ -23,7 +23,8 @@ in a CSV the N-th line after the header) and the field.  The paper's Scenario 2 
 package data ``jobs/reference_scenario2.json`` (``--points scenario2``; ``quick`` is its λ ∈ {1, 4} rows).
 
 The points are measured by one job per (λ, ρ, ρ_plan, f) holding every planner the file names there (in the planner
-table's order), so two files that share cells share their jobs, and ``quick`` is part of ``scenario2``.
+table's order), so two files that share cells share their jobs, and ``quick`` is part of ``scenario2``; a planner
+given more (or fewer) episodes (``episodes_for``) gets its own job per (λ, ρ, ρ_plan, f) besides it (job_specs).
 """
 
 from __future__ import annotations
@@ -281,13 +282,26 @@ def point_set(name: str) -> Reference:
 
 
 def job_specs(
-    ref: Reference, *, episodes: int, iterations: int, depth: int, seed: int, unvisited: str | None = None
+    ref: Reference,
+    *,
+    episodes: int,
+    iterations: int,
+    depth: int,
+    seed: int,
+    unvisited: str | None = None,
+    episodes_for: Mapping[str, int] | None = None,
 ) -> list[JobSpec]:
-    """One job spec per (λ, ρ, ρ_plan, f) of the reference, in order of first appearance, holding the planners the
-    file names there in the planner table's order, searching with the `unvisited` rule (None: the spec's default;
-    raises pydantic.ValidationError like parse_spec)."""
+    """The jobs that measure a reference: per (λ, ρ, ρ_plan, f), in order of first appearance, one job of `episodes`
+    episodes holding the planners the file names there in the planner table's order, searching with the `unvisited`
+    rule (None: the spec's default; raises pydantic.ValidationError like parse_spec).
+
+    `episodes_for` (planner -> N, `lanechange fidelity --episodes-for`) gives a planner its own job of N episodes
+    per (λ, ρ, ρ_plan, f), shared by the planners given the same N.  The job of `episodes` stays as it is without
+    `episodes_for`, so a store that already holds it is reused, unless every planner in it has its own N (then it is
+    not made).  Episode k uses seed + k in every job, so the first episodes of a larger job are the smaller's."""
     from lanechange.core.planners import PLANNER_NAMES
 
+    more = dict(episodes_for or {})
     groups: dict[tuple[float, float, float, float], list[str]] = {}
     for p in ref.points:
         planners = groups.setdefault(p.job_key(), [])
@@ -295,23 +309,56 @@ def job_specs(
             planners.append(p.planner)
     specs = []
     for (lam, rho, plan_rho, f), planners in groups.items():
-        data: dict[str, Any] = {
-            "study": "custom",
-            "planners": sorted(planners, key=PLANNER_NAMES.index),
-            "lams": [lam],
-            "rhos": [rho],
-            "expansions": [f],
-            "episodes": episodes,
-            "seed": seed,
-            "iterations": iterations,
-            "depth": depth,
-        }
-        if plan_rho != rho:
-            data["plan_rhos"] = [plan_rho]
-        if unvisited is not None:
-            data["unvisited"] = unvisited
-        specs.append(parse_spec(data))
+        by_n: dict[int, list[str]] = {}
+        if any(more.get(p, episodes) == episodes for p in planners):
+            by_n[episodes] = planners
+        for p in planners:
+            if more.get(p, episodes) != episodes:
+                by_n.setdefault(more[p], []).append(p)
+        for n, these in by_n.items():
+            data: dict[str, Any] = {
+                "study": "custom",
+                "planners": sorted(these, key=PLANNER_NAMES.index),
+                "lams": [lam],
+                "rhos": [rho],
+                "expansions": [f],
+                "episodes": n,
+                "seed": seed,
+                "iterations": iterations,
+                "depth": depth,
+            }
+            if plan_rho != rho:
+                data["plan_rhos"] = [plan_rho]
+            if unvisited is not None:
+                data["unvisited"] = unvisited
+            specs.append(parse_spec(data))
     return specs
+
+
+def measures(spec: JobSpec, planner: str, *, episodes: int, episodes_for: Mapping[str, int] | None = None) -> bool:
+    """Whether a job of job_specs is the one whose cell of `planner` the comparison reads (the job of the planner's
+    own N where it has one, else the job of `episodes`)."""
+    return planner in spec.planners and spec.episodes == (episodes_for or {}).get(planner, episodes)
+
+
+def parse_episodes_for(values: Sequence[str], ref: Reference) -> dict[str, int]:
+    """`--episodes-for PLANNER:N` values (each may list several, comma-separated) as planner -> N; ValueError (one
+    line) for a bad form, a planner not among the reference's, a planner given twice, or N not a whole number >= 1."""
+    named = list(dict.fromkeys(p.planner for p in ref.points))
+    out: dict[str, int] = {}
+    for value in values:
+        for item in value.split(","):
+            planner, sep, count = item.strip().partition(":")
+            if not sep or not planner or not count:
+                raise ValueError(f"{short_repr(item)}: expected PLANNER:N, e.g. naive-mdp:1500")
+            if planner not in named:
+                raise ValueError(f"{short_repr(planner)} has no points in {ref.name}; its planners are {', '.join(named)}")
+            if planner in out:
+                raise ValueError(f"{planner} is given twice")
+            if not count.strip().isdecimal() or int(count) < 1:
+                raise ValueError(f"{planner}: N must be a whole number >= 1, got {short_repr(count)}")
+            out[planner] = int(count)
+    return out
 
 
 def curves(ref: Reference, x: str, y: str, rho: float) -> dict[str, list[tuple[float, float]]]:

@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from lanechange.jobs.aggregate import CellStats, aggregate_job, write_cells
-from lanechange.jobs.plots import figures_for_job, planner_label, save_figure
+from lanechange.jobs.aggregate import BOOTSTRAP_LEVEL, CellStats, aggregate_job, rate_histograms, write_cells
+from lanechange.jobs.plots import brake_histogram_figures, figures_for_job, planner_label, save_figure
 from lanechange.jobs.provenance import code_label
 from lanechange.jobs.store import Store
 
@@ -18,19 +18,25 @@ def _pm(v: float | None, e: float | None, digits: int = 3) -> str:
     return f"{v:.{digits}f}" if e is None else f"{v:.{digits}f} ± {e:.{digits}f}"
 
 
+def _interval(lo: float | None, hi: float | None, digits: int = 3) -> str:
+    return "–" if lo is None or hi is None else f"{lo:.{digits}f} … {hi:.{digits}f}"
+
+
 def summary_table(cells: Sequence[CellStats]) -> str:
-    """A Markdown table of cells: success, unsafe, hard brakes/km (the per-episode mean, ± s.e.) and
-    safe-and-successful (± Hoeffding)."""
+    """A Markdown table of cells: success, unsafe, hard brakes/km (the per-episode mean, ± s.e., and its bootstrap
+    interval), the ratio of totals and safe-and-successful (± Hoeffding)."""
     lines = [
         "| planner | λ | ρ_sim | ρ_plan | f | n | success | unsafe | hard brakes/km (per-episode mean) "
-        "| safe & successful | errors |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| bootstrap {BOOTSTRAP_LEVEL:.0%} | hard brakes/km (ratio of totals) | safe & successful | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cells:
         lines.append(
             f"| {planner_label(c.planner)} | {c.lam:g} | {c.rho_sim:g} | {c.rho_plan:g} | {c.expansion:g} | {c.n} | "
             f"{_pm(c.success_fraction, c.success_fraction_se)} | {_pm(c.unsafe_fraction, c.unsafe_fraction_se)} | "
             f"{_pm(c.hard_brakes_per_km, c.hard_brakes_per_km_se)} | "
+            f"{_interval(c.hard_brakes_per_km_boot_lo, c.hard_brakes_per_km_boot_hi)} | "
+            f"{_pm(c.hard_brakes_per_km_total, c.hard_brakes_per_km_total_se)} | "
             f"{_pm(c.safe_success_fraction, c.hoeffding_68)} | {c.errors} |"
         )
     return "\n".join(lines)
@@ -67,7 +73,8 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
             summary_table(cells),
             "",
         ]
-        for fs in figures_for_job(cells, others):
+        histograms = brake_histogram_figures(rate_histograms(store, job["id"]))
+        for fs in [*figures_for_job(cells, others), *histograms]:
             stem = fs.stem if fs.stem not in used else f"job{job['id']}_{fs.stem}"  # two jobs, same figure
             used.add(stem)
             paths = save_figure(fs.figure, out, stem)
@@ -77,7 +84,10 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
         "Success, unsafe and hard brakes per km are given ± one standard error; safe & successful ± the 68 % "
         "Hoeffding radius sqrt(ln(2/0.32)/(2n)). Hard brakes per km is the paper's: the mean over a cell's "
         "episodes of each episode's 1000 × hard brakes / distance (m) (0 for an episode that drove no distance); "
-        "the ratio of totals (all hard brakes / all km driven) is in cells.csv as hard_brakes_per_km_total.",
+        f"beside it its {BOOTSTRAP_LEVEL:.0%} bootstrap interval (a seeded percentile bootstrap over the cell's "
+        "episodes: the rate is heavy-tailed, so the interval is lopsided where few episodes braked, and the "
+        "histograms show that tail), and the ratio of totals (all hard brakes / all km driven, ± its delta-method "
+        "standard error; hard_brakes_per_km_total in cells.csv).",
         "",
     ]
     md_path = out / "summary.md"

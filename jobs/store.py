@@ -808,6 +808,18 @@ class Store:
             params.append(limit)
         return [dict(r) for r in self._conn().execute(sql, params)]
 
+    def cell_rates(self, job_id: int) -> dict[int, np.ndarray]:
+        """Per cell of a job, its episodes' hard brakes per km, 1000 * hard_brakes / distance (0 for an episode with
+        distance <= 0, as in cell_sums), in episode order: what the bootstrap and the histograms resample."""
+        cur = self._conn().execute(
+            "SELECT cell, CASE WHEN distance > 0 THEN 1000.0 * hard_brakes / distance ELSE 0 END FROM episodes "
+            "WHERE job_id = ? ORDER BY cell, episode",
+            (job_id,),
+        )
+        rows = np.asarray(cur.fetchall(), dtype=np.float64).reshape(-1, 2)
+        cells, starts = np.unique(rows[:, 0].astype(np.int64), return_index=True)
+        return {int(c): part for c, part in zip(cells, np.split(rows[:, 1], starts[1:]), strict=True)}
+
     def cell_sums(self, job_id: int) -> list[dict[str, Any]]:
         """Per-cell sums that the aggregates are computed from (one SQL pass; memory does not grow with rows).
 

@@ -27,6 +27,7 @@ from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fie
 from lanechange.server import plots
 from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
 from lanechange.server.schemas import (
+    BrakeHistogramsOut,
     CellsOut,
     EpisodeRowsOut,
     JobCreate,
@@ -330,6 +331,17 @@ async def get_cells(job_id: str, request: Request, format: Literal["json", "csv"
     if format == "csv":
         return Response(cells_to_csv(cells), media_type="text/csv", headers=_attachment(f"job{job['id']}-cells.csv"))
     return {"id": int(job["id"]), "cells": [{k: _clean(v) for k, v in c.to_dict().items()} for c in cells]}
+
+
+@router.get("/{job_id}/brake-histograms", response_model=BrakeHistogramsOut, operation_id="getBrakeHistograms")
+async def get_brake_histograms(job_id: str, request: Request) -> Any:
+    """Per cell, the histogram of its episodes' hard brakes per km (1000 * hard_brakes / distance): how many
+    episodes never braked and the spread of the others' rates, the heavy tail behind the cell's mean (issue 32)."""
+    from lanechange.jobs.aggregate import rate_histograms
+
+    job = await _get_job(request, job_id)
+    cells = await run_in_threadpool(rate_histograms, _store(request), int(job["id"]))
+    return {"id": int(job["id"]), "cells": cells}
 
 
 @router.get("/{job_id}/episodes", response_model=EpisodeRowsOut, responses=CSV_RESPONSE, operation_id="getJobEpisodes")

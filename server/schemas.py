@@ -477,6 +477,29 @@ class CellsOut(Out):
     )
 
 
+class BrakeHistogramOut(Out):
+    """One cell's distribution of per-episode hard brakes per km (jobs.aggregate.rate_histogram)."""
+
+    cell: int
+    planner: str
+    lam: float
+    rho_sim: float
+    rho_plan: float
+    expansion: float
+    terminate_unsafe: bool
+    n: int = Field(description="episodes stored for the cell")
+    zero: int = Field(description="episodes without a hard brake (rate 0)")
+    edges: list[float] = Field(description="bin edges (per km) of the braking episodes' rates, from 0; [] if none")
+    counts: list[int] = Field(description="braking episodes per bin (len(edges) - 1 of them)")
+
+
+class BrakeHistogramsOut(Out):
+    """Per cell of a job, the histogram of its episodes' hard brakes per km: the tail that drives the mean."""
+
+    id: int
+    cells: list[BrakeHistogramOut]
+
+
 class EpisodeRowsOut(Out):
     """Stored episode rows of a job (SPEC §8 fields plus cell, episode, elapsed_s, run), in (cell, episode) order."""
 

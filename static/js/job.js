@@ -5,11 +5,13 @@ import { api } from "./api.js";
 import { fmtEta } from "./jobs.js";
 import { EpisodeTable } from "./episode_table.js";
 import { ResultPlot } from "./result_plot.js";
+import { BrakeHistogram } from "./brake_histogram.js";
 
 const CELL_COLUMNS = [
   ["cell", 0], ["planner", null], ["lam", 2], ["rho_sim", 2], ["rho_plan", 2], ["expansion", 2], ["n", 0],
   ["errors", 0], ["success_fraction", 3], ["success_fraction_se", 3], ["unsafe_fraction", 3],
-  ["unsafe_fraction_se", 3], ["hard_brakes_per_km", 3], ["hard_brakes_per_km_se", 3], ["hard_brakes_per_km_total", 3],
+  ["unsafe_fraction_se", 3], ["hard_brakes_per_km", 3], ["hard_brakes_per_km_se", 3], ["hard_brakes_per_km_boot_se", 3],
+  ["hard_brakes_per_km_boot_lo", 3], ["hard_brakes_per_km_boot_hi", 3], ["hard_brakes_per_km_total", 3],
   ["hard_brakes_per_km_total_se", 3], ["safe_success_fraction", 3],
   ["safe_success_fraction_se", 3], ["hoeffding_68", 3], ["mean_steps", 1], ["mean_plan_ms", 1], ["max_plan_ms", 1],
 ];
@@ -18,6 +20,9 @@ const CELL_SKIP = ["job_id", "study"];
 const CELL_TITLES = {
   hard_brakes_per_km: "hard brakes/km (mean of episodes)",
   hard_brakes_per_km_se: "standard error of hard brakes/km (mean of episodes)",
+  hard_brakes_per_km_boot_se: "bootstrap standard error of hard brakes/km (mean of episodes, seeded)",
+  hard_brakes_per_km_boot_lo: "lower end of the 95 % bootstrap interval of hard brakes/km (mean of episodes)",
+  hard_brakes_per_km_boot_hi: "upper end of the 95 % bootstrap interval of hard brakes/km (mean of episodes)",
   hard_brakes_per_km_total: "hard brakes/km (total ratio)",
   hard_brakes_per_km_total_se: "standard error of hard brakes/km (total ratio, delta method)",
 };
@@ -30,10 +35,11 @@ export const JobPage = {
 
   init() {
     ResultPlot.init();
-    ResultPlot.onPick = (cell) => EpisodeTable.showCell(cell);
+    BrakeHistogram.init();
+    ResultPlot.onPick = (cell) => { BrakeHistogram.show(cell); EpisodeTable.showCell(cell); };
     $("#cells-table").addEventListener("click", (e) => {
       const tr = e.target.closest("tr[data-cell]");
-      if (tr) EpisodeTable.showCell(Number(tr.dataset.cell));
+      if (tr) { BrakeHistogram.show(Number(tr.dataset.cell)); EpisodeTable.showCell(Number(tr.dataset.cell)); }
     });
   },
 
@@ -50,6 +56,7 @@ export const JobPage = {
     $("#cells-table").innerHTML = "";
     $("#job-cancel").onclick = () => this.cancel();
     EpisodeTable.start(id);
+    BrakeHistogram.start(id);
     api("GET", `/api/jobs/${id}`).then((j) => this.show(j)).catch((e) => { $("#job-error").textContent = e.message; });
     if (window.EventSource) {
       this.source = new EventSource(`/api/jobs/${id}/events`);
@@ -99,6 +106,7 @@ export const JobPage = {
       this.drawCells(cells.cells);
       EpisodeTable.setCells(cells.cells);
       await ResultPlot.setCells(cells.cells);
+      await BrakeHistogram.load();
     } catch (e) {
       $("#job-error").textContent = e.message;
     }
