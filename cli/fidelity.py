@@ -2,12 +2,13 @@
 
 The points are the paper's Scenario 2 (`--points scenario2`, the default, or its λ ∈ {1, 4} part, `quick`) or any
 reference file (`--reference FILE`, JSON or CSV, one row per point: jobs.reference).  Per point and metric it prints
-this project's value, the reference's, both standard errors, z = difference / combined standard error and a verdict
-(|z| <= 3), then the overall verdict.  Exit code 0 when every point passes, 1 when any fails, 2 on bad input (a bad
-reference file, a bad --episodes-for: one line naming the row and the field).  `--episodes-for PLANNER:N` runs N
-episodes on that planner's points (in jobs of their own: jobs.reference.job_specs).  For hard brakes per km, a
-heavy-tailed mean, z uses the side of the bootstrap interval that faces the paper (jobs.fidelity).  Re-running resumes: finished episodes are kept in the job
-store, and a point set or file reuses the jobs of any other that shares its cells.
+this project's value, the reference's, both standard errors, for hard brakes per km our bootstrap interval, z =
+difference / combined standard error and a verdict (|z| <= 3; for hard brakes per km, a heavy-tailed mean, z uses
+the bootstrap's side that faces the paper, floored at the paper's spread at our n: jobs.fidelity), then the
+overall verdict.  `--episodes-for PLANNER:N` runs N episodes on that planner's points (in jobs of their own,
+jobs.reference.job_specs).  Exit code 0 when every point passes, 1 when any fails, 2 on bad input (a bad reference
+file or --episodes-for: one line naming the row and the field).  Re-running resumes: finished episodes are kept in
+the job store, and a point set or file reuses the jobs of any other that shares its cells.
 """
 
 from __future__ import annotations

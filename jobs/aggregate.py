@@ -390,8 +390,7 @@ def aggregate_job(store: Store, job_id: int) -> list[CellStats]:
     code = code_fields(job) if job else None
     rates = store.cell_rates(job_id)
     return [
-        stats_from_sums(s, job_id, study, code, rates.get(int(s["cell"]), np.zeros(0)))
-        for s in store.cell_sums(job_id)
+        stats_from_sums(s, job_id, study, code, rates.get(int(s["cell"]), np.zeros(0))) for s in store.cell_sums(job_id)
     ]
 
 

@@ -352,7 +352,9 @@ def parse_episodes_for(values: Sequence[str], ref: Reference) -> dict[str, int]:
             if not sep or not planner or not count:
                 raise ValueError(f"{short_repr(item)}: expected PLANNER:N, e.g. naive-mdp:1500")
             if planner not in named:
-                raise ValueError(f"{short_repr(planner)} has no points in {ref.name}; its planners are {', '.join(named)}")
+                raise ValueError(
+                    f"{short_repr(planner)} has no points in {ref.name}; its planners are {', '.join(named)}"
+                )
             if planner in out:
                 raise ValueError(f"{planner} is given twice")
             if not count.strip().isdecimal() or int(count) < 1:

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_fidelity import cell, paper_point
 
 from lanechange.cli.main import main
 from lanechange.jobs.aggregate import (
     BOOTSTRAP_LEVEL,
-    BOOTSTRAP_RESAMPLES,
     aggregate_records,
     bootstrap_mean,
     rate_histogram,
@@ -32,7 +32,6 @@ from lanechange.jobs.reference import (
     parse_reference,
     point_set,
 )
-from test_fidelity import cell, paper_point
 
 
 def binomial_quantile(n: int, p: float, q: float) -> int:

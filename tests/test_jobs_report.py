@@ -21,6 +21,9 @@ from lanechange.jobs.aggregate import (
     mean_se,
 )
 from lanechange.jobs.plots import (
+    HISTOGRAM_PAGE,
+    brake_histogram_figure,
+    brake_histogram_figures,
     correlation_figure,
     correlation_robustness_figure,
     curve_gids,
@@ -126,6 +129,20 @@ def test_hard_brakes_per_km_is_the_mean_of_episode_rates_in_memory_and_in_sql(tm
     for k in keys:
         assert getattr(sql, k) == pytest.approx(getattr(mem, k), rel=1e-12)
     store.close()
+
+
+def test_brake_histograms_have_a_panel_per_cell_and_split_into_pages():
+    """One panel per cell with the zero bar and one bar per rate bin; HISTOGRAM_PAGE cells to a figure."""
+    hist = {"planner": "qmdp", "lam": 1.0, "rho_sim": 1.0, "rho_plan": 1.0, "expansion": 1.0}
+    one = hist | {"cell": 0, "n": 6, "zero": 3, "edges": [0.0, 4.0, 8.0, 12.0], "counts": [0, 2, 1]}
+    none = hist | {"cell": 1, "n": 2, "zero": 2, "edges": [], "counts": []}
+    fig = brake_histogram_figure([one, none])
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(panels) == 2 and [len(ax.patches) for ax in panels] == [1 + 3, 1]
+    assert [p.get_height() for p in panels[0].patches] == [3, 0, 2, 1]
+    assert "3 of 6 episodes braked" in panels[0].get_title() and "0 of 2" in panels[1].get_title()
+    many = brake_histogram_figures([one | {"cell": k} for k in range(HISTOGRAM_PAGE + 1)])
+    assert [f.stem for f in many] == ["brake_histograms_1", "brake_histograms_2"]
 
 
 def test_mean_se():
@@ -236,4 +253,7 @@ def test_sweep_json_and_report_end_to_end(tmp_path, capsys):
     assert {f"pareto_{m}_rho{r}.{x}" for m in ("unsafe", "brakes") for r in (0, 1) for x in ("svg", "png")} <= names
     md = (out / "summary.md").read_text()
     assert "| Heuristic | 2 | 1 | 1 | 1 | 6 |" in md and "pareto_brakes_rho1.png" in md
+    # Per cell, the histogram of its episodes' hard brakes per km (issue 32 item 4), and the bootstrap interval.
+    assert {"brake_histograms.svg", "brake_histograms.png"} <= names and "brake_histograms.png" in md
+    assert "bootstrap 95%" in md and "ratio of totals" in md
     assert len(list(csv.DictReader((out / "cells.csv").open()))) == 4

@@ -74,6 +74,18 @@ def test_submit_follow_and_fetch(client):
     assert [c["lam"] for c in cells] == [1.0, 2.0] and all(c["n"] == 3 for c in cells)
     assert {"success_fraction", "success_fraction_se", "hard_brakes_per_km", "hoeffding_68"} <= set(cells[0])
     assert {"hard_brakes_per_km_se", "hard_brakes_per_km_total", "hard_brakes_per_km_total_se"} <= set(cells[0])
+    assert all(
+        c["hard_brakes_per_km_boot_lo"] <= c["hard_brakes_per_km"] <= c["hard_brakes_per_km_boot_hi"] for c in cells
+    )
+    # The per-episode rates behind each cell's mean (issue 32 item 4): the zero bar and the braking episodes' bins.
+    hists = client.get(f"/api/jobs/{job['id']}/brake-histograms").json()
+    assert hists["id"] == job["id"] and [h["cell"] for h in hists["cells"]] == [0, 1]
+    for h, c in zip(hists["cells"], cells, strict=True):
+        assert (
+            h["n"] == 3 and h["zero"] + sum(h["counts"]) == 3 and (h["planner"], h["lam"]) == (c["planner"], c["lam"])
+        )
+        assert len(h["edges"]) == (len(h["counts"]) + 1 if h["counts"] else 0)
+    assert client.get("/api/jobs/999999/brake-histograms").status_code == 404
     r = client.get(f"/api/jobs/{job['id']}/cells", params={"format": "csv"})
     assert r.headers["content-type"].startswith("text/csv")
     rows = list(csv.DictReader(io.StringIO(r.text)))

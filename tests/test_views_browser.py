@@ -92,6 +92,15 @@ def test_tiny_job_reaches_done_and_shows_its_plot(server, page):
     page.wait_for_function("document.querySelector('#plot-box').dataset.points === '2'")
     assert page.locator("#cells-table tr").count() == 3  # header and two cells
     assert "kernels " in page.text_content("#job-status")  # the code that ran the job (issue 22 item 5)
+    # Each cell's per-episode hard brakes per km (issue 32 item 4): one cell's bars, the zero bar first; a cells row
+    # shows its own cell.
+    page.wait_for_selector("#brake-hist-svg rect.hist-zero")
+    hist = httpx.get(f"{server.url}/api/jobs/{job_id}/brake-histograms", timeout=30).json()["cells"]
+    assert page.locator("#brake-hist-svg rect.hist-bar").count() == 1 + len(hist[0]["counts"])
+    assert page.get_attribute("#brake-hist-svg rect.hist-zero", "data-count") == str(hist[0]["zero"])
+    assert f"of {hist[0]['n']} episodes" in page.text_content("#brake-hist-note")
+    page.click("#cells-table tr[data-cell='1'] td")
+    assert page.input_value("#hist-cell") == "1"
     shot(page, "job-results.png")
     src = page.get_attribute("#plots li a[href$='.svg']", "href")
     png = page.get_attribute("#plots li a[href$='.png']", "href")
