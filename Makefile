@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install serve test lint format bench fidelity reproduce-small clean docker-check
+.PHONY: install serve test lint format guide bench fidelity reproduce-small clean docker-check
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 # The server listens at once; it compiles the numba kernels in the background (GET /api/warmup, README "Cold start").
-serve: $(STAMP)
+serve: $(STAMP) guide
 	$(BIN)/lanechange serve
 
 lint: $(STAMP)
@@ -28,7 +28,11 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-test: $(STAMP) lint
+# The user guide (docs/guide/, mkdocs --strict) into static/guide/, which `lanechange serve` serves at /guide/.
+guide: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --quiet --strict -f docs/mkdocs.yml
+
+test: $(STAMP) lint guide
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
@@ -45,7 +49,7 @@ fidelity: $(STAMP)
 SMALL_EPISODES ?= 60
 SMALL_ITERATIONS ?= 300
 SMALL_DB ?= data/reproduce-small.sqlite
-SMALL_OUT ?= docs/reproduce-small
+SMALL_OUT ?= docs/guide/reproduce-small
 SMALL_FLAGS = --episodes $(SMALL_EPISODES) --iterations $(SMALL_ITERATIONS) --db $(SMALL_DB)
 
 reproduce-small: $(STAMP)
@@ -56,7 +60,7 @@ reproduce-small: $(STAMP)
 	$(BIN)/lanechange report --all --db $(SMALL_DB) --out $(SMALL_OUT)
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info static/guide
 
 # `make docker-check`: build the image with docker or podman and check it end to end (scripts/docker_check.py; one
 # JSON summary). Not part of `make test`: it needs a container engine and the base image.

@@ -195,6 +195,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         app.include_router(router, responses={k: errors.ERROR_RESPONSES[k] for k in (404, 422)})
     app.openapi = lambda: _openapi(app, settings)  # type: ignore[method-assign]
     static = Path(settings.static_dir)
+    docs_routes.install_guide(app, static)
     if not (static / "index.html").is_file():
         app.add_api_route("/", _placeholder, methods=["GET"], include_in_schema=False)
     if static.is_dir():

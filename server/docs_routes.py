@@ -40,3 +40,27 @@ def install(app: FastAPI) -> None:
         if media is None:
             return JSONResponse({"detail": f"no such docs asset: {name!r}", "errors": []}, status_code=404)
         return FileResponse(_assets_dir() / name, media_type=media, headers={"Cache-Control": "max-age=86400"})
+
+
+GUIDE_DIR = "guide"
+GUIDE_MISSING = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>lanechange user guide</title></head>
+<body><h1>The user guide is not built in this install</h1>
+<p><code>make guide</code> (or <code>make serve</code>) in a checkout builds it from <code>docs/guide/</code> with
+mkdocs into <code>static/guide/</code>, where this server serves it at <code>/guide/</code>. The API reference is at
+<a href="/docs">/docs</a>.</p></body></html>
+"""
+
+
+def install_guide(app: FastAPI, static: Path) -> None:
+    """``/guide/``: the mkdocs user guide built into ``static/guide/`` is served by the UI's static mount; where it is
+    not built (a checkout before ``make guide``), ``/guide`` and ``/guide/`` answer 404 with a page saying how to build
+    it, rather than the UI's bare 404."""
+    if (static / GUIDE_DIR / "index.html").is_file():
+        return
+
+    async def guide_missing() -> HTMLResponse:
+        return HTMLResponse(GUIDE_MISSING, status_code=404)
+
+    for path in ("/guide", "/guide/"):
+        app.add_api_route(path, guide_missing, methods=["GET"], include_in_schema=False)
