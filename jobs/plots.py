@@ -116,8 +116,8 @@ def _by_planner(cells: Sequence[CellStats]) -> dict[str, list[CellStats]]:
 def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe", *, reference: bool = True) -> Figure:
     """Success fraction against unsafe fraction (metric='unsafe') or hard brakes per km ('brakes', the mean of the
     episodes' rates, as in the paper) at scenario ρ: one curve per planner through its λ values, standard-error bars
-    on both axes.  On the ρ = 1 brakes plot the paper's curves (its per-episode means, so like with like) are
-    overlaid, faint and dashed."""
+    on both axes; on the brakes plot each point's 95 % bootstrap interval too (_bootstrap_spans).  On the ρ = 1
+    brakes plot the paper's curves (its per-episode means, so like with like) are overlaid, faint and dashed."""
     xkey = {"unsafe": "unsafe_fraction", "brakes": "hard_brakes_per_km"}[metric]
     fig, ax = _axes(5.2, 4.6)
     for planner, pc in _by_planner([c for c in cells if c.rho_sim == rho]).items():
@@ -133,6 +133,8 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
             label=planner_label(planner),
             style=planner_style(planner),
         )
+        if metric == "brakes":
+            _bootstrap_spans(ax, pc, planner)
     if metric == "brakes" and reference and rho == 1.0:
         ref = packaged_reference()
         for planner, pts in curves(ref, "hard_brakes_per_km", "success", rho).items():
@@ -163,6 +165,28 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
     ax.set_title(scenario_title(rho), fontsize=10)
     _finish(ax, fig)
     return fig
+
+
+def _bootstrap_spans(ax: Any, cells: Sequence[CellStats], planner: str) -> None:
+    """Each cell's 95 % bootstrap interval of hard brakes per km (jobs.aggregate.bootstrap_mean) as a wide faint band
+    at its success fraction, beside the standard-error bar: where few episodes braked it is lopsided towards the
+    tail (issue 32).  gid ``bootstrap-<planner>``; cells without an interval are skipped."""
+    spans = [
+        (c.success_fraction, c.hard_brakes_per_km_boot_lo, c.hard_brakes_per_km_boot_hi)
+        for c in cells
+        if c.success_fraction is not None and c.hard_brakes_per_km_boot_lo is not None
+    ]
+    if spans:
+        lines = ax.hlines(
+            [y for y, _, _ in spans],
+            [lo for _, lo, _ in spans],
+            [hi for _, _, hi in spans],
+            colors=planner_style(planner)["color"],
+            linewidth=4,
+            alpha=0.25,
+            label="_nolegend_",
+        )
+        lines.set_gid(f"bootstrap-{planner}")
 
 
 def _safe_success_curves(ax: Any, cells: Sequence[CellStats], x: str) -> None:

@@ -191,6 +191,12 @@ def test_pareto_plots_have_one_curve_per_planner_and_the_reference(tmp_path):
     assert {"QMDP", "POMCPOW", "Omniscient"} <= set(labels)
     curve = next(ln for ln in ax.get_lines() if ln.get_gid() == "curve-qmdp")
     assert len(curve.get_xdata()) == 5  # one point per λ
+    # Each point's 95 % bootstrap interval of hard brakes per km, a band at its success fraction (issue 32).
+    (band,) = [c for c in ax.collections if c.get_gid() == "bootstrap-qmdp"]
+    qmdp = sorted((c for c in cells if c.planner == "qmdp" and c.rho_sim == 1.0), key=lambda c: c.lam)
+    ends = [(seg[0][0], seg[1][0]) for seg in band.get_segments()]
+    assert ends == [(c.hard_brakes_per_km_boot_lo, c.hard_brakes_per_km_boot_hi) for c in qmdp]
+    assert not [c for c in pareto_figure(cells, 1.0, "unsafe").axes[0].collections if c.get_gid()]
     paths = save_figure(fig, tmp_path, "p")
     assert [p.name for p in paths] == ["p.svg", "p.png"] and all(p.stat().st_size > 1000 for p in paths)
     svg = paths[0].read_text()
