@@ -817,6 +817,8 @@ class Store:
             (job_id,),
         )
         rows = np.asarray(cur.fetchall(), dtype=np.float64).reshape(-1, 2)
+        if rows.size == 0:
+            return {}
         cells, starts = np.unique(rows[:, 0].astype(np.int64), return_index=True)
         return {int(c): part for c, part in zip(cells, np.split(rows[:, 1], starts[1:]), strict=True)}
 

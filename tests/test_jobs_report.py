@@ -126,8 +126,15 @@ def test_hard_brakes_per_km_is_the_mean_of_episode_rates_in_memory_and_in_sql(tm
     (sql,) = aggregate_job(store, job_id)
     check_brake_definitions(sql)
     keys = ("hard_brakes_per_km", "hard_brakes_per_km_se", "hard_brakes_per_km_total", "hard_brakes_per_km_total_se")
+    keys += ("hard_brakes_per_km_boot_se", "hard_brakes_per_km_boot_lo", "hard_brakes_per_km_boot_hi")  # the same rates
+    assert sql.hard_brakes_per_km_boot_lo <= sql.hard_brakes_per_km <= sql.hard_brakes_per_km_boot_hi
     for k in keys:
         assert getattr(sql, k) == pytest.approx(getattr(mem, k), rel=1e-12)
+    # A job with no episode stored yet: every cell there, no rates, no bootstrap.
+    empty = store.create_job(parse_spec(spec | {"lams": [2.0]}))
+    assert store.cell_rates(empty) == {}
+    (none,) = aggregate_job(store, empty)
+    assert none.n == 0 and none.hard_brakes_per_km_boot_lo is None
     store.close()
 
 
