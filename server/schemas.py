@@ -472,8 +472,10 @@ class CellsOut(Out):
     cells: list[dict[str, Any]] = Field(
         description="one object per cell with the fields of jobs.aggregate.CellStats; hard_brakes_per_km is the "
         "paper's: the mean over the cell's episodes of 1000 * hard_brakes / distance (m), 0 for an episode with no "
-        "distance, hard_brakes_per_km_se its standard error; hard_brakes_per_km_total is the ratio of totals (all "
-        "hard brakes / all km), hard_brakes_per_km_total_se its delta-method standard error"
+        "distance, hard_brakes_per_km_se its standard error, hard_brakes_per_km_boot_se / _boot_lo / _boot_hi its "
+        "seeded bootstrap over the episodes (standard deviation and 95 % percentile interval); "
+        "hard_brakes_per_km_total is the ratio of totals (all hard brakes / all km), hard_brakes_per_km_total_se its "
+        "delta-method standard error"
     )
 
 
