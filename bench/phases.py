@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core import step as step_module
 from lanechange.core.actions import heuristic_pick
 from lanechange.core.entry import try_entry
@@ -80,7 +81,7 @@ def step_scratch(C: int):  # noqa: ANN201
 
 
 @njit(**KERNEL_OPTIONS)
-def record(pool, metas, pv, rng, depth, S, M, R, A, TAB, NT, S2, M2, HARD, DIR):  # noqa: ANN001, ANN201
+def record(pool, metas, pv, rs, depth, S, M, R, A, TAB, NT, S2, M2, HARD, DIR):  # noqa: ANN001, ANN201
     """Run the heuristic rollouts, keeping each step's inputs (S, M, R, A = acc, lat), tables and physics output."""
     C = pool.shape[2]
     b, mb, info, work, th = step_scratch(C)
@@ -92,7 +93,7 @@ def record(pool, metas, pv, rng, depth, S, M, R, A, TAB, NT, S2, M2, HARD, DIR):
         ma[:] = metas[q]
         for _ in range(depth):
             _, ax, ay = heuristic_pick(a, pv)
-            draw_step_randoms(rng, R[k], C)
+            draw_step_randoms(rs, R[k], C)
             S[k] = a
             M[k] = ma
             A[k, 0] = ax
@@ -120,10 +121,10 @@ def time_policy(S, pv):  # noqa: ANN001, ANN201
 
 
 @njit(**KERNEL_OPTIONS)
-def time_randoms(rng, R):  # noqa: ANN001, ANN201
+def time_randoms(rs, R):  # noqa: ANN001, ANN201
     C = R.shape[1] - 10
     for k in range(R.shape[0]):
-        draw_step_randoms(rng, R[k], C)
+        draw_step_randoms(rs, R[k], C)
     return R[0, 0]
 
 
@@ -186,7 +187,7 @@ def time_step(S, M, R, A, pv):  # noqa: ANN001, ANN201
 
 
 @njit(**KERNEL_OPTIONS)
-def time_rollout(S, M, pv, rng, depth):  # noqa: ANN001, ANN201
+def time_rollout(S, M, pv, rs, depth):  # noqa: ANN001, ANN201
     """The rollout loop of bench sim from the recorded start states (every depth-th one)."""
     C = S.shape[2]
     b, mb, info, work, th = step_scratch(C)
@@ -198,7 +199,7 @@ def time_rollout(S, M, pv, rng, depth):  # noqa: ANN001, ANN201
         ma[:] = M[q]
         for _ in range(depth):
             _, ax, ay = heuristic_pick(a, pv)
-            draw_step_randoms(rng, rnd, C)
+            draw_step_randoms(rs, rnd, C)
             step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
             total += info[P.I_REWARD]
             a, b = b, a
@@ -219,10 +220,16 @@ def _best_us(fn: Callable[[], Any], steps: int, repeats: int) -> float:
 
 def _profile_pool(scenes: list[Any], pv: np.ndarray, rng: np.random.Generator, repeats: int) -> dict[str, Any]:
     """Record the rollouts of one pool of scenes and time every phase over them (µs per step)."""
-    C = scenes[0].data.shape[1]
     pool = np.stack([s.data for s in scenes])
     metas = np.stack([s.meta for s in scenes])
-    K = len(scenes) * DEPTH
+    with pcg64.kernel_state(rng) as rs:  # the kernels draw rng's stream (core.pcg64)
+        return _time_pool(pool, metas, pv, rs, repeats)
+
+
+def _time_pool(pool: np.ndarray, metas: np.ndarray, pv: np.ndarray, rs: np.ndarray, repeats: int) -> dict[str, Any]:
+    """_profile_pool's work, drawing from the PCG64 kernel state rs."""
+    C = pool.shape[2]
+    K = pool.shape[0] * DEPTH
     rows, cols = table_shape(int(pv[P.P_N_LANES]), C)
     S, S2 = np.empty((K, P.NF, C)), np.empty((K, P.NF, C))
     M, M2 = np.empty((K, P.N_META)), np.empty((K, P.N_META))
@@ -232,7 +239,7 @@ def _profile_pool(scenes: list[Any], pv: np.ndarray, rng: np.random.Generator, r
     NT = np.empty(K, dtype=np.int64)
     HARD = np.empty(K, dtype=np.int64)
     DIR = np.empty(K)
-    record(pool, metas, pv, rng, DEPTH, S, M, R, A, TAB, NT, S2, M2, HARD, DIR)
+    record(pool, metas, pv, rs, DEPTH, S, M, R, A, TAB, NT, S2, M2, HARD, DIR)
     out_s, out_m, r_scratch, tab_scratch = S2.copy(), M2.copy(), R.copy(), TAB.copy()  # written by the timed loops
     phys = {
         name: _best_us(lambda fn=fn: time_physics(fn, S, M, R, A, TAB, NT, pv, out_s, out_m), K, repeats)
@@ -241,7 +248,7 @@ def _profile_pool(scenes: list[Any], pv: np.ndarray, rng: np.random.Generator, r
     entry_copy = _best_us(lambda: time_entry(S2, M2, R, pv, False), K, repeats)
     phases = {
         "policy": _best_us(lambda: time_policy(S, pv), K, repeats),
-        "randoms": _best_us(lambda: time_randoms(rng, r_scratch), K, repeats),
+        "randoms": _best_us(lambda: time_randoms(rs, r_scratch), K, repeats),
         "neighbours": _best_us(lambda: time_tables(S, tab_scratch, pv), K, repeats),
         "idm": phys["no_mobil_coord"] - phys["no_mobil_coord_acc"],
         "mobil": phys["full"] - phys["no_mobil"],
@@ -256,7 +263,7 @@ def _profile_pool(scenes: list[Any], pv: np.ndarray, rng: np.random.Generator, r
         "phases": phases,
         "physics": phys,
         "step_core": _best_us(lambda: time_step(S, M, R, A, pv), K, repeats),
-        "rollout": _best_us(lambda: time_rollout(S, M, pv, rng, DEPTH), K, repeats),
+        "rollout": _best_us(lambda: time_rollout(S, M, pv, rs, DEPTH), K, repeats),
     }
 
 

@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.actions import heuristic_pick
 from lanechange.core.batch import draw_batch_randoms, step_shared
 from lanechange.core.copula import sample_theta
@@ -77,9 +78,7 @@ def dense_scene(settings: ModelSettings, rng: np.random.Generator, n_cars: int =
 
 
 @kernel
-def rollout_steps(
-    pool: np.ndarray, metas: np.ndarray, pv: np.ndarray, rng: np.random.Generator, depth: int
-) -> tuple[int, int]:
+def rollout_steps(pool: np.ndarray, metas: np.ndarray, pv: np.ndarray, rs: np.ndarray, depth: int) -> tuple[int, int]:
     """Heuristic rollouts (SPEC §7) of `depth` steps from every pool scene: the planners' rollout loop.
 
     Returns (steps, other-car steps) so the caller knows the traffic it measured.
@@ -103,7 +102,7 @@ def rollout_steps(
                 if a[P.PRES, i] > 0.5:
                     cars += 1
             _, ax, ay = heuristic_pick(a, pv)
-            draw_step_randoms(rng, rnd, C)
+            draw_step_randoms(rs, rnd, C)
             step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
             a, b = b, a
             ma, mb = mb, ma
@@ -136,9 +135,10 @@ def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
         pool = np.stack([s.data for s in scenes])
         metas = np.stack([s.meta for s in scenes])
         depth = 10
-        rollout_steps(pool[:2], metas[:2], pv, rng, 2)  # compile / load
-        counts = rollout_steps(pool, metas, pv, rng, depth)
-        t = _best(lambda: rollout_steps(pool, metas, pv, rng, depth), 3 if quick else 15)
+        with pcg64.kernel_state(rng) as rs:  # the rollouts draw rng's stream (core.pcg64)
+            rollout_steps(pool[:2], metas[:2], pv, rs, 2)  # compile / load
+            counts = rollout_steps(pool, metas, pv, rs, depth)
+            t = _best(lambda: rollout_steps(pool, metas, pv, rs, depth), 3 if quick else 15)
         rollout_us = 1e6 * t / counts[0]
         mean_cars = counts[1] / counts[0]
 

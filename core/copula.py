@@ -8,6 +8,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.arrays import stack_floats
 from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.settings import ModelSettings
@@ -43,19 +44,20 @@ def theta_from_u(u: float, pv: np.ndarray, out: np.ndarray) -> None:
 
 
 @kernel
-def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> None:
-    """One draw from Θ with the generator; ρ = 0 and ρ = 1 draw their uniforms directly (same law, no erf)."""
+def draw_theta(rs: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
+    """One draw from Θ with the PCG64 kernel state rs (core.pcg64); ρ = 0 and ρ = 1 draw their uniforms directly
+    (same law, no erf)."""
     if pv[P.P_SQRT_RHO] == 0.0:
         for k in range(P.N_THETA):
             lo = pv[P.P_TH_LO + k]
-            out[k] = lo + rng.random() * (pv[P.P_TH_HI + k] - lo)
+            out[k] = lo + pcg64.random(rs) * (pv[P.P_TH_HI + k] - lo)
         return
     if pv[P.P_SQRT_1MRHO] == 0.0:
-        theta_from_u(rng.random(), pv, out)
+        theta_from_u(pcg64.random(rs), pv, out)
         return
     z = stack_floats(P.N_THETA + 1)
     for k in range(P.N_THETA + 1):
-        z[k] = rng.standard_normal()
+        z[k] = pcg64.standard_normal(rs)
     theta_from_normals(z, pv, out)
 
 

@@ -11,6 +11,12 @@ needs is reproduced, each exactly as numpy 2.x's Generator does it and checked a
   ``random_interval`` (masked rejection sampling on 32-bit outputs, which PCG64 serves half a 64-bit output at a time
   through its ``has_uint32`` buffer).
 
+The searches (SPEC §7) draw their numbers one at a time, through `random`, `standard_normal` and `integers`, as
+numba's own ``Generator`` methods compute them (numba reimplements numpy's distributions on the bit generator's
+``next_uint64`` / ``next_uint32`` / ``next_double``, reached through a function pointer per number, about 5 % of a
+rollout step): here the bit generator is `_step`, compiled into the caller (issue 31 item 2).  The streams are
+numba's, bit for bit, so every episode stays the same (tests/test_golden_episodes.py, tests/test_pcg64.py).
+
 `KernelState` moves a Generator's state into a uint64 array for the kernels and back (PCG64 only; `supports` says
 whether a Generator can be used so).  PCG64 is O'Neill's PCG XSL RR 128/64: state = state * MULTIPLIER + increment
 (mod 2**128), output = rotr64(high ^ low, high >> 58) of the new state.
@@ -25,9 +31,10 @@ import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
+from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
 
 from lanechange.core.arrays import flat_view
-from lanechange.core.jit import kernel
+from lanechange.core.jit import internal_kernel, kernel
 
 _MUL_HI = np.uint64(0x2360ED051FC65DA4)
 _MUL_LO = np.uint64(0x4385DF649FCCF645)
@@ -41,6 +48,9 @@ _SHIFT_ROT = np.uint64(58)
 _SIXTY_FOUR = np.uint64(64)
 _SIXTY_THREE = np.uint64(63)
 _THIRTY_TWO = np.uint64(32)
+_ZIG_INDEX = np.uint64(0xFF)  # numpy's ziggurat: the low 8 bits pick one of 256 layers,
+_ZIG_LAYER_BITS = np.uint64(8)
+_ZIG_MANTISSA = np.uint64(0x000FFFFFFFFFFFFF)  # then a sign bit and 52 bits of magnitude
 
 # Layout of a kernel state array (uint64): the 128-bit state and increment as (high, low) words, then PCG64's buffered
 # half output.
@@ -124,6 +134,94 @@ def random_and_permutations(st: np.ndarray, rows: np.ndarray, u: np.ndarray, per
     st[ST_LO] = lo
     st[HAS_UINT32] = has
     st[UINTEGER] = buf
+
+
+@internal_kernel
+def next_uint64(st: np.ndarray) -> np.uint64:
+    """The bit generator's next 64-bit output (numpy's ``pcg64_next64``), advancing st."""
+    hi, lo, x = _step(st[ST_HI], st[ST_LO], st[INC_HI], st[INC_LO])
+    st[ST_HI] = hi
+    st[ST_LO] = lo
+    return x
+
+
+@internal_kernel
+def next_uint32(st: np.ndarray) -> np.uint64:
+    """The next 32-bit output (numpy's ``pcg64_next32``): the high half of the last 64-bit output when one is
+    buffered, else the low half of a new one, whose high half is buffered."""
+    if st[HAS_UINT32] != _U0:
+        st[HAS_UINT32] = _U0
+        return st[UINTEGER]
+    x = next_uint64(st)
+    st[HAS_UINT32] = _U1
+    st[UINTEGER] = x >> _THIRTY_TWO
+    return x & _LOW32
+
+
+@internal_kernel
+def random(st: np.ndarray) -> float:
+    """``rng.random()``: the top 53 bits of the next 64-bit output, times 2**-53."""
+    return np.float64(next_uint64(st) >> _SHIFT_DOUBLE) * _DOUBLE_UNIT
+
+
+@internal_kernel
+def standard_normal(st: np.ndarray) -> float:
+    """``rng.standard_normal()``: numpy's 256-layer ziggurat on 64-bit outputs, written as numba's
+    ``random_standard_normal`` (the tables are numba's copy of numpy's ``ziggurat_constants.h``)."""
+    while True:
+        r = next_uint64(st)
+        idx = r & _ZIG_INDEX
+        r >>= _ZIG_LAYER_BITS
+        sign = r & _U1
+        rabs = (r >> _U1) & _ZIG_MANTISSA
+        x = rabs * wi_double[idx]
+        if sign & _U1:
+            x = -x
+        if rabs < ki_double[idx]:
+            return x  # inside the layer's rectangle: the common case
+        if idx == 0:  # the base layer: a draw from the tail beyond r
+            while True:
+                xx = -ziggurat_nor_inv_r * np.log1p(-random(st))
+                yy = -np.log1p(-random(st))
+                if yy + yy > xx * xx:
+                    if (rabs >> _ZIG_LAYER_BITS) & _U1:
+                        return -(ziggurat_nor_r + xx)
+                    return ziggurat_nor_r + xx
+        elif (fi_double[idx - 1] - fi_double[idx]) * random(st) + fi_double[idx] < np.exp(-0.5 * x * x):
+            return x
+
+
+@internal_kernel
+def integers(st: np.ndarray, n: int) -> int:
+    """``rng.integers(0, n)`` for 1 <= n < 2**32: Lemire's multiply-and-reject on 32-bit outputs (numpy's and
+    numba's ``buffered_bounded_lemire_uint32``); n = 1 draws nothing."""
+    bound = np.uint64(n - 1)
+    if bound == _U0:
+        return 0
+    excl = bound + _U1
+    m = next_uint32(st) * excl
+    leftover = m & _LOW32
+    if leftover < excl:  # only then can the product fall in the biased remainder
+        threshold = (_LOW32 - bound) % excl
+        while leftover < threshold:
+            m = next_uint32(st) * excl
+            leftover = m & _LOW32
+    return np.int64(m >> _THIRTY_TWO)
+
+
+@internal_kernel
+def uniforms_then_normals(st: np.ndarray, out: np.ndarray, n_uniform: int, n_normal: int) -> None:
+    """out[:n_uniform] = ``rng.random()`` each, then the next n_normal entries ``rng.standard_normal()`` each,
+    advancing st (a world step's random vector, core.step.draw_step_randoms); the uniforms' state stays in
+    registers."""
+    hi, lo, inc_hi, inc_lo = st[ST_HI], st[ST_LO], st[INC_HI], st[INC_LO]
+    for i in range(n_uniform):
+        hi, lo, x = _step(hi, lo, inc_hi, inc_lo)
+        out[i] = np.float64(x >> _SHIFT_DOUBLE) * _DOUBLE_UNIT
+    st[ST_HI] = hi
+    st[ST_LO] = lo
+    for i in range(n_uniform, n_uniform + n_normal):
+        out[i] = standard_normal(st)
 
 
 def supports(rng: np.random.Generator) -> bool:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.actions import heuristic_choice, legal_actions
 from lanechange.core.jit import kernel
 from lanechange.core.lanes import at_centre
@@ -74,11 +75,20 @@ def count_reversals(s: np.ndarray, s2: np.ndarray) -> int:
     return n
 
 
-@kernel
 def run_policy_episode(
     s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rng: np.random.Generator, policy: int, rec: np.ndarray
 ) -> None:
-    """Run a fixed-policy episode from (s, meta) to termination, writing the SPEC §8 record fields into rec."""
+    """Run a fixed-policy episode from (s, meta) to termination with the world generator rng (numpy's PCG64),
+    writing the SPEC §8 record fields into rec."""
+    with pcg64.kernel_state(rng) as rs:
+        policy_episode(s, meta, pv, rs, policy, rec)
+
+
+@kernel
+def policy_episode(
+    s: np.ndarray, meta: np.ndarray, pv: np.ndarray, rs: np.ndarray, policy: int, rec: np.ndarray
+) -> None:
+    """run_policy_episode compiled, drawing from the PCG64 kernel state rs (core.pcg64)."""
     C = s.shape[1]
     a = s.copy()
     b = np.empty_like(s)
@@ -97,7 +107,7 @@ def run_policy_episode(
     disc = 1.0
     while True:
         k = choose(a, pv, policy, mask, acc, lat)
-        draw_step_randoms(rng, rnd, C)
+        draw_step_randoms(rs, rnd, C)
         call_step_core(a, ma, acc[k], lat[k], False, rnd, pv, b, mb, info, work, th)
         rec[R_CRASH] += count_overlaps(b, pv[P.P_LCAR])
         rec[R_REVERSAL] += count_reversals(a, b)

@@ -37,6 +37,7 @@ from lanechange.core.params import (
     M_STEPS,
     M_TIME,
     N_META,
+    N_STEP_NORMALS,
     P_BHARD,
     P_BMAX,
     P_DT,
@@ -70,8 +71,8 @@ from lanechange.core.params import (
     V,
     X,
     Y,
-    n_rand,
 )
+from lanechange.core.pcg64 import uniforms_then_normals
 
 W_ACC, W_DIR, W_SCALE = range(3)
 N_WORK = 3
@@ -476,12 +477,10 @@ def _advance(
 
 
 @kernel
-def draw_step_randoms(rng: np.random.Generator, rnd: np.ndarray, capacity: int) -> None:
-    """Fill one step's random numbers: `capacity` uniforms, then 10 standard normals (fixed count for CRN)."""
-    for i in range(capacity):
-        rnd[i] = rng.random()
-    for i in range(capacity, n_rand(capacity)):
-        rnd[i] = rng.standard_normal()
+def draw_step_randoms(rs: np.ndarray, rnd: np.ndarray, capacity: int) -> None:
+    """Fill one step's random numbers: `capacity` uniforms, then 10 standard normals (fixed count for CRN), from
+    the PCG64 kernel state rs (core.pcg64.kernel_state: the numbers numpy's Generator would draw)."""
+    uniforms_then_normals(rs, rnd, capacity, N_STEP_NORMALS)
 
 
 def _step_core_c(

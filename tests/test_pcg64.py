@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
 from lanechange.core import pcg64
 
@@ -67,3 +68,69 @@ def test_other_bit_generators_are_refused() -> None:
     with pytest.raises(TypeError, match="PCG64"):
         with pcg64.kernel_state(rng):
             pass
+
+
+@njit
+def _mixed_draws(st: np.ndarray, kinds: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> None:
+    """out[i] = the i-th draw of kind kinds[i]: 0 random, 1 standard_normal, 2 integers(0, bounds[i])."""
+    for i in range(kinds.shape[0]):
+        if kinds[i] == 0:
+            out[i] = pcg64.random(st)
+        elif kinds[i] == 1:
+            out[i] = pcg64.standard_normal(st)
+        else:
+            out[i] = pcg64.integers(st, bounds[i])
+
+
+@njit
+def _generator_draws(rng: np.random.Generator, kinds: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> None:
+    """_mixed_draws with numba's own Generator methods (what the searches called before issue 31)."""
+    for i in range(kinds.shape[0]):
+        if kinds[i] == 0:
+            out[i] = rng.random()
+        elif kinds[i] == 1:
+            out[i] = rng.standard_normal()
+        else:
+            out[i] = rng.integers(0, bounds[i])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_search_draws_equal_numpy_and_numba(seed: int) -> None:
+    """random, standard_normal and integers, interleaved as a search interleaves them, give numpy's numbers and
+    numba's Generator's, and leave the Generator where both would (the 32-bit buffer of integers included)."""
+    gen = np.random.default_rng(1000 + seed)
+    n = 20000
+    kinds = gen.integers(0, 3, size=n)
+    bounds = gen.choice(np.array([1, 2, 3, 7, 10, 1000, 2**31 + 5, 2**32 - 1]), size=n)
+    ours, numba_rng, theirs = (np.random.default_rng(seed) for _ in range(3))
+    for r in (ours, numba_rng, theirs):
+        _warm_up_buffer(r, seed)
+    out, out_numba = np.empty(n), np.empty(n)
+    with pcg64.kernel_state(ours) as st:
+        _mixed_draws(st, kinds, bounds, out)
+    _generator_draws(numba_rng, kinds, bounds, out_numba)
+    expected = np.array(
+        [
+            theirs.random() if k == 0 else theirs.standard_normal() if k == 1 else theirs.integers(0, b)
+            for k, b in zip(kinds, bounds, strict=True)
+        ]
+    )
+    np.testing.assert_array_equal(out, expected)
+    np.testing.assert_array_equal(out_numba, expected)
+    after = [r.integers(0, 1000, size=5) for r in (ours, numba_rng, theirs)]
+    np.testing.assert_array_equal(after[0], after[2])
+    np.testing.assert_array_equal(after[1], after[2])
+
+
+def test_standard_normal_tail_and_wedges_equal_numpy() -> None:
+    """Enough normals to reach the ziggurat's rarer paths (the wedges and the base layer's tail beyond r)."""
+    ours, theirs = np.random.default_rng(77), np.random.default_rng(77)
+    n = 400_000
+    kinds = np.ones(n, dtype=np.int64)
+    out = np.empty(n)
+    with pcg64.kernel_state(ours) as st:
+        _mixed_draws(st, kinds, kinds, out)
+    expected = theirs.standard_normal(n)
+    assert np.abs(expected).max() > 3.6541528853610087  # the tail was drawn
+    np.testing.assert_array_equal(out, expected)
+    assert ours.random() == theirs.random()

@@ -305,14 +305,16 @@ def test_planner_prior_draws_follow_theta(rho: float) -> None:
     """draw_theta (the planners' prior draws) has uniform marginals and, at ρ = 1, one common aggressiveness."""
     from scipy.stats import kstest
 
+    from lanechange.core import pcg64
     from lanechange.core.copula import draw_theta, theta_to_u
 
     st = ModelSettings(rho=rho)
     pv = st.vector()
     rng = np.random.default_rng(3)
     out = np.empty((4000, 8))
-    for i in range(len(out)):
-        draw_theta(rng, pv, out[i])
+    with pcg64.kernel_state(rng) as rs:
+        for i in range(len(out)):
+            draw_theta(rs, pv, out[i])
     u = theta_to_u(out, st)
     for k in range(8):
         assert kstest(u[:, k], "uniform").pvalue > 1e-3

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.model import LaneChangeModel
 from lanechange.core.rng import STREAMS, EpisodeStreams
 from lanechange.core.rollout import POLICY_HEURISTIC, R_DIST, R_NHARD, R_STEPS, R_TERM, run_policy_episode
@@ -86,7 +87,8 @@ def test_python_draws_equal_the_compiled_draws():
     a, b = np.random.default_rng(9), np.random.default_rng(9)
     rnd = np.empty(21)
     for _ in range(200):
-        draw_step_randoms(a, rnd, 11)
+        with pcg64.kernel_state(a) as rs:
+            draw_step_randoms(rs, rnd, 11)
         np.testing.assert_array_equal(rnd, np.concatenate([b.random(11), b.standard_normal(10)]))
 
 

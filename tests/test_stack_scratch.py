@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.copula import draw_theta
 from lanechange.core.entry import try_entry
 from lanechange.core.lanes import build_tables, table_shape
@@ -37,10 +38,10 @@ def _entries_many(s: np.ndarray, meta: np.ndarray, z: np.ndarray, pv: np.ndarray
 
 
 @njit
-def _draws_many(rng: np.random.Generator, pv: np.ndarray, th: np.ndarray, calls: int) -> float:
+def _draws_many(rs: np.ndarray, pv: np.ndarray, th: np.ndarray, calls: int) -> float:
     total = 0.0
     for _ in range(calls):
-        draw_theta(rng, pv, th)
+        draw_theta(rs, pv, th)
         total += th[0]
     return total
 
@@ -90,4 +91,5 @@ def test_world_step_in_a_loop_keeps_the_stack() -> None:
 
 def test_behaviour_draws_in_a_loop_keep_the_stack() -> None:
     pv = LaneChangeModel(ModelSettings(rho=0.5)).pv  # 0 < rho < 1: the copula's normals
-    assert np.isfinite(_draws_many(np.random.default_rng(1), pv, np.empty(P.N_THETA), CALLS))
+    with pcg64.kernel_state(np.random.default_rng(1)) as rs:
+        assert np.isfinite(_draws_many(rs, pv, np.empty(P.N_THETA), CALLS))

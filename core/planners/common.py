@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.actions import heuristic_pick
 from lanechange.core.copula import draw_theta
 from lanechange.core.filters.kernels import sample_index
@@ -13,11 +14,11 @@ from lanechange.core.step import N_WORK, call_step_core, draw_step_randoms
 
 
 @internal_kernel
-def redraw_all(s: np.ndarray, pv: np.ndarray, rng: np.random.Generator, th: np.ndarray) -> None:
+def redraw_all(s: np.ndarray, pv: np.ndarray, rs: np.ndarray, th: np.ndarray) -> None:
     """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model)."""
     for c in range(1, s.shape[1]):
         if s[P.PRES, c] > 0.5:
-            draw_theta(rng, pv, th)
+            draw_theta(rs, pv, th)
             for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = th[k]
 
@@ -29,7 +30,7 @@ def draw_from_belief(
     bel_cdf: np.ndarray,
     tracked: np.ndarray,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     th: np.ndarray,
 ) -> None:
     """Give each car of s a behaviour drawn from its filter particles (the prior for untracked cars)."""
@@ -37,11 +38,11 @@ def draw_from_belief(
         if s[P.PRES, c] < 0.5:
             continue
         if tracked[c]:
-            i = sample_index(bel_cdf[c], rng.random())
+            i = sample_index(bel_cdf[c], pcg64.random(rs))
             for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = bel_theta[c, i, k]
         else:
-            draw_theta(rng, pv, th)
+            draw_theta(rs, pv, th)
             for k in range(P.N_THETA):
                 s[P.TH0 + k, c] = th[k]
 
@@ -51,7 +52,7 @@ def rollout(
     s: np.ndarray,
     meta: np.ndarray,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     depth: int,
     redraw: bool,
     record: bool,
@@ -79,8 +80,8 @@ def rollout(
     for t in range(depth):
         _, ax, ay = heuristic_pick(a, pv)
         if redraw:
-            redraw_all(a, pv, rng, th)
-        draw_step_randoms(rng, rnd, C)
+            redraw_all(a, pv, rs, th)
+        draw_step_randoms(rs, rnd, C)
         call_step_core(a, ma, ax, ay, False, rnd, pv, b, mb, info, work, th)
         total += disc * info[P.I_REWARD]
         disc *= gamma

@@ -33,7 +33,7 @@ def dpw_search(
     root: np.ndarray,
     root_meta: np.ndarray,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     iterations: int,
     depth: int,
     c_ucb: float,
@@ -72,7 +72,7 @@ def dpw_search(
     for _ in range(iterations):
         start_walk(nodes, w.cur, w.curm)
         if root_from_belief:
-            draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rng, w.th)
+            draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rs, w.th)
         node = 0
         d = 0
         plen = 0
@@ -96,7 +96,7 @@ def dpw_search(
                     acts.acc[a],
                     acts.lat[a],
                     pv,
-                    rng,
+                    rs,
                     S[j],
                     SM[j],
                     w.info,
@@ -104,13 +104,11 @@ def dpw_search(
                     w.th,
                     w.rnd,
                 )
-                leaf, nr = new_leaf(
-                    model, j, a, d, plen, depth, pv, rng, w.info, w.path_r, nodes, acts, collect, ro, nr
-                )
+                leaf, nr = new_leaf(model, j, a, d, plen, depth, pv, rs, w.info, w.path_r, nodes, acts, collect, ro, nr)
                 plen += 1
                 created = True
                 break
-            child = pick_child(a, nodes, acts, rng)
+            child = pick_child(a, nodes, acts, rs)
             w.path_r[plen] = nodes.reward[child]
             plen += 1
             node = child

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.bounds import UNVISITED_ORIGINAL
 from lanechange.core.copula import aggressiveness_to_theta, theta_to_u
 from lanechange.core.filters.belief import Belief
@@ -53,24 +54,25 @@ class DPWPlanner:
         root = self.root_state(obs, belief, rng)
         from_belief = self.spec.root is Root.BELIEF_DRAW
         bt, bc, tr = belief_arrays(belief if from_belief else None, root.capacity)
-        counts, nodes, acts, ro = dpw_search(
-            self.search_model,
-            root.data,
-            root.meta,
-            self.pv,
-            rng,
-            st.iterations,
-            st.depth,
-            st.c,
-            st.unvisited == UNVISITED_ORIGINAL,
-            st.k,
-            st.alpha,
-            from_belief,
-            bt,
-            bc,
-            tr,
-            st.collect_rollouts,
-        )
+        with pcg64.kernel_state(rng) as rs:  # the search draws rng's own stream (core.pcg64)
+            counts, nodes, acts, ro = dpw_search(
+                self.search_model,
+                root.data,
+                root.meta,
+                self.pv,
+                rs,
+                st.iterations,
+                st.depth,
+                st.c,
+                st.unvisited == UNVISITED_ORIGINAL,
+                st.k,
+                st.alpha,
+                from_belief,
+                bt,
+                bc,
+                tr,
+                st.collect_rollouts,
+            )
         tree = None
         if st.collect_tree:
             ns = counts[0]

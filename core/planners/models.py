@@ -44,7 +44,7 @@ def m_transition(
     acc: float,
     lat: int,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     s2: np.ndarray,
     meta2: np.ndarray,
     info: np.ndarray,
@@ -61,7 +61,7 @@ def m_rollout(
     s: np.ndarray,
     meta: np.ndarray,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     depth: int,
     record: bool,
     rx: np.ndarray,
@@ -92,28 +92,28 @@ def _freeway_legal(model, s, pv, mask, acc, lat):
 
 
 @overload(m_transition, jit_options=KERNEL_OPTIONS)
-def _freeway_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+def _freeway_transition(model, s, meta, action, acc, lat, pv, rs, s2, meta2, info, work, th, rnd):
     """The redraw model first gives every car of s (in place) a fresh behaviour from Θ: the Naive MDP's transition."""
     if not is_model(model, FreewayModel):
         return None
 
-    def impl(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+    def impl(model, s, meta, action, acc, lat, pv, rs, s2, meta2, info, work, th, rnd):
         if model.redraw:
-            redraw_all(s, pv, rng, th)
-        draw_step_randoms(rng, rnd, s.shape[1])
+            redraw_all(s, pv, rs, th)
+        draw_step_randoms(rs, rnd, s.shape[1])
         call_step_core(s, meta, acc, lat, False, rnd, pv, s2, meta2, info, work, th)
 
     return impl
 
 
 @overload(m_rollout, jit_options=KERNEL_OPTIONS)
-def _freeway_rollout(model, s, meta, pv, rng, depth, record, rx, ry, rid, rdist, rtime):
+def _freeway_rollout(model, s, meta, pv, rs, depth, record, rx, ry, rid, rdist, rtime):
     """The heuristic rollout (redrawing behaviours in the redraw model)."""
     if not is_model(model, FreewayModel):
         return None
 
-    def impl(model, s, meta, pv, rng, depth, record, rx, ry, rid, rdist, rtime):
-        return rollout(s, meta, pv, rng, depth, model.redraw, record, rx, ry, rid, rdist, rtime)
+    def impl(model, s, meta, pv, rs, depth, record, rx, ry, rid, rdist, rtime):
+        return rollout(s, meta, pv, rs, depth, model.redraw, record, rx, ry, rid, rdist, rtime)
 
     return impl
 

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from lanechange.core import pcg64
 from lanechange.core.bounds import UNVISITED_ORIGINAL
 from lanechange.core.copula import theta_to_u
 from lanechange.core.filters.belief import Belief
@@ -37,24 +38,25 @@ class POMCPOWPlanner:
         t0 = time.perf_counter()
         st = self.settings
         bt, bc, tr = belief_arrays(belief, obs.capacity)
-        counts, nodes, acts, ro, parts = pomcpow_search(
-            self.search_model,
-            obs.data,
-            obs.meta,
-            self.pv,
-            rng,
-            st.iterations,
-            st.depth,
-            st.c,
-            st.unvisited == UNVISITED_ORIGINAL,
-            st.k,
-            st.alpha,
-            bt,
-            bc,
-            tr,
-            st.collect_rollouts,
-            st.iterations * PARTICLES_PER_ITERATION,
-        )
+        with pcg64.kernel_state(rng) as rs:  # the search draws rng's own stream (core.pcg64)
+            counts, nodes, acts, ro, parts = pomcpow_search(
+                self.search_model,
+                obs.data,
+                obs.meta,
+                self.pv,
+                rs,
+                st.iterations,
+                st.depth,
+                st.c,
+                st.unvisited == UNVISITED_ORIGINAL,
+                st.k,
+                st.alpha,
+                bt,
+                bc,
+                tr,
+                st.collect_rollouts,
+                st.iterations * PARTICLES_PER_ITERATION,
+            )
         tree = None
         if st.collect_tree:
             mean, std = particle_summary(counts[0], *parts, self.model)

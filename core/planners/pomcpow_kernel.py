@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.copula import draw_theta
 from lanechange.core.jit import internal_kernel, kernel
@@ -77,7 +78,7 @@ def add_particle(
 
 @internal_kernel
 def draw_from_node(
-    o: int, O: np.ndarray, parts: Particles, pv: np.ndarray, rng: np.random.Generator, cur: np.ndarray, th: np.ndarray
+    o: int, O: np.ndarray, parts: Particles, pv: np.ndarray, rs: np.ndarray, cur: np.ndarray, th: np.ndarray
 ) -> None:
     """State at observation node o: its physical state, each car's behaviour drawn from the node's particles."""
     copy_matrix(cur, O[o])
@@ -90,11 +91,11 @@ def draw_from_node(
             total += parts.weight[p, c]
             p = parts.next[p]
         if total <= 0.0:
-            draw_theta(rng, pv, th)
+            draw_theta(rs, pv, th)
             for k in range(P.N_THETA):
                 cur[P.TH0 + k, c] = th[k]
             continue
-        u = rng.random() * total
+        u = pcg64.random(rs) * total
         p = parts.head[o]
         last = p
         while p >= 0:
@@ -114,7 +115,7 @@ def pomcpow_search(
     obs: np.ndarray,
     obs_meta: np.ndarray,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     iterations: int,
     depth: int,
     c_ucb: float,
@@ -153,7 +154,7 @@ def pomcpow_search(
     w = alloc_walk(NF, C, depth)
     for _ in range(iterations):
         start_walk(nodes, w.cur, w.curm)
-        draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rng, w.th)
+        draw_from_belief(w.cur, bel_theta, bel_cdf, tracked, pv, rs, w.th)
         node = 0
         d = 0
         plen = 0
@@ -172,7 +173,7 @@ def pomcpow_search(
                 acts.acc[a],
                 acts.lat[a],
                 pv,
-                rng,
+                rs,
                 w.nxt,
                 w.nxtm,
                 w.info,
@@ -188,18 +189,16 @@ def pomcpow_search(
                 copy_matrix(O[j], w.nxt)
                 copy_vector(OM[j], w.nxtm)
                 npart = add_particle(model, parts, npart, w.nxt, j, O, pv, True)
-                leaf, nr = new_leaf(
-                    model, j, a, d, plen, depth, pv, rng, w.info, w.path_r, nodes, acts, collect, ro, nr
-                )
+                leaf, nr = new_leaf(model, j, a, d, plen, depth, pv, rs, w.info, w.path_r, nodes, acts, collect, ro, nr)
                 plen += 1
                 created = True
                 break
-            child = pick_child(a, nodes, acts, rng)
+            child = pick_child(a, nodes, acts, rs)
             npart = add_particle(model, parts, npart, w.nxt, child, O, pv, False)
             w.path_r[plen] = nodes.reward[child]
             plen += 1
             node = child
-            draw_from_node(child, O, parts, pv, rng, w.cur, w.th)
+            draw_from_node(child, O, parts, pv, rs, w.cur, w.th)
             copy_vector(w.curm, OM[child])
             d += 1
         end_walk(node, created, plen, leaf, gamma, w.path_a, w.path_r, nodes, acts)

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.arrays import copy_matrix, copy_vector
 from lanechange.core.jit import internal_kernel, kernel
 from lanechange.core.planners.base import Decision
@@ -240,9 +241,9 @@ def link_child(j: int, a: int, depth: int, reward: float, term: bool, nodes: Nod
 
 
 @internal_kernel
-def pick_child(a: int, nodes: Nodes, acts: Actions, rng: np.random.Generator) -> int:
+def pick_child(a: int, nodes: Nodes, acts: Actions, rs: np.ndarray) -> int:
     """A child of action node a chosen uniformly at random."""
-    pick = rng.integers(0, acts.n_children[a])
+    pick = pcg64.integers(rs, acts.n_children[a])
     child = acts.first_child[a]
     for _ in range(pick):
         child = nodes.next_sibling[child]
@@ -255,7 +256,7 @@ def leaf_value(
     s: np.ndarray,
     meta: np.ndarray,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     remaining: int,
     term: bool,
     j: int,
@@ -271,7 +272,7 @@ def leaf_value(
     if collect:
         ro.node[nr] = j
         nr += 1
-    v = m_rollout(model, s, meta, pv, rng, remaining, collect, ro.x[k], ro.y[k], ro.ids[k], ro.dist[k], ro.time[k])
+    v = m_rollout(model, s, meta, pv, rs, remaining, collect, ro.x[k], ro.y[k], ro.ids[k], ro.dist[k], ro.time[k])
     return v, nr
 
 
@@ -284,7 +285,7 @@ def new_leaf(
     plen: int,
     depth: int,
     pv: np.ndarray,
-    rng: np.random.Generator,
+    rs: np.ndarray,
     info: np.ndarray,
     path_r: np.ndarray,
     nodes: Nodes,
@@ -300,7 +301,7 @@ def new_leaf(
     r = info[P.I_REWARD]
     term = info[P.I_TERM] != P.TERM_NONE
     link_child(j, a, d + 1, r, term, nodes, acts)
-    v, nr = leaf_value(model, nodes.state[j], nodes.meta[j], pv, rng, depth - d - 1, term, j, collect, ro, nr)
+    v, nr = leaf_value(model, nodes.state[j], nodes.meta[j], pv, rs, depth - d - 1, term, j, collect, ro, nr)
     nodes.visits[j] += 1
     nodes.value_sum[j] += v
     path_r[plen] = r

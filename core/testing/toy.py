@@ -23,6 +23,7 @@ from numba import njit
 from numba.extending import overload
 
 from lanechange.core import params as P
+from lanechange.core import pcg64
 from lanechange.core.jit import KERNEL_OPTIONS
 from lanechange.core.model import StepResult
 from lanechange.core.planners.models import is_model, m_legal, m_rollout, m_transition, m_weight
@@ -77,11 +78,11 @@ def _toy_legal(model, s, pv, mask, acc, lat):
 
 
 @overload(m_transition, jit_options=KERNEL_OPTIONS)
-def _chain_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+def _chain_transition(model, s, meta, action, acc, lat, pv, rs, s2, meta2, info, work, th, rnd):
     if not is_model(model, ChainModel):
         return None
 
-    def impl(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+    def impl(model, s, meta, action, acc, lat, pv, rs, s2, meta2, info, work, th, rnd):
         s2[:, :] = s
         meta2[:] = meta
         meta2[P.M_STEPS] += 1.0
@@ -92,7 +93,7 @@ def _chain_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info
             if action == 0:
                 r = CHAIN_QUIT_REWARD
             else:
-                nxt = CHAIN_B if rng.random() < CHAIN_TO_B_P else CHAIN_C
+                nxt = CHAIN_B if pcg64.random(rs) < CHAIN_TO_B_P else CHAIN_C
         elif st == CHAIN_B:
             r = CHAIN_B_REWARD if action == 0 else 0.0
         elif st == CHAIN_C:
@@ -105,17 +106,17 @@ def _chain_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info
 
 
 @overload(m_transition, jit_options=KERNEL_OPTIONS)
-def _tiger_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+def _tiger_transition(model, s, meta, action, acc, lat, pv, rs, s2, meta2, info, work, th, rnd):
     if not is_model(model, TigerModel):
         return None
 
-    def impl(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info, work, th, rnd):
+    def impl(model, s, meta, action, acc, lat, pv, rs, s2, meta2, info, work, th, rnd):
         s2[:, :] = s
         meta2[:] = meta
         meta2[P.M_STEPS] += 1.0
         tiger = s[P.TH0, TIGER_CAR]
         if action == TIGER_LISTEN:
-            correct = rng.random() < TIGER_HEAR_P
+            correct = pcg64.random(rs) < TIGER_HEAR_P
             s2[P.X, TIGER_CAR] = tiger if correct else TIGER_LEFT + TIGER_RIGHT - tiger  # the other door
             info[P.I_REWARD] = TIGER_LISTEN_REWARD
             info[P.I_TERM] = P.TERM_NONE
@@ -129,12 +130,12 @@ def _tiger_transition(model, s, meta, action, acc, lat, pv, rng, s2, meta2, info
 
 
 @overload(m_rollout, jit_options=KERNEL_OPTIONS)
-def _toy_rollout(model, s, meta, pv, rng, depth, record, rx, ry, rid, rdist, rtime):
+def _toy_rollout(model, s, meta, pv, rs, depth, record, rx, ry, rid, rdist, rtime):
     """A new leaf is worth 0: the searches' answers on these problems come from the tree alone."""
     if not (is_model(model, ChainModel) or is_model(model, TigerModel)):
         return None
 
-    def impl(model, s, meta, pv, rng, depth, record, rx, ry, rid, rdist, rtime):
+    def impl(model, s, meta, pv, rs, depth, record, rx, ry, rid, rdist, rtime):
         return 0.0
 
     return impl
@@ -161,10 +162,10 @@ def _legal(model, s, pv, mask, acc, lat) -> None:
 
 
 @njit(**KERNEL_OPTIONS)
-def _step(model, s, meta, action, pv, rng, s2, meta2, info) -> None:
+def _step(model, s, meta, action, pv, rs, s2, meta2, info) -> None:
     C = s.shape[1]
     work, th, rnd = np.empty((N_WORK, C)), np.empty(P.N_THETA), np.empty(P.n_rand(C))
-    m_transition(model, s, meta, action, 0.0, 0, pv, rng, s2, meta2, info, work, th, rnd)
+    m_transition(model, s, meta, action, 0.0, 0, pv, rs, s2, meta2, info, work, th, rnd)
 
 
 class _ToyProblem:
@@ -204,7 +205,8 @@ class _ToyProblem:
             raise ValueError(f"action {action} is not legal in this state")
         nxt = State(np.empty_like(state.data), np.empty_like(state.meta))
         info = np.zeros(P.N_INFO)
-        _step(self._search_model, state.data, state.meta, int(action), self.pv, rng, nxt.data, nxt.meta, info)
+        with pcg64.kernel_state(rng) as rs:
+            _step(self._search_model, state.data, state.meta, int(action), self.pv, rs, nxt.data, nxt.meta, info)
         return StepResult(nxt, float(info[P.I_REWARD]), P.TERMINAL_NAMES[int(info[P.I_TERM])], 0, False, 0.0, -1)
 
 
