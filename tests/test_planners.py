@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
 from lanechange.core import params as P
-from lanechange.core.copula import aggressiveness
+from lanechange.core import pcg64
+from lanechange.core.copula import aggressiveness, draw_theta
 from lanechange.core.episode import Episode, EpisodeConfig
 from lanechange.core.filters import make_belief
 from lanechange.core.filters.belief import AGGRESSIVENESS, JOINT
 from lanechange.core.model import FreewayModel, LaneChangeModel
 from lanechange.core.planners import PLANNER_NAMES, PlannerSettings, make_planner
+from lanechange.core.planners.common import redraw_all
 from lanechange.core.planners.registry import VARIANTS, BeliefRule, Search, planning_settings
 from lanechange.core.planners.tree import CLEAN_CHUNK, KIND_ACTION, KIND_STATE, tree_to_json
 from lanechange.core.rng import EpisodeStreams
@@ -305,8 +308,7 @@ def test_planner_prior_draws_follow_theta(rho: float) -> None:
     """draw_theta (the planners' prior draws) has uniform marginals and, at ρ = 1, one common aggressiveness."""
     from scipy.stats import kstest
 
-    from lanechange.core import pcg64
-    from lanechange.core.copula import draw_theta, theta_to_u
+    from lanechange.core.copula import theta_to_u
 
     st = ModelSettings(rho=rho)
     pv = st.vector()
@@ -353,3 +355,37 @@ def test_world_and_planner_prune_alike_under_expansion() -> None:
         rec = Episode(EpisodeConfig(planner="heuristic", expansion=f, terminate_unsafe=True, seed=0)).run()
         assert rec["steps"] >= 1
     assert ModelSettings(expansion=2.0).vector()[P.P_LC_FOLLOW_ACC] == ModelSettings().vector()[P.P_LC_FOLLOW_ACC]
+
+
+@njit
+def _redraw(s: np.ndarray, pv: np.ndarray, rs: np.ndarray, th: np.ndarray) -> None:
+    redraw_all(s, pv, rs, th)
+
+
+@njit
+def _redraw_car_by_car(s: np.ndarray, pv: np.ndarray, rs: np.ndarray, th: np.ndarray) -> None:
+    for c in range(1, s.shape[1]):
+        if s[P.PRES, c] > 0.5:
+            draw_theta(rs, pv, th)
+            for k in range(P.N_THETA):
+                s[P.TH0 + k, c] = th[k]
+
+
+@pytest.mark.parametrize("rho", [0.0, 1.0, 0.6])
+def test_naive_redraw_draws_what_draw_theta_draws(rho: float) -> None:
+    """redraw_all (the Naive MDP's every step) gives each present car the behaviour a draw_theta call per car would,
+    and leaves the generator where those calls would: at ρ = 0 and 1 it draws all the cars' uniforms in one pass."""
+    pv = ModelSettings(rho=rho).vector()
+    st = LaneChangeModel(ModelSettings(rho=rho)).initial_state(np.random.default_rng(4))
+    assert 0 < int((st.data[P.PRES, 1:] > 0.5).sum()) < st.capacity - 1  # present and absent slots
+    ours, theirs = st.data.copy(), st.data.copy()
+    r_ours, r_theirs = np.random.default_rng(9), np.random.default_rng(9)
+    th = np.empty(P.N_THETA)
+    for _ in range(5):
+        with pcg64.kernel_state(r_ours) as rs:
+            _redraw(ours, pv, rs, th)
+        with pcg64.kernel_state(r_theirs) as rs:
+            _redraw_car_by_car(theirs, pv, rs, th)
+    np.testing.assert_array_equal(ours, theirs)
+    assert not np.array_equal(ours, st.data)
+    assert r_ours.random() == r_theirs.random()

@@ -7,6 +7,7 @@ import numpy as np
 from lanechange.core import params as P
 from lanechange.core import pcg64
 from lanechange.core.actions import heuristic_pick
+from lanechange.core.arrays import stack_floats
 from lanechange.core.copula import draw_theta
 from lanechange.core.filters.kernels import sample_index
 from lanechange.core.jit import internal_kernel
@@ -15,8 +16,31 @@ from lanechange.core.step import N_WORK, call_step_core, draw_step_randoms
 
 @internal_kernel
 def redraw_all(s: np.ndarray, pv: np.ndarray, rs: np.ndarray, th: np.ndarray) -> None:
-    """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model)."""
-    for c in range(1, s.shape[1]):
+    """Draw every other car's behaviour afresh from Θ (the Naive MDP's transition model, at every step of its
+    searches and rollouts): car after car, the numbers draw_theta would draw.
+
+    At ρ = 0 (8 uniforms per car) and ρ = 1 (one), all the cars' uniforms are drawn first in one pass with the
+    generator's state in registers, then mapped as draw_theta maps them (the same bits): a draw_theta call per car
+    cost about twice its draws (issue 31 item 3)."""
+    C = s.shape[1]
+    if pv[P.P_SQRT_RHO] == 0.0 or pv[P.P_SQRT_1MRHO] == 0.0:
+        per_car = P.N_THETA if pv[P.P_SQRT_RHO] == 0.0 else 1
+        m = 0
+        for c in range(1, C):
+            if s[P.PRES, c] > 0.5:
+                m += 1
+        u = stack_floats(P.N_THETA * C)
+        pcg64.uniforms_then_normals(rs, u, per_car * m, 0)
+        j = 0
+        for c in range(1, C):
+            if s[P.PRES, c] < 0.5:
+                continue
+            for k in range(P.N_THETA):
+                lo = pv[P.P_TH_LO + k]
+                s[P.TH0 + k, c] = lo + u[j + k if per_car == P.N_THETA else j] * (pv[P.P_TH_HI + k] - lo)
+            j += per_car
+        return
+    for c in range(1, C):
         if s[P.PRES, c] > 0.5:
             draw_theta(rs, pv, th)
             for k in range(P.N_THETA):
