@@ -48,10 +48,9 @@ def draw_theta(rs: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
     """One draw from Θ with the PCG64 kernel state rs (core.pcg64); ρ = 0 and ρ = 1 draw their uniforms directly
     (same law, no erf)."""
     if pv[P.P_SQRT_RHO] == 0.0:
-        pcg64.uniforms_then_normals(rs, out, P.N_THETA, 0)  # the 8 uniforms with the state in registers
         for k in range(P.N_THETA):
             lo = pv[P.P_TH_LO + k]
-            out[k] = lo + out[k] * (pv[P.P_TH_HI + k] - lo)
+            out[k] = lo + pcg64.random(rs) * (pv[P.P_TH_HI + k] - lo)
         return
     if pv[P.P_SQRT_1MRHO] == 0.0:
         theta_from_u(pcg64.random(rs), pv, out)
