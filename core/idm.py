@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from lanechange.core.jit import internal_kernel, kernel
+from lanechange.core.jit import inline_kernel, internal_kernel, kernel
 
 INF = math.inf
 
@@ -74,3 +74,25 @@ def noisy_acc(acc: float, safe: float, a: float, b_max: float, u: float) -> floa
     lo = min(-1e-5, max(-a / 2.0, -b_max - acc))
     hi = min(a / 2.0, max(safe - acc, 1e-5))
     return max(acc + triangular(0.0, lo, hi, u), -b_max)
+
+
+@inline_kernel
+def max_safe_acc_select(gap: float, v: float, v_lead: float, dt: float, b_max: float) -> float:
+    """max_safe_acc without a branch (the same bits): both sides computed, one selected, so that a loop over cars
+    vectorises (core.step.step_physics)."""
+    disc = 8.0 * gap * b_max + b_max * b_max * dt * dt - 4.0 * b_max * dt * v + 4.0 * v_lead * v_lead
+    root = math.sqrt(0.0 if disc < 0.0 else disc)  # the argument the branch would take, else a harmless one
+    return -b_max if disc < 0.0 else -(b_max * dt + 2.0 * v - root) / (2.0 * dt)
+
+
+@inline_kernel
+def noisy_acc_select(acc: float, safe: float, a: float, b_max: float, u: float) -> float:
+    """noisy_acc with its triangular inverse CDF written without a branch (the same bits: the square root's
+    argument is selected, then the side), so that a loop over cars vectorises (core.step.step_physics)."""
+    lo = min(-1e-5, max(-a / 2.0, -b_max - acc))
+    hi = min(a / 2.0, max(safe - acc, 1e-5))
+    width = hi - lo
+    fc = (0.0 - lo) / width
+    below = u < fc
+    root = math.sqrt(u * width * (0.0 - lo) if below else (1.0 - u) * width * (hi - 0.0))
+    return max(acc + (lo + root if below else hi - root), -b_max)

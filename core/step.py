@@ -13,9 +13,15 @@ import math
 import numpy as np
 from numba import carray, types
 
-from lanechange.core.arrays import stack_table
+from lanechange.core.arrays import stack_floats, stack_indices, stack_table
 from lanechange.core.entry import try_entry
-from lanechange.core.idm import braking_scale, idm_acc_scaled, max_safe_acc, noisy_acc
+from lanechange.core.idm import (
+    braking_scale,
+    idm_acc_scaled,
+    max_safe_acc,
+    max_safe_acc_select,
+    noisy_acc_select,
+)
 from lanechange.core.jit import SeparateKernel, inline_kernel, internal_kernel, kernel
 from lanechange.core.lanes import T_HI, T_LEAD, T_LO, T_ORDER, T_POS, build_tables, table_shape
 from lanechange.core.params import (
@@ -112,16 +118,22 @@ def step_physics(
     free = pv[P_FREE_GAP]
     n_lanes = int(pv[P_N_LANES])
     fol = T_LEAD + n_lanes + 2  # first follower row of the tables
+    # Accelerations (IDM, crash-free cap, triangular noise) on the current state, across cars: each car's leader
+    # gathered into contiguous per-car arrays, then one branch-free loop over every slot that LLVM vectorises
+    # (packed square roots and divisions, correctly rounded like the scalar ones: the same bits).
+    lead_of = stack_indices(C)
+    gap_l = stack_floats(C)
+    vl_l = stack_floats(C)
+    a_own = stack_floats(C)
+    acc_all = stack_floats(C)
     for i in range(C):
-        acc[i] = 0.0
         dirs[i] = 0.0
         scale[i] = braking_scale(th[tb + A_MAX, i], th[tb + B_COMF, i])
-    # Accelerations (IDM, crash-free cap, triangular noise) and lateral decisions, both on the current state.
-    first = 0 if ego_idm else 1
+        lead_of[i] = -1
+        gap_l[i] = free
+        vl_l[i] = s[V, i]
     for p in range(n):
         i = tab[T_ORDER, p]
-        if i < first:
-            continue
         lo = tab[T_LO, i]
         hi = tab[T_HI, i]
         lead = tab[T_LEAD + lo, i]
@@ -129,20 +141,36 @@ def step_physics(
             other = tab[T_LEAD + hi, i]
             if other >= 0 and (lead < 0 or tab[T_POS, other] > tab[T_POS, lead]):
                 lead = other
+        lead_of[i] = lead
+        if lead >= 0:
+            gap_l[i] = s[X, lead] - s[X, i] - l_car
+            vl_l[i] = s[V, lead]
+    for i in range(C):
+        vi = s[V, i]
+        am = th[tb + A_MAX, i]
+        a_idm = idm_acc_scaled(vi, vl_l[i], gap_l[i], th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, scale[i])
+        safe = max_safe_acc_select(gap_l[i], vi, vl_l[i], dt, b_max) if lead_of[i] >= 0 else math.inf
+        a_own[i] = a_idm
+        acc_all[i] = noisy_acc_select(min(a_idm, safe), safe, am, b_max, rnd[i])
+    first = 0 if ego_idm else 1
+    for i in range(C):
+        acc[i] = 0.0
+    for p in range(n):
+        i = tab[T_ORDER, p]
+        if i >= first:
+            acc[i] = acc_all[i]
+    # Lateral decisions, on the current state.
+    for p in range(n):
+        i = tab[T_ORDER, p]
+        if i < 1:
+            continue  # the ego's lateral move is its action, between lanes too (SPEC §5)
+        lo = tab[T_LO, i]
+        hi = tab[T_HI, i]
+        lead = lead_of[i]
         xi = s[X, i]
         vi = s[V, i]
         am = th[tb + A_MAX, i]
-        if lead >= 0:
-            gap = s[X, lead] - xi - l_car
-            vl = s[V, lead]
-            a_idm = idm_acc_scaled(vi, vl, gap, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, scale[i])
-            safe = max_safe_acc(gap, vi, vl, dt, b_max)
-        else:
-            a_idm = idm_acc_scaled(vi, vi, free, th[tb + V0, i], th[tb + T_GAP, i], th[tb + S0, i], am, scale[i])
-            safe = math.inf
-        acc[i] = noisy_acc(min(a_idm, safe), safe, am, b_max, rnd[i])
-        if i == 0:
-            continue  # the ego's lateral move is its action, between lanes too (SPEC §5)
+        a_idm = a_own[i]
         if hi != lo:
             dirs[i] = 1.0 if s[YD, i] > 0.0 else -1.0  # a human's lane change never reverses or pauses
             continue
