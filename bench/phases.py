@@ -53,7 +53,8 @@ BLOCKS = {
     "coordination": ("# Coordination: consecutive front-to-back pairs of starters within two lanes; the rear one "
                      "yields.", "# Kinematics, lane-change progress, the section moving with the ego, exits and hard "
                      "brakes."),
-    "acceleration": ("lead = tab[T_LEAD + lo, i]", "if i == 0:"),
+    "acceleration": ("# Each car's leader (the nearer of two lanes' when mid-change), gathered.",
+                     "# Lateral decisions, on the current state."),
 }  # fmt: skip
 
 

@@ -127,11 +127,13 @@ def step_physics(
     a_own = stack_floats(C)
     acc_all = stack_floats(C)
     for i in range(C):
+        acc[i] = 0.0
         dirs[i] = 0.0
         scale[i] = braking_scale(th[tb + A_MAX, i], th[tb + B_COMF, i])
         lead_of[i] = -1
         gap_l[i] = free
         vl_l[i] = s[V, i]
+    # Each car's leader (the nearer of two lanes' when mid-change), gathered.
     for p in range(n):
         i = tab[T_ORDER, p]
         lo = tab[T_LO, i]
@@ -153,8 +155,6 @@ def step_physics(
         a_own[i] = a_idm
         acc_all[i] = noisy_acc_select(min(a_idm, safe), safe, am, b_max, rnd[i])
     first = 0 if ego_idm else 1
-    for i in range(C):
-        acc[i] = 0.0
     for p in range(n):
         i = tab[T_ORDER, p]
         if i >= first:
