@@ -273,33 +273,48 @@ def step_physics(
     scene_len = pv[P_SCENE_LEN]
     b_hard = pv[P_BHARD]
     dx_e = (s[X, 0] + s[V, 0] * dt + 0.5 * acc[0] * dt * dt) - s[X, 0]
-    ego_x = pv[P_EGO_X]
-    top = float(n_lanes)
     n_hard = 0
-    for i in range(C):  # branch-free over every slot (an absent car's rows are copied), so that LLVM vectorises it
-        pres = not s[PRES, i] < 0.5
+    for i in range(C):
+        out[X, i] = s[X, i]
+        out[Y, i] = s[Y, i]
+        out[V, i] = s[V, i]
+        out[YD, i] = s[YD, i]
+        out[PRES, i] = s[PRES, i]
+        out[ID, i] = s[ID, i]
+        if s[PRES, i] < 0.5:
+            continue
         v = s[V, i]
         a = acc[i]
-        x = (s[X, i] + v * dt + 0.5 * a * dt * dt) - dx_e
-        gone = i != 0 and (x < 0.0 or x >= scene_len)
+        if i == 0:
+            out[X, 0] = pv[P_EGO_X]
+        else:
+            x = (s[X, i] + v * dt + 0.5 * a * dt * dt) - dx_e
+            out[X, i] = x
+            if x < 0.0 or x >= scene_len:
+                out[PRES, i] = 0.0
         v2 = max(v + a * dt, 0.0)
-        p_out = 0.0 if pres and gone else s[PRES, i]
-        out[X, i] = (ego_x if i == 0 else x) if pres else s[X, i]
-        out[PRES, i] = p_out
-        out[V, i] = v2 if pres else v
-        out[ID, i] = s[ID, i]
-        n_hard += 1 if pres and p_out > 0.5 and (v2 - v) / dt < -b_hard else 0
+        out[V, i] = v2
+        if out[PRES, i] > 0.5 and (v2 - v) / dt < -b_hard:
+            n_hard += 1
         d = dirs[i]
+        if d == 0.0:
+            out[YD, i] = 0.0
+            continue
         y = s[Y, i]
-        lo = tab[T_LO, i]
-        hi = tab[T_HI, i]
-        target = y + d if lo == hi else (float(hi) if d > 0.0 else float(lo))
-        target = min(max(target, 1.0), top)
+        if tab[T_LO, i] == tab[T_HI, i]:
+            target = y + d
+        elif d > 0.0:
+            target = float(tab[T_HI, i])
+        else:
+            target = float(tab[T_LO, i])
+        target = min(max(target, 1.0), float(n_lanes))
         ny = y + d * ydot_lc * dt
-        snap = (d > 0.0 and ny >= target - 1e-6) or (d < 0.0 and ny <= target + 1e-6)  # onto the lane centre
-        moving = pres and d != 0.0
-        out[Y, i] = (target if snap else ny) if moving else y
-        out[YD, i] = (0.0 if snap else d * ydot_lc) if moving else (0.0 if pres else s[YD, i])
+        if (d > 0.0 and ny >= target - 1e-6) or (d < 0.0 and ny <= target + 1e-6):
+            out[Y, i] = target  # snap onto the lane centre, lateral motion stops
+            out[YD, i] = 0.0
+        else:
+            out[Y, i] = ny
+            out[YD, i] = d * ydot_lc
     for k in range(N_META):
         meta2[k] = meta[k]
     meta2[M_DIST] = meta[M_DIST] + dx_e
