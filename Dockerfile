@@ -32,7 +32,7 @@ USER lanechange
 COPY --chown=lanechange:lanechange pyproject.toml ./
 RUN python3 -m venv .venv \
     && .venv/bin/python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); \
-print('\n'.join(p['build-system']['requires'] + p['project']['dependencies'] + p['project']['optional-dependencies']['ray']))" \
+print('\n'.join(p['build-system']['requires'] + p['project']['dependencies'] + [d for x in ('serve', 'record', 'ray') for d in p['project']['optional-dependencies'][x]]))" \
        > /tmp/requirements.txt \
     && .venv/bin/pip install --quiet -r /tmp/requirements.txt \
     && rm /tmp/requirements.txt

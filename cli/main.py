@@ -8,6 +8,7 @@ import logging
 import sys
 
 from lanechange.cli.errors import CliError, OneLineParser, StoreFailure
+from lanechange.extras import MissingExtra
 
 # Subcommand name -> module in this package.  Each module defines add_parser(subparsers) and run(args) -> int.
 SUBCOMMANDS = {
@@ -21,6 +22,7 @@ SUBCOMMANDS = {
     "record": "lanechange.cli.record",
     "evaluate": "lanechange.cli.evaluate",
     "bench": "lanechange.cli.bench",
+    "warmup": "lanechange.cli.warmup",
 }
 
 
@@ -45,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     except StoreWriteError as exc:  # e.g. submitting a job on a full disk: nothing was written
         print(f"lanechange {args.command}: error: {exc}", file=sys.stderr)
         return StoreFailure.exit_code
-    except CliError as exc:
+    except (CliError, MissingExtra) as exc:
         print(f"lanechange {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:

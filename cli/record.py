@@ -47,6 +47,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lanechange.extras import require
+
+    require("record", "lanechange record")
     from lanechange.cli.episode import validate
     from lanechange.cli.main import CliError
     from lanechange.core.episode import Episode, EpisodeConfig

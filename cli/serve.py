@@ -49,6 +49,9 @@ def _check_store(path: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Build the settings, then serve until interrupted (graceful shutdown re-queues unfinished work)."""
+    from lanechange.extras import require
+
+    require("serve", "lanechange serve")
     import uvicorn
 
     from lanechange.cli.main import CliError

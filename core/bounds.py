@@ -17,6 +17,8 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
+from lanechange.core.planner_names import PLANNER_NAMES
+
 
 @dataclass(frozen=True)
 class Bound:
@@ -102,9 +104,7 @@ def short_repr(value: Any) -> str:
 
 
 def check_planner(name: Any) -> str:
-    """A planner name this build knows (core.planners.PLANNER_NAMES)."""
-    from lanechange.core.planners import PLANNER_NAMES
-
+    """A planner name this build knows (core.planner_names.PLANNER_NAMES)."""
     if name not in PLANNER_NAMES:
         raise ConfigError("planner", f"unknown planner {short_repr(name)}; choose from {', '.join(PLANNER_NAMES)}")
     return str(name)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import ndtr
 
 from lanechange.core import params as P
 from lanechange.core.arrays import stack_floats
@@ -61,6 +60,8 @@ def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> Non
 
 def sample_u(settings: ModelSettings, n: int, rng: np.random.Generator) -> np.ndarray:
     """n draws of u in [0,1]^8 from the copula of SPEC §3 (vectorised, for filters and tests)."""
+    from scipy.special import ndtr  # here, not at import: scipy.special alone took 1.2 s of the env's import
+
     w = rng.standard_normal((n, 1))
     e = rng.standard_normal((n, P.N_THETA))
     return ndtr(math.sqrt(settings.rho) * w + math.sqrt(1.0 - settings.rho) * e)

@@ -17,6 +17,7 @@ from lanechange.core.record import make_record
 from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
+from lanechange.core.warmup import ensure, groups_for
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,7 @@ class Episode:
     """A seeded closed loop that can be stepped by the service or run to the end."""
 
     def __init__(self, config: EpisodeConfig) -> None:
+        ensure(groups_for(config.planner), f"the first {config.planner} episode")  # one line and a bar if cold
         self.config = config
         self.plan_model = LaneChangeModel(planning_settings(config.planner, config.plan_settings()))
         # The world executes the planner's action under the planner's own pruning, as the original's world does

@@ -13,6 +13,11 @@ it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:F
   λ, ρ and f by ``core.bounds`` as the episode fields they are, ``lc_follow_acc`` by ``core.bounds.ENV_BOUNDS``,
   the choices and flags here; a bad one raises ``core.bounds.ConfigError`` (a ``ValueError``) naming the argument.
   ``env.unwrapped.config`` is the resolved dict (DEFAULTS with what was given).
+- **Reconfiguring** (issue 30 item 4, as highway-env does): edits of ``env.unwrapped.config`` and
+  ``env.unwrapped.configure({...})`` (which updates it) take effect at the next ``reset()``, checked there by the
+  same rules and one-line ``ConfigError``s as at construction (``configure`` also checks its keys and values at
+  once, so a bad one is refused before it lands in ``config``).  ``render_mode`` is fixed when the env is made
+  (Gymnasium's wrappers read it then): changing it raises ``ConfigError``.
 - **Observation** (``core.gym_observations``): ``"absolute"`` (the default) is what the planners see, the physical
   state (SPEC §6: the behaviour parameters are hidden), a ``float32`` Box of shape ``(N_max + 1, 5)``: one row per
   slot (slot 0 the ego at ``x = 50``), columns ``x, y, v, ydot, present``, an empty slot all zeros.
@@ -20,6 +25,7 @@ it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:F
   distance to the ego, scaled and clipped into a Box whose bounds are true.  The observation as a
   ``core.state.State`` (theta NaN, with car ids, distance and time: what ``core``'s planners and filters take) is
   ``core_observation(info)``, rebuilt from the plain arrays in ``info["core"]``, whichever the observation type.
+  highway-env's ``{"type": "Kinematics"}`` form is accepted too (``core.gym_observations.observation_kind``).
 - **Action**: ``Discrete(10)``, SPEC §5's nine ``(acc, ydot)`` pairs then the brake.  ``action_masks()`` (the
   sb3-contrib ``MaskablePPO`` convention) and ``info["action_mask"]`` give the legal ones (SPEC §5 pruning).  Every
   action of the space is accepted (issue 18 D1): with ``illegal_action="nearest"`` (the default) an illegal action
@@ -43,11 +49,14 @@ it when imported, as ``import highway_env`` does; ``gymnasium.make("lanechange:F
   the env as it copies highway-env's.
 - **Oracle baselines**: ``info_hidden=True`` adds ``info["theta"]`` (the ``(N_max + 1, 8)`` behaviour matrix, 0 in
   empty slots); ``core_true_state(info)`` is the full state.
-- ``render_mode="rgb_array"`` draws the scene top-down (``core.topdown``: ego green, others blue to red).
+- ``render_mode="rgb_array"`` draws the scene top-down (``core.topdown``: ego green, others blue to red);
+  ``render_mode="human"`` shows the same frames in a window (``core.gym_window``, pygame-ce: the optional extra
+  ``lanechange[human]``; without it the env refuses the mode in one line naming the extra).
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from typing import Any
 
@@ -58,17 +67,37 @@ from gymnasium import spaces
 from lanechange import ENV_ID  # noqa: F401  (re-exported: the package registers it, lanechange/__init__.py)
 from lanechange.core import params as P
 from lanechange.core.bounds import ENV_BOUNDS, ConfigError, check_value, short_repr
-from lanechange.core.gym_observations import OBSERVATIONS, observation_space, observe
+from lanechange.core.gym_observations import observation_kind, observation_space, observe
 from lanechange.core.model import LaneChangeModel
 from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
 from lanechange.core.topdown import render_rgb
+from lanechange.core.warmup import SIMULATOR, ensure
+
+HUMAN_EXTRA = "human"
+"""The optional extra that brings the human-mode window's library (pyproject.toml, lanechange.extras)."""
+
+
+def require_window() -> None:
+    """ConfigError in one line naming the extra to install when pygame (pygame-ce) is missing."""
+    from lanechange.extras import missing
+
+    if missing(HUMAN_EXTRA):
+        raise ConfigError(
+            "render_mode",
+            f"'human' needs pygame-ce: pip install 'lanechange[{HUMAN_EXTRA}]' (or use render_mode='rgb_array')",
+        )
+
 
 TERMINATED = ("lane", "distance", "brake", "speed")  # SPEC §5 terminal reasons that end the MDP
 TRUNCATED = ("steps",)  # the step cap: a time limit, not a state of the task
 ILLEGAL_ACTIONS = ("nearest", "brake", "raise")
-RENDER_MODES = ("rgb_array",)
+RENDER_MODES = ("rgb_array", "human")
+FIXED_AT_MAKE = ("render_mode",)
+"""Arguments a reconfiguration may not change (Gymnasium's wrappers read the render mode when the env is made)."""
+FIRST_USE = (SIMULATOR,)
+"""The warm-up groups the env needs (core.warmup: the world, the observation, reset / step / render)."""
 SEED_BOUND = 2**31  # reset() without a seed draws the episode seed below this from np_random
 DEFAULTS: dict[str, Any] = {
     "lam": 1.0,
@@ -111,13 +140,7 @@ def resolve_config(config: Mapping[str, Any] | None, given: dict[str, Any]) -> d
     """DEFAULTS overlaid with `config` and the keyword arguments `given` (None: not given), every value checked.
 
     A key in both must have the same value; an unknown key or a bad value raises ConfigError naming it."""
-    if config is None:
-        config = {}
-    if not isinstance(config, Mapping):
-        raise ConfigError("config", f"must be a dict of env arguments, got {short_repr(config)}")
-    for key in config:
-        if key not in DEFAULTS:
-            raise ConfigError(str(key), f"unknown env argument; choose from {', '.join(DEFAULTS)}")
+    config = _check_keys(config)
     out = dict(DEFAULTS)
     for key in DEFAULTS:
         arg, conf = given.get(key), config.get(key)
@@ -126,6 +149,18 @@ def resolve_config(config: Mapping[str, Any] | None, given: dict[str, Any]) -> d
         value = arg if arg is not None else config.get(key, DEFAULTS[key])
         out[key] = _check_argument(key, value)
     return out
+
+
+def _check_keys(config: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    """`config` (None: empty) when it is a dict of known env arguments; else ConfigError naming the key."""
+    if config is None:
+        return {}
+    if not isinstance(config, Mapping):
+        raise ConfigError("config", f"must be a dict of env arguments, got {short_repr(config)}")
+    for key in config:
+        if key not in DEFAULTS:
+            raise ConfigError(str(key), f"unknown env argument; choose from {', '.join(DEFAULTS)}")
+    return config
 
 
 def _check_argument(key: str, value: Any) -> Any:
@@ -138,9 +173,14 @@ def _check_argument(key: str, value: Any) -> Any:
         if not isinstance(value, bool | np.bool_):
             raise ConfigError(key, f"must be True or False, got {short_repr(value)}")
         return bool(value)
-    choices = {"render_mode": (None, *RENDER_MODES), "illegal_action": ILLEGAL_ACTIONS, "observation": OBSERVATIONS}
+    if key == "observation":
+        observation_kind(value, ModelSettings().capacity)
+        return value  # as given (highway-env's dict form stays a dict in config); the env keeps its kind
+    choices = {"render_mode": (None, *RENDER_MODES), "illegal_action": ILLEGAL_ACTIONS}
     if value not in choices[key]:
         raise ConfigError(key, f"must be one of {', '.join(map(repr, choices[key]))}, got {short_repr(value)}")
+    if key == "render_mode" and value == "human":
+        require_window()
     return value
 
 
@@ -178,23 +218,56 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
             "lc_follow_acc": lc_follow_acc,
         }
         self.config = resolve_config(config, given)
-        cfg = self.config
-        settings = ModelSettings(lam=cfg["lam"], rho=cfg["rho"], expansion=cfg["expansion"])
-        settings = settings.with_(terminate_unsafe=cfg["terminate_unsafe"])
-        if cfg["lc_follow_acc"] is not None:
-            settings = settings.with_(lc_follow_acc=cfg["lc_follow_acc"])
-        self.world = LaneChangeModel(settings)
-        self.render_mode = cfg["render_mode"]
-        self.illegal_action = cfg["illegal_action"]
-        self.info_hidden = cfg["info_hidden"]
-        self.observation = cfg["observation"]
-        self.observation_space = observation_space(self.observation, settings)
+        self.render_mode = self.config["render_mode"]
         self.action_space = spaces.Discrete(P.N_ACTIONS)
         self.state: State | None = None
         self.seed_used: int | None = None
         self._streams: EpisodeStreams | None = None
         self._mask = np.zeros(P.N_ACTIONS, dtype=np.bool_)
         self._done = False
+        self._window: Any = None
+        self._apply(copy.deepcopy(self.config))
+
+    def _apply(self, cfg: dict[str, Any]) -> None:
+        """Build the world, the spaces and the flags from a checked config (`resolve_config`'s)."""
+        settings = ModelSettings(lam=cfg["lam"], rho=cfg["rho"], expansion=cfg["expansion"])
+        settings = settings.with_(terminate_unsafe=cfg["terminate_unsafe"])
+        if cfg["lc_follow_acc"] is not None:
+            settings = settings.with_(lc_follow_acc=cfg["lc_follow_acc"])
+        self.world = LaneChangeModel(settings)
+        self.illegal_action = cfg["illegal_action"]
+        self.info_hidden = cfg["info_hidden"]
+        self.observation = observation_kind(cfg["observation"], settings.capacity)
+        self.observation_space = observation_space(self.observation, settings)
+        self._applied = cfg
+
+    def configure(self, config: Mapping[str, Any]) -> None:
+        """Update ``config`` with `config`'s keys (highway-env's ``configure``); applied at the next ``reset()``.
+
+        Each key and value is checked now (ConfigError naming it; ``config`` is left as it was), and again, with
+        every other edit of ``config``, at the next reset."""
+        for key, value in _check_keys(config).items():
+            _check_argument(key, value)
+            self._check_fixed(key, value)
+        self.config.update(config)
+
+    def _check_fixed(self, key: str, value: Any) -> None:
+        if key in FIXED_AT_MAKE and value != self._applied[key]:
+            raise ConfigError(
+                key,
+                f"is fixed when the env is made (gymnasium.make(..., {key}={short_repr(value)})); "
+                f"this env's is {short_repr(self._applied[key])}",
+            )
+
+    def _reconfigure(self) -> None:
+        """Apply the edits of ``config`` since the last reset (checked as at construction)."""
+        if self.config == self._applied:
+            return
+        cfg = resolve_config(self.config, {})
+        for key in FIXED_AT_MAKE:
+            self._check_fixed(key, cfg[key])
+        self.config = cfg
+        self._apply(copy.deepcopy(cfg))
 
     @property
     def settings(self) -> ModelSettings:
@@ -205,6 +278,8 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
         """Start episode `seed` (the same scene and world noise as `lanechange episode --seed seed`)."""
         if seed is not None:
             seed = int(check_value("seed", seed))
+        self._reconfigure()
+        ensure(FIRST_USE, "the env's first reset()")  # one line and a progress bar when the cache is cold
         super().reset(seed=seed)
         episode_seed = seed if seed is not None else int(self.np_random.integers(SEED_BOUND))
         self.seed_used = episode_seed
@@ -214,6 +289,8 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
         self._mask = self.world.actions(self.state)[0]
         info = self._info(-1, -1, 0.0, 0, False, "")
         info["settings"] = self.settings
+        if self.render_mode == "human":
+            self.render()
         return self._observe(), info
 
     def step(self, action: int | np.integer) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -242,17 +319,41 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
         info = self._info(asked, a, res.min_speed, res.hard_brakes, res.unsafe, res.terminal)
         terminated = res.terminal in TERMINATED
         truncated = res.terminal in TRUNCATED
+        if self.render_mode == "human":
+            self.render()
         return self._observe(), float(res.reward), terminated, truncated, info
 
     def action_masks(self) -> np.ndarray:
         """The legal actions now (SPEC §5 pruning), a bool array of 10; the brake (9) is always legal."""
+        if self.state is None:
+            raise RuntimeError("action_masks(): there is no state before the first reset(); call reset() first")
         return self._mask.copy()
 
     def render(self) -> np.ndarray | None:
-        """The scene top-down as an RGB array (render_mode="rgb_array"), else None."""
-        if self.render_mode != "rgb_array" or self.state is None:
+        """The scene top-down as an RGB array (render_mode="rgb_array"); shown in the window (render_mode="human",
+        which step() and reset() call, as Gymnasium's human mode does), returning None; else None."""
+        if self.render_mode is None or self.state is None:
             return None
-        return render_rgb(self.state, self.settings)
+        frame = render_rgb(self.state, self.settings)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            from lanechange.core.gym_window import Window
+
+            self._window = Window(frame.shape, self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The env's state for copies and pickles, without the human-mode window (a copy opens its own)."""
+        return {**self.__dict__, "_window": None}
+
+    def close(self) -> None:
+        """Close the human-mode window, if one is open."""
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        super().close()
 
     def _observe(self) -> np.ndarray:
         assert self.state is not None

@@ -11,6 +11,12 @@
   Box, whose bounds are true: presence in [0, 1], the others in [-1, 1].
 
 Both are functions of the physical state only: the hidden behaviour parameters never enter an observation.
+
+The ``observation`` argument also takes highway-env's form, a dict with a ``"type"`` (issue 30 item 4):
+``{"type": "Kinematics"}`` is ``"kinematics"`` and ``{"type": "Absolute"}`` is ``"absolute"`` (the type's case is
+ignored).  Of highway-env's other Kinematics keys, those that describe this observation are accepted when they say
+what it is (``features``, ``vehicles_count``, ``absolute``, ``order``, ``normalize``, ``clip``: KINEMATICS_CONFIG);
+any other key or value is refused naming it, since this env does not offer it.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange.core import params as P
+from lanechange.core.bounds import ConfigError, short_repr
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
 
@@ -29,6 +36,51 @@ SPEED_SCALE = 2.0 * float(P.AGGRESSIVE[P.V0])
 """m/s mapped to 1 in the kinematics observation: twice the nominal Θ's largest desired speed (highway-env scales
 vx by twice its largest speed).  A constant, not the world's expanded Θ, so the same scene gives the same
 observation in every world of a domain-robustness study (SPEC §8)."""
+
+
+TYPE_KEY = "type"
+"""The key of highway-env's observation dict that names the observation type."""
+
+
+def kinematics_config(capacity: int) -> dict[str, object]:
+    """highway-env's Kinematics keys (besides ``type``) with the value this env's kinematics observation has."""
+    return {
+        "features": list(KINEMATICS_FIELDS),
+        "vehicles_count": capacity,
+        "absolute": False,
+        "order": "sorted",
+        "normalize": True,
+        "clip": True,
+    }
+
+
+def observation_kind(value: object, capacity: int) -> str:
+    """The observation type (one of OBSERVATIONS) that the ``observation`` argument `value` names: a name, or
+    highway-env's ``{"type": ...}`` dict (module docstring); ConfigError naming ``observation`` (or its key)."""
+    if isinstance(value, str) and value in OBSERVATIONS:
+        return value
+    if not isinstance(value, dict):
+        choices = ", ".join(map(repr, OBSERVATIONS))
+        raise ConfigError(
+            "observation", f"must be one of {choices} or a dict like {{'type': 'Kinematics'}}, got {short_repr(value)}"
+        )
+    kind = value.get(TYPE_KEY)
+    if not isinstance(kind, str) or kind.lower() not in OBSERVATIONS:
+        names = ", ".join(repr(k.capitalize()) for k in OBSERVATIONS)
+        raise ConfigError(f"observation.{TYPE_KEY}", f"must be one of {names}, got {short_repr(kind)}")
+    kind = kind.lower()
+    known = kinematics_config(capacity) if kind == "kinematics" else {}
+    for key, given in value.items():
+        if key == TYPE_KEY:
+            continue
+        if key not in known:
+            offered = ", ".join((TYPE_KEY, *known))
+            raise ConfigError(f"observation.{key}", f"not offered by this env's {kind} observation; keys: {offered}")
+        if given != known[key]:
+            raise ConfigError(
+                f"observation.{key}", f"this env's observation has {short_repr(known[key])}, got {short_repr(given)}"
+            )
+    return kind
 
 
 def observation_space(kind: str, settings: ModelSettings) -> spaces.Box:

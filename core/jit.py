@@ -18,6 +18,7 @@ installed elsewhere and a Docker layer with the same core/ sources share one cac
 
 from __future__ import annotations
 
+import errno
 import functools
 import hashlib
 import logging
@@ -95,8 +96,16 @@ def cache_dir() -> Path:
 
 @functools.cache
 def _cache_dir(env_root: str | None) -> Path:
-    """cache_dir for one LANECHANGE_NUMBA_CACHE value, chosen (logged, stale siblings pruned) once per process."""
+    """cache_dir for one LANECHANGE_NUMBA_CACHE value, chosen (logged, stale siblings pruned) once per process.
+
+    A root that cannot be written but already holds this source hash's folder (a deployer warmed it, then mounted
+    it read-only) is used as it is: its kernels load, nothing is written or pruned there, no warning (issue 30 item
+    5); a kernel it lacks compiles in the process (_ProductionCache.save_overload)."""
     preferred = Path(env_root) if env_root is not None else _CORE.parent / CACHE_FOLDER
+    warm = preferred / _source_hash()
+    if warm.is_dir() and not _writable(preferred):
+        log.debug("numba cache: %s is read-only; loading its kernels as they are", warm)
+        return warm
     root = choose_root(preferred, Path(user_cache_dir(APP_NAME)) / "numba")
     current = root / _source_hash()
     prune_stale(current)
@@ -190,7 +199,7 @@ class _ProductionCache(FunctionCache):
 
     def save_overload(self, sig: tuple, data: object) -> None:
         if not is_test_only(sig):
-            super().save_overload(sig, data)
+            _save_unless_read_only(super().save_overload, sig, data)
 
 
 KERNELS: list[Dispatcher] = []
@@ -252,6 +261,23 @@ class _SeparateCache(FunctionCache):
     """numba's on-disk cache of a separate kernel's C function, in the project's folder."""
 
     _impl_class = _ProjectCacheImpl
+
+    def save_overload(self, sig: tuple, data: object) -> None:
+        _save_unless_read_only(super().save_overload, sig, data)
+
+
+_READ_ONLY_ERRNOS = (errno.EROFS, errno.EACCES, errno.EPERM)
+
+
+def _save_unless_read_only(save: Callable[[tuple, object], None], sig: tuple, data: object) -> None:
+    """numba's save, skipped when the cache folder is read-only (a warm cache used as it is: the kernel it lacked
+    stays compiled in this process only)."""
+    try:
+        save(sig, data)
+    except OSError as exc:
+        if exc.errno not in _READ_ONLY_ERRNOS:
+            raise
+        log.debug("numba cache: read-only, %s not saved (%s)", sig, exc)
 
 
 C_OPTIONS = dict(nopython=True, error_model=KERNEL_OPTIONS["error_model"], fastmath=FASTMATH)

@@ -20,7 +20,13 @@ from lanechange.jobs.worker import EpisodeOutcome, EpisodeTask, init_worker, run
 BatchResult = list[EpisodeOutcome] | BaseException
 """A finished batch: its outcomes, or the exception that lost the whole batch (a crashed worker)."""
 
-WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+WORKER_ENV = {
+    "NUMBA_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "LANECHANGE_COMPILE_NOTICE": "0",  # core.warmup.NOTICE_ENV: the process that started the run says it once
+}
 
 
 RAY_CONNECT_TIMEOUT_S = 30.0

@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.routing import Match, Mount
 from starlette.types import Scope
 
+from lanechange.core.warmup import set_notices
 from lanechange.jobs.spec import ALL_PLANNERS
 from lanechange.server import (
     docs_routes,
@@ -122,6 +123,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     """Build the app; the store, job runner and views start in its lifespan."""
     settings = settings or ServerSettings.from_env()
     views = hooks.load_views(settings.views_module) if settings.start_views else None
+    set_notices(False)  # the service's own warm-up banner and GET /api/warmup say it (core.warmup)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -2,11 +2,9 @@
 (or loaded from numba's on-disk cache) once, in named groups, so no user request waits for compilation and no
 planning time counts it (SPEC §8's mean / max planning time per decision are the planner's, not the compiler's).
 
-The groups (issue 18 item 6, issue 21 item 6): ``simulator`` (the world, the heuristic's ``actions.
-heuristic_action``, the observation, the env's reset / step / render), then one per planner: a tiny episode at
-ρ = 0 and ρ = 1 (the joint and the aggressiveness filter, SPEC §6), keeping its tree and rollouts as the service
-does.  tests/test_jit_cache.py checks that a fresh process running every planner, filter and the env after a
-warm-up compiles nothing.
+The groups (issue 18 item 6, issue 21 item 6) are core.warmup's (``simulator``, then one per planner), the same the
+library's first-use notice and ``lanechange warmup`` run; each group done is stamped in the cache, so a later
+process (the CLI, the env) knows the cache holds it.
 
 ``lanechange serve`` runs :class:`WarmUp` in a background thread: the server listens and the UI loads at once;
 ``GET /api/warmup`` (and ``/health``'s ``warming``) say which group is compiling, how many are done and an ETA;
@@ -26,79 +24,33 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from lanechange.core.warmup import (  # noqa: F401  (re-exported: the groups' one home is core.warmup)
+    DEFAULT_NOMINAL_S,
+    NOMINAL_S,
+    SIMULATOR,
+    WARM_DEPTH,
+    WARM_ITERATIONS,
+    WARM_RHOS,
+    WARM_STEPS,
+    groups,
+    mark_warm,
+    warm_planner,
+    warm_simulator,
+)
 from lanechange.server.offloop import freeze_long_lived
 
 log = logging.getLogger("lanechange.server")
 
-WARM_ITERATIONS = 4  # a search this small still reaches every kernel
-WARM_DEPTH = 3
-WARM_STEPS = 2  # episode steps per warm-up episode: the second plans on a belief already updated once
-WARM_RHOS = (0.0, 1.0)  # the joint filter (ρ < 1) and the aggressiveness filter (ρ = 1) of SPEC §6
-SIMULATOR = "simulator"
-"""The group every planner needs first: the world, the heuristic, the observation and the Gymnasium env."""
-NOMINAL_S = {SIMULATOR: 60.0, "omniscient": 64.0, "mean-state-mdp": 19.0, "pomcpow": 20.0}
-"""Cold-compile seconds of the groups on this project's busy 2-core machine: the simulator's as measured there, the
-others in the proportions `bench compile` measured on 2026-12-20 (the first DPW planner, omniscient, compiles the
-search the other DPW planners reuse, and mean-state-mdp the filters); a group not named here: DEFAULT_NOMINAL_S.
-The ETA scales them by how fast the groups done so far went, so it adapts to the machine and to a warm cache (a
-few seconds in all)."""
-DEFAULT_NOMINAL_S = 2.0
 RETRY_AFTER_MIN_S = 1
 """The smallest Retry-After (seconds) of a 503 during the warm-up."""
 
 
-def warm_simulator() -> None:
-    """The world, the heuristic policy (core.actions.heuristic_action), the observation, and the env's reset, step
-    and render."""
-    from lanechange.core.episode import Episode, EpisodeConfig
-    from lanechange.core.gym_env import FreewayEnv
-    from lanechange.core.gym_policies import random_legal
-
-    for rho in WARM_RHOS:
-        ep = Episode(EpisodeConfig(planner="heuristic", rho=rho))
-        for _ in range(WARM_STEPS):
-            ep.step()
-    env = FreewayEnv(render_mode="rgb_array")
-    obs, info = env.reset(seed=0)
-    for _ in range(WARM_STEPS):
-        obs, _, _, _, info = env.step(random_legal(obs, info))
-    env.render()
-    env.close()
-
-
-def warm_planner(name: str) -> None:
-    """A tiny episode of planner `name` at each of WARM_RHOS, keeping its tree and rollouts (what the service asks)."""
-    from lanechange.core.episode import Episode, EpisodeConfig
-
-    for rho in WARM_RHOS:
-        cfg = EpisodeConfig(
-            planner=name,
-            rho=rho,
-            iterations=WARM_ITERATIONS,
-            depth=WARM_DEPTH,
-            collect_tree=True,
-            collect_rollouts=True,
-        )
-        ep = Episode(cfg)
-        for _ in range(WARM_STEPS):
-            if not ep.done:
-                ep.step()
-
-
-def groups() -> list[tuple[str, Callable[[], None]]]:
-    """(name, work) of every warm-up group, simulator first."""
-    from lanechange.core.planners import PLANNER_NAMES
-
-    out: list[tuple[str, Callable[[], None]]] = [(SIMULATOR, warm_simulator)]
-    out += [(name, lambda name=name: warm_planner(name)) for name in PLANNER_NAMES if name != "heuristic"]
-    return out
-
-
 def warm() -> float:
-    """Run every group in this thread; returns the seconds it took."""
+    """Run every group in this thread, stamping each in the cache (core.warmup); returns the seconds it took."""
     t0 = time.perf_counter()
-    for _, work in groups():
+    for name, work in groups():
         work()
+        mark_warm(name)
     return time.perf_counter() - t0
 
 
@@ -146,6 +98,7 @@ class WarmUp:
                 group.state = "running"
                 g0 = time.perf_counter()
                 fn()
+                mark_warm(group.name)
                 group.seconds, group.state = time.perf_counter() - g0, "done"
             self.seconds = time.perf_counter() - t0
             log.info("planners warmed up in %.1f s", self.seconds)

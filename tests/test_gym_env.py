@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import copy
 import pickle
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -244,8 +246,12 @@ def test_config_takes_the_keyword_arguments_keys() -> None:
         ({"config": {"expansion": float("inf")}}, "expansion: must be a finite number"),
         ({"lc_follow_acc": -2.1}, "lc_follow_acc: must be in"),
         ({"terminate_unsafe": 1}, "terminate_unsafe: must be True or False"),
-        ({"observation": "pixels"}, "observation: must be one of 'absolute', 'kinematics'"),
-        ({"config": {"render_mode": "human"}}, "render_mode: must be one of None, 'rgb_array'"),
+        ({"observation": "pixels"}, "observation: must be one of 'absolute', 'kinematics' or a dict"),
+        ({"config": {"render_mode": "window"}}, "render_mode: must be one of None, 'rgb_array', 'human'"),
+        ({"observation": {"type": "OccupancyGrid"}}, "observation.type: must be one of 'Absolute', 'Kinematics'"),
+        ({"observation": {"type": "Kinematics", "vehicles_count": 5}}, "observation.vehicles_count: this env's"),
+        ({"observation": {"type": "Kinematics", "see_behind": True}}, "observation.see_behind: not offered"),
+        ({"observation": 3}, "observation: must be one of 'absolute', 'kinematics' or a dict"),
     ],
 )
 def test_every_argument_goes_through_the_bounds(kwargs: dict, message: str) -> None:
@@ -394,3 +400,119 @@ def test_render_colours_are_the_views_scene() -> None:
         assert getattr(top, name) is getattr(scene_colors, name), name
     for name in ("LANE_WIDTH", "CAR_WIDTH", "DASH_LENGTH", "DASH_PERIOD", "lane_to_m"):
         assert getattr(top, name) is getattr(scene_road, name), name
+
+
+def test_config_edits_apply_at_the_next_reset() -> None:
+    """issue 30 item 4: ``config["lam"] = 100`` and ``config["observation"] = "kinematics"`` were shown in the dict
+    and ignored by the env; now, as in highway-env, they apply at the next reset."""
+    env = gym.make(ENV_ID, rho=0.0, terminate_unsafe=False)
+    want = gym.make(ENV_ID, rho=0.0, lam=100.0, observation="kinematics")
+    env.reset(seed=0)
+    env.unwrapped.config["lam"] = 100
+    env.unwrapped.config["observation"] = "kinematics"
+    assert env.unwrapped.settings.lam == 1.0  # not before the reset
+    obs, info = env.reset(seed=3)
+    obs_w, _ = want.reset(seed=3)
+    assert env.unwrapped.settings == want.unwrapped.settings and info["settings"].lam == 100.0
+    assert np.array_equal(obs, obs_w) and env.observation_space == want.observation_space
+    rewards, rewards_w = [], []
+    for e, out in ((env, rewards), (want, rewards_w)):
+        o, i = e.reset(seed=11)
+        done = False
+        while not done:
+            o, r, term, trunc, i = e.step(P.BRAKE if i["steps"] % 2 else 0)
+            out.append(r)
+            done = term or trunc
+    assert rewards == rewards_w and min(rewards) <= -100.0  # an unsafe transition costs the new λ
+
+
+def test_configure_updates_config_and_applies_at_reset() -> None:
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    env.unwrapped.configure({"lam": 5.0, "observation": {"type": "Kinematics"}, "info_hidden": True})
+    assert env.unwrapped.config["observation"] == {"type": "Kinematics"} and env.unwrapped.config["lam"] == 5.0
+    obs, info = env.reset(seed=2)
+    kin = gym.make(ENV_ID, observation="kinematics")
+    assert np.array_equal(obs, kin.reset(seed=2)[0]) and "theta" in info and env.unwrapped.settings.lam == 5.0
+    with pytest.raises(ConfigError, match=r"lam: must be in \[0, 1e\+06\], got -1"):
+        env.unwrapped.configure({"lam": -1})
+    with pytest.raises(ConfigError, match="speed: unknown env argument"):
+        env.unwrapped.configure({"speed": 1})
+    with pytest.raises(ConfigError, match="render_mode: is fixed when the env is made"):
+        env.unwrapped.configure({"render_mode": "rgb_array"})
+    assert env.unwrapped.config["lam"] == 5.0  # a refused configure changes nothing
+
+
+def test_a_bad_config_edit_is_refused_at_reset_with_the_same_error() -> None:
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    env.unwrapped.config["expansion"] = 1e300
+    with pytest.raises(ConfigError, match=r"expansion: must be in \[0.01, 10\], got 1e\+300"):
+        env.reset(seed=1)
+    env.unwrapped.config["expansion"] = 2.0
+    env.unwrapped.config["observation"] = {"type": "kinematics", "features": ["x", "y"]}
+    with pytest.raises(ConfigError, match="observation.features: this env's observation has"):
+        env.reset(seed=1)
+    env.unwrapped.config["observation"] = "absolute"
+    env.unwrapped.config["render_mode"] = "rgb_array"
+    with pytest.raises(ConfigError, match="render_mode: is fixed when the env is made"):
+        env.reset(seed=1)
+    env.unwrapped.config["render_mode"] = None
+    env.reset(seed=1)
+    assert env.unwrapped.settings.expansion == 2.0
+
+
+@pytest.mark.parametrize("form", [{"type": "Kinematics"}, {"type": "kinematics", "vehicles_count": 11}])
+def test_highway_envs_observation_dict_is_the_kinematics_observation(form: dict) -> None:
+    full = {"type": "Kinematics", "features": ["presence", "x", "y", "vx", "vy"], "absolute": False}
+    full |= {"order": "sorted", "normalize": True, "clip": True}
+    envs = [gym.make(ENV_ID, observation=o) for o in (form, full, "kinematics")]
+    obs = [e.reset(seed=5)[0] for e in envs]
+    assert all(np.array_equal(o, obs[2]) for o in obs) and envs[0].unwrapped.observation == "kinematics"
+    assert envs[0].unwrapped.config["observation"] == form
+    absolute = gym.make(ENV_ID, config={"observation": {"type": "Absolute"}})
+    assert np.array_equal(absolute.reset(seed=5)[0], gym.make(ENV_ID).reset(seed=5)[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(envs[0].unwrapped)
+
+
+def test_action_masks_before_reset_raise_a_clear_error() -> None:
+    """They were all False, the always-legal brake included (issue 30)."""
+    env = gym.make(ENV_ID)
+    with pytest.raises(RuntimeError, match=r"action_masks\(\): there is no state before the first reset"):
+        env.unwrapped.action_masks()
+    env.reset(seed=0)
+    assert env.unwrapped.action_masks()[P.BRAKE]
+
+
+def test_human_render_mode_shows_the_frames_in_a_window(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("pygame", reason="the human extra (pygame-ce) is part of the dev install")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = gym.make(ENV_ID, rho=0.0, render_mode="human")
+    env.unwrapped.metadata = {**env.unwrapped.metadata, "render_fps": 1000.0}  # no real-time wait in a test
+    obs, info = env.reset(seed=2)
+    window, raw = env.unwrapped._window, env.unwrapped
+    assert window is not None and np.array_equal(window.frame(), render_rgb(raw.state, raw.settings))
+    env.step(P.BRAKE)
+    assert np.array_equal(window.frame(), render_rgb(raw.state, raw.settings))
+    assert env.render() is None
+    twin = copy.deepcopy(env)  # a copy opens no second window until it renders
+    assert twin.unwrapped._window is None
+    env.close()
+    assert env.unwrapped._window is None
+
+
+def test_human_render_mode_without_pygame_names_the_extra() -> None:
+    """In a fresh interpreter where pygame cannot be found: one line naming the extra to install."""
+    code = (
+        "import sys, importlib.util as u; real = u.find_spec\n"
+        "u.find_spec = lambda name, *a: None if name == 'pygame' else real(name, *a)\n"
+        "import gymnasium as gym, lanechange\n"
+        "try:\n    gym.make(lanechange.ENV_ID, render_mode='human')\n"
+        "except ValueError as exc:\n    print(exc)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == (
+        "render_mode: 'human' needs pygame-ce: pip install 'lanechange[human]' (or use render_mode='rgb_array')"
+    )

@@ -8,9 +8,14 @@ production package.
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
+import tomllib
+from pathlib import Path
+
+from server_helpers import REPO
 
 PRODUCTION_PACKAGES = ("lanechange.core", "lanechange.jobs", "lanechange.server", "lanechange.cli")
 ORACLES = "lanechange.core.testing"
@@ -71,3 +76,92 @@ def test_core_imports_no_outer_layer() -> None:
         "lanechange.core.filters.belief",
     } <= set(walked)
     assert not {m for m in loaded if m.split(".")[:2] in (["lanechange", p] for p in ("jobs", "server", "cli"))}
+
+
+def _module_files() -> dict[str, Path]:
+    """Every production module's name and source file, from pyproject.toml's package folders (core/testing/, the
+    oracles, left out)."""
+    dirs = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    out: dict[str, Path] = {}
+    for pkg in (*PRODUCTION_PACKAGES, "lanechange"):
+        root = REPO / dirs[pkg]
+        for path in root.rglob("*.py"):
+            parts = path.relative_to(root).with_suffix("").parts
+            if parts[0] == ORACLES.rsplit(".", 1)[1] and pkg == "lanechange.core":
+                continue
+            if pkg == "lanechange" and len(parts) > 1:
+                continue  # lanechange/ holds only the package's own __init__
+            name = ".".join((pkg, *(p for p in parts if p != "__init__")))
+            out[name] = path
+    return out
+
+
+def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
+    """The project modules a source file imports anywhere in it (a function's deferred import counts too):
+    ``from pkg import name`` is an edge to ``pkg.name`` when that is a module, else to ``pkg``."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [f"{node.module}.{a.name}" for a in node.names]
+            subs = [n for n in names if n in modules]
+            out |= set(subs) if len(subs) == len(names) else {node.module, *subs}
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+    return {m for m in out if m in modules}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, children = work[-1]
+            w = next(children, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                elif w in on_stack:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+    return out
+
+
+def test_the_cycle_finder_finds_a_circle() -> None:
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_circle_in_production_code() -> None:
+    """issue 30 item 7: core.bounds -> core.planners -> core.planners.base -> core.bounds was a circle (a deferred
+    import in check_planner), and the planner table -> the searches -> the table another."""
+    modules = _module_files()
+    assert {"lanechange.core.bounds", "lanechange.core.planners.registry", "lanechange.jobs.store"} <= set(modules)
+    graph = {name: _imports(path, modules) - {name} for name, path in modules.items()}
+    assert "lanechange.core.planner_names" in graph["lanechange.core.bounds"]
+    assert _cycles(graph) == []

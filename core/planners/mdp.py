@@ -13,8 +13,8 @@ from lanechange.core.filters.belief import Belief
 from lanechange.core.model import Model
 from lanechange.core.planners.base import Decision, PlannerSettings
 from lanechange.core.planners.dpw import dpw_search
-from lanechange.core.planners.registry import PlannerVariant, Root
 from lanechange.core.planners.search import belief_arrays, make_decision, tree_record
+from lanechange.core.planners.variant import PlannerVariant, Root
 from lanechange.core.state import State
 
 

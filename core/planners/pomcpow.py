@@ -12,8 +12,8 @@ from lanechange.core.filters.belief import Belief
 from lanechange.core.model import Model
 from lanechange.core.planners.base import Decision, PlannerSettings
 from lanechange.core.planners.pomcpow_kernel import pomcpow_search
-from lanechange.core.planners.registry import PlannerVariant
 from lanechange.core.planners.search import belief_arrays, make_decision, tree_record
+from lanechange.core.planners.variant import PlannerVariant
 from lanechange.core.state import State
 
 PARTICLES_PER_ITERATION = 8

@@ -143,6 +143,8 @@ async def recording_response(
     here (issue 10, defect 4)."""
     from lanechange.server.errors import ApiError, storage_error
     from lanechange.server.security import API_KEY_HEADER, key_ok, request_key
+
+    _require_record()
     from lanechange.server.views.recording import BuildsBusy, CacheWriteError, RecordingCache, episode_rrd_bytes
 
     settings = request.app.state.settings
@@ -164,6 +166,17 @@ async def recording_response(
         media_type="application/octet-stream",
         headers={"Content-Disposition": f'{disposition}; filename="{filename}"', "Cache-Control": "no-store"},
     )
+
+
+def _require_record() -> None:
+    """501 naming the extra to install when the service runs without the ``record`` extra (lanechange.extras)."""
+    from lanechange.extras import MissingExtra, require
+    from lanechange.server.errors import ApiError
+
+    try:
+        require("record", "recordings")
+    except MissingExtra as exc:
+        raise ApiError(501, str(exc)) from None
 
 
 def _recording_cache(app: Any) -> Any:
@@ -196,6 +209,7 @@ async def rerun_redirect(request: Request) -> RedirectResponse:
 @router.get("/rerun/{name:path}", include_in_schema=False)
 async def rerun_web_viewer(name: str) -> Response:
     """rerun's web viewer (index.html, re_viewer.js, re_viewer_bg.wasm…) from the installed wheel."""
+    _require_record()
     from lanechange.server.views.recording import WEB_VIEWER_FILES, web_viewer_dir
 
     name = name or "index.html"

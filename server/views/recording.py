@@ -376,7 +376,7 @@ class CacheWriteError(Exception):
     whether the disk had no room (HTTP 507) or refused otherwise (503)."""
 
     def __init__(self, root: Path, exc: OSError) -> None:
-        from lanechange.jobs.store import format_bytes, free_bytes
+        from lanechange.disk import format_bytes, free_bytes
         from lanechange.server.errors import DISK_FULL_ERRNOS
 
         super().__init__(
