@@ -105,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.jobs.aggregate import aggregate_job
 
     spec = spec_from_args(args)
+    if args.out is not None:
+        from lanechange.extras import require
+
+        require("plots", "evaluate --out (the report's figures)")  # before the run, not after it
     store = open_store(args)
     runner = make_runner(args, store)
     job_id = submit(args, runner, spec)

@@ -15,8 +15,8 @@ from typing import Any
 import matplotlib
 from matplotlib.figure import Figure
 
-from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.jobs.aggregate import CellStats
+from lanechange.jobs.labels import planner_label  # noqa: F401  (re-exported: the views and the report take it here)
 from lanechange.jobs.reference import curves, packaged_reference
 
 # Figures are built with the object-oriented API (no pyplot state), so threads may build them concurrently;
@@ -39,12 +39,6 @@ SCENARIOS = {
     0.75: "Scenario 3: Partially Correlated",
 }
 SAFE_SUCCESS = "Fraction safe and successful"
-
-
-def planner_label(name: str) -> str:
-    """The display name of a planner from the planner table (the paper's for its six); a policy reference (not
-    in the table) is shown as it is."""
-    return PLANNER_LABELS.get(name, name)
 
 
 def planner_style(name: str) -> dict[str, Any]:

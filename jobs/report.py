@@ -6,8 +6,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from lanechange.core.planner_names import PLANNER_NAMES
 from lanechange.jobs.aggregate import CellStats, aggregate_job, write_cells
-from lanechange.jobs.plots import figures_for_job, planner_label, save_figure
+from lanechange.jobs.labels import planner_label
 from lanechange.jobs.provenance import code_label
 from lanechange.jobs.store import Store
 
@@ -36,8 +37,23 @@ def summary_table(cells: Sequence[CellStats]) -> str:
     return "\n".join(lines)
 
 
+def _budget(spec: dict[str, Any]) -> str:
+    """", 1000 iterations, depth 40" when a cell of the job searches; "" for a job of Gymnasium policies alone (their
+    cells carry a policy name, not a planner's, and no search budget: jobs.policy)."""
+    if not any(p in PLANNER_NAMES for p in spec.get("planners", ())):
+        return ""
+    return f", {spec['iterations']} iterations, depth {spec['depth']}"
+
+
 def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> dict[str, Any]:
-    """Write plots, cells.csv, cells.json and summary.md for the jobs into out_dir; returns what was written."""
+    """Write plots, cells.csv, cells.json and summary.md for the jobs into out_dir; returns what was written.
+
+    The figures need matplotlib, the ``plots`` extra (lanechange.extras.MissingExtra naming it otherwise)."""
+    from lanechange.extras import require
+
+    require("plots", "the report's figures")
+    from lanechange.jobs.plots import figures_for_job, save_figure
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = []
@@ -61,8 +77,9 @@ def write_report(store: Store, job_ids: Sequence[int], out_dir: str | Path) -> d
             "",
             f"Status **{job['status']}**, {job['episodes_done']} of {job['total']} episodes stored"
             + (f", {job['episodes_failed']} raised" if job["episodes_failed"] else "")
-            + f"; {spec['episodes']} episodes per cell, seeds {spec['seed']}…{spec['seed'] + spec['episodes'] - 1}, "
-            f"{spec['iterations']} iterations, depth {spec['depth']}; code: {code_label(job)}.",
+            + f"; {spec['episodes']} episodes per cell, seeds {spec['seed']}…{spec['seed'] + spec['episodes'] - 1}"
+            + _budget(spec)
+            + f"; code: {code_label(job)}.",
             "",
             summary_table(cells),
             "",

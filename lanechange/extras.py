@@ -2,7 +2,8 @@
 
 The base install is the simulator, the filters, the planners, the Gymnasium env, sweeps, reports and the CLI.  What
 needs more names its extra: ``lanechange serve`` needs ``serve``, ``lanechange record`` and the service's recordings
-``record``, ``--backend ray`` ``ray``, the env's ``render_mode="human"`` ``human``.  A command whose extra is missing
+``record``, ``--backend ray`` ``ray``, the env's ``render_mode="human"`` ``human``, the figures of ``lanechange
+report`` (and ``evaluate --out``) ``plots``.  A command whose extra is missing
 stops before doing anything with :class:`MissingExtra`, one line saying what to install (the CLI prints it and exits
 2, the service answers 501 naming it).  Only import specs are looked up (``importlib.util.find_spec``): nothing is
 imported, so asking costs microseconds.
@@ -13,10 +14,11 @@ from __future__ import annotations
 import importlib.util
 
 EXTRAS: dict[str, tuple[str, ...]] = {
-    "serve": ("fastapi", "uvicorn", "websockets", "fastapi_offline", "viser"),
+    "serve": ("fastapi", "uvicorn", "websockets", "fastapi_offline", "viser", "matplotlib"),
     "record": ("rerun", "fastapi"),  # the recorder lives in server.views, whose package imports fastapi
     "ray": ("ray",),
     "human": ("pygame",),
+    "plots": ("matplotlib",),
 }
 """Each extra and the top-level modules it brings (pyproject.toml's [project.optional-dependencies])."""
 
