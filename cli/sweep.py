@@ -194,6 +194,7 @@ def run_to_end(
     args: argparse.Namespace, store: Any, runner: Any, job_id: int, label: str | None = None
 ) -> dict[str, Any]:
     """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar (`label` names it)."""
+    from lanechange.core.episode import warm_group
     from lanechange.core.planner_names import PLANNER_NAMES
     from lanechange.core.warmup import ensure, groups_for
     from lanechange.jobs.provenance import OtherCodeError
@@ -202,7 +203,8 @@ def run_to_end(
     job = store.get_job(job_id)
     if job["status"] != "done":  # the kernels compile here once, then every worker loads them (core.warmup)
         planners = [p for p in job["spec"].get("planners", ()) if p in PLANNER_NAMES]
-        ensure(dict.fromkeys(g for p in planners or [None] for g in groups_for(p)), f"job {job_id}", quiet=args.quiet)
+        names = dict.fromkeys(g for p in planners or [None] for g in groups_for(p))
+        ensure(names, f"job {job_id}", warm_group, quiet=args.quiet)
     desc = f"job {job_id}" if label is None else f"job {job_id} ({label})"
     bar = ProgressBar(job["total"], job["episodes_done"] + job["episodes_failed"], desc, args.quiet)
     try:

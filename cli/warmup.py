@@ -47,11 +47,12 @@ def run(args: argparse.Namespace) -> int:
             env = {**os.environ, jit.CACHE_ENV: str(root)}
             argv = [sys.executable, "-m", "lanechange.cli.main", "warmup", *(["--json"] if args.json else [])]
             return subprocess.run(argv, env=env, check=False).returncode
+    from lanechange.core.episode import warm_group
     from lanechange.core.warmup import group_names, is_warm, warm_groups
 
     names = group_names()
     todo = [n for n in names if not is_warm(n)]
-    seconds = warm_groups(todo) if todo else 0.0
+    seconds = warm_groups(todo, warm_group) if todo else 0.0
     folder = jit.cache_dir()
     if args.json:
         print(json.dumps({"cache": str(folder), "groups": names, "compiled": todo, "seconds": round(seconds, 2)}))

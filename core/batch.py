@@ -13,6 +13,9 @@ the result depends on the randoms only, never on the thread count:
 
 Each has a compiled parallel kernel (numba prange, parallel=True) and a single-threaded one; `parallel` selects.
 `draw_batch_randoms` draws the randoms from a numpy Generator.
+
+Length (about 530 lines, over the project's 500): each parallel kernel and its serial twin run the same range body
+and must change together (core.jit.parallel_kernel), so both cases stay side by side.
 """
 
 from __future__ import annotations

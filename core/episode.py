@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -17,7 +19,16 @@ from lanechange.core.record import make_record
 from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
-from lanechange.core.warmup import ensure, groups_for
+from lanechange.core.warmup import (
+    SIMULATOR,
+    WARM_DEPTH,
+    WARM_ITERATIONS,
+    WARM_RHOS,
+    WARM_STEPS,
+    ensure,
+    group_names,
+    groups_for,
+)
 
 
 @dataclass(frozen=True)
@@ -86,7 +97,7 @@ class Episode:
     """A seeded closed loop that can be stepped by the service or run to the end."""
 
     def __init__(self, config: EpisodeConfig) -> None:
-        ensure(groups_for(config.planner), f"the first {config.planner} episode")  # one line and a bar if cold
+        ensure(groups_for(config.planner), f"the first {config.planner} episode", warm_group)  # a line, a bar if cold
         self.config = config
         self.plan_model = LaneChangeModel(planning_settings(config.planner, config.plan_settings()))
         # The world executes the planner's action under the planner's own pruning, as the original's world does
@@ -186,3 +197,36 @@ class Episode:
 def run_episode(config: EpisodeConfig) -> dict[str, Any]:
     """Run one closed-loop episode to its end and return its SPEC §8 record."""
     return Episode(config).run()
+
+
+def warm_planner(name: str) -> None:
+    """Planner `name`'s warm-up group (core.warmup): a tiny episode at each of WARM_RHOS, keeping its tree and
+    rollouts (what the service asks)."""
+    for rho in WARM_RHOS:
+        cfg = EpisodeConfig(
+            planner=name,
+            rho=rho,
+            iterations=WARM_ITERATIONS,
+            depth=WARM_DEPTH,
+            collect_tree=True,
+            collect_rollouts=True,
+        )
+        ep = Episode(cfg)
+        for _ in range(WARM_STEPS):
+            if not ep.done:
+                ep.step()
+
+
+def warm_group(name: str) -> None:
+    """core.warmup's work for any group: the simulator's (core.gym_env.warm_env), else the planner's."""
+    if name == SIMULATOR:
+        from lanechange.core.gym_env import warm_env
+
+        warm_env()
+    else:
+        warm_planner(name)
+
+
+def groups() -> list[tuple[str, Callable[[], None]]]:
+    """(name, work) of every warm-up group, simulator first (the service's warm-up, ``lanechange warmup``)."""
+    return [(name, functools.partial(warm_group, name)) for name in group_names()]

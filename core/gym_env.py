@@ -73,7 +73,7 @@ from lanechange.core.rng import EpisodeStreams
 from lanechange.core.settings import ModelSettings
 from lanechange.core.state import State
 from lanechange.core.topdown import render_rgb
-from lanechange.core.warmup import SIMULATOR, ensure
+from lanechange.core.warmup import SIMULATOR, WARM_RHOS, WARM_STEPS, ensure
 
 HUMAN_EXTRA = "human"
 """The optional extra that brings the human-mode window's library (pyproject.toml, lanechange.extras)."""
@@ -279,7 +279,7 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
         if seed is not None:
             seed = int(check_value("seed", seed))
         self._reconfigure()
-        ensure(FIRST_USE, "the env's first reset()")  # one line and a progress bar when the cache is cold
+        ensure(FIRST_USE, "the env's first reset()", warm_group)  # one line and a progress bar when the cache is cold
         super().reset(seed=seed)
         episode_seed = seed if seed is not None else int(self.np_random.integers(SEED_BOUND))
         self.seed_used = episode_seed
@@ -405,3 +405,26 @@ def core_true_state(info: dict[str, Any]) -> State:
     present = s.present
     s.theta[present] = np.asarray(info["theta"])[present]
     return s
+
+
+def warm_env() -> None:
+    """The simulator warm-up group (core.warmup): the world's step under the heuristic policy (core.actions.
+    heuristic_action, what an Episode of the heuristic runs) at each of WARM_RHOS, the observations, and the env's
+    reset, step and render."""
+    for rho in WARM_RHOS:
+        env = FreewayEnv(rho=rho, render_mode="rgb_array", observation="kinematics")
+        env.reset(seed=0)
+        for _ in range(WARM_STEPS):
+            env.step(env.world.heuristic(env.state))  # type: ignore[arg-type]  (reset made the state)
+        env.render()
+        env.close()
+    env = FreewayEnv()
+    obs, info = env.reset(seed=0)
+    env.step(int(np.flatnonzero(info["action_mask"])[0]))
+
+
+def warm_group(name: str) -> None:
+    """core.warmup's work for the env: the simulator group (the only one it needs)."""
+    if name != SIMULATOR:
+        raise ValueError(f"the env warms the {SIMULATOR} group only, not {name!r}")
+    warm_env()

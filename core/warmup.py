@@ -2,8 +2,9 @@
 
 A group compiles (or loads from numba's on-disk cache, core.jit) every kernel one part of the project uses:
 ``simulator`` (the world, the heuristic's ``actions.heuristic_action``, the observation, the Gymnasium env's reset,
-step and render), then one per planner: a tiny episode at ρ = 0 and ρ = 1 (the joint and the aggressiveness filter,
-SPEC §6), keeping its tree and rollouts as the service does.  tests/test_jit_cache.py checks that a fresh process
+step and render: core.gym_env.warm_env), then one per planner: a tiny episode at ρ = 0 and ρ = 1 (the joint and the
+aggressiveness filter, SPEC §6), keeping its tree and rollouts as the service does (core.episode.warm_planner;
+core.episode.groups lists them all with their work).  tests/test_jit_cache.py checks that a fresh process
 running every planner, filter and the env after a warm-up compiles nothing.
 
 A group that has run to its end leaves a stamp in the cache folder (``<cache>/warm/<group>``, holding the numba
@@ -56,44 +57,6 @@ _lock = threading.RLock()
 _running = threading.local()  # set while this thread runs a group (its own Episodes must not ask again)
 
 
-def warm_simulator() -> None:
-    """The world, the heuristic policy (core.actions.heuristic_action), the observation, and the env's reset, step
-    and render."""
-    from lanechange.core.episode import Episode, EpisodeConfig
-    from lanechange.core.gym_env import FreewayEnv
-    from lanechange.core.gym_policies import random_legal
-
-    for rho in WARM_RHOS:
-        ep = Episode(EpisodeConfig(planner="heuristic", rho=rho))
-        for _ in range(WARM_STEPS):
-            ep.step()
-    env = FreewayEnv(render_mode="rgb_array")
-    obs, info = env.reset(seed=0)
-    for _ in range(WARM_STEPS):
-        obs, _, _, _, info = env.step(random_legal(obs, info))
-    env.render()
-    env.close()
-
-
-def warm_planner(name: str) -> None:
-    """A tiny episode of planner `name` at each of WARM_RHOS, keeping its tree and rollouts (what the service asks)."""
-    from lanechange.core.episode import Episode, EpisodeConfig
-
-    for rho in WARM_RHOS:
-        cfg = EpisodeConfig(
-            planner=name,
-            rho=rho,
-            iterations=WARM_ITERATIONS,
-            depth=WARM_DEPTH,
-            collect_tree=True,
-            collect_rollouts=True,
-        )
-        ep = Episode(cfg)
-        for _ in range(WARM_STEPS):
-            if not ep.done:
-                ep.step()
-
-
 def group_names() -> list[str]:
     """Every group, simulator first, then the planners in the planner table's order."""
     from lanechange.core.planner_names import PLANNER_NAMES
@@ -101,14 +64,9 @@ def group_names() -> list[str]:
     return [SIMULATOR, *(name for name in PLANNER_NAMES if name not in NO_GROUP)]
 
 
-def work(name: str) -> Callable[[], None]:
-    """The function that warms group `name`."""
-    return warm_simulator if name == SIMULATOR else (lambda: warm_planner(name))
-
-
-def groups() -> list[tuple[str, Callable[[], None]]]:
-    """(name, work) of every warm-up group, simulator first."""
-    return [(name, work(name)) for name in group_names()]
+Work = Callable[[str], None]
+"""What warms a group, given its name (core.episode.warm_group; core.gym_env's for the simulator alone).  The
+caller passes it, so this module imports neither the episode nor the env (no import circle)."""
 
 
 def groups_for(planner: str | None) -> list[str]:
@@ -147,11 +105,11 @@ def mark_warm(name: str) -> None:
     _done.add(name)
 
 
-def run_group(name: str) -> float:
-    """Warm group `name` in this thread and stamp it; returns the seconds it took."""
+def run_group(name: str, work: Work) -> float:
+    """Warm group `name` with `work` in this thread and stamp it; returns the seconds it took."""
     t0 = time.perf_counter()
     with _warming():
-        work(name)()
+        work(name)
     mark_warm(name)
     return time.perf_counter() - t0
 
@@ -178,7 +136,7 @@ def _announce() -> bool:
     return multiprocessing.parent_process() is None  # a pool's worker: its parent has said it
 
 
-def ensure(names: Iterable[str], what: str, *, quiet: bool = False) -> None:
+def ensure(names: Iterable[str], what: str, work: Work, *, quiet: bool = False) -> None:
     """Make sure the kernels of groups `names` are compiled before `what` uses them: a group neither warmed in this
     process nor stamped in the cache is warmed now, after one line on stderr and under a progress bar with an ETA
     (module docstring); `quiet`: warmed without a word.  Where notices are off nothing is done here: the kernels then
@@ -197,14 +155,14 @@ def ensure(names: Iterable[str], what: str, *, quiet: bool = False) -> None:
             return
         if quiet:  # warmed all the same (a run's workers then load the kernels instead of each compiling them)
             for name in todo:
-                run_group(name)
+                run_group(name, work)
             return
-        warm_groups(todo, what=what)
+        warm_groups(todo, work, what=what)
 
 
-def warm_groups(names: list[str], what: str | None = None, out: object = None) -> float:
-    """Warm `names` in this thread under a tqdm bar on stderr (seconds, to the nominal total, with the ETA), after
-    one line saying what compiles, why and where it is cached; returns the seconds it took."""
+def warm_groups(names: list[str], work: Work, what: str | None = None, out: object = None) -> float:
+    """Warm `names` with `work` in this thread under a tqdm bar on stderr (seconds, to the nominal total, with the
+    ETA), after one line saying what compiles, why and where it is cached; returns the seconds it took."""
     from tqdm import tqdm
 
     from lanechange.core.jit import cache_dir
@@ -244,7 +202,7 @@ def warm_groups(names: list[str], what: str | None = None, out: object = None) -
         for name, secs in zip(names, nominal, strict=True):
             span["current"] = secs
             bar.set_postfix_str(name)
-            run_group(name)
+            run_group(name, work)
             span["done"] += secs
             span["current"] = 0.0
     finally:

@@ -13,6 +13,10 @@ Embedding (the HTTP service)::
 Foreground (the CLI)::
 
     runner.run_job(job_id, on_progress=callback)  # blocks until done/failed/cancelled
+
+Length (about 600 lines, over the project's 500): JobRunner is one state machine (claim, batches, heartbeats,
+cancellation, store failures) whose methods share its locks and counters; what runs in a worker (jobs.worker) and
+the executors (jobs.executors) already live apart.
 """
 
 from __future__ import annotations

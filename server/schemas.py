@@ -1,4 +1,8 @@
-"""Request and response bodies of the HTTP API (pydantic), kept apart from the core dataclasses they are built from."""
+"""Request and response bodies of the HTTP API (pydantic), kept apart from the core dataclasses they are built from.
+
+Length (about 550 lines, over the project's 500): every body of the API in one place, so the OpenAPI document has
+one source; each model is a few lines, and splitting them by route would scatter the shared field types.
+"""
 
 from __future__ import annotations
 

@@ -24,7 +24,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from lanechange.core.warmup import (  # noqa: F401  (re-exported: the groups' one home is core.warmup)
+from lanechange.core.episode import groups, warm_planner  # noqa: F401  (re-exported; their home is core)
+from lanechange.core.gym_env import warm_env as warm_simulator  # noqa: F401
+from lanechange.core.warmup import (  # noqa: F401  (re-exported: the groups' constants live in core.warmup)
     DEFAULT_NOMINAL_S,
     NOMINAL_S,
     SIMULATOR,
@@ -32,10 +34,7 @@ from lanechange.core.warmup import (  # noqa: F401  (re-exported: the groups' on
     WARM_ITERATIONS,
     WARM_RHOS,
     WARM_STEPS,
-    groups,
     mark_warm,
-    warm_planner,
-    warm_simulator,
 )
 from lanechange.server.offloop import freeze_long_lived
 

@@ -165,3 +165,18 @@ def test_no_import_circle_in_production_code() -> None:
     graph = {name: _imports(path, modules) - {name} for name, path in modules.items()}
     assert "lanechange.core.planner_names" in graph["lanechange.core.bounds"]
     assert _cycles(graph) == []
+
+
+MODULE_LINES = 500
+"""The length over which a production module's docstring says why it is one module (issue 30 item 7)."""
+LENGTH_REASON = "Length ("
+
+
+def test_long_modules_say_why_they_are_one_module() -> None:
+    long = {}
+    for name, path in _module_files().items():
+        lines = len(path.read_text().splitlines())
+        if lines > MODULE_LINES:
+            long[name] = LENGTH_REASON in (ast.get_docstring(ast.parse(path.read_text())) or "")
+    assert "lanechange.jobs.store" not in long  # split by what it holds: schema, records, owners, jobs, results
+    assert long and all(long.values()), {name for name, ok in long.items() if not ok}

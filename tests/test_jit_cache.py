@@ -275,3 +275,54 @@ def test_a_separate_kernel_names_a_wrong_argument() -> None:
             np.zeros((N_WORK, C)),
             np.zeros(P.N_THETA),
         )
+
+
+_READ_ONLY_PROBE = """
+import json, logging, sys
+logging.basicConfig(level=logging.WARNING)
+import gymnasium as gym, lanechange
+from lanechange.core import jit
+from lanechange.core.episode import Episode, EpisodeConfig
+env = gym.make(lanechange.ENV_ID, render_mode="rgb_array")
+obs, info = env.reset(seed=1)
+for _ in range(3):
+    obs, *_ = env.step(9)
+env.render()
+Episode(EpisodeConfig(planner="heuristic", seed=2)).step_n(3)
+names = {d: f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in jit.KERNELS}
+print(json.dumps({"dir": str(jit.cache_dir()),
+                  "misses": {names[d]: sum(d.stats.cache_misses.values()) for d in jit.KERNELS if d.stats.cache_misses},
+                  "hits": sum(sum(d.stats.cache_hits.values()) for d in jit.KERNELS)}))
+"""
+
+
+def test_a_read_only_warm_cache_is_used_as_it_is(tmp_path: Path) -> None:
+    """issue 30 item 5: a deployer warms the cache, then mounts it read-only.  A fresh process loads every kernel
+    from it (no compile, no fallback folder, no warning), here on a real read-only bind mount in a private mount
+    namespace (unshare -m)."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+
+    from lanechange.core import warmup
+    from lanechange.core.episode import warm_group
+
+    unshare = shutil.which("unshare")
+    if unshare is None or subprocess.run([unshare, "-m", "true"], capture_output=True).returncode != 0:
+        pytest.skip("needs unshare -m (a private mount namespace) for a real read-only mount")
+    warmup.ensure([warmup.SIMULATOR], "the read-only cache test", warm_group, quiet=True)  # this process's cache
+    src, ro = tmp_path / "src", tmp_path / "ro"
+    shutil.copytree(jit.cache_dir(), src / jit.cache_dir().name)
+    ro.mkdir()
+    script = tmp_path / "probe.py"
+    script.write_text(_READ_ONLY_PROBE)
+    mount = f"mount --bind {src} {ro} && mount -o remount,bind,ro {ro} && exec {sys.executable} {script}"
+    env = {**os.environ, jit.CACHE_ENV: str(ro), "XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    done = subprocess.run([unshare, "-m", "sh", "-c", mount], capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["dir"] == str(ro / jit.cache_dir().name)  # the read-only folder itself, no fallback
+    assert out["misses"] == {} and out["hits"] > 0
+    assert "not writable" not in done.stderr and "compiling" not in done.stderr
+    assert not (tmp_path / "xdg").exists()  # nothing was written to the user's cache folder

@@ -15,6 +15,10 @@ The 2-D views use image coordinates (y down), so lateral positions are logged as
 
 Sinks: a file (``FileSink``), an in-memory byte buffer, and optionally rerun's gRPC server (``GrpcServerSink``) so a
 viewer can watch an episode while it is stepped; a viewer that joins late receives the history.
+
+Length (about 600 lines, over the project's 500): the recorder, the service's recording cache and the extraction
+of rerun's web viewer are the one rerun feature, imported only with the ``record`` extra (lanechange.extras);
+split, each part would import rerun on its own.
 """
 
 from __future__ import annotations

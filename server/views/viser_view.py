@@ -9,6 +9,9 @@ belief particles above each car (height and colour: sampled aggressiveness) with
 Threads: GUI callbacks run on viser's thread pool and only put commands on a queue; one worker thread owns the
 episode, plans, builds scenes and updates the scene handles.  All connected clients share the scene and the GUI, so
 they watch the same episode.
+
+Length (about 650 lines, over the project's 500): one class, whose GUI callbacks, worker thread and scene handles
+share the view's state under one queue discipline; split, each part would reach into the others' attributes.
 """
 
 from __future__ import annotations
