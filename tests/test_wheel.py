@@ -153,3 +153,24 @@ def test_serve_gives_the_real_ui_and_plans_from_a_folder_with_its_own_server(ins
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(60)
+
+
+@pytest.mark.slow
+def test_the_base_install_is_lean_and_names_missing_extras(tmp_path: Path) -> None:
+    """issue 30 item 6: the wheel with its dependencies and no extra, in a fresh venv, is at most 500 MB
+    (scripts/install_size.py, which pip-installs from the machine's indexes); the env steps there, and the commands
+    whose extra is missing say in one line which to install (exit 2)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    env[jit.CACHE_ENV] = str(jit.cache_dir().parent)  # same sources, same key: the kernels load
+    done = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "install_size.py"), "--keep", str(tmp_path / "work")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=3600,
+    )
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert done.returncode == 0 and out["ok"], out
+    assert out["venv_mb"] <= out["limit_mb"] == 500.0
+    assert "torch" not in out["largest_mb"] and "rerun" not in out["largest_mb"] and "ray" not in out["largest_mb"]
+    assert out["checks"]["missing_serve_line"].endswith("pip install 'lanechange[serve]'")
