@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from lanechange.core.planner_names import PLANNER_NAMES
+from lanechange.core.planners.registry import PLANNERS, Search
 from lanechange.jobs.aggregate import CellStats, aggregate_job, write_cells
 from lanechange.jobs.labels import planner_label
 from lanechange.jobs.provenance import code_label
@@ -38,9 +38,9 @@ def summary_table(cells: Sequence[CellStats]) -> str:
 
 
 def _budget(spec: dict[str, Any]) -> str:
-    """", 1000 iterations, depth 40" when a cell of the job searches; "" for a job of Gymnasium policies alone (their
-    cells carry a policy name, not a planner's, and no search budget: jobs.policy)."""
-    if not any(p in PLANNER_NAMES for p in spec.get("planners", ())):
+    """", 1000 iterations, depth 40" when a planner of the job searches; "" for a job of Gymnasium policies (their
+    cells carry a policy name and no search budget: jobs.policy) or of the heuristic alone."""
+    if not any(p in PLANNERS and PLANNERS[p].search is not Search.NONE for p in spec.get("planners", ())):
         return ""
     return f", {spec['iterations']} iterations, depth {spec['depth']}"
 

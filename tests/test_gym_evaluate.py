@@ -74,7 +74,9 @@ def test_evaluate_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert set(cells) == {(f"policy:{MODULE}:{n}", rho) for n in ("keep_or_brake", "Counting") for rho in (0.0, 1.0)}
     # Both policies take the same actions, so their rows agree seed by seed.
     assert [r["steps"] for r in stored[:6]] == [r["steps"] for r in stored[6:]]
-    assert (tmp_path / "report" / "summary.md").read_text().count(f"policy:{MODULE}:keep_or_brake") >= 2
+    summary = (tmp_path / "report" / "summary.md").read_text()
+    assert summary.count(f"policy:{MODULE}:keep_or_brake") >= 2
+    assert "iterations" not in summary and "depth" not in summary  # policies have no search budget (issue 30)
 
     # Run again (a finished job is never reused: the policy's code may have changed): the same rows.
     again = run_json(

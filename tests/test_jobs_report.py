@@ -236,4 +236,5 @@ def test_sweep_json_and_report_end_to_end(tmp_path, capsys):
     assert {f"pareto_{m}_rho{r}.{x}" for m in ("unsafe", "brakes") for r in (0, 1) for x in ("svg", "png")} <= names
     md = (out / "summary.md").read_text()
     assert "| Heuristic | 2 | 1 | 1 | 1 | 6 |" in md and "pareto_brakes_rho1.png" in md
+    assert "iterations" not in md  # the heuristic searches nothing: no budget is claimed for it
     assert len(list(csv.DictReader((out / "cells.csv").open()))) == 4
