@@ -164,6 +164,15 @@ class _ProjectLocator(_SourceFileBackedLocatorMixin, _CacheLocator):
     def get_cache_path(self) -> str:
         return self._cache_path
 
+    def ensure_cache_path(self) -> None:
+        """numba's check (the folder made, a file writable in it), which a read-only warm cache (chosen as it is by
+        _cache_dir) fails: there the kernels load without it, and a save is skipped (_save_unless_read_only)."""
+        try:
+            super().ensure_cache_path()
+        except OSError as exc:
+            if exc.errno not in _READ_ONLY_ERRNOS or not cache_dir().is_dir():
+                raise
+
 
 class _ProjectCacheImpl(CompileResultCacheImpl):
     """numba's serialisation of a compiled kernel, located by _ProjectLocator only."""
