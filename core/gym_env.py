@@ -266,7 +266,7 @@ class FreewayEnv(gym.Env[np.ndarray, np.int64]):
         cfg = resolve_config(self.config, {})
         for key in FIXED_AT_MAKE:
             self._check_fixed(key, cfg[key])
-        self.config = cfg
+        self.config.update(cfg)  # in place: a reference to the dict stays the env's config
         self._apply(copy.deepcopy(cfg))
 
     @property

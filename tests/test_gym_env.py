@@ -408,10 +408,12 @@ def test_config_edits_apply_at_the_next_reset() -> None:
     env = gym.make(ENV_ID, rho=0.0, terminate_unsafe=False)
     want = gym.make(ENV_ID, rho=0.0, lam=100.0, observation="kinematics")
     env.reset(seed=0)
-    env.unwrapped.config["lam"] = 100
-    env.unwrapped.config["observation"] = "kinematics"
+    config = env.unwrapped.config
+    config["lam"] = 100
+    config["observation"] = "kinematics"
     assert env.unwrapped.settings.lam == 1.0  # not before the reset
     obs, info = env.reset(seed=3)
+    assert env.unwrapped.config is config and config["lam"] == 100.0
     obs_w, _ = want.reset(seed=3)
     assert env.unwrapped.settings == want.unwrapped.settings and info["settings"].lam == 100.0
     assert np.array_equal(obs, obs_w) and env.observation_space == want.observation_space
