@@ -48,7 +48,10 @@ def _job_ids(args: argparse.Namespace, store: Any) -> list[int]:
 
 def run(args: argparse.Namespace) -> int:
     """Write the report."""
+    from lanechange.extras import require
     from lanechange.jobs.report import write_report
+
+    require("plots", "lanechange report")  # before the store is read
 
     store = open_store(args)
     ids = _job_ids(args, store)

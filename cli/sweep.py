@@ -132,10 +132,9 @@ def make_runner(args: argparse.Namespace, store: Any) -> Any:
     if args.workers is not None and args.workers > cpus and args.backend == "local" and not args.force_workers:
         raise CliError(f"--workers {args.workers} is more than the {cpus} CPUs here; add --force-workers to insist")
     if args.backend == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise CliError("the ray backend needs ray: pip install 'lanechange[ray]'") from None
+        from lanechange.extras import require
+
+        require("ray", "--backend ray")  # one line naming the extra (lanechange.extras)
         if not args.ray_timeout > 0:
             raise CliError(f"--ray-timeout must be > 0, got {args.ray_timeout}")
         problem = ray_address_problem(args.ray_address, args.ray_timeout)
