@@ -60,7 +60,7 @@ def draw_theta(rng: np.random.Generator, pv: np.ndarray, out: np.ndarray) -> Non
 
 def sample_u(settings: ModelSettings, n: int, rng: np.random.Generator) -> np.ndarray:
     """n draws of u in [0,1]^8 from the copula of SPEC §3 (vectorised, for filters and tests)."""
-    from scipy.special import ndtr  # here, not at import: scipy.special alone took 1.2 s of the env's import
+    from scipy.special import ndtr  # here, not at import: the env never samples, and scipy.special is 0.25 s more
 
     w = rng.standard_normal((n, 1))
     e = rng.standard_normal((n, P.N_THETA))

@@ -9,6 +9,7 @@
 # gives the real figure, in about an hour on two cores.
 
 # %%
+import io
 import json
 import os
 import subprocess
@@ -16,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from IPython.display import display
+from IPython.display import Image, display
 
 from lanechange.jobs.aggregate import aggregate_job
 from lanechange.jobs.plots import pareto_figure
@@ -44,6 +45,11 @@ for cell in cells[:4]:
     print(cell.planner, cell.lam, f"success {cell.success_fraction:.2f}", f"brakes/km {cell.hard_brakes_per_km:.2f}")
 assert {c.rho_sim for c in cells} == {1.0} and len({c.planner for c in cells}) == 6
 
+# %% [markdown]
+# The figure is the report's (`lanechange report` writes the same one as `pareto_brakes_rho1.png`).
+
 # %%
 figure = pareto_figure(cells, rho=1.0, metric="brakes")
-display(figure)
+png = io.BytesIO()
+figure.savefig(png, format="png", dpi=100)
+display(Image(png.getvalue()))

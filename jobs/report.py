@@ -38,7 +38,7 @@ def summary_table(cells: Sequence[CellStats]) -> str:
 
 
 def _budget(spec: dict[str, Any]) -> str:
-    """", 1000 iterations, depth 40" when a planner of the job searches; "" for a job of Gymnasium policies (their
+    """ ", 1000 iterations, depth 40" when a planner of the job searches; "" for a job of Gymnasium policies (their
     cells carry a policy name and no search budget: jobs.policy) or of the heuristic alone."""
     if not any(p in PLANNERS and PLANNERS[p].search is not Search.NONE for p in spec.get("planners", ())):
         return ""
