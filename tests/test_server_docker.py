@@ -47,7 +47,8 @@ def _requirements_script() -> str:
 
 
 def test_dependencies_first_then_sources_without_deps():
-    """Runtime dependencies + the ray extra (no dev tools) from pyproject.toml alone, then the sources --no-deps."""
+    """Runtime dependencies + the serve, record and ray extras (no dev tools) from pyproject.toml alone, then the
+    sources --no-deps."""
     ins = _instructions()
     copies = [(i, arg) for i, (word, arg) in enumerate(ins) if word == "COPY"]
     runs = [(i, arg) for i, (word, arg) in enumerate(ins) if word == "RUN"]
@@ -67,7 +68,9 @@ def test_dependencies_first_then_sources_without_deps():
         exec(_requirements_script(), {})  # noqa: S102 - the Dockerfile's own one-liner, on this pyproject.toml
     listed = buf.getvalue().split()
     project = PYPROJECT["project"]
-    want = PYPROJECT["build-system"]["requires"] + project["dependencies"] + project["optional-dependencies"]["ray"]
+    extras = project["optional-dependencies"]
+    want = PYPROJECT["build-system"]["requires"] + project["dependencies"]
+    want += [d for extra in ("serve", "record", "ray") for d in extras[extra]]  # the service's extras (issue 30)
     assert listed == want
     dev_only = set(project["optional-dependencies"]["dev"]) - set(want)
     assert dev_only and not dev_only & set(listed)
