@@ -113,7 +113,11 @@ def simulate(settings: ModelSettings, policy: str, episodes: int, seed: int, pro
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of `lanechange simulate` (issue 2 item 7)."""
+    from lanechange.core.episode import warm_group
+    from lanechange.core.warmup import ensure, groups_for
+
     settings = settings_from(args)
+    ensure(groups_for(None), "lanechange simulate", warm_group)  # one line and a bar on stderr when the cache is cold
     res = simulate(settings, args.policy, args.episodes, args.seed, progress=not args.json)
     if args.json:
         print(json.dumps(res))

@@ -217,12 +217,26 @@ def warm_planner(name: str) -> None:
                 ep.step()
 
 
+def warm_fixed_policies() -> None:
+    """Part of the simulator group: `lanechange simulate`'s compiled episode loop (core.rollout.run_policy_episode)
+    for each of its fixed policies, one short episode each."""
+    from lanechange.core.rollout import N_REC, POLICIES, run_policy_episode
+    from lanechange.core.scene import initial_state
+
+    settings = ModelSettings()
+    for code in POLICIES.values():
+        streams = EpisodeStreams.from_seed(0)
+        state = initial_state(settings, streams.scene)
+        run_policy_episode(state.data, state.meta, settings.vector(), streams.world, code, np.empty(N_REC))
+
+
 def warm_group(name: str) -> None:
     """core.warmup's work for any group: the simulator's (core.gym_env.warm_env), else the planner's."""
     if name == SIMULATOR:
         from lanechange.core.gym_env import warm_env
 
         warm_env()
+        warm_fixed_policies()
     else:
         warm_planner(name)
 

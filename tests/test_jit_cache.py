@@ -219,6 +219,10 @@ else:  # every planner, filter and the env, as the service, the job workers and 
     for _ in range(5):
         obs, _, _, _, info = env.step(random_legal(obs, info))
     env.render()
+    from lanechange.cli.simulate import simulate  # `lanechange simulate`'s compiled loop
+    from lanechange.core.settings import ModelSettings
+    for policy in ("heuristic", "keep-lane"):
+        simulate(ModelSettings(rho=0.75), policy, 2, 0)
 names = {d: f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in jit.KERNELS}
 print(json.dumps({
     "signatures": sorted(f"{names[d]}{s}" for d in jit.KERNELS for s in d.signatures),
