@@ -27,20 +27,22 @@ RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin lanechange \
 WORKDIR /app
 USER lanechange
 
-# 1. Dependencies: the pinned runtime dependencies of pyproject.toml plus its `ray` extra (the service advertises
-#    the Ray backend) and the build backend; no dev tools.  This layer is rebuilt only when pyproject.toml changes.
+# 1. Dependencies: the build backend, the pinned runtime dependencies of pyproject.toml and every optional group
+#    except the development ones (`dev`, `docs`): the service, recordings and Ray extras (scripts/
+#    image_requirements.py lists them, so an extra added later needs no edit here); no dev tools.  This layer is
+#    rebuilt only when pyproject.toml (or that script) changes.
 COPY --chown=lanechange:lanechange pyproject.toml ./
+COPY --chown=lanechange:lanechange scripts/image_requirements.py ./scripts/
 RUN python3 -m venv .venv \
-    && .venv/bin/python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); \
-print('\n'.join(p['build-system']['requires'] + p['project']['dependencies'] + p['project']['optional-dependencies']['ray']))" \
-       > /tmp/requirements.txt \
+    && .venv/bin/python scripts/image_requirements.py pyproject.toml > /tmp/requirements.txt \
     && .venv/bin/pip install --quiet -r /tmp/requirements.txt \
     && rm /tmp/requirements.txt
 
 # 2. Warm the numba cache (.numba-cache/, keyed by core's source hash) so the service starts warm: every kernel the
 #    service, planners, filters and Gymnasium env use (python -m lanechange.server.warmup; issue 18 item 6).  Only
 #    what the warm-up needs is copied first (the package root, core/, and server/warmup.py, which imports nothing
-#    else of server/), run from the source folders without an install, so an edit outside core/ reuses this layer.
+#    of the project outside core/: issue 28 item 1), run from the source folders without an install, so an edit
+#    outside core/ reuses this layer.  tests/test_server_docker.py imports the warm-up from exactly these files.
 COPY --chown=lanechange:lanechange lanechange ./lanechange
 COPY --chown=lanechange:lanechange core ./core
 COPY --chown=lanechange:lanechange server/__init__.py server/warmup.py ./server/

@@ -1,17 +1,21 @@
 """`make docker-check`: build the image with docker or podman, run it on loopback and check it end to end (issue 11).
 
-Steps: build (timed; podman with ``--format docker`` so the HEALTHCHECK is kept), image size, the base's registry
-digest (or its local image id: registry_digest), run it with an API key on a fresh volume, ``/health`` (time to the
-first answer with the warm-up over), the engine's HEALTHCHECK status turning healthy, a keyed episode create and two
-steps (the first step's latency), a 401 without the key, a tiny job to the end, a longer job running when the
-container is stopped (a graceful stop: exit code 0, the job back in the queue), a new container on the same volume
-(the job resumes and finishes with no episode lost or stored twice).  Prints one JSON object; exit code 0 when every
-check passes, 1 when one fails, 2 when no container engine works (one line).
+Steps: build (timed, its log kept: whether the warm-up layer was built or reused; podman with ``--format docker`` so
+the HEALTHCHECK is kept, ``--network=host`` and ``--pull=never``, as the base is a local stand-in: scripts/
+podman_base.sh), image size, the base's registry digest (or its local image id: registry_digest), run it with an API
+key on a fresh volume, ``/health`` (time to the first answer with the warm-up over), the engine's HEALTHCHECK status
+turning healthy (read with ``podman healthcheck run`` where no timer runs the check: engine_runs_healthchecks), a
+keyed episode create and two steps (the first step's latency), a 401 without the key, a tiny job to the end, a
+longer job running when the container is stopped (a graceful stop: exit code 0, the job back in the queue), a new
+container on the same volume (the job resumes and finishes with no episode lost or stored twice).  Prints one JSON
+object; exit code 0 when every check passes, 1 when one fails, 2 when no container engine works (one line).
 
 Standard library only, so it runs with the system python3 before any set-up.  Everything listens on 127.0.0.1.
 Settings (environment): DOCKER_CHECK_ENGINE (docker / podman; default the first that works),
 DOCKER_CHECK_NETWORK (host: the container shares the host's network and binds 127.0.0.1, the default for podman;
-publish: ``-p 127.0.0.1:PORT:8000``, the default for docker), DOCKER_CHECK_TAG (default lanechange:check).
+publish: ``-p 127.0.0.1:PORT:8000``, the default for docker), DOCKER_CHECK_TAG (default lanechange:check),
+DOCKER_CHECK_BUILD_LOG (where the build's output is written; default a file in the temporary folder, named in the
+summary as build_log).
 """
 
 from __future__ import annotations
@@ -36,6 +40,14 @@ API_KEY = "docker-check-key"
 HEALTH_TIMEOUT_S = 180.0
 STOP_TIMEOUT_S = 30  # seconds `stop` waits before SIGKILL; a graceful stop takes well under it
 JOB_TIMEOUT_S = 300.0
+HEALTH_PROBE_S = 2.0  # the Dockerfile HEALTHCHECK's --start-interval: how often `healthcheck run` probes while starting
+WARM_UP_DONE = re.compile(r"numba kernels warm \(([0-9.]+) s\)")
+"""The last line of `python -m lanechange.server.warmup` (server/warmup.py main): in the build log when the warm-up
+layer was built, absent when the builder reused it."""
+CACHED_STEP = re.compile(r"^--> Using cache|^#\d+ CACHED", re.M)
+"""A build step the builder reused: podman / buildah's line, BuildKit's line."""
+SYSTEMD_RUNTIME = Path("/run/systemd/system")
+"""Present when systemd runs the machine (sd_booted(3)): podman schedules HEALTHCHECKs with systemd timers."""
 TINY_JOB = {"planners": ["heuristic"], "lams": [1.0], "rhos": [0.0], "episodes": 4, "seed": 0}
 LONG_JOB = {"planners": ["qmdp"], "lams": [1.0], "rhos": [0.0], "episodes": 40, "seed": 100, "iterations": 1000}
 EPISODE = {"planner": "pomcpow", "lam": 1.0, "rho": 0.75, "seed": 3}  # the SPEC §7 budget: 1000 iterations
@@ -79,6 +91,24 @@ def pick_engine() -> str:
     detail = "; ".join(f"{k}: {v}" for k, v in why.items())
     print(f"docker-check: error: no working container engine ({detail})", file=sys.stderr)
     raise SystemExit(2)
+
+
+def engine_runs_healthchecks(engine: str) -> bool:
+    """Whether the engine runs the image's HEALTHCHECK by itself: docker's daemon does; podman does through systemd
+    timers only, so without systemd a container's health stays `starting` under `inspect` and only `podman
+    healthcheck run` (one probe, exit 0 when healthy) moves it (LIBRARY-NOTES, "Containers")."""
+    return engine != "podman" or SYSTEMD_RUNTIME.is_dir()
+
+
+def build_facts(log: str) -> dict[str, Any]:
+    """From a build's output: the warm-up layer built (with the warm-up's own seconds) or reused, and how many steps
+    the builder reused (an edit outside core/ must reuse every step up to and including the warm-up)."""
+    warm = WARM_UP_DONE.search(log)
+    return {
+        "warm_up_layer": "built" if warm else "reused",
+        "warm_up_s": float(warm.group(1)) if warm else None,
+        "cached_steps": len(CACHED_STEP.findall(log)),
+    }
 
 
 def sh(*args: str, timeout: float = 1800.0, check: bool = True) -> subprocess.CompletedProcess[str]:
@@ -152,6 +182,22 @@ class Container:
         res = sh(self.engine, "inspect", "--format", "{{.State.Health.Status}}", self.name, check=False)
         return res.stdout.strip()
 
+    def wait_engine_healthy(self, by_timer: bool) -> str:
+        """The engine's health status once it is no longer `starting` (or after HEALTH_TIMEOUT_S): read as the
+        engine's timer leaves it (`by_timer`), else after running the HEALTHCHECK with `podman healthcheck run`
+        every HEALTH_PROBE_S until one probe passes."""
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < HEALTH_TIMEOUT_S:
+            if by_timer:
+                if self.engine_health() != "starting":
+                    break
+                time.sleep(0.5)
+            else:
+                if sh(self.engine, "healthcheck", "run", self.name, check=False, timeout=60).returncode == 0:
+                    break
+                time.sleep(HEALTH_PROBE_S)
+        return self.engine_health()
+
     def stop(self) -> tuple[float, int]:
         """(seconds `stop` took, the container's exit code)."""
         t0 = time.monotonic()
@@ -179,6 +225,18 @@ def wait_job(url: str, job_id: int, until: tuple[str, ...], min_done: int = 0) -
             raise CheckError(f"job {job_id} {job['status']}: {job.get('error')}")
         time.sleep(0.5)
     raise CheckError(f"job {job_id} did not reach {until} within {JOB_TIMEOUT_S:.0f} s")
+
+
+def build_image(build: list[str], log_path: Path) -> str:
+    """Run the build command on the repository, write its whole output to `log_path` and return it; CheckError with
+    its last lines when it fails."""
+    res = subprocess.run([*build, str(REPO)], capture_output=True, text=True, timeout=3600)
+    log = res.stdout + res.stderr
+    log_path.write_text(log)
+    if res.returncode != 0:
+        tail = " | ".join(log.strip().splitlines()[-3:])
+        raise CheckError(f"{' '.join(build[:3])} ... exited {res.returncode} (log: {log_path}): {tail}")
+    return log
 
 
 LOCAL_REPOSITORY = "localhost/"
@@ -217,10 +275,12 @@ def run_checks(engine: str) -> dict[str, Any]:
     summary: dict[str, Any] = {"engine": engine, "network": network, "image": tag, "results": results}
     build = [engine, "build", "-t", tag]
     if engine == "podman":
-        build += ["--format", "docker", "--network=host"]
+        build += ["--format", "docker", "--network=host", "--pull=never"]
+    build_log = Path(os.environ.get("DOCKER_CHECK_BUILD_LOG") or Path(tempfile.gettempdir()) / f"{volume}-build.log")
+    summary["build_log"] = str(build_log)
     t0 = time.monotonic()
     try:
-        sh(*build, str(REPO))
+        log = build_image(build, build_log)
         summary["start_interval"] = True
     except CheckError as exc:
         if START_INTERVAL not in str(exc):
@@ -230,9 +290,10 @@ def run_checks(engine: str) -> dict[str, Any]:
         with tempfile.TemporaryDirectory() as tmp:
             dockerfile = Path(tmp) / "Dockerfile"
             dockerfile.write_text(without_start_interval((REPO / "Dockerfile").read_text()))
-            sh(*build, "-f", str(dockerfile), str(REPO))
+            log = build_image([*build, "-f", str(dockerfile)], build_log)
         summary["start_interval"] = False
     summary["build_s"] = round(time.monotonic() - t0, 1)
+    summary.update(build_facts(log))
     summary["image_mb"], summary["base_digest"] = image_facts(engine, tag)
     summary["image_mb"] = round(summary["image_mb"], 1)
     health = sh(engine, "image", "inspect", "--format", "{{json .Config.Healthcheck}}", tag, check=False)
@@ -243,10 +304,9 @@ def run_checks(engine: str) -> dict[str, Any]:
         summary["health_s"] = round(first.wait_healthy(), 2)
         url = first.url
         results["health"] = True
-        t_engine = time.monotonic()
-        while first.engine_health() == "starting" and time.monotonic() - t_engine < HEALTH_TIMEOUT_S:
-            time.sleep(0.5)  # the HEALTHCHECK probes every 2 s (--start-interval) while starting
-        summary["engine_health"] = first.engine_health()
+        by_timer = engine_runs_healthchecks(engine)
+        summary["engine_health_by"] = "the engine's timer" if by_timer else f"{engine} healthcheck run"
+        summary["engine_health"] = first.wait_engine_healthy(by_timer)
         summary["engine_healthy_s"] = round(time.monotonic() - first.started, 2)
         results["engine_healthy"] = summary["engine_health"] == "healthy"
         status, ep = http("POST", url + "/api/episodes", EPISODE, key=API_KEY)

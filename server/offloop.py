@@ -9,7 +9,6 @@ request keeps its slot until its thread ends, so abandoned builds cannot pile up
 from __future__ import annotations
 
 import asyncio
-import gc
 import gzip
 import json
 import sys
@@ -22,6 +21,7 @@ import anyio.to_thread
 from fastapi import Request, Response
 
 from lanechange.server.errors import ApiError
+from lanechange.server.warmup import freeze_long_lived
 
 GZIP_MIN_BYTES = 4096  # responses smaller than this are sent as they are
 GZIP_LEVEL = 3  # a 1000-iteration scene: 69 KB in 3 ms (level 9: 62 KB in 50 ms, most of a step's redraw)
@@ -41,13 +41,6 @@ def favour_the_loop() -> None:
     build large responses (issue 19, item 2): the short switch interval, and the objects made so far frozen."""
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     freeze_long_lived()
-
-
-def freeze_long_lived() -> None:
-    """Move every object alive now (modules, kernels, settings) out of the garbage collector's scans: building a big
-    tree makes enough lists to trigger full collections, and each scanned the whole heap for 90 ms with the GIL held.
-    Called at start and again when the warm-up has loaded the kernels (server.warmup)."""
-    gc.freeze()
 
 
 class BuildSlots:

@@ -18,6 +18,7 @@ README "Docker").
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 import threading
@@ -25,8 +26,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
-
-from lanechange.server.offloop import freeze_long_lived
 
 log = logging.getLogger("lanechange.server")
 
@@ -45,6 +44,15 @@ few seconds in all)."""
 DEFAULT_NOMINAL_S = 2.0
 RETRY_AFTER_MIN_S = 1
 """The smallest Retry-After (seconds) of a 503 during the warm-up."""
+
+
+def freeze_long_lived() -> None:
+    """Move every object alive now (modules, kernels, settings) out of the garbage collector's scans: building a big
+    tree makes enough lists to trigger full collections, and each scanned the whole heap for 90 ms with the GIL held
+    (issue 19, item 2).  Called at start (server.offloop.favour_the_loop) and again when the warm-up has loaded the
+    kernels.  It lives here, not in server.offloop, so that this module imports nothing of the project outside core/:
+    the Docker image's warm-up layer holds only core/ and this file of server/ (issue 28 item 1)."""
+    gc.freeze()
 
 
 def warm_simulator() -> None:
@@ -149,7 +157,7 @@ class WarmUp:
                 group.seconds, group.state = time.perf_counter() - g0, "done"
             self.seconds = time.perf_counter() - t0
             log.info("planners warmed up in %.1f s", self.seconds)
-            freeze_long_lived()  # the loaded kernels stay out of later full collections (server.offloop)
+            freeze_long_lived()  # the loaded kernels stay out of later full collections
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
             log.exception("warming up the planners failed; kernels compile on first use")

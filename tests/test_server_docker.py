@@ -3,6 +3,8 @@ scripts/docker_check.py (which builds and runs it where an engine exists: `make 
 
 from __future__ import annotations
 
+import json
+import os
 import re
 import shlex
 import tomllib
@@ -39,39 +41,70 @@ def test_pinned_slim_base_non_root_ports_healthcheck():
     assert health and "/health" in health[0]
 
 
-def _requirements_script() -> str:
-    """The python -c program of the dependency layer, run here on this pyproject.toml."""
-    runs = [arg for word, arg in _instructions() if word == "RUN"]
-    layer = next(r for r in runs if "tomllib" in r)
-    return re.search(r'-c "(.*?)"', layer).group(1)  # sh keeps \n inside double quotes; Python reads it
+def _image_requirements():
+    """scripts/image_requirements.py as a module (what the dependency layer runs on pyproject.toml)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("image_requirements", REPO / "scripts" / "image_requirements.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_dependencies_first_then_sources_without_deps():
-    """Runtime dependencies + the ray extra (no dev tools) from pyproject.toml alone, then the sources --no-deps."""
+    """pyproject.toml and the script that reads it come first, then the dependency install, then every source; the
+    sources are installed --no-deps at the end."""
     ins = _instructions()
-    copies = [(i, arg) for i, (word, arg) in enumerate(ins) if word == "COPY"]
+    copies = [(i, shlex.split(arg)) for i, (word, arg) in enumerate(ins) if word == "COPY"]
     runs = [(i, arg) for i, (word, arg) in enumerate(ins) if word == "RUN"]
-    first_copy_i, first_copy = copies[0]
-    assert shlex.split(first_copy)[1:] == ["pyproject.toml", "./"]
-    deps_i = next(i for i, arg in runs if "pip install" in arg and "-r /tmp/requirements.txt" in arg)
+    assert [args[1:] for _, args in copies[:2]] == [
+        ["pyproject.toml", "./"],
+        ["scripts/image_requirements.py", "./scripts/"],
+    ]
+    deps_i, deps = next((i, arg) for i, arg in runs if "pip install" in arg and "-r /tmp/requirements.txt" in arg)
+    assert "scripts/image_requirements.py pyproject.toml > /tmp/requirements.txt" in deps
     src_i = next(i for i, arg in runs if "--no-deps" in arg)
-    assert first_copy_i < deps_i < min(i for i, _ in copies[1:]) and max(i for i, _ in copies) < src_i
+    assert copies[1][0] < deps_i < copies[2][0] and copies[-1][0] < src_i
     assert "make install" not in " ".join(arg for _, arg in runs) and ".[dev]" not in DOCKERFILE
     assert not any("apt-get" in arg for _, arg in runs)  # no system packages needed any more
 
-    import contextlib
-    import io
 
-    buf = io.StringIO()
-    with contextlib.chdir(REPO), contextlib.redirect_stdout(buf):
-        exec(_requirements_script(), {})  # noqa: S102 - the Dockerfile's own one-liner, on this pyproject.toml
-    listed = buf.getvalue().split()
+def test_the_image_installs_every_extra_but_the_development_ones():
+    """The runtime dependencies, the build backend and each optional group except dev / docs, from pyproject.toml
+    alone: on this pyproject.toml, and on one with the service / recordings / Ray extras and an `all` extra that
+    names the project itself (left out: pip would look the project up in the registry)."""
+    mod = _image_requirements()
     project = PYPROJECT["project"]
-    want = PYPROJECT["build-system"]["requires"] + project["dependencies"] + project["optional-dependencies"]["ray"]
-    assert listed == want
-    dev_only = set(project["optional-dependencies"]["dev"]) - set(want)
+    listed = mod.image_requirements(PYPROJECT)
+    assert listed[: len(PYPROJECT["build-system"]["requires"])] == PYPROJECT["build-system"]["requires"]
+    assert set(project["dependencies"]) <= set(listed) and all("==" in req for req in project["dependencies"])
+    dev_only = set(project["optional-dependencies"]["dev"]) - {
+        req for group, reqs in project["optional-dependencies"].items() if group != "dev" for req in reqs
+    }
     assert dev_only and not dev_only & set(listed)
-    assert all("==" in req for req in project["dependencies"])  # pinned
+    extras = {
+        "build-system": {"requires": ["setuptools>=68"]},
+        "project": {
+            "name": "lane-change",
+            "dependencies": ["numpy==2.4.6"],
+            "optional-dependencies": {
+                "serve": ["fastapi==0.167.0", "uvicorn[standard]==0.56.0"],
+                "record": ["rerun-sdk==0.41.0"],
+                "ray": ["ray[default]==2.60.0 ; python_version < '3.14'"],
+                "all": ["Lane_Change[serve,record,ray]", "lane.change[ray]"],
+                "dev": ["pytest==9.2.0", "ray[default]==2.60.0 ; python_version < '3.14'"],
+                "docs": ["mkdocs==1.6.1"],
+            },
+        },
+    }
+    assert mod.image_requirements(extras) == [
+        "setuptools>=68",
+        "numpy==2.4.6",
+        "fastapi==0.167.0",
+        "uvicorn[standard]==0.56.0",
+        "rerun-sdk==0.41.0",
+        "ray[default]==2.60.0 ; python_version < '3.14'",
+    ]
 
 
 def _warm_i(ins: list[tuple[str, str]]) -> int:
@@ -86,38 +119,118 @@ def test_portable_numba_cache_for_warm_up_and_service():
     assert not any("NUMBA_CPU_NAME" in a for w, a in ins[env_i + 1 :] if w in ("ENV", "RUN", "CMD"))
 
 
+def _copies_before_warm_up() -> list[tuple[list[str], str]]:
+    """(sources, destination) of each COPY before the warm-up's RUN, in order."""
+    ins = _instructions()
+    out = []
+    for word, arg in ins[: _warm_i(ins)]:
+        if word == "COPY":
+            *sources, dest = [a for a in shlex.split(arg) if not a.startswith("--")]
+            out.append((sources, dest))
+    return out
+
+
 def test_only_core_and_the_warm_up_come_before_the_warm_up_layer():
     """An edit outside core/ (and server/warmup.py) reuses the warm-up layer: before it, only the dependency layer,
     the package root, core/ and server/warmup.py are copied; everything else after (issue 18 item 6)."""
     ins = _instructions()
-    warm_i = _warm_i(ins)
-    before = [shlex.split(a) for w, a in ins[:warm_i] if w == "COPY"]
-    sources = {src for args in before for src in args[1:-1] if not src.startswith("--")}
-    assert sources == {"pyproject.toml", "lanechange", "core", "server/__init__.py", "server/warmup.py"}
-    after = {shlex.split(a)[1] for w, a in ins[warm_i:] if w == "COPY"}
+    sources = {src for srcs, _ in _copies_before_warm_up() for src in srcs}
+    assert sources == {
+        "pyproject.toml",
+        "scripts/image_requirements.py",
+        "lanechange",
+        "core",
+        "server/__init__.py",
+        "server/warmup.py",
+    }
+    after = {shlex.split(a)[1] for w, a in ins[_warm_i(ins) :] if w == "COPY"}
     assert {"jobs", "server", "cli", "bench", "static"} <= after
 
 
-def test_the_warm_up_runs_from_core_and_its_own_module_alone(tmp_path: Path):
-    """What the warm-up layer has (lanechange/, core/, server/__init__.py, server/warmup.py) is enough to import the
-    warm-up and list its groups: it imports nothing else of the project."""
+def _lay_out_warm_up_layer(app: Path) -> None:
+    """Copy what the Dockerfile's COPY instructions before the warm-up put in /app into `app`, as the builder does:
+    a folder's contents into the destination, a file into a destination ending in / under its own name."""
     import shutil
+
+    for sources, dest in _copies_before_warm_up():
+        target = app / dest
+        for src in sources:
+            if (REPO / src).is_dir():
+                shutil.copytree(REPO / src, target, ignore=shutil.ignore_patterns("__pycache__"), dirs_exist_ok=True)
+            else:
+                into = target / Path(src).name if dest.endswith("/") or len(sources) > 1 else target
+                into.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy(REPO / src, into)
+
+
+def _module_file(app: Path, module: str) -> Path | None:
+    """Where `module` (lanechange.X.Y) lies in a source tree laid out as the image's /app: lanechange/ holds the
+    package's own __init__, and its sub-packages are the folders beside it (lanechange/__init__.py)."""
+    parts = module.split(".")
+    base = app / "lanechange" if parts == ["lanechange"] else app.joinpath(*parts[1:])
+    for candidate in (base / "__init__.py", base.with_suffix(".py")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def test_the_warm_up_layer_names_no_module_it_lacks(tmp_path: Path):
+    """Every `lanechange` import in the warm-up layer's Python files, at the top of a module or inside a function
+    (the warm-up imports core lazily), names a module the layer has: the warm-up's work itself, not only its import,
+    runs on those files alone."""
+    import ast
+
+    _lay_out_warm_up_layer(tmp_path)
+    missing = set()
+    for path in tmp_path.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("lanechange"):
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names if a.name.split(".")[0] == "lanechange"]
+            else:
+                continue
+            missing |= {f"{path.relative_to(tmp_path)}: {n}" for n in names if _module_file(tmp_path, n) is None}
+    assert not missing
+    assert _module_file(tmp_path, "lanechange.server.warmup") is not None  # the check above walked the real layout
+    assert _module_file(tmp_path, "lanechange.server.offloop") is None
+
+
+def test_the_warm_up_runs_from_core_and_its_own_module_alone(tmp_path: Path):
+    """What the Dockerfile copies before the warm-up's RUN (read from the Dockerfile) is enough to import the warm-up
+    and list its groups, in an interpreter that cannot see this checkout: `python -S` skips site-packages' .pth
+    files, so the editable install's path hook (which would find a missing module in the checkout, LIBRARY-NOTES)
+    is never loaded; only the dependencies' site-packages folders and the copied tree are on its path."""
+    import site
     import subprocess
     import sys
 
-    for folder in ("lanechange", "core"):
-        shutil.copytree(REPO / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
-    (tmp_path / "server").mkdir()
-    for name in ("__init__.py", "warmup.py"):
-        shutil.copy(REPO / "server" / name, tmp_path / "server" / name)
-    probe = "import lanechange.server.warmup as w; print(w.__file__); print(len(w.groups()))"
-    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(tmp_path), "LANECHANGE_NUMBA_CACHE": str(tmp_path / "cache")}
+    _lay_out_warm_up_layer(tmp_path)
+    (warm_run,) = [a for w, a in _instructions() if w == "RUN" and "lanechange.server.warmup" in a]
+    module = re.search(r"-m (\S+)", warm_run).group(1)
+    probe = (
+        "import importlib, json, sys; w = importlib.import_module(sys.argv[1]); "
+        "print(json.dumps({'file': w.__file__, 'groups': len(w.groups()), 'path': sys.path, "
+        "'finders': [type(f).__module__ for f in sys.meta_path], "
+        "'loaded': sorted(getattr(m, '__file__', None) or '' for n, m in sys.modules.items() "
+        "if n.split('.')[0] == 'lanechange')}))"
+    )
+    path = os.pathsep.join([str(tmp_path), *site.getsitepackages()])
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": path, "LANECHANGE_NUMBA_CACHE": str(tmp_path / "cache")}
     res = subprocess.run(
-        [sys.executable, "-c", probe], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+        [sys.executable, "-S", "-c", probe, module],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert res.returncode == 0, res.stderr
-    where, count = res.stdout.split()
-    assert Path(where).is_relative_to(tmp_path) and int(count) > 1
+    seen = json.loads(res.stdout)
+    assert not any(Path(p).resolve() in (REPO, *(REPO / f for f in ("lanechange", "core"))) for p in seen["path"] if p)
+    assert not any("editable" in finder for finder in seen["finders"])  # the editable install's hook is not loaded
+    assert seen["loaded"] and all(Path(f).is_relative_to(tmp_path) for f in seen["loaded"])
+    assert Path(seen["file"]).is_relative_to(tmp_path) and seen["groups"] > 1
 
 
 def test_healthy_only_after_the_warm_up():
