@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Make podman ready for `make docker-check` where no container registry is reachable (../shared/LIBRARY-NOTES.md
 # "Containers"; issue 28 item 1).  Run as root; .ci/run calls it, and so can a developer:
-#   1. podman's `default_ulimits` in /etc/containers/containers.conf (without it `podman run` fails with "error
-#      setting rlimit type 7" here);
+#   1. podman's settings in /etc/containers/containers.conf: `default_ulimits` (without it `podman run` fails with
+#      "error setting rlimit type 7" here) and the runc runtime (crun cannot create containers under cgroups in
+#      hybrid mode);
 #   2. the Dockerfile's base image (its FROM, today python:3.11-slim-bookworm), which cannot be pulled, made as a
 #      stand-in: `debootstrap --variant=minbase` of the Debian suite the tag names, with python3, python3-venv and
 #      python3-pip, this host's CA certificates and pip / apt configuration (so pip inside the build reaches the
@@ -13,16 +14,22 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 CONTAINERS_CONF=/etc/containers/containers.conf
-ULIMITS='default_ulimits = ["nofile=20000:20000", "nproc=32768:32768"]'
-if ! grep -qs '^[[:space:]]*default_ulimits' "$CONTAINERS_CONF"; then
-  mkdir -p "$(dirname "$CONTAINERS_CONF")"
-  if grep -qs '^\[containers\]' "$CONTAINERS_CONF"; then
-    sed -i "/^\[containers\]/a $ULIMITS" "$CONTAINERS_CONF"
-  else
-    printf '[containers]\n%s\n' "$ULIMITS" >>"$CONTAINERS_CONF"
+# set_conf SECTION KEY VALUE: KEY = VALUE under [SECTION] of containers.conf, unless KEY is set there already.
+set_conf() {
+  if grep -qs "^[[:space:]]*$2[[:space:]]*=" "$CONTAINERS_CONF"; then
+    return
   fi
-  echo "podman_base: added $ULIMITS to $CONTAINERS_CONF"
-fi
+  mkdir -p "$(dirname "$CONTAINERS_CONF")"
+  if grep -qs "^\[$1\]" "$CONTAINERS_CONF"; then
+    sed -i "/^\[$1\]/a $2 = $3" "$CONTAINERS_CONF"
+  else
+    printf '[%s]\n%s = %s\n' "$1" "$2" "$3" >>"$CONTAINERS_CONF"
+  fi
+  echo "podman_base: set [$1] $2 = $3 in $CONTAINERS_CONF"
+}
+set_conf containers default_ulimits '["nofile=20000:20000", "nproc=32768:32768"]'
+# crun refuses this machine's hybrid cgroup v1 + v2 layout ("cgroups in hybrid mode not supported"); runc runs.
+set_conf engine runtime '"runc"'
 
 IMAGE=$(awk 'toupper($1) == "FROM" {print $2; exit}' Dockerfile)
 if podman image exists "$IMAGE"; then
