@@ -40,6 +40,7 @@ API_KEY = "docker-check-key"
 HEALTH_TIMEOUT_S = 180.0
 STOP_TIMEOUT_S = 30  # seconds `stop` waits before SIGKILL; a graceful stop takes well under it
 JOB_TIMEOUT_S = 300.0
+BUILD_TIMEOUT_S = 3600.0  # a build from nothing downloads every dependency and compiles every kernel
 HEALTH_PROBE_S = 2.0  # the Dockerfile HEALTHCHECK's --start-interval: how often `healthcheck run` probes while starting
 WARM_UP_DONE = re.compile(r"numba kernels warm \(([0-9.]+) s\)")
 """The last line of `python -m lanechange.server.warmup` (server/warmup.py main): in the build log when the warm-up
@@ -228,11 +229,11 @@ def wait_job(url: str, job_id: int, until: tuple[str, ...], min_done: int = 0) -
 
 
 def build_image(build: list[str], log_path: Path) -> str:
-    """Run the build command on the repository, write its whole output to `log_path` and return it; CheckError with
-    its last lines when it fails."""
-    res = subprocess.run([*build, str(REPO)], capture_output=True, text=True, timeout=3600)
-    log = res.stdout + res.stderr
-    log_path.write_text(log)
+    """Run the build command on the repository with its whole output going to `log_path` as it comes (to follow a
+    long build: ``tail -f``), and return that output; CheckError with its last lines when it fails."""
+    with log_path.open("w") as out:
+        res = subprocess.run([*build, str(REPO)], stdout=out, stderr=subprocess.STDOUT, timeout=BUILD_TIMEOUT_S)
+    log = log_path.read_text()
     if res.returncode != 0:
         tail = " | ".join(log.strip().splitlines()[-3:])
         raise CheckError(f"{' '.join(build[:3])} ... exited {res.returncode} (log: {log_path}): {tail}")

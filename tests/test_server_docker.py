@@ -299,3 +299,19 @@ def test_make_install_does_not_compile_before_serving():
     """`make serve` on a fresh clone serves at once: the install step no longer runs the warm-up (issue 21 item 6)."""
     install = MAKEFILE[MAKEFILE.index("$(STAMP): pyproject.toml") : MAKEFILE.index("install: $(STAMP)")]
     assert "pip install" in install and "warmup" not in install
+
+
+def test_build_facts_tell_a_built_warm_up_layer_from_a_reused_one():
+    """docker_check reads from the build log whether the warm-up ran (its own last line) and how many steps were
+    reused, so an edit outside core/ can be shown to compile nothing; the line it looks for is the one
+    `python -m lanechange.server.warmup` prints."""
+    dc = _docker_check()
+    assert 'print(f"numba kernels warm ({warm():.1f} s)"' in (REPO / "server" / "warmup.py").read_text()
+    built = "STEP 9/20: RUN ...\nnumba kernels warm (187.4 s)\n--> 3f2a\nSTEP 10/20: COPY ...\n"
+    reused = "STEP 8/20: COPY core ./core\n--> Using cache 1a2b\nSTEP 9/20: RUN ...\n--> Using cache 3f2a\n"
+    buildkit = "#9 [5/12] RUN PYTHONPATH=/app .venv/bin/python -m lanechange.server.warmup\n#9 CACHED\n"
+    assert dc.build_facts(built) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 0}
+    assert dc.build_facts(reused) == {"warm_up_layer": "reused", "warm_up_s": None, "cached_steps": 2}
+    assert dc.build_facts(buildkit)["cached_steps"] == 1
+    assert dc.engine_runs_healthchecks("docker")  # docker's daemon runs HEALTHCHECKs itself
+    assert dc.engine_runs_healthchecks("podman") == dc.SYSTEMD_RUNTIME.is_dir()
