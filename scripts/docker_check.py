@@ -101,14 +101,15 @@ def engine_runs_healthchecks(engine: str) -> bool:
     return engine != "podman" or SYSTEMD_RUNTIME.is_dir()
 
 
-def build_facts(log: str) -> dict[str, Any]:
-    """From a build's output: the warm-up layer built (with the warm-up's own seconds) or reused, and how many steps
-    the builder reused (an edit outside core/ must reuse every step up to and including the warm-up)."""
-    warm = WARM_UP_DONE.search(log)
+def build_facts(attempts: list[str]) -> dict[str, Any]:
+    """From the outputs of a build's attempts (a second one follows where the builder refused --start-interval, and
+    reuses what the first built): the warm-up layer built in one of them (with the warm-up's own seconds) or reused,
+    and how many steps the last attempt reused (an edit outside core/ must reuse every step up to the warm-up's)."""
+    warm = next((m for m in map(WARM_UP_DONE.search, attempts) if m), None)
     return {
         "warm_up_layer": "built" if warm else "reused",
         "warm_up_s": float(warm.group(1)) if warm else None,
-        "cached_steps": len(CACHED_STEP.findall(log)),
+        "cached_steps": len(CACHED_STEP.findall(attempts[-1])),
     }
 
 
@@ -228,12 +229,14 @@ def wait_job(url: str, job_id: int, until: tuple[str, ...], min_done: int = 0) -
     raise CheckError(f"job {job_id} did not reach {until} within {JOB_TIMEOUT_S:.0f} s")
 
 
-def build_image(build: list[str], log_path: Path) -> str:
-    """Run the build command on the repository with its whole output going to `log_path` as it comes (to follow a
-    long build: ``tail -f``), and return that output; CheckError with its last lines when it fails."""
-    with log_path.open("w") as out:
+def build_image(build: list[str], log_path: Path, append: bool = False) -> str:
+    """Run the build command on the repository with its output going to `log_path` as it comes (to follow a long
+    build: ``tail -f``; after an earlier attempt's output when `append`), and return this build's output; CheckError
+    with its last lines when it fails."""
+    with log_path.open("ab" if append else "wb") as out:
+        start = out.tell()
         res = subprocess.run([*build, str(REPO)], stdout=out, stderr=subprocess.STDOUT, timeout=BUILD_TIMEOUT_S)
-    log = log_path.read_text()
+    log = log_path.read_bytes()[start:].decode(errors="replace")
     if res.returncode != 0:
         tail = " | ".join(log.strip().splitlines()[-3:])
         raise CheckError(f"{' '.join(build[:3])} ... exited {res.returncode} (log: {log_path}): {tail}")
@@ -281,20 +284,21 @@ def run_checks(engine: str) -> dict[str, Any]:
     summary["build_log"] = str(build_log)
     t0 = time.monotonic()
     try:
-        log = build_image(build, build_log)
+        attempts = [build_image(build, build_log)]
         summary["start_interval"] = True
     except CheckError as exc:
         if START_INTERVAL not in str(exc):
             raise
+        attempts = [build_log.read_text(errors="replace")]
         # An older builder (podman / buildah before containers/podman#21701's fix, Docker before 25) refuses the
         # flag: build the same Dockerfile without it, and say so in the summary.
         with tempfile.TemporaryDirectory() as tmp:
             dockerfile = Path(tmp) / "Dockerfile"
             dockerfile.write_text(without_start_interval((REPO / "Dockerfile").read_text()))
-            log = build_image([*build, "-f", str(dockerfile)], build_log)
+            attempts.append(build_image([*build, "-f", str(dockerfile)], build_log, append=True))
         summary["start_interval"] = False
     summary["build_s"] = round(time.monotonic() - t0, 1)
-    summary.update(build_facts(log))
+    summary.update(build_facts(attempts))
     summary["image_mb"], summary["base_digest"] = image_facts(engine, tag)
     summary["image_mb"] = round(summary["image_mb"], 1)
     health = sh(engine, "image", "inspect", "--format", "{{json .Config.Healthcheck}}", tag, check=False)

@@ -310,8 +310,10 @@ def test_build_facts_tell_a_built_warm_up_layer_from_a_reused_one():
     built = "STEP 9/20: RUN ...\nnumba kernels warm (187.4 s)\n--> 3f2a\nSTEP 10/20: COPY ...\n"
     reused = "STEP 8/20: COPY core ./core\n--> Using cache 1a2b\nSTEP 9/20: RUN ...\n--> Using cache 3f2a\n"
     buildkit = "#9 [5/12] RUN PYTHONPATH=/app .venv/bin/python -m lanechange.server.warmup\n#9 CACHED\n"
-    assert dc.build_facts(built) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 0}
-    assert dc.build_facts(reused) == {"warm_up_layer": "reused", "warm_up_s": None, "cached_steps": 2}
-    assert dc.build_facts(buildkit)["cached_steps"] == 1
+    assert dc.build_facts([built]) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 0}
+    assert dc.build_facts([reused]) == {"warm_up_layer": "reused", "warm_up_s": None, "cached_steps": 2}
+    # A first attempt refused at HEALTHCHECK --start-interval after building the warm-up, then one reusing it all:
+    assert dc.build_facts([built, reused]) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 2}
+    assert dc.build_facts([buildkit])["cached_steps"] == 1
     assert dc.engine_runs_healthchecks("docker")  # docker's daemon runs HEALTHCHECKs itself
     assert dc.engine_runs_healthchecks("podman") == dc.SYSTEMD_RUNTIME.is_dir()
