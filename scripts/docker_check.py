@@ -103,13 +103,14 @@ def engine_runs_healthchecks(engine: str) -> bool:
 
 def build_facts(attempts: list[str]) -> dict[str, Any]:
     """From the outputs of a build's attempts (a second one follows where the builder refused --start-interval, and
-    reuses what the first built): the warm-up layer built in one of them (with the warm-up's own seconds) or reused,
-    and how many steps the last attempt reused (an edit outside core/ must reuse every step up to the warm-up's)."""
+    reuses all that the first built): the warm-up layer built in one of them (with the warm-up's own seconds) or
+    reused, and how many steps the first attempt, the one that met the cache as it was, reused (an edit outside
+    core/ must reuse every step up to the warm-up's)."""
     warm = next((m for m in map(WARM_UP_DONE.search, attempts) if m), None)
     return {
         "warm_up_layer": "built" if warm else "reused",
         "warm_up_s": float(warm.group(1)) if warm else None,
-        "cached_steps": len(CACHED_STEP.findall(attempts[-1])),
+        "cached_steps": len(CACHED_STEP.findall(attempts[0])),
     }
 
 

@@ -313,7 +313,8 @@ def test_build_facts_tell_a_built_warm_up_layer_from_a_reused_one():
     assert dc.build_facts([built]) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 0}
     assert dc.build_facts([reused]) == {"warm_up_layer": "reused", "warm_up_s": None, "cached_steps": 2}
     # A first attempt refused at HEALTHCHECK --start-interval after building the warm-up, then one reusing it all:
-    assert dc.build_facts([built, reused]) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 2}
+    assert dc.build_facts([built, reused]) == {"warm_up_layer": "built", "warm_up_s": 187.4, "cached_steps": 0}
+    assert dc.build_facts([reused, reused])["cached_steps"] == 2
     assert dc.build_facts([buildkit])["cached_steps"] == 1
     assert dc.engine_runs_healthchecks("docker")  # docker's daemon runs HEALTHCHECKs itself
     assert dc.engine_runs_healthchecks("podman") == dc.SYSTEMD_RUNTIME.is_dir()
