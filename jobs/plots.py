@@ -17,28 +17,21 @@ from matplotlib.figure import Figure
 
 from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.jobs.aggregate import CellStats
+from lanechange.jobs.palette import palette, planner_color, planner_marks
 from lanechange.jobs.reference import curves, packaged_reference
 
 # Figures are built with the object-oriented API (no pyplot state), so threads may build them concurrently;
 # they are drawn by whatever backend savefig picks (Agg for PNG, the SVG backend for SVG).
 
-# The paper's styles (its pgfplots marks and colours); anything else cycles through the tab10 palette.
-PLANNER_STYLES: dict[str, dict[str, Any]] = {
-    "qmdp": {"color": "tab:blue", "marker": "o", "linestyle": "-"},
-    "pomcpow": {"color": "saddlebrown", "marker": "o", "linestyle": "-"},
-    "mean-state-mdp": {"color": "black", "marker": "*", "linestyle": "-", "markersize": 9},
-    "assume-normal": {"color": "royalblue", "marker": "D", "linestyle": "-"},
-    "omniscient": {"color": "tab:red", "marker": "o", "linestyle": "--"},
-    "naive-mdp": {"color": "tab:red", "marker": "s", "linestyle": "-"},
-    "naive-mdp-terminal": {"color": "tab:pink", "marker": "s", "linestyle": ":"},
-    "heuristic": {"color": "tab:gray", "marker": "^", "linestyle": ":"},
-}
 SCENARIOS = {
     0.0: "Scenario 1: Uncorrelated",
     1.0: "Scenario 2: Fully Correlated",
     0.75: "Scenario 3: Partially Correlated",
 }
 SAFE_SUCCESS = "Fraction safe and successful"
+DEGENERATE_SPAN = 1.0  # a fraction's or a per-km rate's whole unit
+STAR_MARKER_SIZE = 9
+PAPER_MARKER_SIZE = 4  # the paper's curves: smaller hollow marks under ours  # a star reads as large as the round markers only when drawn bigger
 
 
 def planner_label(name: str) -> str:
@@ -48,11 +41,21 @@ def planner_label(name: str) -> str:
 
 
 def planner_style(name: str) -> dict[str, Any]:
-    """Colour, marker and line style of a planner's curve."""
-    if name in PLANNER_STYLES:
-        return dict(PLANNER_STYLES[name])
-    palette = matplotlib.colormaps["tab10"].colors
-    return {"color": palette[sum(map(ord, name)) % len(palette)], "marker": "v", "linestyle": "-."}
+    """Colour (the palette's tone for figures on white, jobs.palette), marker and line style of a planner's curve."""
+    marker, linestyle = planner_marks(name)
+    style: dict[str, Any] = {"color": planner_color(name, "light"), "marker": marker, "linestyle": linestyle}
+    if marker == "*":
+        style["markersize"] = STAR_MARKER_SIZE
+    return style
+
+
+def paper_style(name: str) -> dict[str, Any]:
+    """The paper's own curve of planner `name`: its planner's hue in the palette's ``paper`` line style with hollow
+    markers, so the legend tells it from ours (issue 29 item 2)."""
+    st = planner_style(name)
+    paper = palette()["paper"]
+    st.update(linestyle=paper["linestyle"], markerfacecolor=paper["marker_fill"], alpha=paper["alpha"])
+    return st
 
 
 def scenario_title(rho: float) -> str:
@@ -98,6 +101,16 @@ def _fraction_limits(ax: Any) -> None:
     ax.set_ylim(max(0.0, lo - 0.05) if lo > 0.2 else 0.0, 1.02)
 
 
+def _nonnegative_xlim(ax: Any) -> None:
+    """Start a non-negative x axis at 0; when every point sits at x = 0 (e.g. no unsafe episode at all) span
+    [0, DEGENERATE_SPAN] rather than matplotlib's ±0.05 around zero (issue 29 item 2)."""
+    xs = [x for ln in ax.get_lines() for x in ln.get_xdata() if math.isfinite(x)]
+    if xs and max(xs) <= 0.0:
+        ax.set_xlim(0.0, DEGENERATE_SPAN)
+    else:
+        ax.set_xlim(left=0.0)
+
+
 def _finish(ax: Any, fig: Figure, *, ncol: int = 2) -> None:
     ax.grid(True, which="both", alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
@@ -117,7 +130,7 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
     """Success fraction against unsafe fraction (metric='unsafe') or hard brakes per km ('brakes', the mean of the
     episodes' rates, as in the paper) at scenario ρ: one curve per planner through its λ values, standard-error bars
     on both axes.  On the ρ = 1 brakes plot the paper's curves (its per-episode means, so like with like) are
-    overlaid, faint and dashed."""
+    overlaid in their planner's hue, dashed with hollow markers (one legend entry each)."""
     xkey = {"unsafe": "unsafe_fraction", "brakes": "hard_brakes_per_km"}[metric]
     fig, ax = _axes(5.2, 4.6)
     for planner, pc in _by_planner([c for c in cells if c.rho_sim == rho]).items():
@@ -135,22 +148,15 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
         )
     if metric == "brakes" and reference and rho == 1.0:
         ref = packaged_reference()
+        n_ref = max(p.n or 0 for p in ref.points)
         for planner, pts in curves(ref, "hard_brakes_per_km", "success", rho).items():
-            st = planner_style(planner)
             (line,) = ax.plot(
                 [p[0] for p in pts],
                 [p[1] for p in pts],
-                linestyle="--",
-                linewidth=0.9,
-                alpha=0.35,
-                color=st["color"],
-                marker=st["marker"],
-                markersize=3,
-                label="_nolegend_",
+                label=f"{palette()['paper']['label_prefix']}{planner_label(planner)} ({n_ref} ep./point)",
+                **(paper_style(planner) | {"linewidth": 1.0, "markersize": PAPER_MARKER_SIZE}),
             )
             line.set_gid(f"reference-{planner}")
-        n_ref = max(p.n or 0 for p in ref.points)
-        ax.plot([], [], linestyle="--", color="gray", alpha=0.5, label=f"paper, ρ = 1 ({n_ref} ep./point, faint)")
     ax.set_xlabel(
         {
             "unsafe": "Fraction of episodes with a safety violation",
@@ -159,7 +165,7 @@ def pareto_figure(cells: Sequence[CellStats], rho: float, metric: str = "unsafe"
     )
     ax.set_ylabel("Fraction successful")
     ax.set_ylim(0.0, 1.02)
-    ax.set_xlim(left=0.0)
+    _nonnegative_xlim(ax)
     ax.set_title(scenario_title(rho), fontsize=10)
     _finish(ax, fig)
     return fig

@@ -27,6 +27,7 @@ from lanechange.jobs.plots import (
     domain_robustness_figure,
     figures_for_job,
     pareto_figure,
+    planner_style,
     save_figure,
 )
 from lanechange.jobs.spec import parse_spec
@@ -169,9 +170,17 @@ def test_pareto_plots_have_one_curve_per_planner_and_the_reference(tmp_path):
     assert sorted(curve_gids(fig)) == sorted(f"curve-{p}" for p in PLANNERS)
     ax = fig.axes[0]
     refs = [ln for ln in ax.get_lines() if str(ln.get_gid()).startswith("reference-")]
-    assert len(refs) == 6 and all(ln.get_linestyle() == "--" and ln.get_alpha() < 0.5 for ln in refs)
+    assert len(refs) == 6 and all(ln.get_linestyle() == "--" and ln.get_markerfacecolor() == "none" for ln in refs)
     labels = ax.get_legend_handles_labels()[1]
     assert {"QMDP", "POMCPOW", "Omniscient"} <= set(labels)
+    # The paper's curve of a planner has our curve's hue, in its own legend entry (issue 29 item 2).
+    ours = {str(ln.get_gid())[len("curve-") :]: ln for ln in ax.get_lines() if str(ln.get_gid()).startswith("curve-")}
+    for ln in refs:
+        planner = str(ln.get_gid())[len("reference-") :]
+        assert ln.get_color() == planner_style(planner)["color"]
+        if planner in ours:
+            assert ln.get_color() == ours[planner].get_color() and ln.get_linestyle() != ours[planner].get_linestyle()
+    assert sum(label.startswith("paper: ") for label in labels) == 6
     curve = next(ln for ln in ax.get_lines() if ln.get_gid() == "curve-qmdp")
     assert len(curve.get_xdata()) == 5  # one point per λ
     paths = save_figure(fig, tmp_path, "p")

@@ -83,6 +83,7 @@ __all__ = [
 
 DEFAULT_MAX_SEGMENTS = 20_000
 SEGMENT_SCALE = 0.1  # metres per unit of the compact segment points
+SEGMENT_FIELDS = ("seg_points", "seg_color", "seg_kind", "seg_weight")  # one array each, cut and packed together
 JSON_DECIMALS = 2  # metres and m/s to the centimetre: finer than a pixel at any drawn range, and lean JSON
 
 
@@ -112,6 +113,7 @@ class Scene:
     seg_points: np.ndarray  # (S, 2, 2)
     seg_color: np.ndarray  # (S, 3) uint8
     seg_kind: np.ndarray  # (S,) int8, SEG_* constants
+    seg_weight: np.ndarray  # (S,) uint8, a tree edge's visits (scene_tree.WEIGHT_MAX: the most visited), 0 rollouts
     value_points: np.ndarray  # (K, 2) ego action nodes
     value_color: np.ndarray  # (K, 3) uint8
     value: np.ndarray  # (K,) Q estimate
@@ -164,11 +166,11 @@ class Scene:
                 roll = roll[np.unique(np.linspace(0, len(roll) - 1, room).astype(np.int64))]
             keep = np.concatenate([tree, roll[: max(room, 0)]])
             out["segments_dropped"] = len(self.seg_kind) - len(keep)
-            for key in ("seg_points", "seg_color", "seg_kind"):
+            for key in SEGMENT_FIELDS:
                 fields[key] = fields[key][keep]
         if compact:
-            out["segments"] = compact_segments(fields["seg_points"], fields["seg_color"], fields["seg_kind"])
-            for key in ("seg_points", "seg_color", "seg_kind"):
+            out["segments"] = compact_segments(*(fields[key] for key in SEGMENT_FIELDS))
+            for key in SEGMENT_FIELDS:
                 del fields[key]
         for key, val in fields.items():
             if isinstance(val, ParticleSet):
@@ -178,9 +180,10 @@ class Scene:
         return out
 
 
-def compact_segments(points: np.ndarray, color: np.ndarray, kind: np.ndarray) -> dict[str, Any]:
+def compact_segments(points: np.ndarray, color: np.ndarray, kind: np.ndarray, weight: np.ndarray) -> dict[str, Any]:
     """Segments as base64 little-endian typed arrays: ``points`` int16 (S, 2, 2) in units of ``scale`` metres
-    (decimetres: ±3.2 km, finer than a pixel at any drawn range), ``color`` uint8 (S, 3), ``kind`` int8 (S,)."""
+    (decimetres: ±3.2 km, finer than a pixel at any drawn range), ``color`` uint8 (S, 3), ``kind`` int8 (S,),
+    ``weight`` uint8 (S,)."""
     q = np.clip(np.round(np.asarray(points) / SEGMENT_SCALE), np.iinfo(np.int16).min, np.iinfo(np.int16).max)
     return {
         "n": len(kind),
@@ -188,6 +191,7 @@ def compact_segments(points: np.ndarray, color: np.ndarray, kind: np.ndarray) ->
         "points": base64.b64encode(q.astype("<i2").tobytes()).decode(),
         "color": base64.b64encode(np.asarray(color, dtype=np.uint8).tobytes()).decode(),
         "kind": base64.b64encode(np.asarray(kind, dtype=np.int8).tobytes()).decode(),
+        "weight": base64.b64encode(np.asarray(weight, dtype=np.uint8).tobytes()).decode(),
     }
 
 
@@ -285,6 +289,7 @@ def build_scene(
         seg_points=td.seg_points,
         seg_color=td.seg_color,
         seg_kind=td.seg_kind,
+        seg_weight=td.seg_weight,
         value_points=td.value_points,
         value_color=td.value_color,
         value=td.value,

@@ -14,6 +14,7 @@ from lanechange.server.views.scene_road import lane_to_m
 
 # Segment kinds (TreeDrawing.seg_kind).
 SEG_TREE_EGO, SEG_TREE_OTHER, SEG_ROLLOUT_EGO, SEG_ROLLOUT_OTHER = range(4)
+WEIGHT_MAX = 255  # seg_weight is uint8: the most visited tree edge of a tree gets this, a rollout 0
 
 
 @dataclass
@@ -31,6 +32,7 @@ class TreeDrawing:
     n_rollouts: int
     value_node: np.ndarray  # (K,) the tree node index of each value circle
     value_depth: np.ndarray  # (K,) its depth (root children: 0, in action steps from the root state)
+    seg_weight: np.ndarray  # (S,) uint8: log visits of the action tried on a tree edge over the tree's most; 0 rollouts
 
     @classmethod
     def empty(cls) -> TreeDrawing:
@@ -47,6 +49,7 @@ class TreeDrawing:
             0,
             zi,
             zi,
+            np.zeros(0, np.uint8),
         )
 
 
@@ -71,7 +74,8 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
 
     xf = frame(x, dist, time)
     ym = lane_to_m(y)
-    pts, cols, kinds = [], [], []
+    pts, cols, kinds, visits_of = [], [], [], []
+    visits = np.asarray(tree["visits"])
 
     # Tree edges: state node s, its action parent a, the state grandparent g.
     s_nodes = np.nonzero((kind == KIND_STATE) & (parent >= 0))[0]
@@ -89,6 +93,7 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
         col[ci == 0] = EGO_TREE_COLOR
         cols.append(col)
         kinds.append(np.where(ci == 0, SEG_TREE_EGO, SEG_TREE_OTHER).astype(np.int8))
+        visits_of.append(visits[parent[s_nodes[si]]])  # N(h, a) of the action that led to the edge's end
 
     n_tree = sum(len(p) for p in pts)
     n_roll = 0
@@ -126,19 +131,25 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
         col[ci == 0] = EGO_TREE_COLOR
         cols.append(col)
         kinds.append(np.where(ci == 0, SEG_ROLLOUT_EGO, SEG_ROLLOUT_OTHER).astype(np.int8))
+        visits_of.append(np.zeros(len(ri)))
 
     if pts:
         seg_points = np.concatenate(pts)
         seg_color = np.concatenate(cols)
         seg_kind = np.concatenate(kinds)
+        # Edge weight by visits (issue 29 item 1: the chosen path stands out), logarithmic as visits fall
+        # geometrically with depth.
+        lv = np.log1p(np.concatenate(visits_of).astype(np.float64))
+        top = lv.max() if len(lv) else 0.0
+        seg_weight = np.round(WEIGHT_MAX * lv / top).astype(np.uint8) if top > 0 else np.zeros(len(lv), np.uint8)
     else:
         seg_points = np.zeros((0, 2, 2))
         seg_color = np.zeros((0, 3), dtype=np.uint8)
         seg_kind = np.zeros(0, dtype=np.int8)
+        seg_weight = np.zeros(0, dtype=np.uint8)
 
     # Value circles at ego action nodes: halfway between the parent state's ego and its children's mean ego.
     a_nodes = np.nonzero((kind == KIND_ACTION) & (parent >= 0))[0]
-    visits = np.asarray(tree["visits"])
     value = np.asarray(tree["value"], dtype=np.float64)
     a_nodes = a_nodes[visits[a_nodes] > 0]
     vp = np.zeros((len(a_nodes), 2))
@@ -176,6 +187,7 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
         n_roll,
         a_nodes,
         np.asarray(tree["depth"]).astype(np.int64)[a_nodes],
+        seg_weight,
     )
 
 

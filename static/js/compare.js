@@ -111,7 +111,7 @@ export const Compare = {
       if (!card || !r.scene) return;
       const canvas = card.querySelector("canvas");
       const out = drawScene(canvas, r.scene,
-        { range, view: this.zoom.view, showTree: true, showRollouts: false, showParticles: true });
+        { range, view: this.zoom.view, showTree: true, showRollouts: false, showParticles: false, showGlyphs: true });
       this.frames.set(canvas, out.frame);
       const kk = Math.min(this.view, r.history.length - 1);
       const h = r.history[kk];

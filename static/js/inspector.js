@@ -40,7 +40,7 @@ export const Inspector = {
     $("#zoom-reset").addEventListener("click", () => this.zoom.reset());
     $("#scene").addEventListener("mousemove", (e) => this.hoverCar(e));
     $("#scene").addEventListener("mouseleave", () => { $("#car-tip").hidden = true; });
-    for (const id of ["range", "show-rollouts", "show-tree", "show-particles", "value-depth"]) {
+    for (const id of ["range", "show-rollouts", "show-tree", "show-glyphs", "show-particles", "value-depth"]) {
       $("#" + id).addEventListener("change", () => this.draw());
     }
     document.addEventListener("keydown", (e) => this.onKey(e));
@@ -396,12 +396,15 @@ export const Inspector = {
       showTree: $("#show-tree").checked,
       showRollouts: $("#show-rollouts").checked,
       showParticles: $("#show-particles").checked,
+      showGlyphs: $("#show-glyphs").checked,
       valueDepth: Number($("#value-depth").value),
       view: this.zoom.view,
       picked: this.picked,
       nodeCars: this.nodeCars,
     });
     this.hits = out.hits;
+    this.values = out.values; // the value circles drawn ({x, y, i, color, r}): the browser tests read them back
+    this.labels = out.labels; // the labels' and belief glyphs' boxes (none overlaps another)
     this.cars = out.cars;
     this.frame = out.frame;
   },

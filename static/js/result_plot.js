@@ -7,6 +7,7 @@
 import uPlot from "../vendor/uPlot.esm.js"; // uPlot 1.6.32 (npm pack uplot@1.6.32: dist/uPlot.esm.js)
 import { $, fmt } from "./dom.js";
 import { api } from "./api.js";
+import { PALETTE, PLOT_BACKGROUND, plannerColor } from "./palette.js";
 
 // The paper's figures as views: x and y cell fields with their error fields, which cells belong (Pareto fronts:
 // ρ_plan = ρ_sim and f = 1, at one ρ), and whether the points carry λ labels (λ runs along a Pareto curve).
@@ -35,9 +36,9 @@ const HOVER_PX = 12; // a point this close to the cursor is the hovered one
 const AXIS_PAD = 0.08; // each axis spans its points and error bars plus this fraction of their extent on each side
 const PLOT_HEIGHT = 440;
 const PLOT_MAX_WIDTH = 920;
-const MIN_LUMINANCE = 60; // of 255: a planner colour darker than this is unreadable on the dark page
-const LIGHT_GREY = "#d0d0d0";
-const FALLBACK_COLORS = ["#4fa3ff", "#ff9f43", "#4cc46a", "#ff6b5e", "#b18cff", "#f3b93b", "#3dd6d0", "#e66fb0"];
+const LABEL_MERGE_PX = 6; // λ labels of points closer than this (CSS px) are one label ("λ 1, 4")
+const LABEL_GAP_PX = 6; // a label sits this far from its point
+const LABEL_FONT_PX = 11;
 const FIELD_COLUMNS = [ // the tooltip's metrics: [field, name, error field]
   ["success_fraction", "success", "success_fraction_se"], ["unsafe_fraction", "unsafe", "unsafe_fraction_se"],
   ["hard_brakes_per_km", "hard brakes/km", "hard_brakes_per_km_se"],
@@ -55,20 +56,47 @@ export function defaultView(cells) {
   return "pareto_unsafe";
 }
 
-// [lo, hi] spanning `vals` (each [v, err]) with AXIS_PAD on both sides, so no point or bar sits on the edge.
-function fitRange(vals) {
+// [lo, hi] spanning `vals` (each [v, err]) with AXIS_PAD on both sides, so no point or bar sits on the edge. Every
+// field plotted is a fraction, a rate or a parameter ≥ 0: an axis whose points all sit at one value v ≥ 0 (e.g. no
+// unsafe episode at all, every x = 0) spans [0, max(2 v, 1)] rather than a sliver around v (issue 29 item 2).
+export function fitRange(vals) {
   const lo = Math.min(...vals.map(([v, e]) => v - (e || 0)));
   const hi = Math.max(...vals.map(([v, e]) => v + (e || 0)));
   if (!Number.isFinite(lo) || !Number.isFinite(hi)) return [0, 1];
-  const span = hi - lo || Math.max(Math.abs(hi), 1) * AXIS_PAD * 2;
+  if (hi === lo) return lo >= 0 ? [0, Math.max(2 * hi, 1)] : [lo - 1, hi + 1];
+  const span = hi - lo;
   return [lo - span * AXIS_PAD, hi + span * AXIS_PAD];
+}
+
+// The path of a marker of matplotlib shape `shape` (the palette's: o s D ^ v * x p P) of radius r at (x, y), so a
+// planner reads by its shape as well as its hue.
+function markerPath(g, shape, x, y, r) {
+  g.beginPath();
+  const poly = (n, rot, inner = null) => {
+    const k = inner === null ? n : 2 * n;
+    for (let i = 0; i < k; i++) {
+      const a = rot + (2 * Math.PI * i) / k;
+      const rr = inner !== null && i % 2 ? inner : r;
+      const px = x + rr * Math.sin(a), py = y - rr * Math.cos(a);
+      if (i) g.lineTo(px, py); else g.moveTo(px, py);
+    }
+    g.closePath();
+  };
+  if (shape === "s") g.rect(x - r * 0.85, y - r * 0.85, 1.7 * r, 1.7 * r);
+  else if (shape === "D") poly(4, 0);
+  else if (shape === "^") poly(3, 0);
+  else if (shape === "v") poly(3, Math.PI);
+  else if (shape === "p") poly(5, 0);
+  else if (shape === "*") poly(5, 0, r * 0.45);
+  else if (shape === "x" || shape === "P") poly(4, shape === "x" ? Math.PI / 4 : 0, r * 0.4);
+  else g.arc(x, y, r, 0, 2 * Math.PI);
 }
 
 export const ResultPlot = {
   job: null,
   jobs: {}, // job id -> its cells
   reference: null,
-  series: [], // [{label, color, job, dashed, hollow, points: [{x, y, xe, ye, lam, cell, ref}]}]
+  series: [], // [{label, color, planner, job, dash, hollow, alpha, reference, points: [{x, y, xe, ye, lam, cell, ref}]}]
   hover: null,
   onPick: null, // callback(job, cell)
 
@@ -118,14 +146,10 @@ export const ResultPlot = {
     this.draw();
   },
 
-  // A planner's colour and label from the server's figure styles; a colour too dark for this page's background
-  // (the figures' black) is drawn light grey instead.
-  style(planner, i) {
+  // A planner's colour (the one palette, static/palette.json) and its display name (the server's figure styles).
+  style(planner) {
     const st = this.reference && this.reference.styles[planner];
-    if (!st) return { color: FALLBACK_COLORS[i % FALLBACK_COLORS.length], label: planner };
-    const [r, g, b] = [1, 3, 5].map((k) => parseInt(st.color.slice(k, k + 2), 16));
-    const dark = 0.2126 * r + 0.7152 * g + 0.0722 * b < MIN_LUMINANCE;
-    return { color: dark ? LIGHT_GREY : st.color, label: st.label };
+    return { color: plannerColor(planner), label: st ? st.label : planner };
   },
 
   // The series of the current view: per job and planner (and ρ_plan where the planner plans with another ρ).
@@ -151,17 +175,16 @@ export const ResultPlot = {
         if (!groups.has(key)) groups.set(key, { planner: c.planner, suffix: key.slice(c.planner.length), cells: [] });
         groups.get(key).cells.push(c);
       }
-      let i = 0;
       for (const g of groups.values()) {
-        const st = this.style(g.planner, i++);
+        const st = this.style(g.planner);
         const order = view.lamLabels ? "lam" : view.x;
         const pts = g.cells.slice().sort((a, b) => a[order] - b[order]).map((c) => ({
           x: num(c[view.x]), y: num(c[view.y]), xe: view.xerr ? num(c[view.xerr]) : 0, ye: num(c[view.yerr]),
           lam: c.lam, cell: c.cell, job, stats: c,
         })).filter((p) => Number.isFinite(p.x) && Number.isFinite(p.y));
         series.push({
-          label: (several ? `job ${job} · ` : "") + st.label + g.suffix, color: st.color, job,
-          dashed: j > 0, hollow: j > 0, points: pts,
+          label: (several ? `job ${job} · ` : "") + st.label + g.suffix, color: st.color, job, planner: g.planner,
+          dash: j > 0 ? PALETTE.other_job.dash : null, hollow: j > 0, points: pts,
         });
       }
     });
@@ -170,8 +193,9 @@ export const ResultPlot = {
     if (!refBox.disabled && refBox.checked) {
       for (const s of this.reference.series) {
         series.push({
-          label: `paper: ${s.label} (${this.reference.episodes_per_point} ep./point)`,
-          color: this.style(s.planner, 0).color, dashed: true, hollow: true, faint: true, reference: true,
+          label: `${PALETTE.paper.label_prefix}${s.label} (${this.reference.episodes_per_point} ep./point)`,
+          color: this.style(s.planner).color, planner: s.planner, dash: PALETTE.paper.dash, hollow: true,
+          alpha: PALETTE.paper.alpha, reference: true,
           points: s.points.map((p) => ({
             x: p[view.x], y: p[view.y], xe: p[view.xerr], ye: p[view.yerr], lam: p.lam, cell: null, ref: s.label,
           })),
@@ -208,12 +232,15 @@ export const ResultPlot = {
       axes: [axis(view.xlabel), axis(view.ylabel)],
       legend: { live: false },
       cursor: { drag: { x: false, y: false, setScale: false }, points: { show: false } },
+      // The legend's marker shows each series' style: a filled swatch for ours, a hollow dashed one for the
+      // paper's curves and other jobs' (uPlot draws the marker from stroke, fill and dash).
       series: [{}, ...series.map((s, i) => ({
-        label: s.label, stroke: s.color, fill: s.color, points: { show: false },
+        label: s.label, stroke: s.color, fill: s.hollow ? PLOT_BACKGROUND : s.color, dash: s.dash || undefined,
+        width: 2, points: { show: false },
         facets: [{ scale: "x", auto: false }, { scale: "y", auto: false }],
         paths: (u, si) => { self.drawSeries(u, series[i], view, u.series[si].show); return null; },
       }))],
-      hooks: { setCursor: [(u) => this.onCursor(u)] },
+      hooks: { setCursor: [(u) => this.onCursor(u)], draw: [(u) => this.drawLabels(u, view)] },
     };
     const data = [null, ...series.map((s) => [s.points.map((p) => p.x), s.points.map((p) => p.y)])];
     this.u = new uPlot(opts, data, box);
@@ -232,11 +259,11 @@ export const ResultPlot = {
     const dpr = uPlot.pxRatio;
     const X = (v) => u.valToPos(v, "x", true), Y = (v) => u.valToPos(v, "y", true);
     g.save();
-    g.globalAlpha = s.faint ? 0.45 : 1;
+    g.globalAlpha = s.alpha ?? 1;
     g.strokeStyle = s.color;
     g.fillStyle = s.color;
     g.lineWidth = 1.4 * dpr;
-    g.setLineDash(s.dashed ? [5 * dpr, 4 * dpr] : []);
+    g.setLineDash(s.dash ? s.dash.map((d) => d * dpr) : []);
     g.beginPath();
     s.points.forEach((p, k) => (k ? g.lineTo(X(p.x), Y(p.y)) : g.moveTo(X(p.x), Y(p.y))));
     g.stroke();
@@ -257,17 +284,52 @@ export const ResultPlot = {
         g.moveTo(x - cap, Y(p.y + p.ye)); g.lineTo(x + cap, Y(p.y + p.ye));
       }
       g.stroke();
-      g.beginPath();
-      g.arc(x, y, (this.isHover(p) ? 6 : 4) * dpr, 0, 2 * Math.PI);
-      if (s.hollow) { g.fillStyle = "#1e2127"; g.fill(); g.lineWidth = 1.6 * dpr; g.stroke(); g.fillStyle = s.color; } else g.fill();
-      if (view.lamLabels && !s.reference) { // the paper's points say their λ on hover, not in the crowd
-        g.font = `${11 * dpr}px sans-serif`;
-        g.fillStyle = "#e3e6ea";
-        g.fillText(`λ ${p.lam}`, x + 6 * dpr, y - 6 * dpr);
-        g.fillStyle = s.color;
+      markerPath(g, (PALETTE.planners[s.planner] || PALETTE.other).marker, x, y, (this.isHover(p) ? 6 : 4) * dpr);
+      if (s.hollow) { g.fillStyle = PLOT_BACKGROUND; g.fill(); g.lineWidth = 1.6 * dpr; g.stroke(); g.fillStyle = s.color; } else g.fill();
+    }
+    g.restore();
+  },
+
+  // The λ labels of the shown series (not the paper's: they say their λ on hover), after every series is drawn:
+  // points at one place share one label ("λ 1, 4"), and each label takes the first of four spots around its point
+  // that overlaps no label placed before it, else none (the tooltip still names it). this.labelBoxes: the boxes
+  // drawn, in CSS px inside the plot area (the browser tests check that none overlap).
+  drawLabels(u, view) {
+    this.labelBoxes = [];
+    if (!view.lamLabels) return;
+    const groups = [];
+    this.series.forEach((s, i) => {
+      if (s.reference || !u.series[i + 1].show) return;
+      for (const p of s.points) {
+        const x = u.valToPos(p.x, "x"), y = u.valToPos(p.y, "y");
+        const near = groups.find((gr) => Math.hypot(gr.x - x, gr.y - y) < LABEL_MERGE_PX);
+        if (near) { if (!near.lams.includes(p.lam)) near.lams.push(p.lam); } else groups.push({ x, y, lams: [p.lam] });
+      }
+    });
+    const g = u.ctx;
+    const dpr = uPlot.pxRatio;
+    g.save();
+    g.font = `${LABEL_FONT_PX * dpr}px sans-serif`;
+    g.fillStyle = "#e3e6ea";
+    g.textBaseline = "alphabetic";
+    const W = u.bbox.width / dpr, H = u.bbox.height / dpr;
+    const placed = [];
+    const overlaps = (b) => placed.some((o) => b[0] < o[2] && o[0] < b[2] && b[1] < o[3] && o[1] < b[3]);
+    for (const gr of groups) {
+      const text = `λ ${gr.lams.sort((a, b) => a - b).join(", ")}`;
+      const w = g.measureText(text).width / dpr, h = LABEL_FONT_PX;
+      const spots = [[LABEL_GAP_PX, -LABEL_GAP_PX - h], [LABEL_GAP_PX, LABEL_GAP_PX],
+        [-LABEL_GAP_PX - w, -LABEL_GAP_PX - h], [-LABEL_GAP_PX - w, LABEL_GAP_PX]];
+      for (const [dx, dy] of spots) {
+        const box = [gr.x + dx, gr.y + dy, gr.x + dx + w, gr.y + dy + h];
+        if (box[0] < 0 || box[1] < 0 || box[2] > W || box[3] > H || overlaps(box)) continue;
+        placed.push(box);
+        g.fillText(text, u.bbox.left + box[0] * dpr, u.bbox.top + box[3] * dpr - 2 * dpr);
+        break;
       }
     }
     g.restore();
+    this.labelBoxes = placed;
   },
 
   isHover(p) { return this.hover && this.hover.point === p; },

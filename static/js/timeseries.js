@@ -7,15 +7,15 @@ import { $ } from "./dom.js";
 
 const HEIGHT = 190;
 const STEP_TICKS = [1, 2, 5, 10, 20, 50, 100]; // whole steps only
-const BRAKE_COLOR = "#ff6b5e";
-const SLOW_COLOR = "#f3b93b";
+const BRAKE_COLOR = "#df6300"; // Okabe-Ito vermillion (static/palette.json tones)
+const SLOW_COLOR = "#F0E442"; // Okabe-Ito yellow
 const NOW_COLOR = "#ffffff";
 const SERIES = [ // [label, scale, colour, value of a step]
-  ["ego speed (m/s)", "mps", "#4cc46a", (h) => h.ego_speed],
-  ["reward", "value", "#4fa3ff", (h) => (h.action === null ? null : h.reward)],
-  ["root value (chosen action's Q)", "value", "#b18cff",
+  ["ego speed (m/s)", "mps", "#009E73", (h) => h.ego_speed],
+  ["reward", "value", "#56B4E9", (h) => (h.action === null ? null : h.reward)],
+  ["root value (chosen action's Q)", "value", "#CC79A7",
     (h) => (h.decision && h.decision.n.some((x) => x > 0) ? h.decision.q[h.decision.action] : null)],
-  ["plan time (ms)", "ms", "#c8a27a", (h) => (h.decision ? h.decision.plan_ms : null)],
+  ["plan time (ms)", "ms", "#E69F00", (h) => (h.decision ? h.decision.plan_ms : null)],
 ];
 
 export const TimeSeries = {
