@@ -30,8 +30,8 @@ SCENARIOS = {
 }
 SAFE_SUCCESS = "Fraction safe and successful"
 DEGENERATE_SPAN = 1.0  # a fraction's or a per-km rate's whole unit
-STAR_MARKER_SIZE = 9
-PAPER_MARKER_SIZE = 4  # the paper's curves: smaller hollow marks under ours  # a star reads as large as the round markers only when drawn bigger
+STAR_MARKER_SIZE = 9  # a star reads as large as the round markers only when drawn bigger
+PAPER_MARKER_SIZE = 4  # the paper's curves: smaller hollow marks under ours
 
 
 def planner_label(name: str) -> str:

@@ -4,11 +4,11 @@ contrast of at least 3:1 against its background, and the matplotlib figures draw
 from __future__ import annotations
 
 import pytest
+from test_jobs_report import fake_cells
 
 from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.jobs.palette import contrast, palette, planner_color
 from lanechange.jobs.plots import pareto_figure, planner_style
-from test_jobs_report import fake_cells
 
 OKABE_ITO = {"#000000", "#E69F00", "#56B4E9", "#009E73", "#F0E442", "#0072B2", "#D55E00", "#CC79A7"}
 
