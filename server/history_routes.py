@@ -18,6 +18,7 @@ from lanechange.core.planners.tree import KIND_ACTION
 from lanechange.server.errors import ERROR_RESPONSES, ApiError
 from lanechange.server.registry import LiveEpisode
 from lanechange.server.schemas import BeliefOut, DecisionSummaryOut, Out
+from lanechange.server.views.scene import car_label
 from lanechange.server.views.scene_road import lane_to_m
 
 router = APIRouter(prefix="/api/episodes", tags=["history"], responses=ERROR_RESPONSES)
@@ -100,6 +101,34 @@ async def get_history_scene(
     return JSONResponse(out)
 
 
+@router.get("/{episode_id}/history/{step}/view", operation_id="getHistoryView")
+async def get_history_view(
+    episode_id: str,
+    request: Request,
+    step: int = STEP,
+    max_segments: int = Query(8000, ge=0, le=200_000, description="tree and rollout line segments at most"),
+) -> JSONResponse:
+    """Everything the inspector redraws for one step, in one response (issue 29 item 3: a step in at most two
+    requests, this and the POST .../step that took it): ``scene`` as GET .../scene sends it (compact), ``belief``
+    as GET .../belief, ``row`` the step's HistoryStepOut as GET .../history lists it, and where the episode stands
+    (``n_steps`` taken, ``first_hard_brake``, ``done``)."""
+    live = _live(request, episode_id)
+    async with live.lock:
+        _step_or_404(live, step)
+        scene = await run_in_threadpool(live.history.scene, step, live.episode.world.settings)
+        h = live.history.get(step)
+        row = {**h.summary, "has_tree": live.history.has_tree(step)}
+        belief = {**h.belief, "id": live.id}
+        n_steps = len(live.history)
+        first = next((s.step for s in live.history.steps if s.summary["hard_brakes"] > 0), None)
+        done = bool(live.episode.done)
+    out = scene.to_json(max_segments=max_segments, compact=True)
+    out["id"] = live.id
+    out["has_tree"] = row["has_tree"]
+    body = {"id": live.id, "step": step, "n_steps": n_steps, "first_hard_brake": first, "done": done}
+    return JSONResponse({**body, "scene": out, "belief": belief, "row": row})
+
+
 @router.get("/{episode_id}/history/{step}/belief", response_model=BeliefOut, operation_id="getHistoryBelief")
 async def get_history_belief(episode_id: str, request: Request, step: int = STEP) -> dict[str, Any]:
     """The belief after one step (per-car histograms and means next to the true parameters)."""
@@ -129,6 +158,7 @@ class TreeCarOut(Out):
     """A car at a state node: section position (the ego at x = 50), lane, metres across the road, speed."""
 
     id: int
+    label: str = Field(description='its name on the scene: "ego" or "#<id>" (server.views.scene.car_label)')
     x: float
     y: float
     ym: float
@@ -174,7 +204,10 @@ def _cars(tree: dict[str, np.ndarray], j: int) -> list[dict[str, Any]]:
     for c in np.nonzero((tree["ids"][j] >= 0) & np.isfinite(tree["x"][j]))[0]:
         y = float(tree["y"][j, c])
         x, v = float(tree["x"][j, c]), float(tree["v"][j, c])
-        out.append({"id": int(tree["ids"][j, c]), "x": x, "y": y, "ym": float(lane_to_m(y)), "v": v})
+        car_id = int(tree["ids"][j, c])
+        out.append(
+            {"id": car_id, "label": car_label(int(c), car_id), "x": x, "y": y, "ym": float(lane_to_m(y)), "v": v}
+        )
     return out
 
 

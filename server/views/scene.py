@@ -182,13 +182,21 @@ class Scene:
 
 def compact_segments(points: np.ndarray, color: np.ndarray, kind: np.ndarray, weight: np.ndarray) -> dict[str, Any]:
     """Segments as base64 little-endian typed arrays: ``points`` int16 (S, 2, 2) in units of ``scale`` metres
-    (decimetres: ±3.2 km, finer than a pixel at any drawn range), ``color`` uint8 (S, 3), ``kind`` int8 (S,),
-    ``weight`` uint8 (S,)."""
-    q = np.clip(np.round(np.asarray(points) / SEGMENT_SCALE), np.iinfo(np.int16).min, np.iinfo(np.int16).max)
+    (decimetres: ±3.2 km, finer than a pixel at any drawn range), delta-coded (``delta``: each of the 2 S points,
+    x and y, is the previous point plus its value; the first is absolute), ``color`` uint8 (S, 3), ``kind`` int8
+    (S,), ``weight`` uint8 (S,).
+
+    A trajectory's segments come one after another (scene_tree), so a segment starts where the previous one ended
+    and most deltas are 0 or a few decimetres: gzip packs them to about half the bytes of absolute points (issue 29
+    item 3: a step in at most 40 KB)."""
+    lo, hi = np.iinfo(np.int16).min, np.iinfo(np.int16).max
+    q = np.clip(np.round(np.asarray(points, dtype=np.float64).reshape(-1, 2) / SEGMENT_SCALE), lo, hi).astype(np.int32)
+    d = np.diff(q, axis=0, prepend=np.zeros((1, 2), dtype=np.int32))  # within ±2 * 32767: int16 wraps exactly
     return {
         "n": len(kind),
         "scale": SEGMENT_SCALE,
-        "points": base64.b64encode(q.astype("<i2").tobytes()).decode(),
+        "delta": True,
+        "points": base64.b64encode(d.astype("<i2").tobytes()).decode(),
         "color": base64.b64encode(np.asarray(color, dtype=np.uint8).tobytes()).decode(),
         "kind": base64.b64encode(np.asarray(kind, dtype=np.int8).tobytes()).decode(),
         "weight": base64.b64encode(np.asarray(weight, dtype=np.uint8).tobytes()).decode(),

@@ -85,7 +85,7 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
         s_nodes, g_nodes = s_nodes[ok], g_nodes[ok]
         same = (ids[s_nodes] == ids[g_nodes]) & (ids[s_nodes] >= 0)
         same &= np.isfinite(xf[s_nodes]) & np.isfinite(xf[g_nodes])
-        si, ci = np.nonzero(same)
+        ci, si = np.nonzero(same.T)  # car by car: close points in a row (compact_segments codes deltas)
         a = np.stack([xf[g_nodes[si], ci], ym[g_nodes[si], ci]], axis=-1)
         b = np.stack([xf[s_nodes[si], ci], ym[s_nodes[si], ci]], axis=-1)
         pts.append(np.stack([a, b], axis=1))
@@ -119,7 +119,9 @@ def tree_drawing(tree: dict[str, np.ndarray], max_segments: int) -> TreeDrawing:
             n_keep = max(1, int(len(rn) * budget / per.sum()))
             keep = np.unique(np.linspace(0, len(rn) - 1, n_keep).astype(np.int64))
         n_roll = len(keep)
-        ri, di, ci = np.nonzero(ok[keep])
+        # Rollout by rollout, car by car, step by step: each trajectory's segments in a row (compact_segments codes
+        # a point as the change from the one before).
+        ri, ci, di = np.nonzero(ok[keep].transpose(0, 2, 1))
         ri = keep[ri]
         a = np.stack([px[ri, di, ci], py[ri, di, ci]], axis=-1)
         b = np.stack([px[ri, di + 1, ci], py[ri, di + 1, ci]], axis=-1)

@@ -11,6 +11,7 @@ import { SceneZoom } from "./scene_zoom.js";
 
 const STEP_CHUNK = 25; // steps per request when running to the end
 const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
+const SCENE_SEGMENTS = 12000; // tree and rollout segments a step's scene carries (delta-coded: about 35 KB gzipped)
 
 export const Inspector = {
   id: null,
@@ -50,6 +51,16 @@ export const Inspector = {
     TreeExplorer.onSelect = (n) => { this.nodeCars = n.cars; this.draw(); };
     $("#param-car").addEventListener("change", () => drawParameters(this.params, $("#param-car").value));
     window.addEventListener("resize", () => this.draw());
+    // The belief per parameter and the tree explorer load when their cards are on screen (issue 29 item 3: a step
+    // is one request, two when it plans; they are below the scene and its time-series).
+    this.onScreen = new Set();
+    const watch = new IntersectionObserver((entries) => {
+      for (const e of entries) {
+        if (e.isIntersecting) this.onScreen.add(e.target.id); else this.onScreen.delete(e.target.id);
+      }
+      this.loadBelow();
+    });
+    for (const id of ["params", "tree-browser"]) watch.observe($("#" + id));
     applyLimits($("#episode-form"), ["EpisodeCreate", "PlannerSettingsIn"]);
     this.draw();
   },
@@ -224,18 +235,18 @@ export const Inspector = {
   },
 
   // Show step k of the steps taken: its scene (with the tree while the server keeps it) and belief; no planning.
-  async show(k) {
+  async show(k, fresh = false) {
     if (this.id === null || !this.history.length) return;
-    k = Math.max(0, Math.min(this.history.length - 1, k));
+    // A step just taken (`fresh`) is one past the rows known: its view brings its row.
+    k = Math.max(0, Math.min(this.history.length - (fresh ? 0 : 1), k));
     const seq = ++this.loadSeq;
     const id = this.id;
     const t0 = performance.now();
-    const [scene, belief, params] = await Promise.all([
-      api("GET", `/api/episodes/${id}/history/${k}/scene?max_segments=12000`),
-      api("GET", `/api/episodes/${id}/history/${k}/belief`),
-      api("GET", `/api/episodes/${id}/history/${k}/parameters`),
-    ]);
+    const v = await api("GET", `/api/episodes/${id}/history/${k}/view?max_segments=${SCENE_SEGMENTS}`);
     if (seq !== this.loadSeq || id !== this.id) return;
+    const { scene, belief } = v;
+    if (k === this.history.length) this.history = [...this.history, v.row]; // a new array: the time-series rebuilds
+    this.firstHardBrake = v.first_hard_brake;
     const moved = k !== this.view;
     if (moved) {
       this.picked = null;
@@ -245,16 +256,32 @@ export const Inspector = {
     this.view = k;
     this.scene = scene;
     this.belief = belief;
-    this.params = params;
     this.draw();
     this.drawMetrics();
     this.drawBeliefs();
-    drawParameters(params, $("#param-car").value);
     TimeSeries.show(this.history, k);
-    if (moved || TreeExplorer.episode !== id) TreeExplorer.show(id, k, scene.has_tree);
     this.setControls();
-    if (k === this.history.length - 1) LiveList.refresh();
     $("#scene").dataset.redrawMs = String(Math.round(performance.now() - t0));
+    this.loadBelow();
+  },
+
+  // The cards below the scene that are on screen, for the step on screen: the belief per parameter and the tree.
+  async loadBelow() {
+    const id = this.id, k = this.view;
+    if (id === null || k === null || !this.scene) return;
+    if (this.onScreen.has("params") && this.paramsAt !== `${id}/${k}`) {
+      this.paramsAt = `${id}/${k}`;
+      const params = await api("GET", `/api/episodes/${id}/history/${k}/parameters`).catch(() => null);
+      if (params && this.paramsAt === `${id}/${k}`) { this.params = params; drawParameters(params, $("#param-car").value); }
+    }
+    if (this.onScreen.has("tree-browser")) await this.loadTree();
+  },
+
+  // The tree explorer at the step on screen (once per step).
+  async loadTree() {
+    if (TreeExplorer.episode !== this.id || TreeExplorer.step !== this.view) {
+      await TreeExplorer.show(this.id, this.view, this.scene.has_tree);
+    }
   },
 
   // A car under the cursor shows its whole belief: every particle's aggressiveness as a histogram, mean ± std and
@@ -300,7 +327,7 @@ export const Inspector = {
         `${names[s.value_action[best]] ?? s.value_action[best]} · visits ${s.value_visits[best]} · ` +
         `mean value ${fmt(s.value[best], 3)}`;
       box.dataset.node = String(s.value_node[best]);
-      TreeExplorer.reveal(s.value_node[best]);
+      this.loadTree().then(() => TreeExplorer.reveal(s.value_node[best]));
     }
     this.draw();
   },
@@ -317,8 +344,10 @@ export const Inspector = {
     try {
       const out = await api("POST", `/api/episodes/${this.id}/step`, { n });
       this.applySteps(out);
-      await this.loadHistory();
-      await this.show(this.history.length - 1);
+      // One step's row comes with its view (show); several steps' rows with the history.
+      if (out.steps.length > 1 || out.record.steps !== this.history.length) await this.loadHistory();
+      await this.show(out.record.steps, true);
+      if (out.done) LiveList.refresh();
       $("#inspector-error").textContent = "";
     } catch (err) {
       this.playing = false;
@@ -362,10 +391,15 @@ export const Inspector = {
     await this.show(this.history.length - 1);
   },
 
+  // The first step with a hard brake; when the episode ends without one, its last step (scene, metrics and
+  // time-series together: issue 29 item 5) and a note.
   async jumpFirstHardBrake() {
     if (this.firstHardBrake === null && !this.episode.done) await this.runUntil((s) => s.hard_brakes > 0);
     if (this.firstHardBrake !== null) await this.show(this.firstHardBrake);
-    else $("#inspector-error").textContent = "no hard brake in this episode";
+    else {
+      await this.show(this.history.length - 1);
+      $("#inspector-error").textContent = "no hard brake in this episode";
+    }
     this.setControls();
   },
 

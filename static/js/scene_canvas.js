@@ -17,8 +17,12 @@ export function segments(s) {
   const seg = s.segments;
   const bytes = (b64) => Uint8Array.from(atob(b64 || ""), (ch) => ch.charCodeAt(0));
   if (seg) {
+    const points = new Int16Array(bytes(seg.points).buffer);
+    if (seg.delta) { // each point x, y is the previous one plus its value (int16 arithmetic, as the server wraps)
+      for (let i = 2; i < points.length; i++) points[i] = (points[i] + points[i - 2]) << 16 >> 16;
+    }
     s._seg = {
-      n: seg.n, scale: seg.scale, points: new Int16Array(bytes(seg.points).buffer),
+      n: seg.n, scale: seg.scale, points,
       color: bytes(seg.color), kind: new Int8Array(bytes(seg.kind).buffer), weight: bytes(seg.weight),
     };
   } else {

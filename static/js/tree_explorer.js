@@ -90,7 +90,7 @@ export const TreeExplorer = {
     const d = $("#tree-detail");
     d.innerHTML = `<b>node ${n.id}</b> (${n.kind}) · depth ${n.depth} · action ${n.action_name ?? "–"} · ` +
       `visits ${n.visits} · mean value ${fmt(n.value, 3)} · reward ${fmt(n.reward, 2)}` +
-      (n.cars.length ? ` · cars at this node: ${n.cars.map((c) => `#${c.id} ${fmt(c.v, 1)} m/s`).join(", ")}` : "");
+      (n.cars.length ? ` · cars at this node: ${n.cars.map((c) => `${c.label} ${fmt(c.v, 1)} m/s`).join(", ")}` : "");
     d.dataset.node = String(n.id);
     if (this.onSelect) this.onSelect(n);
   },
