@@ -22,6 +22,9 @@ from lanechange.server.views.scene import car_label
 from lanechange.server.views.scene_road import lane_to_m
 
 router = APIRouter(prefix="/api/episodes", tags=["history"], responses=ERROR_RESPONSES)
+# Scene fields the browser's canvas does not draw (the 3-D particle columns are viser's and rerun's; the canvas
+# colours particles and value circles itself): the view leaves them out.
+VIEWER_ONLY = ("part_points3", "true_points3", "true_color", "part_color", "value_color")
 STEP = Path(ge=0, le=10**6, description="the step (0: the initial scene; k: after k steps)")
 
 
@@ -111,7 +114,8 @@ async def get_history_view(
     """Everything the inspector redraws for one step, in one response (issue 29 item 3: a step in at most two
     requests, this and the POST .../step that took it): ``scene`` as GET .../scene sends it (compact), ``belief``
     as GET .../belief, ``row`` the step's HistoryStepOut as GET .../history lists it, and where the episode stands
-    (``n_steps`` taken, ``first_hard_brake``, ``done``)."""
+    (``n_steps`` taken, ``first_hard_brake``, ``done``); the scene without the fields only viser and rerun draw
+    (VIEWER_ONLY)."""
     live = _live(request, episode_id)
     async with live.lock:
         _step_or_404(live, step)
@@ -123,6 +127,8 @@ async def get_history_view(
         first = next((s.step for s in live.history.steps if s.summary["hard_brakes"] > 0), None)
         done = bool(live.episode.done)
     out = scene.to_json(max_segments=max_segments, compact=True)
+    for key in VIEWER_ONLY:
+        del out[key]
     out["id"] = live.id
     out["has_tree"] = row["has_tree"]
     body = {"id": live.id, "step": step, "n_steps": n_steps, "first_hard_brake": first, "done": done}

@@ -76,8 +76,13 @@ def test_scene_segments_are_capped(played):
     assert len(few["seg_points"]) == 20 and len(few["seg_kind"]) == 20
     # The compact form carries the same segments as base64 typed arrays (decimetre points).
     packed = c.get(f"/api/episodes/{eid}/history/{STEPS}/scene").json()["segments"]
-    deltas = np.frombuffer(base64.b64decode(packed["points"]), dtype="<i2").reshape(-1, 2).astype(np.int64)
-    assert packed["delta"]  # each point is the previous one plus its value
+    assert packed["delta"]  # each point is the previous one plus its value (int8, or the next int16 of `wide`)
+    deltas = np.frombuffer(base64.b64decode(packed["points"]), dtype=np.int8).astype(np.int64)
+    wide = np.frombuffer(base64.b64decode(packed["wide"]), dtype="<i2")
+    escaped = deltas == np.iinfo(np.int8).min
+    assert escaped.sum() == len(wide)
+    deltas[escaped] = wide
+    deltas = deltas.reshape(-1, 2)
     wrapped = (np.cumsum(deltas, axis=0) - np.iinfo(np.int16).min) % 2**16 + np.iinfo(np.int16).min  # int16 sums
     pts = wrapped.reshape(-1, 2, 2) * packed["scale"]
     assert packed["n"] == len(full["seg_points"]) and np.allclose(pts, full["seg_points"], atol=0.051)

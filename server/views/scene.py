@@ -84,6 +84,7 @@ __all__ = [
 DEFAULT_MAX_SEGMENTS = 20_000
 SEGMENT_SCALE = 0.1  # metres per unit of the compact segment points
 SEGMENT_FIELDS = ("seg_points", "seg_color", "seg_kind", "seg_weight")  # one array each, cut and packed together
+DELTA_ESCAPE = int(np.iinfo(np.int8).min)  # a point delta that does not fit int8 (see compact_segments)
 JSON_DECIMALS = 2  # metres and m/s to the centimetre: finer than a pixel at any drawn range, and lean JSON
 
 
@@ -181,22 +182,27 @@ class Scene:
 
 
 def compact_segments(points: np.ndarray, color: np.ndarray, kind: np.ndarray, weight: np.ndarray) -> dict[str, Any]:
-    """Segments as base64 little-endian typed arrays: ``points`` int16 (S, 2, 2) in units of ``scale`` metres
-    (decimetres: ±3.2 km, finer than a pixel at any drawn range), delta-coded (``delta``: each of the 2 S points,
-    x and y, is the previous point plus its value; the first is absolute), ``color`` uint8 (S, 3), ``kind`` int8
-    (S,), ``weight`` uint8 (S,).
+    """Segments as base64 little-endian typed arrays: the (S, 2, 2) points in units of ``scale`` metres
+    (decimetres, int16: ±3.2 km, finer than a pixel at any drawn range), delta-coded (``delta``: each of the 2 S
+    points, x and y, is the previous point plus its value, the first the origin plus its own): ``points`` int8
+    (4 S,) holds each delta, or ``DELTA_ESCAPE`` where it does not fit and the next value of ``wide`` int16 holds it;
+    ``color`` uint8 (S, 3), ``kind`` int8 (S,), ``weight`` uint8 (S,).
 
     A trajectory's segments come one after another (scene_tree), so a segment starts where the previous one ended
-    and most deltas are 0 or a few decimetres: gzip packs them to about half the bytes of absolute points (issue 29
-    item 3: a step in at most 40 KB)."""
+    and nearly every delta is 0 or a few decimetres: about half the gzipped bytes of absolute int16 points (issue
+    29 item 3: a step in at most 40 KB)."""
     lo, hi = np.iinfo(np.int16).min, np.iinfo(np.int16).max
-    q = np.clip(np.round(np.asarray(points, dtype=np.float64).reshape(-1, 2) / SEGMENT_SCALE), lo, hi).astype(np.int32)
-    d = np.diff(q, axis=0, prepend=np.zeros((1, 2), dtype=np.int32))  # within ±2 * 32767: int16 wraps exactly
+    q = np.clip(np.round(np.asarray(points, dtype=np.float64).reshape(-1) / SEGMENT_SCALE), lo, hi).astype(np.int32)
+    q = q.reshape(-1, 2)
+    d = np.diff(q, axis=0, prepend=np.zeros((1, 2), dtype=np.int32)).reshape(-1)  # within ±2 * 32767
+    narrow = (d > DELTA_ESCAPE) & (d <= np.iinfo(np.int8).max)
+    wide = d[~narrow].astype("<i2")  # int16 wraps a delta beyond its range; summed in int16 it comes out exact
     return {
         "n": len(kind),
         "scale": SEGMENT_SCALE,
         "delta": True,
-        "points": base64.b64encode(d.astype("<i2").tobytes()).decode(),
+        "points": base64.b64encode(np.where(narrow, d, DELTA_ESCAPE).astype(np.int8).tobytes()).decode(),
+        "wide": base64.b64encode(wide.tobytes()).decode(),
         "color": base64.b64encode(np.asarray(color, dtype=np.uint8).tobytes()).decode(),
         "kind": base64.b64encode(np.asarray(kind, dtype=np.int8).tobytes()).decode(),
         "weight": base64.b64encode(np.asarray(weight, dtype=np.uint8).tobytes()).decode(),

@@ -9,17 +9,28 @@
 import { fmt, rgb, aggColor } from "./dom.js";
 
 const SEG_ROLLOUT_EGO = 2; // segment kinds 2 and 3 are rollouts (server/views/scene_tree.py)
+const DELTA_ESCAPE = -128; // a segment point delta too large for int8 (server/views/scene.py)
 const WEIGHT_MAX = 255; // a tree edge's weight: its visits, the most visited edge of the tree at this (scene_tree.py)
 
 // The scene's segments as typed arrays, from the compact form (base64, `segments`) or the plain lists.
 export function segments(s) {
   if (s._seg) return s._seg;
   const seg = s.segments;
-  const bytes = (b64) => Uint8Array.from(atob(b64 || ""), (ch) => ch.charCodeAt(0));
+  const bytes = (b64) => { // a plain loop: Uint8Array.from with a callback costs ~20x more on a 12000-segment scene
+    const str = atob(b64 || "");
+    const out = new Uint8Array(str.length);
+    for (let i = 0; i < str.length; i++) out[i] = str.charCodeAt(i);
+    return out;
+  };
   if (seg) {
-    const points = new Int16Array(bytes(seg.points).buffer);
-    if (seg.delta) { // each point x, y is the previous one plus its value (int16 arithmetic, as the server wraps)
-      for (let i = 2; i < points.length; i++) points[i] = (points[i] + points[i - 2]) << 16 >> 16;
+    // Delta-coded (server/views/scene.py compact_segments): each x and y is the one before plus an int8 delta, or
+    // plus the next int16 of `wide` where the delta reads DELTA_ESCAPE; an Int16Array sums with the server's wrap.
+    const deltas = new Int8Array(bytes(seg.points).buffer);
+    const wide = new Int16Array(bytes(seg.wide).buffer);
+    const points = new Int16Array(deltas.length);
+    for (let i = 0, w = 0; i < deltas.length; i++) {
+      const d = deltas[i] === DELTA_ESCAPE ? wide[w++] : deltas[i];
+      points[i] = (i >= 2 ? points[i - 2] : 0) + d;
     }
     s._seg = {
       n: seg.n, scale: seg.scale, points,
@@ -319,7 +330,7 @@ function drawParticles(g, s, X, Y, sx) {
   for (let i = 0; i < s.part_points2.length; i++) {
     const at = ps.slot ? strip(ps.slot[i], ps.agg[i], s.part_points2[i][1]) : null;
     const [x, y] = at || [X(s.part_points2[i][0]), Y(s.part_points2[i][1])];
-    g.fillStyle = rgb(s.part_color[i], 0.85);
+    g.fillStyle = rgb(ps.agg ? aggColor(ps.agg[i]) : s.part_color[i], 0.85);
     g.fillRect(x - 2, y - 2, 4, 4);
   }
   g.strokeStyle = "#ffffff";
