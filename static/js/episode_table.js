@@ -109,11 +109,13 @@ export const EpisodeTable = {
       }).join("");
       const rrd = Key.link(`/api/jobs/${this.job}/episodes/${r.cell}/${r.episode}/recording.rrd`);
       const failed = !r.success || r.unsafe;
+      // What the replay shows: a failure, a success with a safety violation (issue 29 item 5), or a clean success.
+      const what = !r.success ? "replay failure" : r.unsafe ? "replay unsafe success" : "replay";
       return `<tr data-cell="${r.cell}" data-episode="${r.episode}" data-steps="${r.steps}" ` +
         `data-terminal="${r.terminal}" data-unsafe="${r.unsafe}" data-success="${r.success}"` +
         ` class="${failed ? "failure" : ""}">${cells}<td class="nowrap">` +
         `<a class="inspect" href="#/replay/${this.job}/${r.cell}/${r.episode}" title="replay it in the inspector">` +
-        `${failed ? "replay failure" : "replay"}</a> <a class="rrd" href="${rrd}" download>.rrd</a></td></tr>`;
+        `${what}</a> <a class="rrd" href="${rrd}" download>.rrd</a></td></tr>`;
     }).join("");
     const table = $("#episodes-table");
     table.innerHTML = head + (body || `<tr><td colspan="${COLUMNS.length + 1}" class="muted">no episode matches</td></tr>`);
