@@ -203,3 +203,34 @@ def test_header_stays_on_one_line_and_the_tree_names_the_ego(keyed, browser):
     assert "ego " in detail and "#1 " not in detail.split("cars at this node:")[1].split(",")[0], detail
     ctx.close()
     assert errors == [] and outside == [], (errors, outside)
+
+
+def test_figures_export_from_the_buttons(keyed, browser, tmp_path):
+    """Item 4: the scene as shown and the time-series as SVG and as PNG at print resolution (4 px per CSS px)."""
+    from PIL import Image
+
+    ctx, page, errors, outside = open_page(browser, VIEWPORTS[0])
+    unlock(page, keyed.url)
+    create(page, "pomcpow", iterations="60", seed="2")
+    for k in (1, 2):
+        step_to(page, k)
+    scene = page.locator("#scene").bounding_box()
+    files = {}
+    for button in ("scene-svg", "scene-png", "ts-svg", "ts-png"):
+        with page.expect_download() as dl:
+            page.click(f"#export-{button}")
+        files[button] = tmp_path / dl.value.suggested_filename
+        dl.value.save_as(files[button])
+    svg = files["scene-svg"].read_text()
+    assert svg.startswith("<svg") and svg.count("<path") > 10 and ">ego " in svg and "across the road" in svg
+    with Image.open(files["scene-png"]) as im:
+        assert im.size == (round(scene["width"]) * 4, round(scene["height"]) * 4), im.size
+    ts = files["ts-svg"].read_text()
+    assert ts.startswith("<svg") and "ego speed (m/s)" in ts and "plan time (ms)" in ts
+    with Image.open(files["ts-png"]) as im:
+        assert im.size[0] >= 3000
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "ui-export-scene.png").write_bytes(files["scene-png"].read_bytes())
+    (ARTIFACTS / "ui-export-timeseries.png").write_bytes(files["ts-png"].read_bytes())
+    ctx.close()
+    assert errors == [] and outside == [], (errors, outside)

@@ -8,6 +8,7 @@ import { drawParameters } from "./belief_params.js";
 import { Compare } from "./compare.js";
 import { TimeSeries } from "./timeseries.js";
 import { SceneZoom } from "./scene_zoom.js";
+import { exportScene, exportTimeSeries } from "./figure_export.js";
 
 const STEP_CHUNK = 25; // steps per request when running to the end
 const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
@@ -39,6 +40,10 @@ export const Inspector = {
     this.zoom = new SceneZoom(() => this.draw(), () => this.frame);
     this.zoom.attach($("#scene"));
     $("#zoom-reset").addEventListener("click", () => this.zoom.reset());
+    for (const fmt of ["svg", "png"]) {
+      $(`#export-scene-${fmt}`).addEventListener("click", () => this.exportFigure("scene", fmt));
+      $(`#export-ts-${fmt}`).addEventListener("click", () => this.exportFigure("timeseries", fmt));
+    }
     $("#scene").addEventListener("mousemove", (e) => this.hoverCar(e));
     $("#scene").addEventListener("mouseleave", () => { $("#car-tip").hidden = true; });
     for (const id of ["range", "show-rollouts", "show-tree", "show-glyphs", "show-particles", "value-depth"]) {
@@ -92,6 +97,7 @@ export const Inspector = {
     $("#back-btn").disabled = !has || this.busy || this.playing || this.view <= 0;
     $("#step10-btn").disabled = !live || this.busy || this.playing;
     $("#jump-end").disabled = !live || this.busy || this.playing;
+    for (const b of ["scene-svg", "scene-png", "ts-svg", "ts-png"]) $(`#export-${b}`).disabled = !has || !this.scene;
     $("#jump-brake").disabled = !has || this.busy || this.playing || (this.episode.done && this.firstHardBrake === null);
     $("#play-btn").disabled = !has || (!live && this.view >= last);
     $("#play-btn").textContent = this.playing ? "Pause" : "Play";
@@ -421,11 +427,18 @@ export const Inspector = {
     this.setControls();
   },
 
-  // ---- scene canvas (scene_canvas.js) ----
-  draw() {
-    const canvas = $("#scene");
-    if (!canvas || $("#page-inspector").hidden) return;
-    const out = drawScene(canvas, this.scene, {
+  // The scene as shown or the time-series as an SVG or print-resolution PNG download (figure_export.js); the Blob
+  // is kept for the browser tests.
+  async exportFigure(what, fmt) {
+    if (!this.scene) return;
+    const name = `lanechange-${this.id}-step${this.view}-${what}`;
+    this.lastExport = what === "scene"
+      ? await exportScene($("#scene"), this.scene, this.drawOptions(), fmt, name)
+      : await exportTimeSeries(this.history, this.view, fmt, name);
+  },
+
+  drawOptions() {
+    return {
       range: Number($("#range").value),
       showTree: $("#show-tree").checked,
       showRollouts: $("#show-rollouts").checked,
@@ -435,7 +448,14 @@ export const Inspector = {
       view: this.zoom.view,
       picked: this.picked,
       nodeCars: this.nodeCars,
-    });
+    };
+  },
+
+  // ---- scene canvas (scene_canvas.js) ----
+  draw() {
+    const canvas = $("#scene");
+    if (!canvas || $("#page-inspector").hidden) return;
+    const out = drawScene(canvas, this.scene, this.drawOptions());
     this.hits = out.hits;
     this.values = out.values; // the value circles drawn ({x, y, i, color, r}): the browser tests read them back
     this.labels = out.labels; // the labels' and belief glyphs' boxes (none overlaps another)
