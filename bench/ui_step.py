@@ -39,7 +39,8 @@ CLICK_AND_WAIT = """async ([sel, k]) => {
   const t0 = performance.now();
   document.querySelector(sel).click();
   await new Promise((done) => {
-    const check = () => (document.querySelector('#scene').dataset.step === String(k) ? done() : requestAnimationFrame(check));
+    const shown = () => document.querySelector('#scene').dataset.step === String(k);
+    const check = () => (shown() ? done() : requestAnimationFrame(check));
     check();
   });
   await new Promise((done) => requestAnimationFrame(() => done()));
@@ -102,7 +103,7 @@ def run(planner: str, iterations: int, steps: int, seed: int, chromium: str) -> 
                         break
                     k += 1
                     click("new", "#step-btn", k)
-                for j in range(len(rows["new"])):
+                for _ in range(len(rows["new"])):
                     click("taken", "#back-btn", k - 1)
                     click("taken", "#step-btn", k)
                 browser.close()

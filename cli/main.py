@@ -21,6 +21,7 @@ SUBCOMMANDS = {
     "record": "lanechange.cli.record",
     "evaluate": "lanechange.cli.evaluate",
     "bench": "lanechange.cli.bench",
+    "figure": "lanechange.cli.figure",
 }
 
 

@@ -355,13 +355,16 @@ def _dedupe(cells: Sequence[CellStats]) -> list[CellStats]:
     return list(best.values())
 
 
-def save_figure(fig: Figure, out_dir: str | Path, stem: str) -> list[Path]:
-    """Write stem.svg and stem.png (150 dpi), then clear the figure; returns the paths."""
+REPORT_DPI = 150  # the report's PNGs (the SVGs scale to any size; `lanechange figure` writes print resolution)
+
+
+def save_figure(fig: Figure, out_dir: str | Path, stem: str, dpi: int = REPORT_DPI) -> list[Path]:
+    """Write stem.svg and stem.png (`dpi`), then clear the figure; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{stem}.svg", out / f"{stem}.png"]
-    fig.savefig(paths[0], bbox_inches="tight")
-    fig.savefig(paths[1], dpi=150, bbox_inches="tight")
+    fig.savefig(paths[0], bbox_inches="tight", facecolor=fig.get_facecolor())
+    fig.savefig(paths[1], dpi=dpi, bbox_inches="tight", facecolor=fig.get_facecolor())
     fig.clear()
     return paths
 
