@@ -9,8 +9,8 @@ Playwright (the browser tests' flags), creates an episode (POMCPOW, 300 iteratio
   UI and the transfers add;
 - ``taken``: clicks "Back" and "Step" over the steps already taken, the same way.
 
-Each click's requests are counted and their bytes summed as Chromium received them (the encoded, gzipped body
-plus headers). Output: JSON (``--json``), medians and ranges per kind. A benchmark, not a test: it asserts nothing.
+Each click's requests (but the header's timed health poll) are counted and their bytes summed as Chromium received
+them (the encoded, gzipped body plus headers). Output: JSON (``--json``), medians and ranges per kind. A benchmark, not a test: it asserts nothing.
 
     python -m lanechange.bench.ui_step --steps 20 --json
 """
@@ -33,6 +33,7 @@ KEY = "bench-ui-key"
 VIEWPORT = {"width": 1280, "height": 800}
 READY_MS = 600_000  # the first episode may wait for the planner's kernels to compile (cold cache, busy machine)
 STEP_MS = 120_000
+BACKGROUND_POLL = "/health"  # the header polls it on its own timer: not a request of the step
 
 # Click `sel`, then wait for the scene to show step `k` and one frame more; return the milliseconds.
 CLICK_AND_WAIT = """async ([sel, k]) => {
@@ -87,7 +88,7 @@ def run(planner: str, iterations: int, steps: int, seed: int, chromium: str) -> 
                     seen.clear()
                     ms = page.evaluate(CLICK_AND_WAIT, [sel, target])
                     page.wait_for_load_state("networkidle")  # late requests of this click still count
-                    sizes = [r.sizes() for r in seen]
+                    sizes = [r.sizes() for r in seen if not r.url.endswith(BACKGROUND_POLL)]
                     row = {
                         "ms": ms,
                         "requests": len(sizes),
