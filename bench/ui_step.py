@@ -9,6 +9,9 @@ Playwright (the browser tests' flags), creates an episode (POMCPOW, 300 iteratio
   UI and the transfers add;
 - ``taken``: clicks "Back" and "Step" over the steps already taken, the same way.
 
+The page is scrolled to the top (the scene in view): the cards below it that load when on screen (the belief per
+parameter, the tree explorer) add a request each while they are on screen.
+
 Each click's requests (but the header's timed health poll) are counted and their bytes summed as Chromium received
 them (the encoded, gzipped body plus headers). Output: JSON (``--json``), medians and ranges per kind. A benchmark, not a test: it asserts nothing.
 
@@ -78,6 +81,9 @@ def run(planner: str, iterations: int, steps: int, seed: int, chromium: str) -> 
                 page.wait_for_selector("#create-episode:enabled", timeout=READY_MS)
                 page.click("#create-episode")
                 page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=READY_MS)
+                # The scene on screen, as a user stepping looks at it: the cards that load when on screen (the belief
+                # per parameter, the tree explorer) are below it.
+                page.evaluate("window.scrollTo(0, 0)")
                 # One step unmeasured: the first plan of a fresh server may still compile.
                 page.evaluate(CLICK_AND_WAIT, ["#step-btn", 1])
                 rows: dict[str, list[dict[str, float]]] = {"new": [], "taken": []}

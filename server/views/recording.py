@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 from lanechange.core import params as P
-from lanechange.server.views.scene import Scene, final_scene, step_with_scene
+from lanechange.server.views.scene import SEG_ROLLOUT_EGO, Scene, final_scene, step_with_scene
+from lanechange.server.views.scene_tree import WEIGHT_MAX
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +66,8 @@ ENTITY_PATHS = (
 )
 LABEL_COLOR = (20, 22, 26)  # car labels: dark text on rerun's light label plate
 LABEL_POINT_RADIUS = 0.05  # the labels' anchor points, drawn about as small as rerun allows
+TREE_RADIUS_MIN = 0.03  # metres: a rollout's line and the least visited tree edge ...
+TREE_RADIUS_SPAN = 0.12  # ... and this much more for the most visited one
 RERUN_DIST = "rerun-sdk"  # the distribution whose version keys the recording cache
 TARGET_LABEL_INSET = 70.0  # metres from the road's start to the "target lane" label (in view at the default zoom)
 SCALARS = {
@@ -112,6 +115,13 @@ def default_blueprint():
         rrb.TimePanel(timeline="step", play_state="paused"),
         collapse_panels=True,
     )
+
+
+def _tree_radii(scene: Scene) -> np.ndarray:
+    """Line radii as the browser's canvas draws them (issue 29 item 1): tree edges wider with their visits
+    (``seg_weight``), rollouts thin."""
+    w = scene.seg_weight.astype(np.float64) / WEIGHT_MAX
+    return np.where(scene.seg_kind >= SEG_ROLLOUT_EGO, TREE_RADIUS_MIN, TREE_RADIUS_MIN + TREE_RADIUS_SPAN * w)
 
 
 def _flip(p: np.ndarray) -> np.ndarray:
@@ -238,7 +248,9 @@ class EpisodeRecorder:
             )
             rec.log(
                 "scene/tree",
-                rr.LineStrips2D(_flip(scene.seg_points), colors=scene.seg_color, radii=0.05, draw_order=10),
+                rr.LineStrips2D(
+                    _flip(scene.seg_points), colors=scene.seg_color, radii=_tree_radii(scene), draw_order=10
+                ),
             )
             rec.log(
                 "scene/values",
