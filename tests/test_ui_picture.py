@@ -234,3 +234,47 @@ def test_figures_export_from_the_buttons(keyed, browser, tmp_path):
     (ARTIFACTS / "ui-export-timeseries.png").write_bytes(files["ts-png"].read_bytes())
     ctx.close()
     assert errors == [] and outside == [], (errors, outside)
+
+
+def test_plot_labels_degenerate_axes_and_the_papers_style(keyed, browser):
+    """Item 2 on the results page: λ labels never overlap (points at one place share one), an axis whose points
+    all sit at 0 spans a whole unit, the planners take the palette's colours, and the paper's curves are in their
+    planner's hue with a dashed, hollow legend swatch."""
+    import httpx
+
+    head = {"X-API-Key": KEY}
+    spec = {"planners": ["heuristic", "omniscient"], "lams": [0.5, 2.0, 8.0], "rhos": [1.0], "episodes": 1}
+    job = httpx.post(keyed.url + "/api/jobs", json={**spec, "iterations": 20}, headers=head, timeout=30).json()["id"]
+    ctx, page, errors, outside = open_page(browser, VIEWPORTS[0])
+    unlock(page, keyed.url, f"#/jobs/{job}")
+    page.wait_for_function("document.querySelector('#job-status').dataset.status === 'done'", timeout=COMPILE_MS)
+    page.wait_for_function("document.querySelector('#plot-box').dataset.points === '6'")
+    page.wait_for_selector("#plot-rho option[value='1']", state="attached")
+    page.select_option("#plot-view", "pareto_unsafe")
+    page.wait_for_function("window.__plot.labelBoxes !== undefined")
+    assert overlapping(page.evaluate("window.__plot.labelBoxes")) == []
+    xs = page.evaluate("window.__plot.series.flatMap((s) => s.points.map((p) => p.x))")
+    lo, hi = page.evaluate("[window.__plot.u.scales.x.min, window.__plot.u.scales.x.max]")
+    if max(xs) == min(xs) == 0:
+        assert lo < 0 and hi >= 1, (lo, hi)
+    colours = page.evaluate("window.__plot.series.map((s) => [s.planner, s.color])")
+    palette = page.evaluate("import('/js/palette.js').then((m) => m.PALETTE.planners)")
+    assert all(c == palette[p]["dark"] for p, c in colours), colours
+    page.select_option("#plot-view", "pareto_brakes")
+    page.check("#plot-reference")
+    page.wait_for_function("window.__plot.series.some((s) => s.reference)")
+    assert overlapping(page.evaluate("window.__plot.labelBoxes")) == []
+    swatches = page.evaluate(
+        "Array.from(document.querySelectorAll('#plot-box .u-legend .u-series')).slice(1).map((e) => {"
+        " const m = getComputedStyle(e.querySelector('.u-marker'));"
+        " return [e.textContent.trim(), m.borderStyle, m.borderColor, m.backgroundColor]; })"
+    )
+    ours = {t: (st, border) for t, st, border, _ in swatches if not t.startswith("paper: ")}
+    papers = [s for s in swatches if s[0].startswith("paper: ")]
+    assert papers and all(st == "dashed" for _, st, _, _ in papers), swatches
+    assert all(st == "solid" for st, _ in ours.values()), swatches
+    omniscient = next(s for s in papers if "Omniscient" in s[0])
+    assert omniscient[2] == ours["Omniscient"][1]  # the paper's Omniscient in ours's hue
+    page.locator("#plot-box").screenshot(path=str(ARTIFACTS / "ui-plot-palette.png"))
+    ctx.close()
+    assert errors == [] and outside == [], (errors, outside)

@@ -58,12 +58,13 @@ export function defaultView(cells) {
 
 // [lo, hi] spanning `vals` (each [v, err]) with AXIS_PAD on both sides, so no point or bar sits on the edge. Every
 // field plotted is a fraction, a rate or a parameter ≥ 0: an axis whose points all sit at one value v ≥ 0 (e.g. no
-// unsafe episode at all, every x = 0) spans [0, max(2 v, 1)] rather than a sliver around v (issue 29 item 2).
+// unsafe episode at all, every x = 0) spans [0, max(2 v, 1)] (padded the same) rather than a sliver around v
+// (issue 29 item 2).
 export function fitRange(vals) {
-  const lo = Math.min(...vals.map(([v, e]) => v - (e || 0)));
-  const hi = Math.max(...vals.map(([v, e]) => v + (e || 0)));
+  let lo = Math.min(...vals.map(([v, e]) => v - (e || 0)));
+  let hi = Math.max(...vals.map(([v, e]) => v + (e || 0)));
   if (!Number.isFinite(lo) || !Number.isFinite(hi)) return [0, 1];
-  if (hi === lo) return lo >= 0 ? [0, Math.max(2 * hi, 1)] : [lo - 1, hi + 1];
+  if (hi === lo) [lo, hi] = lo >= 0 ? [0, Math.max(2 * hi, 1)] : [lo - 1, hi + 1];
   const span = hi - lo;
   return [lo - span * AXIS_PAD, hi + span * AXIS_PAD];
 }
@@ -230,10 +231,10 @@ export const ResultPlot = {
       height: PLOT_HEIGHT,
       scales: { x: { time: false, auto: false, range: () => xr }, y: { auto: false, range: () => yr } },
       axes: [axis(view.xlabel), axis(view.ylabel)],
-      legend: { live: false },
+      legend: { live: false, markers: { dash: (u, i) => (i > 0 && series[i - 1].dash ? "dashed" : "solid") } },
       cursor: { drag: { x: false, y: false, setScale: false }, points: { show: false } },
       // The legend's marker shows each series' style: a filled swatch for ours, a hollow dashed one for the
-      // paper's curves and other jobs' (uPlot draws the marker from stroke, fill and dash).
+      // paper's curves and other jobs' (uPlot draws the marker from stroke, fill and legend.markers.dash).
       series: [{}, ...series.map((s, i) => ({
         label: s.label, stroke: s.color, fill: s.hollow ? PLOT_BACKGROUND : s.color, dash: s.dash || undefined,
         width: 2, points: { show: false },
