@@ -13,7 +13,8 @@ The page is scrolled to the top (the scene in view): the cards below it that loa
 parameter, the tree explorer) add a request each while they are on screen.
 
 Each click's requests (but the header's timed health poll) are counted and their bytes summed as Chromium received
-them (the encoded, gzipped body plus headers). Output: JSON (``--json``), medians and ranges per kind. A benchmark, not a test: it asserts nothing.
+them (the encoded, gzipped body plus headers). Output: JSON (``--json``), medians and ranges per kind. A
+benchmark, not a test: it asserts nothing.
 
     python -m lanechange.bench.ui_step --steps 20 --json
 """
