@@ -53,7 +53,9 @@ def test_inspector_small_defects(server, page):
     page.select_option("select[name=planner]", "heuristic")
     click_ready(page, "#create-episode")
     page.wait_for_function("document.querySelector('#metrics').dataset.view === '0'", timeout=COMPILE_MS)
-    assert page.locator("#param-car").is_hidden()
+    # The belief per parameter and the tree load when their cards are on screen (issue 29 item 3).
+    page.locator("#params").scroll_into_view_if_needed()
+    page.wait_for_function("document.querySelector('#param-car').hidden")
     heuristic = page.evaluate("location.hash.split('/')[2]")
     # A searching planner at step 0: no decision yet, not "does not search".
     page.select_option("select[name=planner]", "pomcpow")
@@ -61,7 +63,10 @@ def test_inspector_small_defects(server, page):
     click_ready(page, "#create-episode")
     page.wait_for_function(f"location.hash !== '#/episode/{heuristic}'", timeout=COMPILE_MS)
     page.wait_for_function("document.querySelector('#belief-kind').textContent.includes('filter')", timeout=COMPILE_MS)
-    assert "no decision yet" in page.text_content("#tree-browser")
+    page.locator("#params").scroll_into_view_if_needed()
+    page.wait_for_function("!document.querySelector('#param-car').hidden")
+    page.locator("#tree-browser").scroll_into_view_if_needed()
+    page.wait_for_function("document.querySelector('#tree-browser').textContent.includes('no decision yet')")
     assert page.locator("#param-car").is_visible()
     # Live episodes can be deleted: the one on screen too.
     page.wait_for_selector(f"#live-episodes li[data-episode='{heuristic}']")
