@@ -1,5 +1,6 @@
-"""The one palette of planners (issue 29 item 2): ``static/palette.json``, read here for the matplotlib figures, the
-reports and viser, and by the browser (static/js/palette.js), so a planner has one hue everywhere.
+"""The one palette of planners (issue 29 item 2): ``static/palette.json``, read here for the matplotlib figures and
+reports (viser shows one episode: no planner colours), and by the browser (static/js/palette.js), so a planner has
+one hue everywhere.
 
 Each planner has an Okabe-Ito hue (colour-blind safe) in two tones, ``dark`` for the UI's dark background and
 ``light`` for figures on white, each at a contrast of at least ``min_contrast`` (WCAG 2 relative luminance) against
@@ -52,8 +53,3 @@ def contrast(a: str, b: str) -> float:
     """WCAG 2 contrast ratio of two ``#rrggbb`` colours (1 to 21)."""
     la, lb = sorted((relative_luminance(a), relative_luminance(b)), reverse=True)
     return (la + 0.05) / (lb + 0.05)
-
-
-def hex_to_rgb(hex_color: str) -> tuple[int, int, int]:
-    """``#rrggbb`` as three 0-255 ints (viser and rerun take RGB)."""
-    return int(hex_color[1:3], 16), int(hex_color[3:5], 16), int(hex_color[5:7], 16)

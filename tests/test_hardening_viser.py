@@ -95,16 +95,22 @@ def test_with_an_api_key_the_view_is_read_only_until_the_key():
             assert wait_for(lambda: "Unlock controls" in client_handles(view, cid))
             handles = client_handles(view, cid)
             assert set(handles) == {"API key", "Unlock controls"}
+            note = view._key_note[cid]
+            assert note.content.startswith("read-only")
             send_update(ws, handles["API key"], "wrong")
             assert wait_for(lambda: handles["API key"].value == "wrong")
             send_update(ws, handles["Unlock controls"], True)
             view.wait_idle()
             time.sleep(0.5)  # give a wrongly accepted key time to build controls (it must not)
             assert cid not in view._unlocked and "New episode" not in client_handles(view, cid)
+            # Issue 29 item 5: a wrong key is called wrong, and the field does not keep showing what was typed.
+            assert wait_for(lambda: "wrong" in note.content) and handles["API key"].value == ""
             send_update(ws, handles["API key"], KEY)
             assert wait_for(lambda: handles["API key"].value == KEY)
             send_update(ws, handles["Unlock controls"], True)
             assert wait_for(lambda: cid in view._unlocked)
+            assert "accepted" in note.content and "read-only" not in view._status.content
+            assert handles["API key"].value == ""
             controls = view._unlocked[cid]
             send_update(ws, controls["step"], True)
             assert wait_for(lambda: view.episode.steps == 1)

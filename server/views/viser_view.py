@@ -104,6 +104,7 @@ class ViserView:
         self.api_key = api_key or None
         self.max_iterations = int(max_iterations)
         self._unlocked: dict[int, dict[str, Any]] = {}  # client id -> that client's controls
+        self._key_note: dict[int, Any] = {}  # client id -> its key panel's note (KEY_NOTES)
         self._unlock_throttle = AttemptThrottle()
         self._gui: dict[str, Any] | None = None  # the shared controls (no API key)
         self._status: Any = None
@@ -530,21 +531,36 @@ class ViserView:
             self._status = gui.add_markdown("starting…")
 
     def _offer_unlock(self, client: Any) -> None:
-        """Per-client: a key field; the right key builds that client's own controls."""
+        """Per-client: a key field and what came of the last attempt; the right key builds that client's own
+        controls. viser's text field cannot mask what is typed, so the field is cleared after every attempt."""
         with client.gui.add_folder("Control (API key)"):
+            self._key_note[client.client_id] = client.gui.add_markdown(KEY_NOTES["locked"])
             key = client.gui.add_text("API key", initial_value="")
             unlock = client.gui.add_button("Unlock controls")
-        unlock.on_click(lambda _e: self.unlock(client, str(key.value)))
+
+        def attempt(_e: Any) -> None:
+            given = str(key.value)
+            key.value = ""
+            self.unlock(client, given)
+
+        unlock.on_click(attempt)
 
     def unlock(self, client: Any, given: str) -> bool:
         """Give `client` the controls when `given` is the server's API key (constant-time check); wrong keys are
-        throttled per client and in total (server.security.AttemptThrottle), refused attempts are not checked."""
+        throttled per client and in total (server.security.AttemptThrottle), refused attempts are not checked.
+        The client's note says which (issue 29 item 5: a wrong key is called wrong, a right one no longer reads
+        "read-only")."""
         if client.client_id in self._unlocked:
             return True
-        if not self._unlock_throttle.allowed(client.client_id):
-            return False
-        if not key_ok(self.api_key, given):
-            self._unlock_throttle.failed(client.client_id)
+        outcome = "throttled"
+        if self._unlock_throttle.allowed(client.client_id):
+            outcome = "unlocked" if key_ok(self.api_key, given) else "wrong"
+            if outcome == "wrong":
+                self._unlock_throttle.failed(client.client_id)
+        note = self._key_note.get(client.client_id)
+        if note is not None:
+            note.content = KEY_NOTES[outcome]
+        if outcome != "unlocked":
             return False
         self._unlocked[client.client_id] = self._build_controls(client.gui)
         return True
@@ -642,9 +658,15 @@ class ViserView:
         lines.append("playing" if self._playing else "paused")
         if self.error:
             lines.append(f"error: {self.error}")
-        if self.api_key:
-            lines.append("read-only: enter the API key to control the view")
         status.content = "  \n".join(lines)
+
+
+KEY_NOTES = {  # a keyed view's per-client note, by the outcome of its last key attempt
+    "locked": "read-only: enter the API key to control the view",
+    "wrong": "**this key is wrong**: the view stays read-only",
+    "throttled": "**too many wrong keys**: wait a minute, then try again",
+    "unlocked": "key accepted: the controls are yours (below)",
+}
 
 
 def _clamp(value: Any, lo: float, hi: float, default: float) -> float:

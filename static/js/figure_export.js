@@ -2,16 +2,11 @@
 // time-series panel, each as SVG (svg_context.js records the same drawing) or PNG at print resolution.
 import { drawScene } from "./scene_canvas.js";
 import { SvgContext } from "./svg_context.js";
+import { BRAKE_COLOR, SERIES } from "./timeseries.js";
 
 const PRINT_SCALE = 4; // PNG pixels per CSS pixel: a 1200 px wide scene is 4800 px, 300 dpi over 16 in
 const TS_SIZE = { width: 900, height: 520 }; // the time-series figure, CSS px
-const TS_PANELS = [ // [title, value of a step, colour] (timeseries.js's series)
-  ["ego speed (m/s)", (h) => h.ego_speed, "#009E73"],
-  ["reward", (h) => (h.action === null ? null : h.reward), "#56B4E9"],
-  ["root value (chosen action's Q)", (h) => (h.decision && h.decision.n.some((x) => x > 0) ? h.decision.q[h.decision.action] : null), "#CC79A7"],
-  ["plan time (ms)", (h) => (h.decision ? h.decision.plan_ms : null), "#E69F00"],
-];
-const BRAKE = "#df6300";
+const TS_PANELS = SERIES.map(([title, , colour, value]) => [title, value, colour]); // the time-series' own
 const TS_PAD = 0.1; // each panel spans its values and this fraction of their range either side
 
 function download(blob, name) {
@@ -84,7 +79,7 @@ function drawTimeSeries(g, history, view, W, H) {
     g.fillText(title, left, y0 - 5);
     g.fillText(hi.toPrecision(3), 4, y0 + 10);
     g.fillText(lo.toPrecision(3), 4, y0 + ph);
-    g.strokeStyle = BRAKE; g.lineWidth = 1.5;
+    g.strokeStyle = BRAKE_COLOR; g.lineWidth = 1.5;
     g.beginPath();
     history.forEach((h, k) => { if (h.hard_brakes > 0) { g.moveTo(X(k), y0); g.lineTo(X(k), y0 + 8); } });
     g.stroke();

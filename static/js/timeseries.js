@@ -7,10 +7,10 @@ import { $ } from "./dom.js";
 
 const HEIGHT = 190;
 const STEP_TICKS = [1, 2, 5, 10, 20, 50, 100]; // whole steps only
-const BRAKE_COLOR = "#df6300"; // Okabe-Ito vermillion (static/palette.json tones)
+export const BRAKE_COLOR = "#df6300"; // Okabe-Ito vermillion (static/palette.json tones)
 const SLOW_COLOR = "#F0E442"; // Okabe-Ito yellow
 const NOW_COLOR = "#ffffff";
-const SERIES = [ // [label, scale, colour, value of a step]
+export const SERIES = [ // [label, scale, colour, value of a step] (figure_export.js draws them too)
   ["ego speed (m/s)", "mps", "#009E73", (h) => h.ego_speed],
   ["reward", "value", "#56B4E9", (h) => (h.action === null ? null : h.reward)],
   ["root value (chosen action's Q)", "value", "#CC79A7",
