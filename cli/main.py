@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "evaluate": "lanechange.cli.evaluate",
     "bench": "lanechange.cli.bench",
     "warmup": "lanechange.cli.warmup",
+    "figure": "lanechange.cli.figure",
 }
 
 
