@@ -165,12 +165,15 @@ def _lay_out_warm_up_layer(app: Path) -> None:
 
 def _module_file(app: Path, module: str) -> Path | None:
     """Where `module` (lanechange.X.Y) lies in a source tree laid out as the image's /app: lanechange/ holds the
-    package's own __init__, and its sub-packages are the folders beside it (lanechange/__init__.py)."""
+    package's own __init__ and its shared modules (lanechange.extras, lanechange.disk), and its sub-packages are the
+    folders beside it (lanechange/__init__.py puts lanechange/ first on the package's path, then its parent)."""
     parts = module.split(".")
-    base = app / "lanechange" if parts == ["lanechange"] else app.joinpath(*parts[1:])
-    for candidate in (base / "__init__.py", base.with_suffix(".py")):
-        if candidate.is_file():
-            return candidate
+    bases = [app / "lanechange"] if parts == ["lanechange"] else [app.joinpath("lanechange", *parts[1:])]
+    bases += [app.joinpath(*parts[1:])] if len(parts) > 1 else []
+    for base in bases:
+        for candidate in (base / "__init__.py", base.with_suffix(".py")):
+            if candidate.is_file():
+                return candidate
     return None
 
 
