@@ -71,6 +71,9 @@ def _episode_rows(args: argparse.Namespace) -> tuple[Any, Any, list[dict[str, An
 
 def run(args: argparse.Namespace) -> int:
     """Write the figure(s)."""
+    from lanechange.extras import require
+
+    require("serve", "lanechange figure")  # the views' drawing (server.views, matplotlib): the serve extra has both
     from lanechange.jobs.plots import save_figure
     from lanechange.server.views.figures import PNG_DPI, scene_figure, timeseries_figure
 

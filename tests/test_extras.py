@@ -38,6 +38,7 @@ def test_every_optional_dependency_group_is_an_extra_the_code_knows() -> None:
     [
         ("serve", ["serve", "--port", "0"]),
         ("record", ["record", "--out", "x.rrd"]),
+        ("serve", ["figure", "scene", "--out", "f"]),
         ("plots", ["report", "--all", "--out", "r"]),
         ("plots", ["evaluate", "--policy", "lanechange.core.gym_policies:heuristic", "--out", "r"]),
     ],
