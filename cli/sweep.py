@@ -132,10 +132,9 @@ def make_runner(args: argparse.Namespace, store: Any) -> Any:
     if args.workers is not None and args.workers > cpus and args.backend == "local" and not args.force_workers:
         raise CliError(f"--workers {args.workers} is more than the {cpus} CPUs here; add --force-workers to insist")
     if args.backend == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise CliError("the ray backend needs ray: pip install 'lanechange[ray]'") from None
+        from lanechange.extras import require
+
+        require("ray", "--backend ray")  # one line naming the extra (lanechange.extras)
         if not args.ray_timeout > 0:
             raise CliError(f"--ray-timeout must be > 0, got {args.ray_timeout}")
         problem = ray_address_problem(args.ray_address, args.ray_timeout)
@@ -194,10 +193,17 @@ def run_to_end(
     args: argparse.Namespace, store: Any, runner: Any, job_id: int, label: str | None = None
 ) -> dict[str, Any]:
     """Run (or, if another live runner has it, follow) a job until it ends, with a progress bar (`label` names it)."""
+    from lanechange.core.episode import warm_group
+    from lanechange.core.planner_names import PLANNER_NAMES
+    from lanechange.core.warmup import ensure, groups_for
     from lanechange.jobs.provenance import OtherCodeError
     from lanechange.jobs.runner import TERMINAL, JobBusyError
 
     job = store.get_job(job_id)
+    if job["status"] != "done":  # the kernels compile here once, then every worker loads them (core.warmup)
+        planners = [p for p in job["spec"].get("planners", ()) if p in PLANNER_NAMES]
+        names = dict.fromkeys(g for p in planners or [None] for g in groups_for(p))
+        ensure(names, f"job {job_id}", warm_group, quiet=args.quiet)
     desc = f"job {job_id}" if label is None else f"job {job_id} ({label})"
     bar = ProgressBar(job["total"], job["episodes_done"] + job["episodes_failed"], desc, args.quiet)
     try:

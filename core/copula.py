@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import ndtr
 
 from lanechange.core import params as P
 from lanechange.core import pcg64
@@ -63,6 +62,8 @@ def draw_theta(rs: np.ndarray, pv: np.ndarray, out: np.ndarray) -> None:
 
 def sample_u(settings: ModelSettings, n: int, rng: np.random.Generator) -> np.ndarray:
     """n draws of u in [0,1]^8 from the copula of SPEC §3 (vectorised, for filters and tests)."""
+    from scipy.special import ndtr  # here, not at import: the env never samples, and scipy.special is 0.25 s more
+
     w = rng.standard_normal((n, 1))
     e = rng.standard_normal((n, P.N_THETA))
     return ndtr(math.sqrt(settings.rho) * w + math.sqrt(1.0 - settings.rho) * e)
