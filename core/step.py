@@ -5,7 +5,7 @@ state only: `build_tables` (core.lanes) sorts the cars and finds every neighbour
 one scene's accelerations, lane decisions, coordination, kinematics and exits with behaviour parameters read from
 any (8, C) matrix; `try_entry` and `finish_step` complete it.  `step_core` chains them for one plain state.
 
-Length (about 580 lines, over the project's 500): SPEC §5's step in its order, one compiled stage after another
+Length (about 600 lines, over the project's 500): SPEC §5's step in its order, one compiled stage after another
 calling the ones above it; the helpers it shares with the filters' batch already live apart (core.lanes, core.idm,
 core.entry), and what is left reads top to bottom as the SPEC does.
 """
