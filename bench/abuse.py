@@ -41,6 +41,7 @@ FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordin
 TREE_QUERY = {"max_nodes": 20000, "rollouts": "true"}  # issue 19 D2: the largest decision a request may ask for
 
 
+UNTHROTTLED = 10**9  # wrong keys allowed per window on the bench's server (see start_server)
 SLOW_DEADLINE_S = (
     2  # the head / body deadlines the bench's server runs with (10 s by default), so slow clients end soon
 )
@@ -54,6 +55,10 @@ def start_server(db: Path, log: Path) -> tuple[subprocess.Popen, str]:
         "LANECHANGE_START_VIEWS": "1",
         "LANECHANGE_HEADER_TIMEOUT_S": str(SLOW_DEADLINE_S),
         "LANECHANGE_BODY_TIMEOUT_S": str(SLOW_DEADLINE_S),
+        # The probes send hundreds of wrong keys on purpose; throttled, the later probes' right key would be refused
+        # too (429).  The throttle has its own probe (tests/test_security.py).
+        "LANECHANGE_KEY_ATTEMPTS_PER_CLIENT": str(UNTHROTTLED),
+        "LANECHANGE_KEY_ATTEMPTS_TOTAL": str(UNTHROTTLED),
     }
     return serve(db, log, env, ["--workers", "1", "--viser-port", str(free_port())], log_level="error")
 
@@ -161,7 +166,7 @@ def _raw_status(c: httpx.Client, target: str) -> httpx.Response:
     """A GET whose URL httpx refuses to build, sent over a raw socket; a Response with its status and body."""
     url = httpx.URL(str(c.base_url))
     with socket.create_connection((url.host, url.port), timeout=30) as s:
-        s.sendall(f"GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+        s.sendall(f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n".encode())
         data = b""
         while chunk := s.recv(65536):
             data += chunk
@@ -197,10 +202,11 @@ def auth_variants(c: httpx.Client, t: Tally, episode: str, repeat: int) -> None:
                 )
                 if r is not None and r.status_code != 401:
                     t.auth_accepted.append(f"{method} {path} {list(headers)}: {r.status_code}")
-        # A key in the query string counts only where documented (the stream and recordings), never for POSTs.
-        r = _try(t, "query key on POST", lambda: c.post(f"/api/episodes/{episode}/step?api_key={KEY}", json={"n": 1}))
-        if r is not None and r.status_code != 401:
-            t.auth_accepted.append(f"query key on POST: {r.status_code}")
+        # A key in the query string counts nowhere (issue 28 item 2): URLs land in access logs.
+        for method, path, kw in routes:
+            r = _try(t, "query key", lambda m=method, p=path, k=kw: c.request(m, f"{p}?api_key={KEY}", **k))
+            if r is not None and r.status_code != 401:
+                t.auth_accepted.append(f"query key on {method} {path}: {r.status_code}")
 
 
 def websockets_probe(url: str, t: Tally, episode: str, n: int) -> None:
@@ -208,8 +214,7 @@ def websockets_probe(url: str, t: Tally, episode: str, n: int) -> None:
     from websockets.exceptions import ConnectionClosed
     from websockets.sync.client import connect
 
-    query = f"paused=1&interval=0&api_key={KEY}"
-    ws_url = url.replace("http://", "ws://") + f"/api/episodes/{episode}/stream?{query}"
+    ws_url = url.replace("http://", "ws://") + f"/api/episodes/{episode}/stream?paused=1&interval=0"
     frames: list[Any] = [
         b"\x00binary",
         '{"cmd": "interval", "value": NaN}',
@@ -222,6 +227,7 @@ def websockets_probe(url: str, t: Tally, episode: str, n: int) -> None:
     def one(k: int) -> None:
         try:
             with connect(ws_url, open_timeout=60, close_timeout=5) as ws:
+                ws.send(json.dumps({"cmd": "auth", "key": KEY}))  # first-message auth, as a browser would
                 if json.loads(ws.recv(timeout=60)).get("type") != "hello":
                     t.ws_violations.append("no hello")
                 for frame in frames[: 1 + k % len(frames)]:
@@ -306,8 +312,10 @@ def slow_clients(url: str, n: int, wait_s: float) -> int:
     u = httpx.URL(url)
     starts = [
         b"",
-        b"GET /health HTTP/1.1\r\nHost: x\r\n",
-        b"POST /api/jobs HTTP/1.1\r\nHost: x\r\nX-API-Key: " + KEY.encode() + b"\r\nContent-Length: 50\r\n\r\n{",
+        b"GET /health HTTP/1.1\r\nHost: 127.0.0.1\r\n",
+        b"POST /api/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\nX-API-Key: "
+        + KEY.encode()
+        + b"\r\nContent-Length: 50\r\n\r\n{",
     ]
     socks = []
     for k in range(n):

@@ -33,6 +33,7 @@ from lanechange.server import (
     security,
     warmup_routes,
 )
+from lanechange.server.browser import BrowserGuard
 from lanechange.server.episodes import router as episodes_router
 from lanechange.server.limits import RequestGuard
 from lanechange.server.meta import _version
@@ -178,9 +179,11 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         app.add_middleware(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
-            allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
+            allow_methods=["GET", "POST", "PATCH", "DELETE", "OPTIONS"],
             allow_headers=["Content-Type", "X-API-Key"],
         )
+    # Outermost of all: the Host allow-list (400) and the security headers on every answer (server.browser).
+    app.add_middleware(BrowserGuard, allowed_hosts=settings.allowed_hosts)
     docs_routes.install(app)
     app.include_router(meta_router)
     app.include_router(warmup_routes.router)

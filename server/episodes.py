@@ -31,7 +31,17 @@ from lanechange.server.schemas import (
     StepRequest,
     StepsOut,
 )
-from lanechange.server.security import API_KEY_HEADER, key_ok, request_key, require_api_key
+from lanechange.server.security import (
+    API_KEY_HEADER,
+    STREAM,
+    authorised,
+    client_of,
+    key_ok,
+    key_throttle,
+    request_key,
+    require_api_key,
+    too_many_guesses,
+)
 from lanechange.server.settings import ServerSettings
 from lanechange.server.warmup_routes import WARMING_RESPONSE, wait_ready
 
@@ -386,24 +396,52 @@ def _float_param(ws: WebSocket, name: str, default: float, lo: float, hi: float)
     try:
         v = float(raw)
     except ValueError:
-        raise ValueError(f"{name}: not a number: {raw!r}") from None
+        raise ValueError(f"{name}: not a number: {echo(raw)}") from None
     if not (math.isfinite(v) and lo <= v <= hi):
         raise ValueError(f"{name}: must be in [{lo:g}, {hi:g}], got {echo(raw)}")
     return v
+
+
+async def _stream_auth(ws: WebSocket) -> bool:
+    """Whether the stream may play: no key configured, the X-API-Key header, a link token for this stream
+    (POST /api/links), or else a first message ``{"cmd": "auth", "key": "..."}`` within header_timeout_s (a
+    browser's WebSocket cannot send headers; a key in the URL would land in access logs, issue 28 item 2).  Closes
+    the socket (4401, or 4429 while the client's wrong keys are throttled) when not."""
+    s = _settings(ws)
+    if authorised(ws, STREAM):
+        return True
+    throttle = key_throttle(ws.app)
+    wait = throttle.retry_after(client_of(ws.scope))
+    if wait > 0:
+        await _close(ws, 4429, 429, too_many_guesses(wait)[0])
+        return False
+    try:
+        first = json.loads(await asyncio.wait_for(ws.receive_text(), s.header_timeout_s))
+    except (TimeoutError, ValueError, KeyError, RuntimeError, WebSocketDisconnect):
+        first = None
+    given = first.get("key") if isinstance(first, dict) and first.get("cmd") == "auth" else None
+    if isinstance(given, str) and key_ok(s.api_key, given):
+        return True
+    if given is not None:
+        throttle.failed(client_of(ws.scope))
+    detail = f'missing or wrong key: send the {API_KEY_HEADER} header or first {{"cmd": "auth", "key": ...}}'
+    await _close(ws, 4401, 401, detail)
+    return False
 
 
 @router.websocket("/{episode_id}/stream")
 async def stream_episode(ws: WebSocket, episode_id: str) -> None:
     """Auto-play: one {"type": "step"} message per step (state and decision summary), then {"type": "done"}.
 
-    Query: `interval` seconds between steps, `steps` maximum steps to play, `paused=1` to start paused, `api_key`
-    (or the X-API-Key header). Client messages: {"cmd": "pause" | "play" | "step" | "stop"} and
-    {"cmd": "interval", "value": seconds}. Close codes: 4401 auth, 4404 unknown episode, 4422 bad parameter.
+    Query: `interval` seconds between steps, `steps` maximum steps to play, `paused=1` to start paused.  On a keyed
+    server: the X-API-Key header, a `token` from POST /api/links, or a first message {"cmd": "auth", "key": ...}
+    (answered by the hello).  Client messages: {"cmd": "pause" | "play" | "step" | "stop"} and
+    {"cmd": "interval", "value": seconds}. Close codes: 4401 auth, 4429 throttled, 4404 unknown episode,
+    4422 bad parameter.
     """
     await ws.accept()
     s = _settings(ws)
-    if not key_ok(s.api_key, ws.headers.get(API_KEY_HEADER) or ws.query_params.get("api_key")):
-        await _close(ws, 4401, 401, f"missing or wrong {API_KEY_HEADER} (header or api_key query parameter)")
+    if not await _stream_auth(ws):
         return
     reg = _registry(ws)
     try:

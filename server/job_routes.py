@@ -25,7 +25,7 @@ from pydantic import ValidationError
 
 from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fields
 from lanechange.server import plots
-from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
+from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, echo, field_path, not_found
 from lanechange.server.schemas import (
     CellsOut,
     EpisodeRowsOut,
@@ -410,7 +410,7 @@ async def _plot(request: Request, job_id: str, name: str, fmt: str) -> Response:
     data = await run_in_threadpool(plots.render_plot, _store(request), job, name, fmt)
     if data is None:
         names = [n for n, _ in await run_in_threadpool(plots.list_plots, _store(request), job)]
-        raise ApiError(404, f"plot {name!r} not found for job {job['id']}; available: {', '.join(names) or 'none'}")
+        raise ApiError(404, f"plot {echo(name)} not found for job {job['id']}; available: {', '.join(names) or 'none'}")
     return Response(data, media_type=plots.MEDIA[fmt], headers={"Cache-Control": "no-cache"})
 
 

@@ -31,7 +31,8 @@ class BodyTimeout(HTTPException):
     """A body chunk did not arrive within the deadline (a slow or stalled client): an HTTP 408 (issue 19, D5)."""
 
     def __init__(self, seconds: float) -> None:
-        super().__init__(408, f"the body did not arrive within {seconds:g} s")
+        # Closed with the answer: the rest of a late body would be read as the next request (issue 28 item 6).
+        super().__init__(408, f"the body did not arrive within {seconds:g} s", headers={"Connection": "close"})
 
 
 class RequestGuard:

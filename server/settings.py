@@ -25,6 +25,9 @@ class ServerSettings:
     viser_port: int | None = 8080  # None or 0: no viser view
     api_key: str | None = None  # when set, mutating endpoints require X-API-Key
     cors_origins: tuple[str, ...] = ()  # empty: no CORS headers at all
+    # Host names (the Host header, without the port) answered besides localhost, 127.0.0.1 and [::1]; other hosts
+    # get 400, so a DNS-rebinding page cannot read a local service (server.browser; LANECHANGE_ALLOWED_HOSTS=a,b).
+    allowed_hosts: tuple[str, ...] = ()
     static_dir: str = str(DEFAULT_STATIC)
     start_jobs: bool = True  # start the job runner in the lifespan
     start_views: bool = True  # start the optional viser / recording views in the lifespan
@@ -44,7 +47,13 @@ class ServerSettings:
     header_timeout_s: float = 10.0  # request line and headers must arrive within this (server.http_protocol)
     body_timeout_s: float = 10.0  # each chunk of a request body must arrive within this (server.limits; 408)
     keep_alive_s: float = 5.0  # an idle keep-alive connection is closed after this
-    max_connections: int = 400  # open connections plus running requests (uvicorn limit_concurrency; 503 beyond)
+    max_connections: int = 400  # open connections plus running requests (503 beyond; /health always answered)
+    max_connections_per_client: int = 64  # connections of one peer address counted; beyond, 503 except /health
+    over_cap_head_timeout_s: float = 1.0  # head deadline of a connection beyond its client's cap (server.http_protocol)
+    key_attempts_per_client: int = 10  # wrong keys / link tokens of one client per window; beyond, 429
+    key_attempts_total: int = 100  # wrong keys / link tokens of all clients per window; beyond, 429 for everyone
+    key_attempt_window_s: float = 60.0
+    link_ttl_s: float = 600.0  # how long a link token (POST /api/links) opens its recording or stream
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
@@ -100,7 +109,7 @@ class ServerSettings:
 
 def _parse(name: str, raw: str, default: Any) -> Any:
     """Convert one environment string to the type of the field's default."""
-    if name == "cors_origins":
+    if name in ("cors_origins", "allowed_hosts"):
         return tuple(o.strip() for o in raw.split(",") if o.strip())
     if isinstance(default, bool):
         return raw.strip().lower() in ("1", "true", "yes", "on")

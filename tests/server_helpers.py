@@ -19,6 +19,7 @@ from lanechange.server.settings import ServerSettings
 
 REPO = Path(__file__).resolve().parents[1]
 FAST = {"iterations": 20, "depth": 10}  # a tiny search budget for tests
+TEST_CLIENT_HOST = "testserver"  # the Host header of Starlette's TestClient, allowed in the in-process apps' settings
 
 
 def make_settings(tmp_path: Path, **changes: object) -> ServerSettings:
@@ -31,6 +32,7 @@ def make_settings(tmp_path: Path, **changes: object) -> ServerSettings:
         start_views=False,
         start_jobs=False,
         warm_up=False,
+        allowed_hosts=(TEST_CLIENT_HOST,),
     )
     return base.with_(**changes)
 

@@ -66,11 +66,11 @@ def test_413_is_json_with_and_without_content_length(server):
 
 
 def test_long_url_414_and_long_id_not_echoed(server):
-    status, body = raw_request(server.port, b"GET /health?" + b"a" * 200_000 + b" HTTP/1.1\r\nHost: x\r\n\r\n")
+    status, body = raw_request(server.port, b"GET /health?" + b"a" * 200_000 + b" HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
     assert status == 414 and json.loads(body)["errors"][0]["field"] == "url"
     long_id = "b" * 6000
     status, body = raw_request(
-        server.port, f"GET /api/episodes/{long_id} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode()
+        server.port, f"GET /api/episodes/{long_id} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n".encode()
     )
     assert status == 404 and len(body) < 500 and b"6000 characters" in body
 
@@ -110,8 +110,9 @@ def wait_for(predicate, timeout: float = 30.0) -> bool:
 def test_stream_survives_bad_frames_and_closes_cleanly(server):
     with httpx.Client(base_url=server.url, timeout=120) as c:
         eid = make_episode(c, seed=4)
-    url = f"ws://127.0.0.1:{server.port}/api/episodes/{eid}/stream?paused=1&interval=0&api_key={KEY}"
-    with connect(url, open_timeout=30, close_timeout=5) as ws:
+    url = f"ws://127.0.0.1:{server.port}/api/episodes/{eid}/stream?paused=1&interval=0"
+    key = {"X-API-Key": KEY}
+    with connect(url, open_timeout=30, close_timeout=5, additional_headers=key) as ws:
         assert json.loads(ws.recv(timeout=60))["type"] == "hello"
         ws.send(b"\x00\x01binary")
         err = json.loads(ws.recv(timeout=30))
@@ -124,7 +125,7 @@ def test_stream_survives_bad_frames_and_closes_cleanly(server):
         assert err["status"] == 422 and len(err["detail"]) < 500
         ws.send(json.dumps({"cmd": "step"}))  # the reader is still alive after all of that
         assert json.loads(ws.recv(timeout=120))["step"]["step"] == 1
-    with connect(url, open_timeout=30, close_timeout=5) as ws:
+    with connect(url, open_timeout=30, close_timeout=5, additional_headers=key) as ws:
         assert json.loads(ws.recv(timeout=60))["type"] == "hello"
         ws.send(json.dumps({"cmd": "y" * 200_000}))  # over the frame limit: the server closes the stream
         with pytest.raises(ConnectionClosed) as closed:
@@ -132,7 +133,7 @@ def test_stream_survives_bad_frames_and_closes_cleanly(server):
                 ws.recv(timeout=30)
         assert closed.value.rcvd is not None and closed.value.rcvd.code == 1009
     for _ in range(5):  # paused streams whose client leaves after a binary frame
-        ws = connect(url, open_timeout=30)
+        ws = connect(url, open_timeout=30, additional_headers=key)
         ws.recv(timeout=60)
         ws.send(b"\xff")
         ws.close()
@@ -162,8 +163,9 @@ def test_recordings_need_the_key_are_cached_shared_and_capped(server):
         r = c.get(url)
         assert r.status_code == 401 and recordings(server) == []  # building needs the key: nothing was built
         before = len(recordings(server))
-        with ThreadPoolExecutor(6) as pool:  # concurrent requests for one recording share one build
-            answers = list(pool.map(lambda _: c.get(url, params={"api_key": KEY}), range(6)))
+        signed = c.post("/api/links", json={"paths": [url]}, headers=AUTH).json()["links"][0]["url"]
+        with ThreadPoolExecutor(6) as pool:  # concurrent requests for one recording share one build (a link token)
+            answers = list(pool.map(lambda _: c.get(signed), range(6)))
         assert [a.status_code for a in answers] == [200] * 6 and len({a.content for a in answers}) == 1
         assert len(recordings(server)) == before + 1
         assert c.get(url).content == answers[0].content  # built once: served without the key, from disk

@@ -355,9 +355,17 @@ def test_auth_on(tmp_path):
         assert c.post(f"/api/episodes/{eid}/step", headers={"X-API-Key": "s3cret"}).status_code == 200
         assert c.delete(f"/api/episodes/{eid}").status_code == 401
         with c.websocket_connect(f"/api/episodes/{eid}/stream") as ws:
+            ws.send_json({"cmd": "auth", "key": "wrong"})
             msg = ws.receive_json()
             assert msg["type"] == "error" and msg["status"] == 401
+        # A key in the URL is not read (issue 28 item 2): a first message that is not the key is refused.
         with c.websocket_connect(f"/api/episodes/{eid}/stream?api_key=s3cret&steps=1&interval=0") as ws:
+            ws.send_json({"cmd": "play"})
+            assert ws.receive_json()["status"] == 401
+        with c.websocket_connect(f"/api/episodes/{eid}/stream?steps=1&interval=0") as ws:
+            ws.send_json({"cmd": "auth", "key": "s3cret"})
+            assert ws.receive_json()["type"] == "hello"
+        with c.websocket_connect(f"/api/episodes/{eid}/stream?steps=1", headers={"X-API-Key": "s3cret"}) as ws:
             assert ws.receive_json()["type"] == "hello"
         assert c.delete(f"/api/episodes/{eid}", headers={"X-API-Key": "s3cret"}).status_code == 204
 
@@ -445,7 +453,7 @@ def test_planning_runs_off_the_event_loop(tmp_path, monkeypatch):
 
     async def scenario() -> None:
         transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://t") as ac:
+        async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as ac:
             slow = (await ac.post("/api/episodes", json={"settings": FAST})).json()["id"]
             other = (await ac.post("/api/episodes", json={"settings": FAST, "seed": 1})).json()["id"]
             monkeypatch.setattr(Episode, "step", slow_step)
@@ -467,7 +475,7 @@ def test_one_lock_per_episode_serialises_steps(tmp_path):
 
     async def scenario() -> list[int]:
         transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://t") as ac:
+        async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as ac:
             eid = (await ac.post("/api/episodes", json={"settings": FAST, "seed": 11})).json()["id"]
             rs = await asyncio.gather(*(ac.post(f"/api/episodes/{eid}/step", json={"n": 2}) for _ in range(5)))
             return sorted(s["step"] for r in rs for s in r.json()["steps"])

@@ -104,7 +104,7 @@ async def episode_scene(
     operation_id="getEpisodeRecording",
     responses={
         200: {"content": {"application/octet-stream": {}}, "description": "a rerun .rrd recording"},
-        401: {"description": "Not built yet, and building it needs X-API-Key (or ?api_key=) on this server"},
+        401: {"description": "Not built yet, and building it needs X-API-Key or a link token on this server"},
         503: {
             "model": ErrorOut,
             "description": "Too many recordings are being built (retry after Retry-After seconds), or the recordings "
@@ -117,7 +117,8 @@ async def episode_recording(episode_id: str, request: Request) -> Response:
     """A rerun recording of the episode's steps so far (replayed from its seed with the tree and rollouts kept, the
     planning times of the original run): timelines `step` and `sim_time`, the scene, the search trees, belief
     particles, scalars and the action log.  Built once per step count and cached on disk; concurrent requests
-    share one build; builds are capped (503 with Retry-After) and need the API key when one is set."""
+    share one build; builds are capped (503 with Retry-After) and need the API key (or a link token from POST
+    /api/links) when one is set."""
     live = _registry(request).get(episode_id)
     async with live.lock:
         ep = live.episode
@@ -142,7 +143,7 @@ async def recording_response(
     key when one is set (401) and a free build slot (503 with Retry-After).  Every recording route goes through
     here (issue 10, defect 4)."""
     from lanechange.server.errors import ApiError, storage_error
-    from lanechange.server.security import API_KEY_HEADER, key_ok, request_key
+    from lanechange.server.security import API_KEY_HEADER, RECORDING, authorised
     from lanechange.server.views.recording import BuildsBusy, CacheWriteError, RecordingCache, episode_rrd_bytes
 
     settings = request.app.state.settings
@@ -150,8 +151,9 @@ async def recording_response(
     key = RecordingCache.key(config, steps, plan_ms)
     data = await cache.cached(key)
     if data is None:
-        if not key_ok(settings.api_key, request_key(request)):
-            raise ApiError(401, f"building a recording needs the {API_KEY_HEADER} header (or ?api_key=)")
+        if not authorised(request, RECORDING):
+            msg = f"building a recording needs the {API_KEY_HEADER} header or a link token (POST /api/links)"
+            raise ApiError(401, msg)
         try:
             data = await cache.get(key, lambda: episode_rrd_bytes(config, steps, actions, plan_ms))
         except BuildsBusy as exc:
@@ -179,10 +181,12 @@ def _recording_cache(app: Any) -> Any:
 
 
 # The viewer asks api.github.com for its latest release and sends telemetry to tel.rerun.io; this page may talk to
-# this server only (recordings come from the same origin), so the browser sends neither.
+# this server only (recordings come from the same origin), so the browser sends neither.  Its start-up script is
+# inline, so it gets this policy of its own instead of the UI's (server.browser keeps it); no page may frame it.
 RERUN_VIEWER_CSP = (
     "default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; style-src 'self' 'unsafe-inline'; "
-    "img-src 'self' data: blob:; connect-src 'self'; worker-src 'self' blob:; font-src 'self' data:"
+    "img-src 'self' data: blob:; connect-src 'self'; worker-src 'self' blob:; font-src 'self' data:; "
+    "frame-ancestors 'none'"
 )
 _WEB_TYPES = {".wasm": "application/wasm", ".js": "text/javascript", ".html": "text/html", ".ico": "image/x-icon"}
 
@@ -200,7 +204,9 @@ async def rerun_web_viewer(name: str) -> Response:
 
     name = name or "index.html"
     if name not in WEB_VIEWER_FILES:
-        return JSONResponse({"detail": f"no such web viewer file: {name!r}", "errors": []}, status_code=404)
+        from lanechange.server.errors import echo
+
+        return JSONResponse({"detail": f"no such web viewer file: {echo(name)}", "errors": []}, status_code=404)
     try:
         root: Path = await run_in_threadpool(web_viewer_dir)
     except Exception as exc:  # no viewer assets in this rerun build, or the extraction failed

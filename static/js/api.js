@@ -11,8 +11,9 @@ export class ApiError extends Error {
 }
 
 // The API key of a server run with LANECHANGE_API_KEY (server/security.py), kept for the browser session
-// (sessionStorage): sent as X-API-Key with every request, and as ?api_key= on links (recordings), which cannot
-// carry a header. A 401 opens the key field (Key.ask); listeners redraw their links when the key changes.
+// (sessionStorage) and sent as X-API-Key with every request; never put in a URL (issue 28 item 2). Links that
+// open without headers (a recording's download, the rerun viewer) are signed when clicked: POST /api/links gives a
+// short-lived token for that one recording (Links below). A 401 opens the key field (Key.ask).
 const KEY_STORE = "lanechange.apiKey";
 const KEY_HEADER = "X-API-Key";
 export const Key = {
@@ -52,17 +53,64 @@ export const Key = {
     $("#api-key").focus();
   },
 
-  // `url` with ?api_key= when a key is set (links to recordings, which a key must build).
-  link(url) {
-    const key = this.get();
-    if (!key) return url;
-    return url + (url.includes("?") ? "&" : "?") + "api_key=" + encodeURIComponent(key);
-  },
-
   init() {
     $("#api-key").value = this.get();
     $("#key-form").addEventListener("submit", (e) => { e.preventDefault(); this.set($("#api-key").value.trim()); });
     this.check().catch(() => {});
+    Links.init();
+  },
+};
+
+// Recording links stay plain paths in the page; with a key set, a click on one asks the server for a signed URL
+// (`path?token=...`, valid for minutes, opening that recording only) and opens that instead, so neither the key
+// nor a lasting secret reaches the address bar, the history or the access log.
+const RECORDING = /^\/api\/(episodes|jobs)\/.+\/recording\.rrd$/;
+export const Links = {
+  async sign(path) {
+    const out = await api("POST", "/api/links", { paths: [path] });
+    return out.links[0].url;
+  },
+
+  // The recording path a link opens (its own href, or the rerun viewer's ?url=), or null.
+  target(a) {
+    const url = new URL(a.href, location.href);
+    if (url.origin !== location.origin) return null;
+    if (RECORDING.test(url.pathname)) return { path: url.pathname, rerun: false };
+    const inner = url.pathname.startsWith("/rerun/") && url.searchParams.get("url");
+    if (!inner) return null;
+    const rrd = new URL(inner, location.href);
+    return rrd.origin === location.origin && RECORDING.test(rrd.pathname) ? { path: rrd.pathname, rerun: true } : null;
+  },
+
+  async open(a, t) {
+    // A new tab must open within the click (a popup blocker ends one opened after an await); it gets its URL once
+    // the link is signed.
+    const tab = a.target === "_blank" ? window.open("", "_blank") : null;
+    if (tab) tab.opener = null;
+    try {
+      const signed = await this.sign(t.path);
+      const url = t.rerun ? "/rerun/?url=" + encodeURIComponent(location.origin + signed) : signed;
+      if (tab) tab.location.href = url;
+      else {
+        const link = document.createElement("a");
+        link.href = url;
+        if (a.hasAttribute("download")) link.download = "";
+        link.click();
+      }
+    } catch (err) {
+      if (tab) tab.close();
+    }
+  },
+
+  init() {
+    document.addEventListener("click", (e) => {
+      const a = e.target.closest && e.target.closest("a[href]");
+      if (!a || !Key.get() || e.button !== 0) return;
+      const t = this.target(a);
+      if (!t) return;
+      e.preventDefault();
+      this.open(a, t);
+    });
   },
 };
 

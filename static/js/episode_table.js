@@ -3,7 +3,7 @@
 // &order=&offset=&limit=); each row links to its replay in the inspector (#/replay/<job>/<cell>/<episode>: a live
 // episode with the job's exact configuration) and to its rerun recording (issue 21 item 3).
 import { $, fmt } from "./dom.js";
-import { api, Key } from "./api.js";
+import { api } from "./api.js";
 import { Inspector } from "./inspector.js";
 
 const PAGE = 25;
@@ -27,7 +27,6 @@ export const EpisodeTable = {
     for (const id of FILTERS) {
       $("#" + id).addEventListener("change", () => { this.offset = 0; this.refresh(); });
     }
-    Key.onChange(() => this.refresh()); // the recording links carry the key
     $("#ep-prev").addEventListener("click", () => { this.offset = Math.max(0, this.offset - PAGE); this.refresh(); });
     $("#ep-next").addEventListener("click", () => { this.offset += PAGE; this.refresh(); });
   },
@@ -107,7 +106,7 @@ export const EpisodeTable = {
         if (typeof v === "boolean") return `<td class="${bad ? "bad" : ""}">${v ? "yes" : "no"}</td>`;
         return `<td>${typeof v === "number" && d !== null ? fmt(v, d) : v ?? "–"}</td>`;
       }).join("");
-      const rrd = Key.link(`/api/jobs/${this.job}/episodes/${r.cell}/${r.episode}/recording.rrd`);
+      const rrd = `/api/jobs/${this.job}/episodes/${r.cell}/${r.episode}/recording.rrd`; // signed on click (api.js)
       const failed = !r.success || r.unsafe;
       return `<tr data-cell="${r.cell}" data-episode="${r.episode}" data-steps="${r.steps}" ` +
         `data-terminal="${r.terminal}" data-unsafe="${r.unsafe}" data-success="${r.success}"` +

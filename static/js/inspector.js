@@ -1,7 +1,7 @@
 // The episode inspector page (#/inspector, #/episode/<id>): create or reopen an episode, step it, travel back over
 // the steps taken (the server keeps each step: server/history.py), draw its scene, tree, values and belief.
 import { $, fmt, rgb, aggColor } from "./dom.js";
-import { api, ApiError, Key, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
+import { api, ApiError, clearErrors, showErrors, numOrNull, applyLimits, limitErrors } from "./api.js";
 import { drawScene } from "./scene_canvas.js";
 import { TreeExplorer } from "./tree_explorer.js";
 import { drawParameters } from "./belief_params.js";
@@ -45,7 +45,6 @@ export const Inspector = {
     }
     document.addEventListener("keydown", (e) => this.onKey(e));
     $("#scene").addEventListener("click", (e) => this.pickNode(e));
-    Key.onChange(() => this.setLinks());
     TimeSeries.onPick = (k) => this.show(k);
     TreeExplorer.onSelect = (n) => { this.nodeCars = n.cars; this.draw(); };
     $("#param-car").addEventListener("change", () => drawParameters(this.params, $("#param-car").value));
@@ -208,10 +207,10 @@ export const Inspector = {
     this.draw();
   },
 
-  // The recording links of the episode on screen, with the API key where one is set (a key builds recordings).
+  // The recording links of the episode on screen: plain paths, signed when clicked on a keyed server (api.js Links).
   setLinks() {
     if (this.id === null) return;
-    const rrd = Key.link(`/api/episodes/${this.id}/recording.rrd`);
+    const rrd = `/api/episodes/${this.id}/recording.rrd`;
     $("#rrd-link").href = rrd;
     $("#rerun-link").href = "/rerun/?url=" + encodeURIComponent(location.origin + rrd);
   },
