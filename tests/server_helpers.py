@@ -47,8 +47,11 @@ def free_port() -> int:
 class LiveServer:
     """`lanechange serve` in a subprocess on a free loopback port."""
 
-    def __init__(self, db: Path, env: dict[str, str] | None = None, port: int | None = None) -> None:
+    def __init__(
+        self, db: Path, env: dict[str, str] | None = None, port: int | None = None, log_level: str = "warning"
+    ) -> None:
         self.db = db
+        self.log_level = log_level  # "info": uvicorn's access log too
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         clean = {k: v for k, v in os.environ.items() if not k.startswith("LANECHANGE_")}
@@ -72,7 +75,7 @@ class LiveServer:
             "--viser-port",
             "0",
             "--log-level",
-            "warning",
+            self.log_level,
         ]
         self._fh = open(self.log, "ab")  # noqa: SIM115
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=self._fh, stderr=subprocess.STDOUT)
