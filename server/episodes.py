@@ -293,7 +293,9 @@ async def get_decision(
             tree = _tree_within(record, max_nodes, max_depth, limit)
         return {"id": live.id, "steps": steps, "action_names": list(P.ACTION_NAMES), "decision": summary, "tree": tree}
 
-    return await json_off_loop(request, live.id, build)
+    # A decision never changes until the next step: built once per (episode, step, request), concurrent asks share it.
+    cache_key = ("decision", live.id, steps, max_nodes, max_depth, rollouts)
+    return await json_off_loop(request, live.id, build, cache_key=cache_key)
 
 
 def _tree_within(tree: Any, max_nodes: int, max_depth: int | None, max_bytes: int) -> RawJSON | None:

@@ -4,6 +4,13 @@ A decision's tree or a scene can be megabytes: building the dict, encoding it to
 worker thread here, so the loop (and /health) never waits for them.  Builds are capped per episode and in total;
 beyond the caps, or past ``max_build_seconds``, the answer is 503 with Retry-After.  A build that outlives its
 request keeps its slot until its thread ends, so abandoned builds cannot pile up either.
+
+A response that names a ``cache_key`` (a decision: it never changes until the next step) is built once: requests
+for it while it builds wait for that build (one build, however many ask), and its bytes stay in a
+:class:`ResponseCache` (``response_cache_mb``, least recently used dropped first).  Such a request also waits up to
+``max_build_wait_s`` for a build slot instead of a 503 at once, and a build that outlives its request still lands in
+the cache, so the retry after Retry-After is answered from it: large decisions are answered slower under load
+instead of failing (issue 28 item 3: 0 of 319 were answered with 20 steppers and 5 large-tree clients).
 """
 
 from __future__ import annotations
@@ -14,8 +21,9 @@ import gzip
 import json
 import sys
 import threading
-from collections import Counter
-from collections.abc import Callable
+import time
+from collections import Counter, OrderedDict
+from collections.abc import Callable, Hashable
 from typing import Any
 
 import anyio.to_thread
@@ -146,6 +154,44 @@ def encode_json(content: Any, gzipped: bool) -> tuple[bytes, dict[str, str]]:
     return body, {}
 
 
+SLOT_POLL_S = 0.05  # how often a request waiting for a build slot looks again (slots are freed in worker threads)
+
+
+class ResponseCache:
+    """Encoded responses (body and headers) by key, at most `max_bytes` of bodies, least recently used dropped
+    first; used on the event loop only."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self._items: OrderedDict[Hashable, tuple[bytes, dict[str, str]]] = OrderedDict()
+        self._bytes = 0
+        self.building: dict[Hashable, asyncio.Future] = {}  # the build in flight per key (concurrent asks share it)
+
+    def get(self, key: Hashable) -> tuple[bytes, dict[str, str]] | None:
+        item = self._items.get(key)
+        if item is not None:
+            self._items.move_to_end(key)
+        return item
+
+    def put(self, key: Hashable, item: tuple[bytes, dict[str, str]]) -> None:
+        if len(item[0]) > self.max_bytes or key in self._items:
+            return
+        self._items[key] = item
+        self._bytes += len(item[0])
+        while self._bytes > self.max_bytes:
+            _, (body, _) = self._items.popitem(last=False)
+            self._bytes -= len(body)
+
+
+def _cache(request: Request) -> ResponseCache:
+    """The app's response cache (created on first use from its settings)."""
+    cache = getattr(request.app.state, "response_cache", None)
+    if cache is None:
+        cache = ResponseCache(request.app.state.settings.response_cache_mb * 1024 * 1024)
+        request.app.state.response_cache = cache
+    return cache
+
+
 def _slots(request: Request) -> BuildSlots:
     """The app's build slots (created on first use from its settings)."""
     slots = getattr(request.app.state, "build_slots", None)
@@ -156,24 +202,51 @@ def _slots(request: Request) -> BuildSlots:
     return slots
 
 
-async def json_off_loop(request: Request, key: str, build: Callable[[], Any]) -> Response:
+async def json_off_loop(
+    request: Request, key: str, build: Callable[[], Any], cache_key: Hashable | None = None
+) -> Response:
     """Run `build()` (returning a JSON-ready dict) and its encoding in a worker thread under a build slot of `key`;
-    503 + Retry-After when the slots are full or the build takes longer than max_build_seconds."""
+    503 + Retry-After when the slots are full or the build takes longer than max_build_seconds.  With a
+    `cache_key` (see the module docstring): answered from the cache, or from the build in flight, or built (waiting
+    up to max_build_wait_s for a slot) and cached."""
     settings = request.app.state.settings
     retry = str(settings.retry_after_s)
-    slots = _slots(request)
-    busy = slots.try_acquire(key)
-    if busy is not None:
-        raise ApiError(503, f"{busy}; retry in {retry} s", headers={"Retry-After": retry})
     gzipped = "gzip" in request.headers.get("accept-encoding", "").lower()
+    cache = _cache(request) if cache_key is not None else None
+    full_key = (cache_key, gzipped)
+    if cache is not None:
+        hit = cache.get(full_key)
+        if hit is not None:
+            return Response(hit[0], media_type="application/json", headers=hit[1])
+    task = cache.building.get(full_key) if cache is not None else None
+    if task is None:
+        slots = _slots(request)
+        busy = slots.try_acquire(key)
+        deadline = time.monotonic() + (settings.max_build_wait_s if cache is not None else 0.0)
+        while busy is not None and time.monotonic() < deadline:
+            await asyncio.sleep(SLOT_POLL_S)
+            if cache is not None and (hit := cache.get(full_key)) is not None:  # another request built it meanwhile
+                return Response(hit[0], media_type="application/json", headers=hit[1])
+            busy = slots.try_acquire(key)
+        if busy is not None:
+            raise ApiError(503, f"{busy}; retry in {retry} s", headers={"Retry-After": retry})
 
-    def run() -> tuple[bytes, dict[str, str]]:
-        try:
-            return encode_json(build(), gzipped)
-        finally:
-            slots.release(key)  # when the thread ends, even if the request gave up on it
+        def run() -> tuple[bytes, dict[str, str]]:
+            try:
+                return encode_json(build(), gzipped)
+            finally:
+                slots.release(key)  # when the thread ends, even if the request gave up on it
 
-    task = asyncio.ensure_future(anyio.to_thread.run_sync(run))
+        task = asyncio.ensure_future(anyio.to_thread.run_sync(run))
+        if cache is not None:
+            cache.building[full_key] = task
+
+            def done(t: asyncio.Future, c: ResponseCache = cache) -> None:
+                c.building.pop(full_key, None)
+                if not t.cancelled() and t.exception() is None:
+                    c.put(full_key, t.result())  # also when its request gave up: the retry finds it
+
+            task.add_done_callback(done)
     try:
         body, headers = await asyncio.wait_for(asyncio.shield(task), settings.max_build_seconds)
     except TimeoutError:

@@ -59,7 +59,9 @@ class ServerSettings:
     max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
     max_builds: int = 4  # decision trees / scenes built at once (server.offloop); beyond it 503 with Retry-After
     max_builds_per_episode: int = 1  # of those, for one episode
-    max_build_seconds: float = 10.0  # a build taking longer answers 503 (its thread still holds its slot)
+    max_build_seconds: float = 30.0  # a build taking longer answers 503 (its thread still holds its slot)
+    max_build_wait_s: float = 30.0  # a decision waits this long for a build slot before a 503 (server.offloop)
+    response_cache_mb: int = 64  # built decisions kept (server.offloop.ResponseCache); LRU dropped beyond
     max_recording_builds: int = 2  # recordings replayed at once; beyond it 503 with Retry-After
     max_planning: int = 0  # episode steps planning at once (the others wait); 0: the CPU count
     recording_cache_mb: int = 256  # disk space of built recordings (least recently used deleted first)

@@ -1,5 +1,6 @@
 """Large responses off the event loop (issue 19, D2): a decision tree with its rollouts needs the key, builds are
-capped per episode (503 + Retry-After beyond), and /health answers while they build."""
+capped per episode (503 + Retry-After beyond), and /health answers while they build; concurrent asks for one
+decision share its build and are all answered (issue 28 item 3)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,9 @@ def test_large_decisions_are_keyed_capped_and_never_stall_health(tmp_path):
         refused = c.get(url, params=LARGE)
         assert refused.status_code == 401 and "X-API-Key" in refused.json()["detail"]
         assert c.get(url).status_code == 200  # the default, small tree is a cheap read
+        with ThreadPoolExecutor(6) as pool:  # at once, before any is built: one build, six answers (not 1 + 5 503s)
+            first = list(pool.map(lambda _: c.get(url, params=LARGE, headers=KEY), range(6)))
+        assert [r.status_code for r in first] == [200] * 6 and len({r.content for r in first}) == 1
         one = c.get(url, params=LARGE, headers={**KEY, "Accept-Encoding": "gzip"})
         assert one.status_code == 200 and one.headers["content-encoding"] == "gzip"
         tree = one.json()["tree"]

@@ -6,6 +6,7 @@ stays on 127.0.0.1.  Playwright drives Debian's chromium against a real `lanecha
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import httpx
@@ -23,7 +24,8 @@ SWEEP = {"planners": "omniscient", "lams": "0, 4", "episodes": "3", "iterations"
 @pytest.fixture(scope="module")
 def keyed(tmp_path_factory):
     db = tmp_path_factory.mktemp("keyed") / "jobs.sqlite"
-    with LiveServer(db, env={"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}) as srv:
+    env = {"LANECHANGE_API_KEY": KEY, "LANECHANGE_START_VIEWS": "1"}
+    with LiveServer(db, env=env, log_level="info") as srv:  # "info": the access log, checked for the key
         yield srv
 
 
@@ -34,7 +36,8 @@ def enter_key(page, key: str) -> None:
 
 def test_key_field_then_create_step_compare(keyed, local_page):
     """Item 1: the page says the server needs a key; a request without it opens the field; a wrong key is called
-    wrong, the right one accepted; then create, step and compare run, and the recording link carries the key."""
+    wrong, the right one accepted; then create, step and compare run; the recording link carries no key, and opens
+    (signed when clicked, issue 28 item 2)."""
     page = local_page
     page.goto(keyed.url + "/#/inspector")
     page.wait_for_function("!document.querySelector('#key-form').hidden")
@@ -57,7 +60,10 @@ def test_key_field_then_create_step_compare(keyed, local_page):
     page.click("#step-btn")
     page.wait_for_function("document.querySelector('#scene').dataset.step === '1'", timeout=60_000)
     href = page.get_attribute("#rrd-link", "href")
-    assert f"api_key={KEY}" in href
+    assert KEY not in href and "api_key" not in href
+    with page.expect_download(timeout=COMPILE_MS) as download:
+        page.click("#rrd-link")
+    assert Path(download.value.path()).stat().st_size > 1000
     # The key is kept for the session: a reload still has it, and compare runs with it.
     page.reload()
     page.wait_for_function("document.querySelector('#key-form').dataset.ok === 'true'")
@@ -124,7 +130,7 @@ def test_done_when_sweep_to_replayed_failure(keyed, local_page):
     )
     row = page.locator("#episodes-table tr.failure").first
     steps = row.get_attribute("data-steps")
-    assert f"api_key={KEY}" in row.locator("a.rrd").get_attribute("href")
+    assert KEY not in row.locator("a.rrd").get_attribute("href")
     shot(page, "ui-episodes-of-a-cell.png")
     row.locator("a.inspect").click()
     page.wait_for_function("/^#\\/episode\\/[0-9a-f]+$/.test(location.hash)", timeout=60_000)
@@ -145,12 +151,21 @@ def test_done_when_sweep_to_replayed_failure(keyed, local_page):
     shot(page, "ui-inspector-zoomed.png")
     page.click("#zoom-reset")
     page.wait_for_function("document.querySelector('#scene').dataset.zoom === '1'")
-    # Its recording, built with the key from the link.
+    # Its recording in the rerun viewer: the tab opens a signed link (a token for that recording), never the key.
+    with page.expect_popup(timeout=60_000) as popup:
+        page.click("#rerun-link")
+    viewer = popup.value
+    viewer.wait_for_url(re.compile(r"/rerun/\?url=.*token"))
+    assert KEY not in viewer.url and "api_key" not in viewer.url
+    signed = viewer.evaluate("new URL(location.href).searchParams.get('url')")
     status, size = page.evaluate(
-        "fetch(document.querySelector('#rrd-link').href)"
-        ".then(async r => [r.status, (await r.arrayBuffer()).byteLength])"
+        "u => fetch(u).then(async r => [r.status, (await r.arrayBuffer()).byteLength])", signed
     )
-    assert status == 200 and size > 1000, (status, size, page.get_attribute("#rrd-link", "href"))
+    assert status == 200 and size > 1000, (status, size, signed)
+    viewer.close()
+    # Issue 28 "Done when": after the whole workflow the access log holds no key (and each signed link is redacted).
+    log = keyed.log.read_text()
+    assert KEY not in log and "recording.rrd?token=[redacted]" in log
 
 
 def test_several_jobs_and_the_papers_curves_on_one_plot(keyed, local_page):
