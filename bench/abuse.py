@@ -1,13 +1,15 @@
 """Bounded loopback abuse run of the HTTP service: the probes of issue 10 replayed against a live server.
 
-    python -m lanechange.bench.abuse [--quick] [--url URL]
+    python -m lanechange.bench.abuse [--quick] [--url URL] [--load-only]
 
 Starts `lanechange serve` on a free loopback port with a temporary store, an API key and the views on (or uses
 --url, a loopback server started with LANECHANGE_API_KEY=abuse-key), then, while a poller measures GET /health,
 sends: malformed and out-of-range requests to every endpoint (bad JSON, bad UTF-8, over-deep JSON, over-long
 integers, NaN and absurd values of every bounded field, huge bodies with and without Content-Length, over-long URLs
 and ids, absurd job grids), API-key variants on every mutating route, WebSocket streams fed bad frames and dropped
-mid-stream, concurrent heavy steps whose clients give up, and a flood of recording requests.  Prints one JSON
+mid-stream, concurrent heavy steps whose clients give up, a flood of recording requests, and issue 28's mixed load
+(20 clients stepping 1000-iteration POMCPOW episodes while 5 fetch their largest decision trees; `health_in_load`
+and `load` in the summary; --load-only runs it alone).  Prints one JSON
 object: requests tried, status counts, 5xx, error bodies without the ErrorOut shape, auth variants that got through,
 WebSocket protocol violations and sockets left in CLOSE-WAIT, /health latency (max, p50), the server's RSS before
 and after.  Exit code 0 when nothing failed.
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -35,9 +38,13 @@ from lanechange.bench.server import free_port
 from lanechange.bench.server import start_server as serve
 
 KEY = "abuse-key"
-QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6, "trees": 6, "slow": 6}
+QUICK = {"repeat": 1, "auth_repeat": 1, "websockets": 6, "heavy": 2, "recordings": 6, "trees": 6, "slow": 6,
+         "steppers": 2, "tree_clients": 1, "load_s": 8}  # fmt: skip
 CLOSE_WAIT_S = 60.0  # bounded wait for sockets the clients dropped (an abandoned step ends after its current step)
-FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45, "trees": 20, "slow": 100}
+FULL = {"repeat": 4, "auth_repeat": 3, "websockets": 250, "heavy": 20, "recordings": 45, "trees": 20, "slow": 100,
+        "steppers": 20, "tree_clients": 5, "load_s": 60}  # fmt: skip
+LOAD_ITERATIONS = 1000  # the issue 28 load: 1000-iteration POMCPOW episodes stepped, and their largest trees fetched
+STEPS_PER_FETCH = 4  # a tree client steps its episode (a new tree to build) after this many fetches
 TREE_QUERY = {"max_nodes": 20000, "rollouts": "true"}  # issue 19 D2: the largest decision a request may ask for
 
 
@@ -306,6 +313,82 @@ def tree_flood(c: httpx.Client, t: Tally, n: int) -> float:
     return start
 
 
+def mixed_load(url: str, t: Tally, steppers: int, tree_clients: int, seconds: float) -> dict[str, Any]:
+    """Issue 28's load for `seconds`: `steppers` clients stepping 1000-iteration POMCPOW episodes one step per
+    request, and `tree_clients` clients fetching their own episode's largest decision (rollouts, max_nodes 20000),
+    honouring a 503's Retry-After as a client would, and stepping it every STEPS_PER_FETCH fetches.  Returns the
+    figures of the phase (steps, fetches by status, fetch latencies, the machine's load average)."""
+    auth = {"X-API-Key": KEY}
+    settings = {"iterations": LOAD_ITERATIONS, "collect_tree": True, "collect_rollouts": True}
+    stop = time.monotonic() + seconds
+    lock = threading.Lock()
+    steps: list[int] = []
+    fetches: Counter[str] = Counter()
+    fetch_ms: list[float] = []
+
+    def new_episode(c: httpx.Client, seed: int, keep_tree: bool) -> str | None:
+        body = {"planner": "pomcpow", "seed": seed, "settings": settings if keep_tree else settings | {
+            "collect_tree": False, "collect_rollouts": False}}  # fmt: skip
+        r = _try(t, "load create", lambda: c.post("/api/episodes", json=body, headers=auth, timeout=600))
+        return r.json()["id"] if r is not None and r.status_code == 201 else None
+
+    def step(c: httpx.Client, ep: str) -> bool:
+        r = _try(t, "load step", lambda: c.post(f"/api/episodes/{ep}/step", json={"n": 1}, headers=auth, timeout=600))
+        with lock:
+            steps.append(1)
+        return r is not None and r.status_code == 200 and not r.json()["done"]
+
+    def stepper(k: int) -> None:
+        with httpx.Client(base_url=url, timeout=600) as c:
+            ep = new_episode(c, 400 + k, keep_tree=False)
+            while ep is not None and time.monotonic() < stop:
+                if not step(c, ep):
+                    ep = new_episode(c, 400 + k + 1000 * len(steps), keep_tree=False)
+
+    def tree_client(k: int) -> None:
+        with httpx.Client(base_url=url, timeout=600) as c:
+            ep = new_episode(c, 500 + k, keep_tree=True)
+            if ep is None or not step(c, ep):
+                return
+            n = 0
+            while time.monotonic() < stop:
+                t0 = time.perf_counter()
+                r = _try(t, "load tree", lambda: c.get(f"/api/episodes/{ep}/decision", params=TREE_QUERY,
+                                                       headers=auth, timeout=600))  # fmt: skip
+                if r is None:
+                    continue
+                with lock:
+                    fetches[str(r.status_code)] += 1
+                    if r.status_code == 200:
+                        fetch_ms.append((time.perf_counter() - t0) * 1000)
+                if r.status_code == 503:
+                    time.sleep(float(r.headers.get("retry-after", "1")))
+                    continue
+                n += 1
+                if n % STEPS_PER_FETCH == 0 and not step(c, ep):
+                    return
+
+    load_before = os.getloadavg()
+    with ThreadPoolExecutor(steppers + tree_clients) as pool:
+        jobs = [pool.submit(stepper, k) for k in range(steppers)]
+        jobs += [pool.submit(tree_client, k) for k in range(tree_clients)]
+        for j in jobs:
+            j.result()
+    ms = np.asarray(fetch_ms) if fetch_ms else np.zeros(1)
+    return {
+        "steppers": steppers,
+        "tree_clients": tree_clients,
+        "seconds": seconds,
+        "steps": len(steps),
+        "tree_fetches_by_status": dict(sorted(fetches.items())),
+        "tree_fetch_ms_p50": round(float(np.median(ms)), 1),
+        "tree_fetch_ms_max": round(float(ms.max()), 1),
+        "loadavg_1min_before": round(load_before[0], 2),
+        "loadavg_1min_after": round(os.getloadavg()[0], 2),
+        "cpus": os.cpu_count(),
+    }
+
+
 def slow_clients(url: str, n: int, wait_s: float) -> int:
     """n connections that never finish a request (silent, a head without its blank line, a body cut short), held
     open by the client (issue 19, D5); how many the server closed within wait_s."""
@@ -338,8 +421,9 @@ def slow_clients(url: str, n: int, wait_s: float) -> int:
     return closed
 
 
-def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
-    """Every probe against `url` with /health measured throughout; the summary object."""
+def run(url: str, pid: int | None, sizes: dict[str, int], only_load: bool = False) -> dict[str, Any]:
+    """Every probe against `url` (with `only_load`: the mixed load alone) with /health measured throughout; the
+    summary object."""
     t = Tally()
     health_ms: list[float] = []
     health_at: list[float] = []  # when each /health answered (perf_counter), for the per-phase latencies
@@ -365,19 +449,23 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
         ep = c.post("/api/episodes", json={"planner": "heuristic", "seed": 1}, headers={"X-API-Key": KEY}).json()["id"]
         phases: dict[str, float] = {}
         windows: dict[str, tuple[float, float]] = {}
-        for name, probe in (
+        load: dict[str, Any] = {}
+        probes = [
             ("bad_requests", lambda: bad_requests(c, t, sizes["repeat"])),
             ("auth", lambda: auth_variants(c, t, ep, sizes["auth_repeat"])),
             ("websockets", lambda: websockets_probe(url, t, ep, sizes["websockets"])),
             ("heavy_steps", lambda: heavy_steps(c, t, sizes["heavy"])),
             ("recordings", lambda: recording_flood(c, t, sizes["recordings"])),
             ("trees", lambda: tree_flood(c, t, sizes["trees"])),
-        ):
+        ]
+        mixed = ("load", lambda: load.update(mixed_load(url, t, sizes["steppers"], sizes["tree_clients"],
+                                                        sizes["load_s"])))  # fmt: skip
+        for name, probe in [mixed] if only_load else [*probes, mixed]:
             start = time.perf_counter()
             began = probe()  # a probe may say when its load began (after its set-up)
             phases[name] = round(time.perf_counter() - start, 1)
             windows[name] = (began if isinstance(began, float) else start, time.perf_counter())
-        slow_closed = slow_clients(url, sizes["slow"], wait_s=5 * SLOW_DEADLINE_S)
+        slow_closed = 0 if only_load else slow_clients(url, sizes["slow"], wait_s=5 * SLOW_DEADLINE_S)
         t_jobs = time.perf_counter()
         _try(t, "jobs after", lambda: c.get("/api/jobs"))
         jobs_ms = (time.perf_counter() - t_jobs) * 1000
@@ -404,7 +492,7 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
         "websockets": sizes["websockets"],
         "ws_violations": t.ws_violations[:20],
         "close_wait_after": close_wait(port),
-        "slow_clients": sizes["slow"],
+        "slow_clients": 0 if only_load else sizes["slow"],
         "slow_clients_closed": slow_closed,
         "transport_errors": t.transport_errors[:20],
         "health_requests": len(health_ms),
@@ -415,11 +503,25 @@ def run(url: str, pid: int | None, sizes: dict[str, int]) -> dict[str, Any]:
             name: round(float(np.percentile(w, 99)), 1) if len(w := lat_in(lo, hi)) else None
             for name, (lo, hi) in windows.items()
         },
+        "health_in_load": _health_figures(lat_in(*windows["load"])),
+        "load": load,
         "jobs_list_ms_after": round(jobs_ms, 1),
         "rss_mb_before": rss_before,
         "rss_mb_after": rss_mb(pid),
         "seconds": round(time.perf_counter() - t0, 1),
         "phase_seconds": phases,
+    }
+
+
+def _health_figures(ms: np.ndarray) -> dict[str, Any]:
+    """n, p50, p99 and max of /health latencies (ms)."""
+    if not len(ms):
+        return {"n": 0}
+    return {
+        "n": len(ms),
+        "p50_ms": round(float(np.median(ms)), 1),
+        "p99_ms": round(float(np.percentile(ms, 99)), 1),
+        "max_ms": round(float(ms.max()), 1),
     }
 
 
@@ -434,18 +536,19 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lanechange.bench.abuse", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="the short form the test suite runs")
     p.add_argument("--url", default=None, help="a running loopback server (default: start one)")
+    p.add_argument("--load-only", action="store_true", help="only the mixed load (steppers and large trees)")
     args = p.parse_args(argv)
     sizes = QUICK if args.quick else FULL
     if args.url:
         if httpx.URL(args.url).host not in ("127.0.0.1", "localhost"):
             print("lanechange.bench.abuse: error: --url must be a loopback address", file=sys.stderr)
             return 2
-        summary = run(args.url, None, sizes)
+        summary = run(args.url, None, sizes, args.load_only)
     else:
         with tempfile.TemporaryDirectory(prefix="lanechange-abuse-") as tmp:
             proc, url = start_server(Path(tmp) / "jobs.sqlite", Path(tmp) / "server.log")
             try:
-                summary = run(url, proc.pid, sizes)
+                summary = run(url, proc.pid, sizes, args.load_only)
             finally:
                 proc.terminate()
                 try:
@@ -454,6 +557,7 @@ def main(argv: list[str] | None = None) -> int:
                     proc.kill()
                     proc.wait(10)
     summary["quick"] = args.quick
+    summary["load_only"] = args.load_only
     print(json.dumps(summary))
     return 1 if failed(summary) else 0
 

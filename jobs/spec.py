@@ -217,7 +217,8 @@ class JobSpec(BaseModel):
             raise ValueError(f"{name} must not be empty")
         if len(set(value)) != len(value):
             raise ValueError(f"{name} contains a duplicate")
-        return [float(_checked(name, GRID_FIELDS[name], v)) for v in value]
+        # + 0.0 turns -0.0 into 0.0: the two are one value, and must make one canonical JSON and one hash (issue 28).
+        return [float(_checked(name, GRID_FIELDS[name], v)) + 0.0 for v in value]
 
     @field_validator("episodes")
     @classmethod

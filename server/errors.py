@@ -123,7 +123,15 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return JSONResponse(validation_body(list(exc.errors())), status_code=422)
+        errors = list(exc.errors())
+        if any(_not_utf8(e.get("input")) for e in errors):  # a body sent without a JSON Content-Type, as bytes
+            message = "the body is not UTF-8 text (a JSON body must be)"
+            body = {
+                "detail": f"body: {message}",
+                "errors": [{"field": "body", "message": message, "type": "body_invalid"}],
+            }
+            return JSONResponse(body, status_code=400)
+        return JSONResponse(validation_body(errors), status_code=422)
 
     @app.exception_handler(WebSocketRequestValidationError)
     async def _ws_validation(websocket: Any, exc: WebSocketRequestValidationError) -> None:
@@ -155,6 +163,18 @@ def install(app: FastAPI) -> None:
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
         return JSONResponse({"detail": f"internal error: {type(exc).__name__}", "errors": []}, status_code=500)
+
+
+def _not_utf8(value: Any) -> bool:
+    """Whether a validation error's input is raw bytes that are not UTF-8 (issue 28: such a body was a 422, where a
+    body that cannot be read is a 400 naming `body`, as with a JSON Content-Type)."""
+    if not isinstance(value, bytes):
+        return False
+    try:
+        value.decode("utf-8")
+    except UnicodeDecodeError:
+        return True
+    return False
 
 
 def _auth_headers(status: int) -> dict[str, str]:

@@ -254,6 +254,11 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
         job_id = await run_in_threadpool(functools.partial(runner.submit, spec, allow_other_code=body.allow_other_code))
     except OtherCodeError as exc:
         raise ApiError(409, str(exc)) from None
+    # The last run's final snapshot (failed, with its error) is not this run's: without it the job reads `queued`
+    # (then `running`) at once, not `failed` until the new run's first snapshot (issue 28).
+    snap = _progress(request).get(job_id)
+    if snap is not None and snap.status in TERMINAL:
+        _progress(request).pop(job_id, None)
     job = await run_in_threadpool(store.get_job, job_id)
     request.app.state.job_cache.pop(job_id, None)
     out = job_out(job, _progress(request))

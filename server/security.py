@@ -189,10 +189,22 @@ class KeyGuard:
         if given is not None and not ok and throttle is not None:
             throttle.failed(client)
         if scope["type"] == "http" and scope["method"] in MUTATING_METHODS and scope["path"].startswith("/api/"):
-            if not ok:
+            if not ok and _routed(scope):
                 await _answer(scope, receive, send, 401, f"missing or wrong {API_KEY_HEADER} header", [])
                 return
         await self.app(scope, receive, send)
+
+
+def _routed(scope: dict[str, Any]) -> bool:
+    """Whether some route serves this method at this path: a method no route declares is the router's 405 (or a
+    404), answered before any key check, so a client without the key learns the API's shape as the schema shows it
+    (issue 28: schemathesis' ST204, 401 before 405)."""
+    from starlette.routing import Match
+
+    app = scope.get("app")
+    if app is None:
+        return True
+    return any(route.matches(scope)[0] == Match.FULL for route in app.router.routes)
 
 
 def _has_token(query: bytes) -> bool:

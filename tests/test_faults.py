@@ -250,6 +250,8 @@ def test_server_disk_full_mid_job_then_freed(tmp_path):
             ]
         resumed = client.post("/api/jobs", json=full_grid)
         assert resumed.status_code == 200 and resumed.json()["id"] == job_id and resumed.json()["resumed"]
+        now = client.get(f"/api/jobs/{job_id}").json()  # issue 28: it read `failed`, old error, for about 1.5 s
+        assert now["status"] in ("queued", "running") and now["error"] is None, now
         assert wait_status(client, job_id, ("done", "failed"))["status"] == "done"
     with Store(db) as store:
         assert rows(store, job_id) == [(c, k) for c in range(2) for k in range(FULL_EPISODES)]

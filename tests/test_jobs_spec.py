@@ -66,6 +66,14 @@ def test_hash_is_stable_and_distinguishes_specs():
     assert JobSpec.model_validate_json(a.canonical_json()) == a
 
 
+def test_negative_zero_is_the_same_grid_value():
+    """Issue 28: `lams: [-0.0]` and `[0.0]` made two jobs of one grid (two canonical JSONs, two hashes)."""
+    for field in ("lams", "rhos", "plan_rhos"):
+        neg = parse_spec({"planners": ["heuristic"], field: [-0.0]})
+        pos = parse_spec({"planners": ["heuristic"], field: [0.0]})
+        assert neg.spec_hash() == pos.spec_hash() and "-0.0" not in neg.canonical_json(), field
+
+
 def test_unvisited_setting_reaches_the_episodes_and_leaves_default_hashes_alone():
     """Issue 22 item 6: the default ("inf") is not in the canonical JSON, so specs stored before the setting existed
     keep their hash; "original" is a different job and reaches every episode's configuration."""
