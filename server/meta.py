@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import asdict
 from importlib import metadata
@@ -36,8 +37,10 @@ SCENARIOS = [
 ]
 
 
+@functools.cache
 def _version() -> str:
-    """Installed package version."""
+    """Installed package version, looked up once: importlib.metadata scans the installed distributions, about 8 ms
+    of the event loop's time on a loaded 2-core machine, which every /health paid (issue 28 item 3)."""
     try:
         return metadata.version("lanechange")
     except metadata.PackageNotFoundError:

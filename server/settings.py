@@ -57,7 +57,9 @@ class ServerSettings:
     max_head_bytes: int = 1024 * 1024  # request line plus headers uvicorn buffers (beyond it: 400 and close)
     max_tree_nodes: int = 20_000  # `max_nodes` of a decision request
     max_tree_bytes: int = 8 * 1024 * 1024  # JSON size of a decision's tree; fewer nodes are sent beyond it
-    max_builds: int = 4  # decision trees / scenes built at once (server.offloop); beyond it 503 with Retry-After
+    # Decision trees / scenes built at once (server.offloop); beyond it 503 with Retry-After (a decision waits first).
+    # Two: each build is a Python thread the event loop shares the GIL with, and more do not finish sooner on 2 cores.
+    max_builds: int = 2
     max_builds_per_episode: int = 1  # of those, for one episode
     max_build_seconds: float = 30.0  # a build taking longer answers 503 (its thread still holds its slot)
     max_build_wait_s: float = 30.0  # a decision waits this long for a build slot before a 503 (server.offloop)
