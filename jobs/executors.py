@@ -11,6 +11,9 @@ import itertools
 import multiprocessing as mp
 import os
 import socket
+import subprocess
+import sys
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterable
 from typing import Any
@@ -24,25 +27,52 @@ WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_TH
 
 
 RAY_CONNECT_TIMEOUT_S = 30.0
-"""How long a Ray address may take to accept a TCP connection before the run gives up (issue 19, D6: ray.init on an
-unreachable address retries for minutes)."""
+"""How long a Ray address may take to answer as a Ray cluster before the run gives up (issue 19, D6: ray.init on an
+unreachable address retries for minutes; issue 28: on a port that accepts TCP but is not Ray, it hung past 100 s)."""
+
+RAY_HANDSHAKE = {
+    # A GCS address: the client Ray's own processes use, and the request Ray sends to see its GCS is alive.
+    "gcs": "import sys, ray._raylet as r; c = r.GcsClient(address=sys.argv[1]); c.internal_kv_get(b'lanechange', None)",
+    # A Ray Client address (ray://): a whole client session, opened and closed.
+    "client": "import sys, ray; ray.init(address='ray://' + sys.argv[1], logging_level='ERROR'); ray.shutdown()",
+}
+"""The handshake a child process makes with a Ray address (the child is killed at the deadline, so a hang cannot
+outlive it, and the caller's process holds no half-made Ray connection)."""
 
 
 def ray_address_problem(address: str | None, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> str | None:
-    """Why the Ray cluster at `address` (``host:port`` or ``ray://host:port``) cannot be reached within timeout_s,
-    or None when it accepts a connection (or there is nothing to check: no address, ``auto``, ``local``)."""
+    """Why the Ray cluster at `address` (``host:port`` or ``ray://host:port``) does not answer as Ray within
+    timeout_s, or None when it does (or there is nothing to check: no address, ``auto``, ``local``).  A TCP connect
+    first (a refused or silent port fails at once), then a real Ray handshake (RAY_HANDSHAKE) in a child process
+    within the time left; called before any job is claimed (cli.sweep.make_runner, RayExecutor.start)."""
     if not address or address in ("auto", "local"):
         return None
+    client = address.startswith("ray://")
     hostport = address.removeprefix("ray://").rstrip("/")
     host, sep, port_s = hostport.rpartition(":")
     if not sep or not port_s.isdigit():
         return f"cannot read the Ray address {address!r}; expected host:port or ray://host:port"
+    deadline = time.monotonic() + timeout_s
     try:
         with socket.create_connection((host.strip("[]"), int(port_s)), timeout=timeout_s):
-            return None
+            pass
     except OSError as exc:
         reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
         return f"cannot reach the Ray cluster at {address} within {timeout_s:g} s: {reason}"
+    script = RAY_HANDSHAKE["client" if client else "gcs"]
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", script, hostport],
+            capture_output=True,
+            text=True,
+            timeout=max(0.1, deadline - time.monotonic()),
+        )
+    except subprocess.TimeoutExpired:
+        return f"{address} accepts connections but did not answer as a Ray cluster within {timeout_s:g} s"
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["no message"])[-1][:200]
+        return f"{address} accepts connections but is not a Ray cluster this Ray can join: {last}"
+    return None
 
 
 def cpu_count() -> int:

@@ -1,7 +1,11 @@
 """One-line CLI errors (issue 19, D10): argparse's own errors without the usage block, `-inf` read as a value, an
-empty comma-list item or an empty --db refused by name, --workers bounded by the CPU count unless forced."""
+empty comma-list item or an empty --db refused by name, --workers bounded by the CPU count unless forced, a Ray
+address that is not Ray (issue 28 item 5)."""
 
 from __future__ import annotations
+
+import socket
+import time
 
 import pytest
 
@@ -9,6 +13,8 @@ from lanechange.cli.main import main
 from lanechange.jobs.executors import cpu_count
 from lanechange.jobs.spec import parse_spec
 from lanechange.jobs.store import Store
+
+RAY_CHECK_SLACK_S = 10.0  # the CLI's own start before the check (imports on a loaded machine): a bound, not a timing
 
 
 def one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
@@ -45,6 +51,28 @@ def test_empty_items_and_paths_are_named(capsys, tmp_path):
     )
     err = one_line_error(capsys, ["sweep", "--workers", str(cpu_count() + 1), "--db", db])
     assert f"more than the {cpu_count()} CPUs" in err and "--force-workers" in err
+
+
+def test_a_port_that_is_not_ray_fails_within_the_timeout_and_leaves_the_job_queued(capsys, tmp_path):
+    """Issue 28 item 5: a --ray-address that accepts TCP but is not Ray hung past 100 s with --ray-timeout 30, and the
+    job was already claimed; the check is a Ray handshake now, bounded by --ray-timeout, before any job is touched."""
+    pytest.importorskip("ray")
+    db = str(tmp_path / "j.sqlite")
+    spec = {"planners": ["heuristic"], "lams": [1.0], "rhos": [0.0], "episodes": 2}
+    with Store(db) as store:
+        job_id = store.create_job(parse_spec(spec))
+    grid = ["sweep", "--planners", "heuristic", "--lams", "1", "--rhos", "0", "--episodes", "2", "--db", db]
+    with socket.socket() as listener:  # the kernel completes TCP connects to it; nothing ever answers
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(16)
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        started = time.monotonic()
+        err = one_line_error(capsys, [*grid, "--backend", "ray", "--ray-address", address, "--ray-timeout", "5"])
+        elapsed = time.monotonic() - started
+    assert f"{address} accepts connections but did not answer as a Ray cluster within 5 s" in err, err
+    assert elapsed < 5 + RAY_CHECK_SLACK_S, elapsed  # bounded by the timeout (plus start-up), not 100 s
+    with Store(db) as store:
+        assert store.status(job_id) == "queued" and store.count_episodes(job_id) == 0
 
 
 def test_an_unreachable_ray_address_is_one_line_and_leaves_the_job_as_it_was(capsys, tmp_path):
