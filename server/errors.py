@@ -26,6 +26,10 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     },
     413: {"description": "Request body too large"},
     422: {"model": ErrorOut, "description": "Invalid input; the message names the field"},
+    429: {
+        "model": ErrorOut,
+        "description": "Too many wrong API keys or link tokens from this client, or from all (retry after Retry-After)",
+    },
     503: {
         "model": ErrorOut,
         "description": "The job store or runner is not running, or cannot write now (a read-only store), or the "

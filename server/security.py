@@ -23,7 +23,7 @@ import threading
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable, Hashable
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request, Security
 from fastapi.security import APIKeyHeader
@@ -297,10 +297,15 @@ MAX_LINKS = 500  # paths per POST /api/links (an episodes page holds at most a f
 PATH_MAX = 200  # characters of one path
 
 
+LINK_PATH = "|".join(f"(?:{rx.pattern})" for rx in LINK_PATTERNS.values())
+
+
 class LinksIn(Strict):
     """Paths to sign: recordings (``.../recording.rrd``) and episode streams (``/api/episodes/{id}/stream``)."""
 
-    paths: list[str] = Field(min_length=1, max_length=MAX_LINKS)
+    paths: list[Annotated[str, Field(max_length=PATH_MAX, pattern=f"^(?:{LINK_PATH})$")]] = Field(
+        min_length=1, max_length=MAX_LINKS
+    )
 
 
 class LinkOut(Out):
@@ -323,7 +328,7 @@ class LinksOut(Out):
     response_model=LinksOut,
     dependencies=[Depends(require_api_key)],
     operation_id="signLinks",
-    responses={k: ERROR_RESPONSES[k] for k in (401, 422)},
+    responses={k: ERROR_RESPONSES[k] for k in (400, 401, 413, 422, 429)},
 )
 async def sign_links(body: LinksIn, request: Request) -> dict[str, Any]:
     """Short-lived links that open one recording or one episode stream each without the key (downloads and the
