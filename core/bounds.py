@@ -32,8 +32,10 @@ class Bound:
         return f"[{_num(self.lo)}, {_num(self.hi)}]"
 
 
-SEED_MAX = 2**63 - 1
-"""Seeds are stored as SQLite INTEGER (signed 64-bit); a job's last seed (seed + episodes - 1) must fit too."""
+SEED_MAX = 2**63 - 1024
+"""Seeds are stored as SQLite INTEGER (signed 64-bit); a job's last seed (seed + episodes - 1) must fit too.  The
+largest double below 2⁶³ rather than 2⁶³ − 1: OpenAPI readers take numbers as doubles, and a maximum a double cannot
+hold let schema-valid seeds above it through to a refusal (issue 28, schemathesis: 9223372036854775998)."""
 
 EPISODE_BOUNDS: dict[str, Bound] = {
     "lam": Bound(0.0, 1e6, meaning="λ, the penalty of an unsafe transition (SPEC §5)"),

@@ -43,16 +43,23 @@ UNVISITED_HELP = "UCB of an unvisited action: inf (SPEC §7) or original (the or
 def _upper(field: str) -> dict[str, Any]:
     """The upper bound of EPISODE_BOUNDS[field] as pydantic Field arguments: `le`, or none for SERVER_CAPPED fields.
 
-    OpenAPI numbers are read as doubles (FastAPI's own schema model among the readers), so an integer maximum a double
-    cannot hold is published as something else: the seed's 2⁶³ − 1 would read as 2⁶³, which is refused. Such a bound
-    is given as the exclusive maximum one above it (`lt`, 2⁶³, exact as a double), so the schema and the check agree
-    at the edge (issue 19, D9)."""
+    OpenAPI numbers are read as doubles (FastAPI's own schema model and schemathesis among the readers), so every
+    bound is one a double holds exactly (core.bounds.SEED_MAX); an exclusive maximum of 2⁶³ still let schemathesis
+    generate seeds above it (issue 19, D9; issue 28)."""
     b = EPISODE_BOUNDS[field]
     if field in SERVER_CAPPED:
         return {}
-    if b.integer and float(b.hi) != b.hi and float(b.hi + 1) == b.hi + 1:
-        return {"lt": b.hi + 1}
+    if b.integer and float(b.hi) != b.hi:
+        raise ValueError(f"{field}: the bound {b.hi} is not exact as a double")
     return {"le": b.hi}
+
+
+def grid_item(field: str) -> Any:
+    """A grid list's item type: a float whose bounds, EPISODE_BOUNDS[field], are published as the items' minimum and
+    maximum, so a schema-valid list is one the job spec takes (issue 28: `expansions: [0.0]` was schema-valid and
+    refused).  The check itself stays the job spec's (jobs.spec, one message naming the list, as for every grid)."""
+    b = EPISODE_BOUNDS[field]
+    return Annotated[float, Field(json_schema_extra={"minimum": b.lo, "maximum": b.hi})]
 
 
 def bounded(field: str, default: Any, description: str | None = None) -> Any:
@@ -410,10 +417,16 @@ class JobCreate(Strict):
         None, min_length=1, description="planner names, or ['all'] for the six paper planners"
     )
     # Grid values are checked by JobSpec with the bounds of the episode field each becomes (core.bounds).
-    lams: list[float] | None = Field(None, min_length=1, description="λ values; 0 also ends episodes on brake / speed")
-    rhos: list[float] | None = Field(None, min_length=1, description="world correlations ρ_sim")
-    plan_rhos: list[float] | None = Field(None, min_length=1, description="planning correlations ρ_plan (null: ρ_sim)")
-    expansions: list[float] | None = Field(None, min_length=1, description="world domain expansion factors f")
+    lams: list[grid_item("lam")] | None = Field(  # type: ignore[valid-type]
+        None, min_length=1, description="λ values; 0 also ends episodes on brake / speed"
+    )
+    rhos: list[grid_item("rho")] | None = Field(None, min_length=1, description="world correlations ρ_sim")  # type: ignore[valid-type]
+    plan_rhos: list[grid_item("plan_rho")] | None = Field(  # type: ignore[valid-type]
+        None, min_length=1, description="planning correlations ρ_plan (null: ρ_sim)"
+    )
+    expansions: list[grid_item("expansion")] | None = Field(  # type: ignore[valid-type]
+        None, min_length=1, description="world domain expansion factors f"
+    )
     episodes: OptionalWholeNumber = Field(None, ge=1, le=10**9, description="episodes per cell")
     seed: OptionalWholeNumber = bounded("seed", None, "base seed: episode k of every cell uses seed + k")
     iterations: OptionalWholeNumber = bounded("iterations", None)

@@ -12,7 +12,7 @@ import pytest
 from fastapi.testclient import TestClient
 from server_helpers import REPO, make_settings
 
-from lanechange.core.bounds import EPISODE_BOUNDS, ConfigError, check_value
+from lanechange.core.bounds import EPISODE_BOUNDS, SEED_MAX, ConfigError, check_value
 from lanechange.core.episode import EpisodeConfig, run_episode
 from lanechange.jobs.runner import JobRunner
 from lanechange.jobs.spec import parse_spec
@@ -45,7 +45,9 @@ def test_non_finite_and_non_numbers_refused():
             check_value("lam", bad)
     with pytest.raises(ConfigError, match="whole number"):
         check_value("iterations", 2.5)
-    assert check_value("seed", 2**63 - 1) == 2**63 - 1
+    assert check_value("seed", SEED_MAX) == SEED_MAX
+    with pytest.raises(ConfigError):
+        check_value("seed", SEED_MAX + 1)
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -93,7 +95,7 @@ def client(tmp_path):
         ({"expansions": [1e308]}, "expansions"),
         ({"lams": [1.0, 1e308]}, "lams"),
         ({"rhos": [2.0]}, "rhos"),
-        ({"seed": 2**63}, "seed"),
+        ({"seed": SEED_MAX + 1}, "seed"),
     ],
 )
 def test_job_spec_shares_the_episode_bounds(client, body, field):

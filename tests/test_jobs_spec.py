@@ -6,6 +6,7 @@ import pytest
 from pydantic import ValidationError
 
 from lanechange.cli.main import main
+from lanechange.core.bounds import SEED_MAX
 from lanechange.jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec, spec_error_message
 
 PAPER = {"known_planners": PAPER_PLANNERS}  # presets name the paper planners; validate them without running any
@@ -105,7 +106,7 @@ def test_unvisited_setting_reaches_the_episodes_and_leaves_default_hashes_alone(
         ({"iterations": 0}, "iterations", "must be in [1, 1000000]"),
         ({"depth": 10**6}, "depth", "must be in [1, 1000]"),
         ({"seed": -1}, "seed", "must be in [0, "),
-        ({"seed": 2**63 - 1, "episodes": 2}, "seed", "exceeds"),
+        ({"seed": SEED_MAX, "episodes": 2}, "seed", "exceeds"),
         ({"study": "nope"}, "study", "Input should be"),
         ({"lams": "a,b"}, "lams", "valid number"),
         ({"bogus": 1}, "bogus", "Extra inputs"),

@@ -7,6 +7,7 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 from server_helpers import FAST, make_settings
 
+from lanechange.core.bounds import EPISODE_BOUNDS, SEED_MAX
 from lanechange.server.app import create_app
 
 
@@ -34,11 +35,14 @@ def test_the_contract_and_the_server_agree(tmp_path):
             refused = c.post("/api/jobs", json={"planners": planners})
             assert refused.status_code == 422 and refused.json()["errors"][0]["field"] == "planners", refused.text
         for seed in (schemas["EpisodeCreate"]["properties"]["seed"], job["seed"]["anyOf"][0]):
-            assert seed["exclusiveMaximum"] == 2**63 and "maximum" not in seed  # 2**63 is exact as a double
-        top = c.post("/api/episodes", json={"planner": "heuristic", "seed": 2**63 - 1, "settings": FAST})
+            assert seed["maximum"] == SEED_MAX and float(SEED_MAX) == SEED_MAX  # exact as a double (issue 28)
+        for grid, bound in (("lams", "lam"), ("rhos", "rho"), ("plan_rhos", "plan_rho"), ("expansions", "expansion")):
+            items = next(b for b in job[grid]["anyOf"] if b.get("type") == "array")["items"]
+            assert (items["minimum"], items["maximum"]) == (EPISODE_BOUNDS[bound].lo, EPISODE_BOUNDS[bound].hi)
+        top = c.post("/api/episodes", json={"planner": "heuristic", "seed": SEED_MAX, "settings": FAST})
         assert top.status_code == 201, top.text
         for path, body in (("/api/episodes", {"planner": "heuristic"}), ("/api/jobs", {"planners": ["qmdp"]})):
-            over = c.post(path, json={**body, "seed": 2**63})
+            over = c.post(path, json={**body, "seed": SEED_MAX + 1})
             assert over.status_code == 422 and over.json()["errors"][0]["field"] == "seed", over.text
         wrong = c.get(f"/api/episodes/{eid}/step")
         assert wrong.status_code == 405 and wrong.headers["allow"] == "POST"

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from server_helpers import LiveServer
 
 SCHEMATHESIS = Path(sys.executable).with_name("schemathesis")
@@ -20,14 +21,15 @@ LIMITS = {
 }
 
 
-def test_schemathesis_finds_no_server_errors(tmp_path):
+@pytest.mark.parametrize("key", [True, False], ids=["with-key", "without-key"])
+def test_schemathesis_finds_no_server_errors(tmp_path, key):
+    """With the key (every operation reachable) and without it (issue 28: 405 before 401, every 401 documented)."""
     with LiveServer(tmp_path / "jobs.sqlite", env=LIMITS) as server:
         cmd = [
             str(SCHEMATHESIS),
             "run",
             f"{server.url}/openapi.json",
-            "--header",
-            "X-API-Key: schema-key",
+            *(["--header", "X-API-Key: schema-key"] if key else []),
             "--checks",
             "all",
             # Cross-field limits (cells × episodes <= max_job_episodes) cannot be written in JSON Schema, so some
