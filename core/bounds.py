@@ -32,10 +32,12 @@ class Bound:
         return f"[{_num(self.lo)}, {_num(self.hi)}]"
 
 
-SEED_MAX = 2**63 - 1024
-"""Seeds are stored as SQLite INTEGER (signed 64-bit); a job's last seed (seed + episodes - 1) must fit too.  The
-largest double below 2⁶³ rather than 2⁶³ − 1: OpenAPI readers take numbers as doubles, and a maximum a double cannot
-hold let schema-valid seeds above it through to a refusal (issue 28, schemathesis: 9223372036854775998)."""
+SEED_MAX = 2**53 - 1
+"""The largest seed: 2⁵³ − 1, the largest integer a double holds with every integer below it (JavaScript's
+Number.MAX_SAFE_INTEGER).  OpenAPI readers (schemathesis, browsers) take numbers as doubles: near 2⁶³ doubles are 1024
+apart, so a seed above any maximum there could read as equal to it, schema-valid yet refused (issue 28: 2⁶³ − 1 and
+then 2⁶³ − 1024 both let such seeds through).  Seeds are stored as SQLite INTEGER (signed 64-bit); a job's last seed
+(seed + episodes - 1) must be at most this too."""
 
 EPISODE_BOUNDS: dict[str, Bound] = {
     "lam": Bound(0.0, 1e6, meaning="λ, the penalty of an unsafe transition (SPEC §5)"),

@@ -186,7 +186,7 @@ export async function applyLimits(form, models) {
     if (branch.minimum !== undefined) input.min = String(branch.minimum);
     if (branch.maximum !== undefined) input.max = String(branch.maximum);
     else if (branch.type === "integer" && Number.isInteger(branch.exclusiveMaximum)) {
-      input.max = String(BigInt(branch.exclusiveMaximum) - 1n); // the seed: 2^63 exclusive, exact as a BigInt
+      input.max = String(BigInt(branch.exclusiveMaximum) - 1n); // an exclusive integer maximum, exact as a BigInt
     }
     if (branch.type === "integer") input.step = "1";
     const range = [input.min && `≥ ${input.min}`, input.max && `≤ ${input.max}`].filter(Boolean).join(", ");
