@@ -8,7 +8,8 @@
   ``frame-ancestors 'none'``, so no other page can frame the UI and clickjack its delete buttons), ``X-Frame-Options:
   DENY`` for browsers without frame-ancestors, ``X-Content-Type-Options: nosniff`` and ``Referrer-Policy:
   no-referrer``.  A route that sets its own policy keeps it (the rerun web viewer, which needs inline script and
-  WebAssembly; the API docs, whose Swagger UI sets inline styles).
+  WebAssembly; the API docs, whose Swagger UI sets inline styles); the built user guide under /guide/ has its own
+  (GUIDE_CSP).
 """
 
 from __future__ import annotations
@@ -24,6 +25,13 @@ UI_CSP = (
 )
 """The UI's policy: its modules, stylesheets and API calls come from this origin.  Style attributes are allowed
 (the UI sizes bars and places tooltips with them; uPlot writes them too); style elements and script are not."""
+GUIDE_PREFIX = "/guide/"
+GUIDE_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
+    "connect-src 'self'; font-src 'self' data:; object-src 'none'; base-uri 'none'; frame-ancestors 'none'"
+)
+"""The user guide's policy: mkdocs-material writes small inline scripts (its palette and search set-up) into every
+page of the built guide, which is this checkout's own static text; nothing of the guide reads or sends the key."""
 SECURITY_HEADERS = (
     (b"x-content-type-options", b"nosniff"),
     (b"referrer-policy", b"no-referrer"),
@@ -60,13 +68,15 @@ class BrowserGuard:
             await self.app(scope, receive, send)
             return
 
+        policy = (GUIDE_CSP if scope["path"].startswith(GUIDE_PREFIX) else UI_CSP).encode()
+
         async def send_with_headers(message: dict[str, Any]) -> None:
             if message["type"] == "http.response.start":
                 headers = list(message.get("headers") or [])
                 names = {k.lower() for k, _ in headers}
                 headers += [(k, v) for k, v in SECURITY_HEADERS if k not in names]
                 if CSP not in names:
-                    headers.append((CSP, UI_CSP.encode()))
+                    headers.append((CSP, policy))
                 message = {**message, "headers": headers}
             await send(message)
 

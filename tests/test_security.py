@@ -217,6 +217,9 @@ def test_security_headers_on_every_response(keyed):
         assert "script-src 'self';" in docs.headers["content-security-policy"]
         assert not re.search(r"<script(?![^>]*\bsrc=)[^>]*>", docs.text)  # no inline script
         assert c.get("/docs-assets/init.js").status_code == 200
+        guide = c.get("/guide/index.html")  # built by `make guide` (make test builds it first)
+        if guide.status_code == 200:
+            security_headers_ok(guide)
         viewer = c.get("/rerun/")
         if viewer.status_code == 200:  # the rerun wheel ships its web viewer: its own policy, kept
             assert "wasm-unsafe-eval" in viewer.headers["content-security-policy"]
