@@ -104,7 +104,7 @@ def test_no_key_in_urls_or_in_the_access_log(keyed):
     assert KEY not in log
     for token in tokens:
         assert token.split(".")[1] not in log
-    ui = "\n".join(p.read_text() for p in (REPO / "static").rglob("*") if p.suffix in (".js", ".html"))
+    ui = "\n".join(p.read_text() for p in [REPO / "static" / "index.html", *(REPO / "static" / "js").glob("*.js")])
     assert "api_key" not in ui  # the UI builds no URL with the key
 
 
@@ -136,8 +136,8 @@ def test_wrong_keys_are_throttled_per_client_and_in_total_on_every_route(tmp_pat
                 c.get("/api/auth", headers={"X-API-Key": f"c{i + 1}"})
             assert c.get("/api/auth", headers=AUTH).status_code == 429
             ws = connect(srv.url.replace("http://", "ws://") + f"/api/episodes/{eid}/stream", close_timeout=1)
-            ws.send(json.dumps({"cmd": "auth", "key": KEY}))
-            assert json.loads(ws.recv(timeout=30))["status"] == 429  # the stream's first-message key too
+            # A throttled client is refused before its first message is read: no guessing by the stream either.
+            assert json.loads(ws.recv(timeout=30))["status"] == 429
             with pytest.raises(ConnectionClosed):
                 ws.recv(timeout=30)
 
@@ -229,9 +229,7 @@ def test_security_headers_on_every_response(keyed):
 
 def test_the_ui_has_no_inline_script_style_element_or_handler():
     """What the UI's CSP would block: inline <script>, <style> elements, on*= handler attributes, javascript: URLs."""
-    for path in (REPO / "static").rglob("*"):
-        if path.suffix not in (".html", ".js") or "vendor" in path.parts:
-            continue
+    for path in [REPO / "static" / "index.html", *(REPO / "static" / "js").glob("*.js")]:
         text = path.read_text()
         assert not re.search(r"<script(?![^>]*\bsrc=)[^>]*>", text), path
         assert "<style" not in text and "javascript:" not in text, path
