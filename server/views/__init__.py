@@ -214,5 +214,7 @@ async def rerun_web_viewer(name: str) -> Response:
         return JSONResponse({"detail": f"rerun web viewer unavailable: {exc}", "errors": []}, status_code=503)
     suffix = Path(name).suffix
     media = _WEB_TYPES.get(suffix) or mimetypes.guess_type(name)[0] or "application/octet-stream"
-    headers = {"Content-Security-Policy": RERUN_VIEWER_CSP} if suffix == ".html" else None
+    # Every file of the viewer carries its policy: a worker's policy is the one its own script arrived with, so the
+    # UI's (no WebAssembly) must not reach re_viewer.js (server.browser adds it where a response has none).
+    headers = {"Content-Security-Policy": RERUN_VIEWER_CSP}
     return FileResponse(root / name, media_type=media, headers=headers)
