@@ -1,6 +1,6 @@
 """The requirements the Docker image installs, one per line, from pyproject.toml alone (the Dockerfile's dependency
 layer, issue 28 item 1): the build backend, the runtime `dependencies`, and every optional group except the ones
-for developing the project (EXCLUDED_GROUPS), so an extra added later (a service, recordings or Ray extra) lands in
+for developing the project and the env's desktop window (EXCLUDED_GROUPS), so an extra added later (a service, recordings or Ray extra) lands in
 the image with no edit here.  A requirement naming the project itself (an ``all`` extra that lists the others as
 ``lanechange[serve,ray]``) is left out: its groups are listed already, and pip would look the project up in the
 registry.  Duplicates are listed once, in first-seen order.
@@ -17,8 +17,9 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-EXCLUDED_GROUPS = ("dev", "docs")
-"""Optional groups of development tools (tests, linters, the docs site): never in the image."""
+EXCLUDED_GROUPS = ("dev", "docs", "human")
+"""Optional groups never in the image: development tools (tests, linters, the docs site) and the Gymnasium env's
+desktop window (pygame), which a headless service has no screen for."""
 NAME = re.compile(r"\s*([A-Za-z0-9][A-Za-z0-9._-]*)")
 """The distribution name at the start of a PEP 508 requirement."""
 

@@ -70,7 +70,7 @@ def test_dependencies_first_then_sources_without_deps():
 
 
 def test_the_image_installs_every_extra_but_the_development_ones():
-    """The runtime dependencies, the build backend and each optional group except dev / docs, from pyproject.toml
+    """The runtime dependencies, the build backend and each optional group except dev / docs / human, from pyproject.toml
     alone: on this pyproject.toml, and on one with the service / recordings / Ray extras and an `all` extra that
     names the project itself (left out: pip would look the project up in the registry)."""
     mod = _image_requirements()
@@ -82,6 +82,7 @@ def test_the_image_installs_every_extra_but_the_development_ones():
         req for group, reqs in project["optional-dependencies"].items() if group != "dev" for req in reqs
     }
     assert dev_only and not dev_only & set(listed)
+    assert not set(project["optional-dependencies"]["human"]) & set(listed)  # no desktop window in a headless image
     extras = {
         "build-system": {"requires": ["setuptools>=68"]},
         "project": {
