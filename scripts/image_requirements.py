@@ -1,9 +1,9 @@
 """The requirements the Docker image installs, one per line, from pyproject.toml alone (the Dockerfile's dependency
 layer, issue 28 item 1): the build backend, the runtime `dependencies`, and every optional group except the ones
-for developing the project and the env's desktop window (EXCLUDED_GROUPS), so an extra added later (a service, recordings or Ray extra) lands in
-the image with no edit here.  A requirement naming the project itself (an ``all`` extra that lists the others as
-``lanechange[serve,ray]``) is left out: its groups are listed already, and pip would look the project up in the
-registry.  Duplicates are listed once, in first-seen order.
+for developing the project and the env's desktop window (EXCLUDED_GROUPS), so an extra added later (a service,
+recordings or Ray extra) lands in the image with no edit here.  A requirement naming the project itself (an
+``all`` extra that lists the others as ``lanechange[serve,ray]``) is left out: its groups are listed already, and
+pip would look the project up in the registry.  Duplicates are listed once, in first-seen order.
 
 Standard library only, so the base image's python3 runs it before anything is installed:
 ``python3 scripts/image_requirements.py pyproject.toml > requirements.txt``.

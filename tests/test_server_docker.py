@@ -70,9 +70,9 @@ def test_dependencies_first_then_sources_without_deps():
 
 
 def test_the_image_installs_every_extra_but_the_development_ones():
-    """The runtime dependencies, the build backend and each optional group except dev / docs / human, from pyproject.toml
-    alone: on this pyproject.toml, and on one with the service / recordings / Ray extras and an `all` extra that
-    names the project itself (left out: pip would look the project up in the registry)."""
+    """The runtime dependencies, the build backend and each optional group except dev / docs / human, from
+    pyproject.toml alone: on this pyproject.toml, and on one with the service / recordings / Ray extras and an `all`
+    extra that names the project itself (left out: pip would look the project up in the registry)."""
     mod = _image_requirements()
     project = PYPROJECT["project"]
     listed = mod.image_requirements(PYPROJECT)
