@@ -15,8 +15,8 @@ from typing import Any
 import matplotlib
 from matplotlib.figure import Figure
 
-from lanechange.core.planners.registry import PLANNER_LABELS
 from lanechange.jobs.aggregate import CellStats
+from lanechange.jobs.labels import planner_label  # noqa: F401  (re-exported: the views and the report take it here)
 from lanechange.jobs.palette import palette, planner_color, planner_marks
 from lanechange.jobs.reference import curves, packaged_reference
 
@@ -32,12 +32,6 @@ SAFE_SUCCESS = "Fraction safe and successful"
 DEGENERATE_SPAN = 1.0  # a fraction's or a per-km rate's whole unit
 STAR_MARKER_SIZE = 9  # a star reads as large as the round markers only when drawn bigger
 PAPER_MARKER_SIZE = 4  # the paper's curves: smaller hollow marks under ours
-
-
-def planner_label(name: str) -> str:
-    """The display name of a planner from the planner table (the paper's for its six); a policy reference (not
-    in the table) is shown as it is."""
-    return PLANNER_LABELS.get(name, name)
 
 
 def planner_style(name: str) -> dict[str, Any]:

@@ -70,9 +70,9 @@ def test_dependencies_first_then_sources_without_deps():
 
 
 def test_the_image_installs_every_extra_but_the_development_ones():
-    """The runtime dependencies, the build backend and each optional group except dev / docs, from pyproject.toml
-    alone: on this pyproject.toml, and on one with the service / recordings / Ray extras and an `all` extra that
-    names the project itself (left out: pip would look the project up in the registry)."""
+    """The runtime dependencies, the build backend and each optional group except dev / docs / human, from
+    pyproject.toml alone: on this pyproject.toml, and on one with the service / recordings / Ray extras and an `all`
+    extra that names the project itself (left out: pip would look the project up in the registry)."""
     mod = _image_requirements()
     project = PYPROJECT["project"]
     listed = mod.image_requirements(PYPROJECT)
@@ -82,6 +82,7 @@ def test_the_image_installs_every_extra_but_the_development_ones():
         req for group, reqs in project["optional-dependencies"].items() if group != "dev" for req in reqs
     }
     assert dev_only and not dev_only & set(listed)
+    assert not set(project["optional-dependencies"]["human"]) & set(listed)  # no desktop window in a headless image
     extras = {
         "build-system": {"requires": ["setuptools>=68"]},
         "project": {
@@ -165,12 +166,15 @@ def _lay_out_warm_up_layer(app: Path) -> None:
 
 def _module_file(app: Path, module: str) -> Path | None:
     """Where `module` (lanechange.X.Y) lies in a source tree laid out as the image's /app: lanechange/ holds the
-    package's own __init__, and its sub-packages are the folders beside it (lanechange/__init__.py)."""
+    package's own __init__ and its shared modules (lanechange.extras, lanechange.disk), and its sub-packages are the
+    folders beside it (lanechange/__init__.py puts lanechange/ first on the package's path, then its parent)."""
     parts = module.split(".")
-    base = app / "lanechange" if parts == ["lanechange"] else app.joinpath(*parts[1:])
-    for candidate in (base / "__init__.py", base.with_suffix(".py")):
-        if candidate.is_file():
-            return candidate
+    bases = [app / "lanechange"] if parts == ["lanechange"] else [app.joinpath("lanechange", *parts[1:])]
+    bases += [app.joinpath(*parts[1:])] if len(parts) > 1 else []
+    for base in bases:
+        for candidate in (base / "__init__.py", base.with_suffix(".py")):
+            if candidate.is_file():
+                return candidate
     return None
 
 
