@@ -25,7 +25,7 @@ from pydantic import ValidationError
 
 from lanechange.jobs.provenance import OtherCodeError, check_same_code, code_fields
 from lanechange.server import plots
-from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, field_path, not_found
+from lanechange.server.errors import ERROR_RESPONSES, ApiError, bad_field, echo, field_path, not_found
 from lanechange.server.schemas import (
     CellsOut,
     EpisodeRowsOut,
@@ -254,6 +254,11 @@ async def submit_job(body: JobCreate, request: Request, response: Response) -> d
         job_id = await run_in_threadpool(functools.partial(runner.submit, spec, allow_other_code=body.allow_other_code))
     except OtherCodeError as exc:
         raise ApiError(409, str(exc)) from None
+    # The last run's final snapshot (failed, with its error) is not this run's: without it the job reads `queued`
+    # (then `running`) at once, not `failed` until the new run's first snapshot (issue 28).
+    snap = _progress(request).get(job_id)
+    if snap is not None and snap.status in TERMINAL:
+        _progress(request).pop(job_id, None)
     job = await run_in_threadpool(store.get_job, job_id)
     request.app.state.job_cache.pop(job_id, None)
     out = job_out(job, _progress(request))
@@ -410,7 +415,7 @@ async def _plot(request: Request, job_id: str, name: str, fmt: str) -> Response:
     data = await run_in_threadpool(plots.render_plot, _store(request), job, name, fmt)
     if data is None:
         names = [n for n, _ in await run_in_threadpool(plots.list_plots, _store(request), job)]
-        raise ApiError(404, f"plot {name!r} not found for job {job['id']}; available: {', '.join(names) or 'none'}")
+        raise ApiError(404, f"plot {echo(name)} not found for job {job['id']}; available: {', '.join(names) or 'none'}")
     return Response(data, media_type=plots.MEDIA[fmt], headers={"Cache-Control": "no-cache"})
 
 

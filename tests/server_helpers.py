@@ -19,6 +19,7 @@ from lanechange.server.settings import ServerSettings
 
 REPO = Path(__file__).resolve().parents[1]
 FAST = {"iterations": 20, "depth": 10}  # a tiny search budget for tests
+TEST_CLIENT_HOST = "testserver"  # the Host header of Starlette's TestClient, allowed in the in-process apps' settings
 
 
 def make_settings(tmp_path: Path, **changes: object) -> ServerSettings:
@@ -31,6 +32,7 @@ def make_settings(tmp_path: Path, **changes: object) -> ServerSettings:
         start_views=False,
         start_jobs=False,
         warm_up=False,
+        allowed_hosts=(TEST_CLIENT_HOST,),
     )
     return base.with_(**changes)
 
@@ -45,8 +47,11 @@ def free_port() -> int:
 class LiveServer:
     """`lanechange serve` in a subprocess on a free loopback port."""
 
-    def __init__(self, db: Path, env: dict[str, str] | None = None, port: int | None = None) -> None:
+    def __init__(
+        self, db: Path, env: dict[str, str] | None = None, port: int | None = None, log_level: str = "warning"
+    ) -> None:
         self.db = db
+        self.log_level = log_level  # "info": uvicorn's access log too
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         clean = {k: v for k, v in os.environ.items() if not k.startswith("LANECHANGE_")}
@@ -70,7 +75,7 @@ class LiveServer:
             "--viser-port",
             "0",
             "--log-level",
-            "warning",
+            self.log_level,
         ]
         self._fh = open(self.log, "ab")  # noqa: SIM115
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=self._fh, stderr=subprocess.STDOUT)
