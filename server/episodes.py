@@ -1,4 +1,8 @@
-"""Interactive episodes: create, step, inspect the last decision's tree and the belief, stream auto-play, delete."""
+"""Interactive episodes: create, step, inspect the last decision's tree and the belief, stream auto-play, delete.
+
+Length (about 530 lines, over the project's 500): the routes of one live episode share its lock, its step queue and
+the stream's authentication (header, link token or first message), so they stay together.
+"""
 
 from __future__ import annotations
 
