@@ -17,6 +17,8 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
+from lanechange.core.planner_names import PLANNER_NAMES
+
 
 @dataclass(frozen=True)
 class Bound:
@@ -32,8 +34,12 @@ class Bound:
         return f"[{_num(self.lo)}, {_num(self.hi)}]"
 
 
-SEED_MAX = 2**63 - 1
-"""Seeds are stored as SQLite INTEGER (signed 64-bit); a job's last seed (seed + episodes - 1) must fit too."""
+SEED_MAX = 2**53 - 1
+"""The largest seed: 2⁵³ − 1, the largest integer a double holds with every integer below it (JavaScript's
+Number.MAX_SAFE_INTEGER).  OpenAPI readers (schemathesis, browsers) take numbers as doubles: near 2⁶³ doubles are 1024
+apart, so a seed above any maximum there could read as equal to it, schema-valid yet refused (issue 28: 2⁶³ − 1 and
+then 2⁶³ − 1024 both let such seeds through).  Seeds are stored as SQLite INTEGER (signed 64-bit); a job's last seed
+(seed + episodes - 1) must be at most this too."""
 
 EPISODE_BOUNDS: dict[str, Bound] = {
     "lam": Bound(0.0, 1e6, meaning="λ, the penalty of an unsafe transition (SPEC §5)"),
@@ -102,9 +108,7 @@ def short_repr(value: Any) -> str:
 
 
 def check_planner(name: Any) -> str:
-    """A planner name this build knows (core.planners.PLANNER_NAMES)."""
-    from lanechange.core.planners import PLANNER_NAMES
-
+    """A planner name this build knows (core.planner_names.PLANNER_NAMES)."""
     if name not in PLANNER_NAMES:
         raise ConfigError("planner", f"unknown planner {short_repr(name)}; choose from {', '.join(PLANNER_NAMES)}")
     return str(name)

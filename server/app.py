@@ -22,6 +22,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.routing import Match, Mount
 from starlette.types import Scope
 
+from lanechange.core.warmup import set_notices
 from lanechange.jobs.spec import ALL_PLANNERS
 from lanechange.server import (
     docs_routes,
@@ -33,6 +34,7 @@ from lanechange.server import (
     security,
     warmup_routes,
 )
+from lanechange.server.browser import BrowserGuard
 from lanechange.server.episodes import router as episodes_router
 from lanechange.server.limits import RequestGuard
 from lanechange.server.meta import _version
@@ -122,6 +124,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     """Build the app; the store, job runner and views start in its lifespan."""
     settings = settings or ServerSettings.from_env()
     views = hooks.load_views(settings.views_module) if settings.start_views else None
+    set_notices(False)  # the service's own warm-up banner and GET /api/warmup say it (core.warmup)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -178,9 +181,11 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         app.add_middleware(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
-            allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
+            allow_methods=["GET", "POST", "PATCH", "DELETE", "OPTIONS"],
             allow_headers=["Content-Type", "X-API-Key"],
         )
+    # Outermost of all: the Host allow-list (400) and the security headers on every answer (server.browser).
+    app.add_middleware(BrowserGuard, allowed_hosts=settings.allowed_hosts)
     docs_routes.install(app)
     app.include_router(meta_router)
     app.include_router(warmup_routes.router)

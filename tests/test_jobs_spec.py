@@ -6,6 +6,7 @@ import pytest
 from pydantic import ValidationError
 
 from lanechange.cli.main import main
+from lanechange.core.bounds import SEED_MAX
 from lanechange.jobs.spec import PAPER_PLANNERS, JobSpec, parse_spec, spec_error_message
 
 PAPER = {"known_planners": PAPER_PLANNERS}  # presets name the paper planners; validate them without running any
@@ -66,6 +67,14 @@ def test_hash_is_stable_and_distinguishes_specs():
     assert JobSpec.model_validate_json(a.canonical_json()) == a
 
 
+def test_negative_zero_is_the_same_grid_value():
+    """Issue 28: `lams: [-0.0]` and `[0.0]` made two jobs of one grid (two canonical JSONs, two hashes)."""
+    for field in ("lams", "rhos", "plan_rhos"):
+        neg = parse_spec({"planners": ["heuristic"], field: [-0.0]})
+        pos = parse_spec({"planners": ["heuristic"], field: [0.0]})
+        assert neg.spec_hash() == pos.spec_hash() and "-0.0" not in neg.canonical_json(), field
+
+
 def test_unvisited_setting_reaches_the_episodes_and_leaves_default_hashes_alone():
     """Issue 22 item 6: the default ("inf") is not in the canonical JSON, so specs stored before the setting existed
     keep their hash; "original" is a different job and reaches every episode's configuration."""
@@ -97,7 +106,7 @@ def test_unvisited_setting_reaches_the_episodes_and_leaves_default_hashes_alone(
         ({"iterations": 0}, "iterations", "must be in [1, 1000000]"),
         ({"depth": 10**6}, "depth", "must be in [1, 1000]"),
         ({"seed": -1}, "seed", "must be in [0, "),
-        ({"seed": 2**63 - 1, "episodes": 2}, "seed", "exceeds"),
+        ({"seed": SEED_MAX, "episodes": 2}, "seed", "exceeds"),
         ({"study": "nope"}, "study", "Input should be"),
         ({"lams": "a,b"}, "lams", "valid number"),
         ({"bogus": 1}, "bogus", "Extra inputs"),

@@ -6,14 +6,15 @@ import time
 
 import numpy as np
 
+from lanechange.core import pcg64
 from lanechange.core.bounds import UNVISITED_ORIGINAL
 from lanechange.core.copula import theta_to_u
 from lanechange.core.filters.belief import Belief
 from lanechange.core.model import Model
 from lanechange.core.planners.base import Decision, PlannerSettings
 from lanechange.core.planners.pomcpow_kernel import pomcpow_search
-from lanechange.core.planners.registry import PlannerVariant
 from lanechange.core.planners.search import belief_arrays, make_decision, tree_record
+from lanechange.core.planners.variant import PlannerVariant
 from lanechange.core.state import State
 
 PARTICLES_PER_ITERATION = 8
@@ -37,24 +38,25 @@ class POMCPOWPlanner:
         t0 = time.perf_counter()
         st = self.settings
         bt, bc, tr = belief_arrays(belief, obs.capacity)
-        counts, nodes, acts, ro, parts = pomcpow_search(
-            self.search_model,
-            obs.data,
-            obs.meta,
-            self.pv,
-            rng,
-            st.iterations,
-            st.depth,
-            st.c,
-            st.unvisited == UNVISITED_ORIGINAL,
-            st.k,
-            st.alpha,
-            bt,
-            bc,
-            tr,
-            st.collect_rollouts,
-            st.iterations * PARTICLES_PER_ITERATION,
-        )
+        with pcg64.kernel_state(rng) as rs:  # the search draws rng's own stream (core.pcg64)
+            counts, nodes, acts, ro, parts = pomcpow_search(
+                self.search_model,
+                obs.data,
+                obs.meta,
+                self.pv,
+                rs,
+                st.iterations,
+                st.depth,
+                st.c,
+                st.unvisited == UNVISITED_ORIGINAL,
+                st.k,
+                st.alpha,
+                bt,
+                bc,
+                tr,
+                st.collect_rollouts,
+                st.iterations * PARTICLES_PER_ITERATION,
+            )
         tree = None
         if st.collect_tree:
             mean, std = particle_summary(counts[0], *parts, self.model)
