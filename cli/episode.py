@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from lanechange.cli.search_flags import add_unvisited_arg
 from lanechange.core.bounds import UNVISITED_INF
@@ -38,6 +39,23 @@ def validate(args: argparse.Namespace) -> None:
     except ConfigError as exc:
         raise flag_error(exc) from None
     check_flags(args, tuple(EPISODE_BOUNDS))
+
+
+def viewed_config(args: argparse.Namespace) -> Any:
+    """The EpisodeConfig of a command that shows its episode (`record`, `figure`): its planner, λ, ρ, seed and search
+    budget, with the tree and its rollouts kept for the views."""
+    from lanechange.core.episode import EpisodeConfig
+
+    return EpisodeConfig(
+        planner=args.planner,
+        lam=args.lam,
+        rho=args.rho,
+        seed=args.seed,
+        iterations=args.iterations,
+        depth=args.depth,
+        collect_tree=True,
+        collect_rollouts=True,
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -44,23 +44,14 @@ def add_parser(sub: Any) -> None:
 
 def _episode_rows(args: argparse.Namespace) -> tuple[Any, Any, list[dict[str, Any]]]:
     """Run the episode to --step (or its end), keeping the last step's full scene; (episode, history, rows)."""
-    from lanechange.cli.episode import validate
-    from lanechange.core.episode import Episode, EpisodeConfig
+    from lanechange.cli.episode import validate, viewed_config
+    from lanechange.core.episode import Episode
     from lanechange.server.history import EpisodeHistory
 
     validate(args)
     if args.step < 0:
         raise CliError(f"--step must be >= 0, got {args.step}")
-    config = EpisodeConfig(
-        planner=args.planner,
-        lam=args.lam,
-        rho=args.rho,
-        seed=args.seed,
-        iterations=args.iterations,
-        depth=args.depth,
-        collect_tree=True,
-        collect_rollouts=True,
-    )
+    config = viewed_config(args)
     ep = Episode(config)
     history = EpisodeHistory(full_steps=1)
     history.record(ep)

@@ -50,9 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from lanechange.extras import require
 
     require("record", "lanechange record")
-    from lanechange.cli.episode import validate
+    from lanechange.cli.episode import validate, viewed_config
     from lanechange.cli.main import CliError
-    from lanechange.core.episode import Episode, EpisodeConfig
+    from lanechange.core.episode import Episode
     from lanechange.server.views.recording import EpisodeRecorder, record_episode
 
     validate(args)
@@ -63,16 +63,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.out.endswith(".rrd"):
         raise CliError(f"--out must name a .rrd file, got {args.out!r}")
 
-    config = EpisodeConfig(
-        planner=args.planner,
-        lam=args.lam,
-        rho=args.rho,
-        seed=args.seed,
-        iterations=args.iterations,
-        depth=args.depth,
-        collect_tree=True,
-        collect_rollouts=True,
-    )
+    config = viewed_config(args)
     episode = Episode(config)
     try:
         recorder = EpisodeRecorder(
