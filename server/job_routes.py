@@ -2,6 +2,9 @@
 
 The store and the runner live in ``app.state`` (created in the lifespan by :func:`start_jobs`). Reads go to the
 SQLite store in worker threads, so another process (e.g. ``lanechange sweep`` on the same file) can run jobs too.
+
+Length (about 510 lines, over the project's 500): every route under ``/api/jobs/{id}`` shares the job lookup, the
+store's worker-thread reads and the CSV and attachment helpers here; the plots are the next part to move out.
 """
 
 from __future__ import annotations
