@@ -7,7 +7,9 @@ Playwright (the browser tests' flags), creates an episode (POMCPOW, 300 iteratio
 - ``new``: clicks "Step" `--steps` times, each timed from the click to the frame after the scene shows the new step;
   the step's planning time (its decision's ``plan_ms``) is read from the inspector, so ``overhead_ms`` is what the
   UI and the transfers add;
-- ``taken``: clicks "Back" and "Step" over the steps already taken, the same way.
+- ``taken``: clicks "Back" and "Step" over the steps already taken, the same way (the page keeps the views it
+  showed or prefetched lately, static/js/inspector.js, so these fetch nothing);
+- ``jump``: moves the timeline to a step taken with that cache emptied (one request, as when dragging far).
 
 The page is scrolled to the top (the scene in view): the cards below it that load when on screen (the belief per
 parameter, the tree explorer) add a request each while they are on screen.
@@ -53,6 +55,24 @@ CLICK_AND_WAIT = """async ([sel, k]) => {
 }"""
 
 
+# Move the timeline to step `k` with the page's view cache emptied (a step taken but not fetched lately, as when
+# dragging the timeline far), then wait as CLICK_AND_WAIT does.
+JUMP_AND_WAIT = """async (k) => {
+  window.__inspector.views.clear();
+  const t0 = performance.now();
+  const tl = document.querySelector('#timeline');
+  tl.value = String(k);
+  tl.dispatchEvent(new Event('input'));
+  await new Promise((done) => {
+    const shown = () => document.querySelector('#scene').dataset.step === String(k);
+    const check = () => (shown() ? done() : requestAnimationFrame(check));
+    check();
+  });
+  await new Promise((done) => requestAnimationFrame(() => done()));
+  return performance.now() - t0;
+}"""
+
+
 def _summary(xs: list[float]) -> dict[str, float]:
     return {"median": statistics.median(xs), "min": min(xs), "max": max(xs)}
 
@@ -68,7 +88,9 @@ def run(planner: str, iterations: int, steps: int, seed: int, chromium: str) -> 
         try:
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
-                page = browser.new_context(viewport=VIEWPORT).new_page()
+                # Playwright's wait_for_function evaluates its predicate with eval, which the UI's CSP forbids
+                # (script-src 'self', server.browser): the bench lifts the policy for its own probes only.
+                page = browser.new_context(viewport=VIEWPORT, bypass_csp=True).new_page()
                 seen: list[Any] = []
                 page.on("requestfinished", lambda r: seen.append(r))
                 page.goto(url + "/#/inspector")
@@ -87,19 +109,26 @@ def run(planner: str, iterations: int, steps: int, seed: int, chromium: str) -> 
                 page.evaluate("window.scrollTo(0, 0)")
                 # One step unmeasured: the first plan of a fresh server may still compile.
                 page.evaluate(CLICK_AND_WAIT, ["#step-btn", 1])
-                rows: dict[str, list[dict[str, float]]] = {"new": [], "taken": []}
+                rows: dict[str, list[dict[str, float]]] = {"new": [], "taken": [], "jump": []}
                 k = 1
 
-                def click(kind: str, sel: str, target: int) -> None:
-                    page.wait_for_selector(f"{sel}:enabled", timeout=STEP_MS)
+                def click(kind: str, sel: str | None, target: int) -> None:
                     seen.clear()
-                    ms = page.evaluate(CLICK_AND_WAIT, [sel, target])
+                    if sel is None:
+                        ms = page.evaluate(JUMP_AND_WAIT, target)
+                    else:
+                        page.wait_for_selector(f"{sel}:enabled", timeout=STEP_MS)
+                        ms = page.evaluate(CLICK_AND_WAIT, [sel, target])
                     page.wait_for_load_state("networkidle")  # late requests of this click still count
-                    sizes = [r.sizes() for r in seen if not r.url.endswith(BACKGROUND_POLL)]
+                    ours = [r for r in seen if not r.url.endswith(BACKGROUND_POLL)]
+                    sizes = [r.sizes() for r in ours]
                     row = {
                         "ms": ms,
                         "requests": len(sizes),
                         "bytes": sum(s["responseBodySize"] + s["responseHeadersSize"] for s in sizes),
+                        # request sent to last byte received, summed: the server and the wire; ms less this is
+                        # what the page spends drawing (and waiting between requests)
+                        "fetch_ms": sum(r.timing["responseEnd"] for r in ours),
                     }
                     if kind == "new":
                         plan = page.evaluate(f"window.__inspector.history[{target}].decision.plan_ms")
@@ -114,6 +143,8 @@ def run(planner: str, iterations: int, steps: int, seed: int, chromium: str) -> 
                 for _ in range(len(rows["new"])):
                     click("taken", "#back-btn", k - 1)
                     click("taken", "#step-btn", k)
+                for j in range(len(rows["new"])):
+                    click("jump", None, j % k)
                 browser.close()
         finally:
             proc.terminate()
@@ -148,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(rep, indent=2))
     else:
-        for kind in ("new", "taken"):
+        for kind in ("new", "taken", "jump"):
             if kind in rep:
                 r = rep[kind]
                 print(

@@ -39,8 +39,7 @@ def car_parameters(belief: Belief | None, state: State, c: int, bins: int) -> di
         **dict(zip(P.THETA_NAMES, true_theta, strict=True)),
         "aggressiveness": aggressiveness(true_theta, belief.settings),
     }
-    for param in HISTOGRAM_PARAMS:
-        counts, edges = belief.histogram(c, param, bins)
+    for param, (counts, edges) in belief.histograms(c, bins, HISTOGRAM_PARAMS).items():
         out["parameters"].append(
             {
                 "name": param,

@@ -120,6 +120,42 @@ def test_belief_protocol_summaries_agree_with_the_particles(kind: str, cls: type
         assert len(b.sample(free, 5, np.random.default_rng(0))) == 0
 
 
+@pytest.mark.parametrize("kind", [JOINT, AGGRESSIVENESS])
+def test_histograms_are_numpys_to_the_bit(kind: str) -> None:
+    """Belief.histograms bins all parameters in one bincount: the counts and edges equal numpy.histogram's of the
+    same clipped values and weights, including values on the edges (the last edge into the last bin) and a
+    NaN (counted nowhere)."""
+    model, s, streams = busy_state(rho=0.5)
+    b = make_belief(kind, model.settings, s, streams.filter)
+    c = int(b.tracked_slots()[0])
+    rng = np.random.default_rng(3)
+    b.weights[c] = rng.random(b.m)
+    b.weights[c] /= b.weights[c].sum()
+    lo, hi = model.settings.theta_bounds()
+    b.theta[c, :5] = lo  # on the first edge ...
+    b.theta[c, 5:10] = hi  # ... and on the last
+    edges_at = np.linspace(np.minimum(lo, hi), np.maximum(lo, hi), 8)  # on inner edges of 7 bins
+    b.theta[c, 10:18] = edges_at
+    b.theta[c, 18, 0] = np.nan  # a broken particle: numpy drops it from the histogram
+    for bins in (7, 20):
+        got = b.histograms(c, bins)
+        assert list(got) == list(HISTOGRAM_PARAMS)
+        w = b.weights[c] / b.weights[c].sum()
+        for param, (counts, edges) in got.items():
+            if param == "aggressiveness":
+                values, rng_ = b.shown_aggressiveness(c), (0.0, 1.0)
+            else:
+                k = P.THETA_NAMES.index(param)
+                a, z = sorted((float(lo[k]), float(hi[k])))
+                values, rng_ = np.clip(b.theta[c, :, k], a, z), (a, z)
+            want_counts, want_edges = np.histogram(values, bins=bins, range=rng_, weights=w)
+            np.testing.assert_array_equal(counts, want_counts, err_msg=param)
+            np.testing.assert_array_equal(edges, want_edges, err_msg=param)
+            assert b.histogram(c, param, bins)[0].tolist() == counts.tolist()
+    with pytest.raises(ValueError, match="unknown parameter 'colour'"):
+        b.histograms(c, 5, ("v0", "colour"))
+
+
 def test_unknown_filter_kind_is_refused() -> None:
     model, s, streams = busy_state()
     with pytest.raises(ValueError, match="unknown filter kind"):

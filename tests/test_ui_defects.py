@@ -78,3 +78,28 @@ def test_inspector_small_defects(server, page):
     page.wait_for_function("location.hash === '#/inspector'")
     page.wait_for_function("document.querySelector('#episode-id').textContent === ''")
     shot(page, "ui-defects.png")
+
+
+# The heuristic at λ 1, ρ 1 on seeds 9-11 (episode k: seed 9 + k): seed 10 succeeds with one hard brake (unsafe).
+UNSAFE_SUCCESS = {"planners": "heuristic", "lams": "1", "rhos": "1", "episodes": "3", "seed": "9"}
+
+
+def test_a_successful_unsafe_episode_is_not_called_a_failure(server, page):
+    """Issue 29 item 5: in a cell's episodes, a success with a safety violation reads "replay unsafe success", a
+    failure "replay failure" and a clean success "replay", each row as its record says."""
+    page.goto(server.url + "/#/jobs")
+    page.select_option("select[name=study]", "custom")
+    for name, value in UNSAFE_SUCCESS.items():
+        page.fill(f"#job-form input[name={name}]", value)
+    page.click("#submit-job")
+    page.wait_for_function("/^#\\/jobs\\/\\d+$/.test(location.hash)")
+    page.wait_for_function("document.querySelector('#job-status').dataset.status === 'done'", timeout=COMPILE_MS)
+    page.wait_for_function("document.querySelectorAll('#episodes-table tr[data-episode]').length === 3")
+    rows = page.eval_on_selector_all(
+        "#episodes-table tr[data-episode]",
+        "rs => rs.map(r => [r.dataset.success, r.dataset.unsafe, r.querySelector('a.inspect').textContent])",
+    )
+    want = {("true", "true"): "replay unsafe success", ("true", "false"): "replay"}
+    for success, unsafe, label in rows:
+        assert label == want.get((success, unsafe), "replay failure"), (success, unsafe, label)
+    assert ["true", "true", "replay unsafe success"] in [list(r) for r in rows], rows  # seed 10 is one

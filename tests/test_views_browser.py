@@ -56,7 +56,10 @@ def test_inspector_steps_and_draws_the_tree(server, page):
     assert segments > 0 and values > 0
     assert page.get_attribute("#metrics", "data-steps") == "3"
     assert page.locator("#qtable tr.chosen").count() == 1
-    assert page.locator("#beliefs .belief").count() >= 1
+    # The belief panel draws when it is on screen (a step off screen skips it: issue 29 item 3).
+    page.locator("#beliefs").scroll_into_view_if_needed()
+    page.wait_for_function("document.querySelectorAll('#beliefs .belief').length >= 1")
+    page.evaluate("window.scrollTo(0, 0)")
     # The recording link serves a .rrd; the rerun viewer link points at it on the same origin.
     href = page.get_attribute("#rrd-link", "href")
     r = httpx.get(server.url + href, timeout=120)

@@ -87,6 +87,10 @@ class Belief(Protocol):
 
     def histogram(self, c: int, param: str, bins: int) -> tuple[np.ndarray, np.ndarray]: ...
 
+    def histograms(
+        self, c: int, bins: int, params: tuple[str, ...] = HISTOGRAM_PARAMS
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]: ...
+
     def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray: ...
 
     def cdf(self) -> np.ndarray: ...
@@ -318,19 +322,44 @@ class ParticleBelief:
         `param` is one of core.params.THETA_NAMES (binned over its range of Θ) or "aggressiveness" (over [0, 1]).
         An untracked slot gives all-zero counts.
         """
-        if param not in HISTOGRAM_PARAMS:
-            raise ValueError(f"unknown parameter {param!r}; choose from {', '.join(HISTOGRAM_PARAMS)}")
-        if param == "aggressiveness":
-            values, lo, hi = (self.shown_aggressiveness(c) if self.tracks(c) else np.zeros(0)), 0.0, 1.0
-        else:
-            k = P.THETA_NAMES.index(param)
-            a, b = (float(v[k]) for v in self.settings.theta_bounds())
-            lo, hi = min(a, b), max(a, b)
-            values = np.clip(self.theta[c, :, k], lo, hi) if self.tracks(c) else np.zeros(0)
+        return self.histograms(c, bins, (param,))[param]
+
+    def histograms(
+        self, c: int, bins: int, params: tuple[str, ...] = HISTOGRAM_PARAMS
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """`histogram` of each of `params` (default: all of HISTOGRAM_PARAMS) of slot c, in one pass: the weights
+        are normalised and the aggressiveness read once, and every parameter is binned by one weighted bincount
+        (the counts are numpy.histogram's to the bit: test_filters).  The inspector records all of them at every
+        step (server.belief_params), where one numpy.histogram per parameter per car cost more than the step's
+        scene."""
+        unknown = [p for p in params if p not in HISTOGRAM_PARAMS]
+        if unknown:
+            raise ValueError(f"unknown parameter {unknown[0]!r}; choose from {', '.join(HISTOGRAM_PARAMS)}")
+        lo_theta, hi_theta = self.settings.theta_bounds()
+        ranges = []
+        for param in params:
+            if param == "aggressiveness":
+                ranges.append((0.0, 1.0))
+            else:
+                k = P.THETA_NAMES.index(param)
+                a, b = float(lo_theta[k]), float(hi_theta[k])
+                ranges.append((min(a, b), max(a, b)))
         w = self._normalised(c)
         if w is None:
-            return np.zeros(bins), np.linspace(lo, hi, bins + 1)
-        return np.histogram(values, bins=bins, range=(lo, hi), weights=w)
+            return {p: (np.zeros(bins), _bin_edges(lo, hi, bins)) for p, (lo, hi) in zip(params, ranges, strict=True)}
+        agg = self.shown_aggressiveness(c) if "aggressiveness" in params else None
+        values = [
+            agg if p == "aggressiveness" else np.clip(self.theta[c, :, P.THETA_NAMES.index(p)], lo, hi)
+            for p, (lo, hi) in zip(params, ranges, strict=True)
+        ]
+        edges = [_bin_edges(lo, hi, bins) for lo, hi in ranges]
+        inside = np.stack([(v >= e[0]) & (v <= e[-1]) for v, e in zip(values, edges, strict=True)])  # not NaN
+        index = np.stack([_bin_index(np.where(k, v, e[0]), e) for v, e, k in zip(values, edges, inside, strict=True)])
+        index += (np.arange(len(params)) * bins)[:, None]
+        # a value outside the range (only NaN: the values are clipped) counts nothing, as in numpy.histogram
+        weights = np.where(inside, w[None, :], 0.0)
+        counts = np.bincount(index.ravel(), weights=weights.ravel(), minlength=len(params) * bins)
+        return {p: (counts[i * bins : (i + 1) * bins], edges[i]) for i, p in enumerate(params)}
 
     def sample(self, c: int, n: int, rng: np.random.Generator) -> np.ndarray:
         """n particle indices of slot c drawn by weight, with replacement (empty when the slot is not tracked)."""
@@ -382,6 +411,22 @@ class AggressivenessBelief(ParticleBelief):
 
     def car_aggressiveness(self, c: int) -> np.ndarray:
         return self.u[c]
+
+
+def _bin_edges(lo: float, hi: float, bins: int) -> np.ndarray:
+    """numpy.histogram's edges of `bins` equal bins over [lo, hi] (lo < hi: Θ's ranges have width, SPEC §3)."""
+    return np.linspace(lo, hi, bins + 1)
+
+
+def _bin_index(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """The bin of each value in [edges[0], edges[-1]], as numpy.histogram finds it for equal bins: the scaled offset,
+    the last edge into the last bin, then one bin down or up where rounding put a value beside its edges."""
+    bins = len(edges) - 1
+    index = ((values - edges[0]) / (edges[-1] - edges[0]) * bins).astype(np.intp)
+    index[index == bins] -= 1
+    index[values < edges[index]] -= 1
+    index[(values >= edges[index + 1]) & (index != bins - 1)] += 1
+    return index
 
 
 BELIEF_TYPES: dict[BeliefKind, type[ParticleBelief]] = {JOINT: JointBelief, AGGRESSIVENESS: AggressivenessBelief}

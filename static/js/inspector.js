@@ -12,6 +12,8 @@ import { exportScene, exportTimeSeries } from "./figure_export.js";
 
 const STEP_CHUNK = 25; // steps per request when running to the end
 const PICK_RADIUS_PX = 8; // a click this close to a value circle picks its node
+const VIEW_CACHE = 8; // step views the page keeps (about 150 KB each once parsed)
+const PREFETCH_DELAY_MS = 50; // the neighbours' views are fetched after the step on screen is painted
 const SCENE_SEGMENTS = 12000; // tree and rollout segments a step's scene carries (delta-coded: about 35 KB gzipped)
 
 export const Inspector = {
@@ -26,6 +28,8 @@ export const Inspector = {
   playing: false,
   busy: false,
   loadSeq: 0,
+  views: new Map(), // "episode/step" -> the promise of its view, the VIEW_CACHE latest used (a taken step never changes)
+  beliefsAt: null, // "episode/step" whose belief the belief panel shows
 
   init() {
     $("#episode-form").addEventListener("submit", (e) => { e.preventDefault(); this.create(); });
@@ -64,7 +68,7 @@ export const Inspector = {
       }
       this.loadBelow();
     });
-    for (const id of ["params", "tree-browser"]) watch.observe($("#" + id));
+    for (const id of ["beliefs", "params", "tree-browser"]) watch.observe($("#" + id));
     applyLimits($("#episode-form"), ["EpisodeCreate", "PlannerSettingsIn"]);
     this.draw();
   },
@@ -218,6 +222,7 @@ export const Inspector = {
     $("#episode-id").textContent = "";
     $("#rrd-link").hidden = $("#rerun-link").hidden = true;
     for (const id of ["metrics", "qtable", "beliefs", "params", "tree-browser", "tree-detail"]) $("#" + id).innerHTML = "";
+    this.beliefsAt = null;
     $("#belief-kind").textContent = $("#tree-count").textContent = "";
     TimeSeries.clear();
     this.setControls();
@@ -247,7 +252,7 @@ export const Inspector = {
     const seq = ++this.loadSeq;
     const id = this.id;
     const t0 = performance.now();
-    const v = await api("GET", `/api/episodes/${id}/history/${k}/view?max_segments=${SCENE_SEGMENTS}`);
+    const v = await this.viewOf(id, k);
     if (seq !== this.loadSeq || id !== this.id) return;
     const { scene, belief } = v;
     if (k === this.history.length) this.history = [...this.history, v.row]; // a new array: the time-series rebuilds
@@ -263,17 +268,45 @@ export const Inspector = {
     this.belief = belief;
     this.draw();
     this.drawMetrics();
-    this.drawBeliefs();
     TimeSeries.show(this.history, k);
     this.setControls();
     $("#scene").dataset.redrawMs = String(Math.round(performance.now() - t0));
     this.loadBelow();
+    this.prefetch(id, k);
+  },
+
+  // Step k's view (GET .../history/{k}/view), from the page's cache when it was shown or prefetched lately.
+  viewOf(id, k) {
+    const key = `${id}/${k}`;
+    let v = this.views.get(key);
+    if (v) this.views.delete(key); // re-inserted below: the latest used
+    else {
+      v = api("GET", `/api/episodes/${id}/history/${k}/view?max_segments=${SCENE_SEGMENTS}`);
+      v.catch(() => this.views.delete(key)); // a failed fetch is not kept (show reports it)
+    }
+    this.views.set(key, v);
+    while (this.views.size > VIEW_CACHE) this.views.delete(this.views.keys().next().value);
+    return v;
+  },
+
+  // The steps beside the one on screen, fetched once the page is idle, so Back and Step over them fetch nothing.
+  prefetch(id, k) {
+    setTimeout(() => {
+      if (id !== this.id || k !== this.view) return;
+      for (const j of [k - 1, k + 1]) {
+        if (j >= 0 && j < this.history.length && !this.views.has(`${id}/${j}`)) this.viewOf(id, j).catch(() => null);
+      }
+    }, PREFETCH_DELAY_MS);
   },
 
   // The cards below the scene that are on screen, for the step on screen: the belief per parameter and the tree.
   async loadBelow() {
     const id = this.id, k = this.view;
     if (id === null || k === null || !this.scene) return;
+    if (this.onScreen.has("beliefs") && this.beliefsAt !== `${id}/${k}`) {
+      this.beliefsAt = `${id}/${k}`;
+      this.drawBeliefs();
+    }
     if (this.onScreen.has("params") && this.paramsAt !== `${id}/${k}`) {
       this.paramsAt = `${id}/${k}`;
       const params = await api("GET", `/api/episodes/${id}/history/${k}/parameters`).catch(() => null);

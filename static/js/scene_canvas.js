@@ -212,20 +212,9 @@ function drawRoad(g, s, X, Y, cssW, sx, sy) {
 // Tree edges batched by colour and weight quartile (wider and more opaque with visits), rollouts faint beneath.
 function drawTree(g, s, X, Y, sx, sy, opts) {
   const seg = segments(s);
-  const batches = new Map();
-  for (let i = 0; i < seg.n; i++) {
-    const rollout = seg.kind[i] >= SEG_ROLLOUT_EGO;
-    if (rollout ? !opts.showRollouts : !opts.showTree) continue;
-    const q = rollout ? -1 : Math.min(EDGE_WIDTHS.length - 1, Math.floor((seg.weight[i] || 0) / (WEIGHT_MAX + 1) * EDGE_WIDTHS.length));
-    const key = `${q}:${seg.color[3 * i]},${seg.color[3 * i + 1]},${seg.color[3 * i + 2]}`;
-    let b = batches.get(key);
-    if (!b) { b = { color: [seg.color[3 * i], seg.color[3 * i + 1], seg.color[3 * i + 2]], q, segs: [] }; batches.set(key, b); }
-    b.segs.push(i);
-  }
   let drawn = 0;
-  const order = [...batches.values()].sort((a, b) => a.q - b.q); // rollouts, then light edges, heavy on top
   const P = seg.points, k = seg.scale;
-  for (const b of order) {
+  for (const b of treeBatches(s, seg, opts)) {
     g.strokeStyle = rgb(b.color, b.q < 0 ? ROLLOUT_ALPHA : EDGE_ALPHAS[b.q]);
     g.lineWidth = b.q < 0 ? ROLLOUT_WIDTH : EDGE_WIDTHS[b.q];
     g.beginPath();
@@ -244,6 +233,26 @@ function drawTree(g, s, X, Y, sx, sy, opts) {
     g.setLineDash([]);
   }
   return drawn;
+}
+
+// The segments to draw grouped into batches of one colour and weight quartile, in drawing order (rollouts, then
+// light edges, heavy on top); kept on the scene per choice of tree and rollouts, as its decoded segments are.
+function treeBatches(s, seg, opts) {
+  const memo = (s._batches = s._batches || {});
+  const which = `${!!opts.showTree}/${!!opts.showRollouts}`;
+  if (memo[which]) return memo[which];
+  const batches = new Map();
+  for (let i = 0; i < seg.n; i++) {
+    const rollout = seg.kind[i] >= SEG_ROLLOUT_EGO;
+    if (rollout ? !opts.showRollouts : !opts.showTree) continue;
+    const q = rollout ? -1 : Math.min(EDGE_WIDTHS.length - 1, Math.floor((seg.weight[i] || 0) / (WEIGHT_MAX + 1) * EDGE_WIDTHS.length));
+    const key = `${q}:${seg.color[3 * i]},${seg.color[3 * i + 1]},${seg.color[3 * i + 2]}`;
+    let b = batches.get(key);
+    if (!b) { b = { color: [seg.color[3 * i], seg.color[3 * i + 1], seg.color[3 * i + 2]], q, segs: [] }; batches.set(key, b); }
+    b.segs.push(i);
+  }
+  memo[which] = [...batches.values()].sort((a, b) => a.q - b.q);
+  return memo[which];
 }
 
 // Each tracked car's belief as a histogram of its particles' aggressiveness over the car (timid left,

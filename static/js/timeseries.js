@@ -6,6 +6,10 @@ import uPlot from "../vendor/uPlot.esm.js"; // uPlot 1.6.32 (npm pack uplot@1.6.
 import { $ } from "./dom.js";
 
 const HEIGHT = 190;
+const MIN_WIDTH = 360;
+const DEFAULT_WIDTH = 1000; // before the box is laid out
+const POINTS_MAX = 60; // a history this long or longer draws its series without point markers
+const pointsShown = (history) => history.length < POINTS_MAX;
 const STEP_TICKS = [1, 2, 5, 10, 20, 50, 100]; // whole steps only
 export const BRAKE_COLOR = "#df6300"; // Okabe-Ito vermillion (static/palette.json tones)
 const SLOW_COLOR = "#F0E442"; // Okabe-Ito yellow
@@ -24,12 +28,21 @@ export const TimeSeries = {
   view: 0,
   onPick: null, // callback(step)
 
-  // Draw the history (a new step count rebuilds the plot; otherwise only the step marker moves).
+  // Draw the history: the same history moves only the step marker; a new one (a step more, another episode) is
+  // handed to the plot, which is rebuilt only where its shape changes (point markers on or off, a new width).
   show(history, view) {
     this.view = view;
     const box = $("#timeseries");
     if (!history.length) { this.clear(); return; }
     if (this.u && history === this.history) { this.u.redraw(false); this.mark(); return; }
+    const width = Math.max(MIN_WIDTH, box.clientWidth || DEFAULT_WIDTH);
+    const data = [history.map((h) => h.step), ...SERIES.map(([, , , f]) => history.map(f))];
+    if (this.u && pointsShown(history) === pointsShown(this.history) && width === this.u.width) {
+      this.history = history;
+      this.u.setData(data);
+      this.mark();
+      return;
+    }
     this.history = history;
     if (this.u) this.u.destroy();
     box.innerHTML = "";
@@ -38,18 +51,17 @@ export const TimeSeries = {
       ticks: { stroke: "#30343c", width: 1 },
     });
     const opts = {
-      width: Math.max(360, box.clientWidth || 1000),
+      width,
       height: HEIGHT,
       scales: { x: { time: false } },
       axes: [{ stroke: "#c8ccd2", label: "step", grid: { stroke: "#30343c", width: 1 }, incrs: STEP_TICKS },
         axis("mps", "m/s", 3), axis("value", "reward · Q", 1), axis("ms", "ms", 1)],
       series: [{ label: "step" }, ...SERIES.map(([label, scale, stroke]) => ({
-        label, scale, stroke, width: 1.5, spanGaps: false, points: { show: history.length < 60, size: 4 },
+        label, scale, stroke, width: 1.5, spanGaps: false, points: { show: pointsShown(history), size: 4 },
       }))],
       cursor: { drag: { x: false, y: false } },
       hooks: { draw: [(u) => this.markers(u)] },
     };
-    const data = [history.map((h) => h.step), ...SERIES.map(([, , , f]) => history.map(f))];
     this.u = new uPlot(opts, data, box);
     this.u.over.addEventListener("click", () => {
       const k = Math.round(this.u.posToVal(this.u.cursor.left, "x"));
