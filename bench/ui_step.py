@@ -58,7 +58,7 @@ CLICK_AND_WAIT = """async ([sel, k]) => {
 # Move the timeline to step `k` with the page's view cache emptied (a step taken but not fetched lately, as when
 # dragging the timeline far), then wait as CLICK_AND_WAIT does.
 JUMP_AND_WAIT = """async (k) => {
-  window.__inspector.views.clear();
+  if (window.__inspector.views) window.__inspector.views.clear(); // (older pages keep no views)
   const t0 = performance.now();
   const tl = document.querySelector('#timeline');
   tl.value = String(k);

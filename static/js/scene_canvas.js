@@ -75,10 +75,12 @@ const GLYPH_H = 14;
 const GLYPH_BINS = 8;
 const STRIP_MIN_PX = 56; // on demand, a car's particle strip is at least this wide
 // Tree edges: width and opacity grow with the visits of the edge (its weight); rollouts are faint.
-const EDGE_WIDTHS = [0.6, 1.1, 1.8, 2.8]; // px by weight quartile
-const EDGE_ALPHAS = [0.35, 0.55, 0.8, 1.0];
-const ROLLOUT_ALPHA = 0.2;
-const ROLLOUT_WIDTH = 0.8;
+const EDGE_WIDTHS = [1.0, 1.4, 2.0, 2.8]; // px by weight quartile (≥ 1: a thinner stroke is a hairline, whose overlapping
+// segments add up where a stroke's do not)
+const EDGE_ALPHAS = [0.15, 0.4, 0.75, 1.0]; // the least visited faint: many of them overlap along a lane's centre
+const ROLLOUT_ALPHA = 0.22;
+const ROLLOUT_COLOR = [200, 200, 200]; // the key's grey line
+const ROLLOUT_WIDTH = 1.0;
 const VALUE_STOPS = [[0, [230, 0, 40]], [0.5, [230, 200, 40]], [1, [0, 200, 40]]]; // server/views/scene_colors.py
 const COLORBAR_STEPS = 24;
 const ACTIONS = { lat: [-1, 0, 1, -1, 0, 1, -1, 0, 1, 0], acc: [-1, -1, -1, 0, 0, 0, 1, 1, 1, null] }; // core/params.py
@@ -222,8 +224,10 @@ function drawTree(g, s, X, Y, sx, sy, opts) {
       g.moveTo(X(P[4 * i] * k), Y(P[4 * i + 1] * k));
       g.lineTo(X(P[4 * i + 2] * k), Y(P[4 * i + 3] * k));
     }
+    const L = b.lines;
+    for (let j = 0; j < L.length; j += 3) { g.moveTo(X(L[j]), Y(L[j + 2])); g.lineTo(X(L[j + 1]), Y(L[j + 2])); }
     g.stroke();
-    drawn += b.segs.length;
+    drawn += b.n;
   }
   if (s.tree_from_previous && opts.showTree) { // where the tree was planned (the previous state)
     g.setLineDash([3, 3]);
@@ -246,13 +250,46 @@ function treeBatches(s, seg, opts) {
     const rollout = seg.kind[i] >= SEG_ROLLOUT_EGO;
     if (rollout ? !opts.showRollouts : !opts.showTree) continue;
     const q = rollout ? -1 : Math.min(EDGE_WIDTHS.length - 1, Math.floor((seg.weight[i] || 0) / (WEIGHT_MAX + 1) * EDGE_WIDTHS.length));
-    const key = `${q}:${seg.color[3 * i]},${seg.color[3 * i + 1]},${seg.color[3 * i + 2]}`;
+    // Every rollout in one batch of one colour: one stroke, so the many that run along a lane's centre do not add
+    // up to a bright line that reads as a lane marking (a stroke covers each pixel once).
+    const color = rollout ? ROLLOUT_COLOR : [seg.color[3 * i], seg.color[3 * i + 1], seg.color[3 * i + 2]];
+    const key = `${q}:${color}`;
     let b = batches.get(key);
-    if (!b) { b = { color: [seg.color[3 * i], seg.color[3 * i + 1], seg.color[3 * i + 2]], q, segs: [] }; batches.set(key, b); }
+    if (!b) { b = { color, q, segs: [] }; batches.set(key, b); }
     b.segs.push(i);
   }
+  for (const b of batches.values()) Object.assign(b, mergeAlongLanes(seg, b.segs));
   memo[which] = [...batches.values()].sort((a, b) => a.q - b.q);
   return memo[which];
+}
+
+// A batch's segments that run along the road at one lateral position (most of them: cars keep their lane) merged
+// into their union, one line per stretch, so a pixel that many of them cross is drawn once and a lane's centre
+// does not build up a bright line that reads as a lane marking (the canvas blends every segment of a thin stroke on
+// its own). Returns the other segments' indices, the merged lines ([x0, x1, y] in metres) and the count drawn.
+function mergeAlongLanes(seg, idx) {
+  const P = seg.points, k = seg.scale;
+  const rows = new Map(); // lateral position -> [x0, x1] intervals
+  const segs = [];
+  for (const i of idx) {
+    if (P[4 * i + 1] !== P[4 * i + 3]) { segs.push(i); continue; }
+    const a = P[4 * i] * k, z = P[4 * i + 2] * k;
+    const row = rows.get(P[4 * i + 1]) || [];
+    row.push(a < z ? [a, z] : [z, a]);
+    rows.set(P[4 * i + 1], row);
+  }
+  const lines = [];
+  for (const [y, row] of rows) {
+    row.sort((u, v) => u[0] - v[0]);
+    let [lo, hi] = row[0];
+    for (const [a, z] of row.slice(1)) {
+      if (a <= hi) { hi = Math.max(hi, z); continue; }
+      lines.push(lo, hi, y * k);
+      [lo, hi] = [a, z];
+    }
+    lines.push(lo, hi, y * k);
+  }
+  return { segs, lines, n: idx.length };
 }
 
 // Each tracked car's belief as a histogram of its particles' aggressiveness over the car (timid left,
