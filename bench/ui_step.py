@@ -41,10 +41,8 @@ READY_MS = 600_000  # the first episode may wait for the planner's kernels to co
 STEP_MS = 120_000
 BACKGROUND_POLL = "/health"  # the header polls it on its own timer: not a request of the step
 
-# Click `sel`, then wait for the scene to show step `k` and one frame more; return the milliseconds.
-CLICK_AND_WAIT = """async ([sel, k]) => {
-  const t0 = performance.now();
-  document.querySelector(sel).click();
+# The end of a timed action: wait for the scene to show step `k` and one frame more; the milliseconds since t0.
+_WAIT_FOR_STEP = """
   await new Promise((done) => {
     const shown = () => document.querySelector('#scene').dataset.step === String(k);
     const check = () => (shown() ? done() : requestAnimationFrame(check));
@@ -54,23 +52,25 @@ CLICK_AND_WAIT = """async ([sel, k]) => {
   return performance.now() - t0;
 }"""
 
+# Click `sel`, then wait for step `k`.
+CLICK_AND_WAIT = (
+    """async ([sel, k]) => {
+  const t0 = performance.now();
+  document.querySelector(sel).click();"""
+    + _WAIT_FOR_STEP
+)
 
 # Move the timeline to step `k` with the page's view cache emptied (a step taken but not fetched lately, as when
-# dragging the timeline far), then wait as CLICK_AND_WAIT does.
-JUMP_AND_WAIT = """async (k) => {
+# dragging the timeline far), then wait for it.
+JUMP_AND_WAIT = (
+    """async (k) => {
   if (window.__inspector.views) window.__inspector.views.clear(); // (older pages keep no views)
   const t0 = performance.now();
   const tl = document.querySelector('#timeline');
   tl.value = String(k);
-  tl.dispatchEvent(new Event('input'));
-  await new Promise((done) => {
-    const shown = () => document.querySelector('#scene').dataset.step === String(k);
-    const check = () => (shown() ? done() : requestAnimationFrame(check));
-    check();
-  });
-  await new Promise((done) => requestAnimationFrame(() => done()));
-  return performance.now() - t0;
-}"""
+  tl.dispatchEvent(new Event('input'));"""
+    + _WAIT_FOR_STEP
+)
 
 
 def _summary(xs: list[float]) -> dict[str, float]:
