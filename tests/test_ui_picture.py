@@ -124,8 +124,9 @@ def test_done_when_the_scene_reads_at_a_glance(keyed, browser, size):
     # One palette: each planner's colour at >= 3:1 against the background the plots draw on.
     pal = page.evaluate(READ_CONTRASTS)
     assert all(c >= MIN_CONTRAST for c in pal["contrast"].values()), pal
-    # A new step: at most two requests and 40 KB; a step already taken: one request.
-    for button, k, most in (("#step-btn", 3, MAX_STEP_REQUESTS), ("#back-btn", 2, 1)):
+    # A new step: at most two requests and 40 KB. A step already taken comes from the page's cache of views: Back
+    # fetches at most the step before it (the neighbours are prefetched), Step forward again fetches nothing.
+    for button, k, most in (("#step-btn", 3, MAX_STEP_REQUESTS), ("#back-btn", 2, 1), ("#step-btn", 3, 0)):
         seen: list = []
 
         def note(request, seen=seen):
