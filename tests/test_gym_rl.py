@@ -30,6 +30,12 @@ def one_torch_thread():
     torch.set_num_threads(before)
 
 
+@pytest.fixture(autouse=True)
+def sb3_logs_in_tmp(tmp_path, monkeypatch):
+    """SB3's learn() makes a log folder, by default a new SB3-<time> folder in the system's temporary directory."""
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))
+
+
 @pytest.mark.parametrize("config", [{}, {"observation": "kinematics"}])
 def test_sb3_check_env_passes_on_the_default_env(config: dict) -> None:
     with pytest.warns(UserWarning, match="unconventional shape"):  # (11, 5): SB3 flattens it, as highway-env's

@@ -33,6 +33,7 @@ def _images(nb: nbformat.NotebookNode) -> int:
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_at_its_tiny_size(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("EXAMPLE_SIZE", "tiny")
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))  # SB3's learn() would make an SB3-<time> folder in /tmp
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = jupytext.read(path)
     assert len(nb.cells) >= 4 and nb.cells[0].cell_type == "markdown"
