@@ -146,6 +146,12 @@ def test_bench_sim_peer_that_fails_is_skipped(capsys):
         (("bench", "plan", "--peer", "python3"), "--peer applies"),
         (("bench", "sim", "--groups", "simulator"), "--groups applies to `bench compile` only"),
         (("bench", "compile", "--groups", "simulator,nope"), "--groups: unknown group nope (choose from simulator,"),
+        (("bench", "compare"), "--against: name at least one commit"),
+        (("bench", "compare", "--against", "no-such-commit"), "--against: 'no-such-commit' is not a commit of"),
+        (("bench", "compare", "--against", "HEAD", "--what", "rollout,nope"), "--what: unknown measurement nope"),
+        (("bench", "compare", "--against", "HEAD", "--rounds", "0"), "--rounds and --seeds must be at least 1"),
+        (("bench", "plan", "--against", "HEAD"), "--against applies to `bench compare` only"),
+        (("bench", "sim", "--rounds", "2"), "--rounds applies to `bench compare` only"),
     ],
 )
 def test_bench_bad_arguments(capsys, argv, message):
