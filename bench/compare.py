@@ -10,8 +10,8 @@ current tree's ratio to each other tree per pool, scene or round:
 - ``rollout``: `bench sim`'s loop (10-step heuristic rollouts from scenes with 10 other cars, ρ = 0.75), one pool of
   40 scenes a round, the best of ``BEST_ROLLOUT`` runs per tree; µs per rollout step;
 - ``decisions``: `bench plan`'s workload (each planner's decision on the initial scene of ``--seeds`` seeds, ρ = 0,
-  the SPEC budget), the best of ``BEST_DECISION`` per tree, ms of thread CPU; whether the trees chose the same action
-  with the same root visits;
+  the SPEC budget), the best of ``BEST_DECISION`` per tree, ms of thread CPU; whether each tree chose the current
+  tree's action with the same root visits in every scene;
 - ``cost``: whole episodes in `planner_cost`'s cell (bench/jobs.py: λ = 1, ρ = 1, the SPEC budget), thread CPU
   seconds per episode and per step;
 - ``compile``: for each tree a fresh process from an empty numba cache, then a second on that cache, each running the
@@ -199,13 +199,13 @@ def measure_decisions(trees: list[str], rounds: int, seeds: int, progress: Calla
     for name in PLANNERS:
         per_round = []
         for r in range(rounds):
-            rows, same = [], True
+            rows, same = [], {t: True for t in trees if t != CURRENT}
             for seed in range(seeds):
                 ms, choice = {}, {}
                 for t in _turns(trees, seed + r):
                     ms[t], choice[t] = _decide(eps[t], name, seed, ITERATIONS, DEPTH)
                 rows.append(ms)
-                same = same and all(c == choice[CURRENT] for c in choice.values())
+                same = {t: same[t] and choice[t] == choice[CURRENT] for t in same}
             per_round.append({"ms": rows, "same_decisions": same, "ratio": _ratios(rows, trees)})
         out[name] = per_round
         progress(f"decisions: {name}")
