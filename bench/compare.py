@@ -44,7 +44,11 @@ from typing import Any
 
 import numpy as np
 
+from lanechange.bench.jobs import COST_LAM, COST_RHO, COST_SEED
+from lanechange.bench.phases import POOL_SCENES
+from lanechange.bench.sim import DENSE_RHO, ROLLOUT_DEPTH
 from lanechange.cli.errors import CliError
+from lanechange.core.episode import EpisodeConfig
 
 CURRENT = "lanechange"
 """The package name of the tree being compared: the installed one."""
@@ -52,16 +56,11 @@ WHAT = ("rollout", "decisions", "cost", "compile")
 PLANNERS = ("omniscient", "assume-normal", "naive-mdp", "mean-state-mdp", "qmdp", "pomcpow")
 COPIED = ("core", "bench")
 """The folders copied from each commit: the simulator, planners and filters, and the benchmarks' scene helpers."""
-POOL_SCENES = 40
-ROLLOUT_DEPTH = 10
-ROLLOUT_RHO = 0.75
 BEST_ROLLOUT = 100
 BEST_DECISION = 3
-ITERATIONS, DEPTH = 1000, 40
+ITERATIONS, DEPTH = EpisodeConfig.iterations, EpisodeConfig.depth
 """The SPEC §7 search budget of `bench plan` and `planner_cost`."""
-COST_SEED = 50_001
-"""planner_cost's first seed (bench/jobs.py)."""
-WORKLOAD = (20, 5, 3, ROLLOUT_RHO)
+WORKLOAD = (20, 5, 3, DENSE_RHO)
 """The compile workload: iterations, depth, steps and ρ of each planner's short episode."""
 DEFAULT_TREES = Path(tempfile.gettempdir()) / "lanechange-bench-trees"
 
@@ -142,7 +141,7 @@ def measure_rollout(trees: list[str], rounds: int, progress: Callable[[str], Non
     runs = {}
     for t in trees:
         m = _modules(t, "bench.sim", "core.settings", "core.model")
-        settings = m["core.settings"].ModelSettings(rho=ROLLOUT_RHO)
+        settings = m["core.settings"].ModelSettings(rho=DENSE_RHO)
         pv = m["core.model"].LaneChangeModel(settings).pv
         rng = np.random.default_rng(2024)
         scenes = [m["bench.sim"].dense_scene(settings, rng) for _ in range(POOL_SCENES * rounds)]
@@ -222,7 +221,9 @@ def measure_cost(trees: list[str], rounds: int, seeds: int, progress: Callable[[
     eps = {t: importlib.import_module(f"{t}.core.episode") for t in trees}
 
     def episode(t: str, planner: str, seed: int, iterations: int = ITERATIONS, depth: int = DEPTH) -> list[float]:
-        cfg = eps[t].EpisodeConfig(planner=planner, lam=1.0, rho=1.0, seed=seed, iterations=iterations, depth=depth)
+        cfg = eps[t].EpisodeConfig(
+            planner=planner, lam=COST_LAM, rho=COST_RHO, seed=seed, iterations=iterations, depth=depth
+        )
         ep = eps[t].Episode(cfg)
         t0 = time.thread_time()
         rec = ep.run()

@@ -27,6 +27,8 @@ DEFAULT_PLANNER_EPISODES = 20  # per planner: about a core-minute in all
 PAPER_STUDY_EPISODES = 1_020_000  # the paper's four studies at 5000 episodes per cell (SPEC §8)
 COST_LAM = 1.0  # the planner-cost cell: Scenario 2 (ρ = 1) at λ = 1
 COST_RHO = 1.0
+COST_SEED = 50_001
+"""The planner-cost episodes' first seed."""
 
 
 def _rss_mb(pid: int | str = "self") -> float:
@@ -95,7 +97,7 @@ def _scaling(episodes: int, repeats: int, tmp: Path) -> list[dict[str, Any]]:
             ex.close()
 
 
-def planner_cost(episodes: int, seed: int = 50_001) -> dict[str, Any]:
+def planner_cost(episodes: int, seed: int = COST_SEED) -> dict[str, Any]:
     """Core-seconds per episode of each paper planner at the SPEC budget (module docstring), one worker."""
     from lanechange.jobs.executors import LocalExecutor
     from lanechange.jobs.runner import JobRunner

@@ -30,6 +30,7 @@ import numba
 import numpy as np
 from numba import njit
 
+from lanechange.bench.sim import DENSE_RHO, ROLLOUT_DEPTH, dense_scene
 from lanechange.core import params as P
 from lanechange.core import pcg64
 from lanechange.core import step as step_module
@@ -41,7 +42,7 @@ from lanechange.core.model import LaneChangeModel
 from lanechange.core.settings import ModelSettings
 from lanechange.core.step import draw_step_randoms, finish_step, step_core, step_physics
 
-DEPTH = 10  # steps per recorded rollout, as bench sim
+DEPTH = ROLLOUT_DEPTH  # steps per recorded rollout, as bench sim
 POOL_SCENES = 40  # scenes per timed pool: 400 recorded steps, about 2 MB, stay in cache
 POOLS, POOLS_QUICK = 10, 1
 TARGET_ROLLOUT_STEP_US = 1.1  # issue 20, item 2
@@ -274,9 +275,7 @@ _VARIANTS: dict[str, Callable] = {}
 def measure(quick: bool = False) -> dict[str, Any]:
     """The phase profile (module docstring) as a JSON-ready dict: pools of POOL_SCENES scenes (their recorded steps
     stay in cache, as a rollout's do), each timed on its own, then averaged."""
-    from lanechange.bench.sim import dense_scene
-
-    settings = ModelSettings(rho=0.75)
+    settings = ModelSettings(rho=DENSE_RHO)
     pv = LaneChangeModel(settings).pv
     rng = np.random.default_rng(2024)
     repeats = REPEATS_QUICK if quick else REPEATS

@@ -45,6 +45,10 @@ from lanechange.core.step import N_WORK, draw_step_randoms, step_core
 from lanechange.core.testing.reference import reference_step
 
 PEER_SCRIPT = Path(__file__).resolve().with_name("peer_highway_env.py")
+DENSE_RHO = 0.75
+"""The ρ of the dense scenes whose rollouts bench sim, bench phases and bench compare time."""
+ROLLOUT_DEPTH = 10
+"""Steps per timed heuristic rollout (bench sim, bench phases, bench compare)."""
 TARGETS = {
     "rollout_step_us": 2.0,
     "python_step_us": 5.0,
@@ -122,7 +126,7 @@ def _best(fn, reps: int) -> float:
 
 def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
     """The benchmark figures (issue 2 item 8) and some context (traffic, threads)."""
-    settings = ModelSettings(rho=0.75)
+    settings = ModelSettings(rho=DENSE_RHO)
     model = LaneChangeModel(settings)
     pv = model.pv
     C = settings.capacity
@@ -134,7 +138,7 @@ def measure(quick: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
         scenes = [dense_scene(settings, rng) for _ in range(n_pool)]
         pool = np.stack([s.data for s in scenes])
         metas = np.stack([s.meta for s in scenes])
-        depth = 10
+        depth = ROLLOUT_DEPTH
         with pcg64.kernel_state(rng) as rs:  # the rollouts draw rng's stream (core.pcg64)
             rollout_steps(pool[:2], metas[:2], pv, rs, 2)  # compile / load
             counts = rollout_steps(pool, metas, pv, rs, depth)
